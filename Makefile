@@ -1,0 +1,41 @@
+# hydro rig: two commands set everything up on a fresh machine.
+#   make demo   SIL pendulum demo (proposed servo), prints the summary and the paths it wrote
+#   make test   lint + the whole test suite
+# Both create or refresh .venv/ from requirements.txt and the packages under src/ when needed.
+
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.hydro-installed
+PKGS   := hydro_model hydro_runtime hydro_plant_sim hydro_servo hydro_pendulum hydro_can_driver hydro_bringup
+SETUPS := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
+OUT    ?= runs
+
+.PHONY: demo test lint bench results clean venv
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt $(SETUPS) Makefile
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --use-pep517 \
+		$(foreach p,$(PKGS),-e src/$(p))
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/hydro sim pendulum --servo proposed --theta0 -16 --out $(OUT)/demo
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src test
+
+test: $(STAMP) lint
+	$(PY) -m pytest -q test
+
+bench: $(STAMP)
+	$(PY) -m hydro_bringup.bench --out $(OUT)/bench
+
+results: $(STAMP)
+	$(VENV)/bin/hydro results --out $(OUT)/results
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache

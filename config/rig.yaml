@@ -1,0 +1,79 @@
+# hydro rig parameters, ROS 2 params format (valid for `--ros-args --params-file`).
+# SI units, in the key names. Every value says where it comes from:
+#   [T2]      Table II of the paper        [paper]  the paper's text
+#   [assumed] chosen here; the reason follows   [calibrated] fitted so that the SIL plant's
+#   identified uncertainty factor matches Table II (see README, "Plant model").
+# `hydro params check config/rig.yaml` validates this file; every node validates it at start.
+
+/**:
+  ros__parameters:
+    # --- nominal cylinder (what was identified on the rig) ---------------------------
+    cap_stroke_m: 0.038            # [T2] L+
+    rod_stroke_m: 0.038            # [T2] L-
+    cap_area_m2: 7.0e-4            # [T2] A+
+    rod_area_m2: 5.4e-4            # [T2] A-
+    cap_pipe_volume_m3: 5.9e-5     # [T2] V+min
+    rod_pipe_volume_m3: 5.9e-5     # [T2] V-min
+    cap_bulk_modulus_pa: 1.4e+8     # [T2] b+ (effective, rubber hose)
+    rod_bulk_modulus_pa: 1.2e+8     # [T2] b-
+    cap_flow_gain: 2.8e-4          # [T2] Cc+, used as m^2/(s sqrt(Pa)) (NOTES.md sec. 1)
+    rod_flow_gain: 2.7e-4          # [T2] Cc-
+    supply_pressure_pa: 7.0e+6      # [T2] P
+    flow_gain_reading: eq3         # [assumed] Cc+ on the supply edges, Cc- on the tank edges,
+                                   #   as eq. (3) is printed; 'table2' = per chamber side
+    u1_s: 2.7e-3                   # [T2] uncertainty factor, pole 1/u1 = 370 rad/s
+    u2: 2.9e-2                     # [T2]
+    u3: 1.3                        # [T2]
+    pendulum_mass_kg: 0.21         # [T2] m2
+    pendulum_com_m: 0.5            # [T2] l2
+    pendulum_inertia_kgm2: 1.8e-4  # [T2] I2, taken about the pendulum's centre of mass
+    # --- shared by the valve side and the servo --------------------------------------
+    rate_hz: 1000.0                # [assumed] node rate (the paper does not give its loop rate)
+    spool_limit_m: 1.0e-3          # [assumed] +-1 mm spool travel: with Cc of Table II this is
+                                   #   ~30 l/min at 3.5 MPa drop, a typical servo valve size
+
+plant_sim:
+  ros__parameters:
+    # valve
+    valve_natural_frequency_hz: 150.0   # [assumed] two-stage servo valve, 90 deg phase at ~150 Hz
+    valve_damping_ratio: 0.7            # [assumed]
+    valve_flow_gain_scale: 1.0          # [calibrated] true/nominal flow gain; 1.0 already fits u3 (README)
+    valve_null_leakage_m3_s: 1.2e-5     # [assumed] 0.7 l/min at 7 MPa, datasheet-typical null leakage
+    orifice_transition_pa: 1.0e+5        # [assumed] laminar below 0.1 MPa drop
+    # hoses: bore follows from V-min (Table II) and the length: 6.3 mm
+    hose_length_m: 1.9                  # [paper] non-short hydraulic pipes, 1.9 m
+    hose_segments: 8                    # [assumed] lumped segments per hose (>= 4x the first mode)
+    oil_density_kg_m3: 870.0            # [assumed] ISO VG 32 mineral oil
+    oil_viscosity_pa_s: 0.028           # [assumed] ISO VG 32 at 40 C
+    hose_friction_scale: 5.0            # [calibrated] line resistance / steady laminar value -> u1 (README)
+    # cylinder
+    piston_mass_kg: 0.5                 # [assumed] piston and rod
+    viscous_friction_ns_m: 200.0        # [assumed]
+    coulomb_friction_n: 20.0            # [assumed] seal friction of a small cylinder
+    coulomb_velocity_m_s: 1.0e-3        # [assumed] smoothing of the Coulomb term
+    end_stop_stiffness_n_m: 1.0e+7       # [assumed]
+    end_stop_damping_ns_m: 1.0e+4        # [assumed]
+    # mechanism (paper: "given exactly in [20]", not in this paper)
+    link_length_m: 0.3                  # [assumed] l1
+    link_com_m: 0.15                    # [assumed] lc1
+    link_mass_kg: 2.0                   # [assumed] m1
+    link_inertia_kgm2: 0.06             # [assumed] I1 about the joint axis (2 kg, 0.3 m bar)
+    lever_base_m: 0.1                   # [assumed] lo1
+    lever_link_m: 0.1                   # [assumed] lo2
+    lever_angle_rad: 1.5707963267948966 # [assumed] 90 deg at phi = 0: lever arm 71 mm
+    joint_damping_nms_rad: 0.01         # [assumed]
+    pendulum_damping_nms_rad: 1.0e-4    # [assumed]
+    gravity_m_s2: 9.81
+    # sensors (assumed at the cylinder ports)
+    pressure_noise_pa: 2000.0           # [assumed] 0.02 % of a 10 MPa sensor
+    pressure_resolution_pa: 153.0       # [assumed] 16 bit over 10 MPa
+    position_resolution_m: 1.0e-6       # [assumed] 1 um piston position sensor
+    encoder_resolution_rad: 3.835e-4    # [assumed] 14-bit encoders (2 pi / 16384)
+    spool_noise_m: 1.0e-6               # [assumed] spool LVDT noise
+    seed: 1
+    # integration, initial state, safety
+    substeps: 20                        # [assumed] 50 us RK4 steps (stable for the hose modes)
+    initial_cap_pressure_pa: 2.9e+6      # [paper] p+(0) of the pendulum experiment
+    initial_rod_pressure_pa: 3.7e+6      # [paper] p-(0)
+    safe_spool_m: 0.0                   # [assumed] centred spool blocks both ports
+    command_timeout_s: 0.005            # [assumed] 5 missed ticks at 1 kHz -> safe state

@@ -1,0 +1,196 @@
+"""The ``hydro`` command: experiments, identification, analysis and launch without ROS."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from hydro_model import ParamError
+
+from .setups import load_setup
+
+__all__ = ["main"]
+
+console = Console(stderr=True)
+
+
+def _overrides(items: Sequence[str]) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        node, dot, name = key.partition(".")
+        if not sep or not dot:
+            raise ParamError(f"--set expects NODE.KEY=VALUE, got {item!r}")
+        out.setdefault(node, {})[name] = yaml.safe_load(raw)
+    return out
+
+
+def _progress() -> Progress:
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>3.0f}%"),
+        TimeRemainingColumn(),
+        console=console,
+        transient=True,
+    )
+
+
+def _add_setup_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--params", type=Path, default=None, help="ROS 2 params file (default: config/rig.yaml)"
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NODE.KEY=VALUE",
+        help="override one parameter, e.g. plant_sim.seed=3 (repeatable)",
+    )
+
+
+# --- hydro params check ----------------------------------------------------------------
+def cmd_params_check(args: argparse.Namespace) -> int:
+    setup = load_setup(args.file or args.params)
+    console.print(f"[green]ok[/green] {setup.path}: {len(setup.values)} node sections valid")
+    return 0
+
+
+# --- hydro identify --------------------------------------------------------------------
+def cmd_identify(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from hydro_model.identification import factor_response
+
+    from .experiments.identify import IdentSettings, identify
+    from .plots import bode_fit
+
+    if not args.sim:
+        console.print(
+            "[red]only --sim is implemented here: identification on the rig needs "
+            "`hydro launch rig` and a recorded chirp[/red]"
+        )
+        return 2
+    setup = load_setup(args.params, _overrides(args.set))
+    nom = setup.nominal
+    settings = IdentSettings(
+        rate_hz=args.rate_hz or setup.rate_hz,
+        duration_s=args.duration,
+        band_hz=(args.band_hz[0], args.band_hz[1]),
+    )
+    with _progress() as prog:
+        task = prog.add_task("chirp on the SIL plant", total=1.0)
+        fit, (f, h, coh) = identify(
+            nom, setup.plant, settings, lambda x: prog.update(task, completed=x)
+        )
+    out = Path(args.out)
+    sel = (f > 0) & (f <= settings.f_stop_hz)
+    lam = fit.leak_rate_1_s
+    measured = h[sel] * (2j * np.pi * f[sel] + lam) / (2j * np.pi * f[sel])
+    z_fit = factor_response(f[sel], fit.u1, fit.u2, fit.u3, 0.0, fit.rate_hz)
+    z_nom = factor_response(f[sel], nom.u1_s, nom.u2, nom.u3, 0.0, fit.rate_hz)
+    # divide out the ZOH integrator so the plot shows unc itself
+    integ = factor_response(f[sel], 1.0, 1.0, 1.0, 0.0, fit.rate_hz)
+    png = bode_fit(
+        out / "identify_bode.png",
+        f[sel],
+        measured / integ,
+        z_fit / integ,
+        z_nom / integ,
+        coh[sel],
+        settings.band_hz,
+        f"v -> C_f uncertainty factor, fitted at {fit.rate_hz:g} Hz",
+    )
+    result = {
+        **fit.as_dict(),
+        "table2": {"u1": nom.u1_s, "u2": nom.u2, "u3": nom.u3},
+        "u1_rel_error": fit.u1 / nom.u1_s - 1.0,
+        "u2_rel_error": fit.u2 / nom.u2 - 1.0,
+        "u3_rel_error": fit.u3 / nom.u3 - 1.0,
+        "sample_rate_hz": fit.rate_hz,
+        "figure": str(png),
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "identify.json").write_text(json.dumps(result, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    table = Table(
+        title=f"uncertainty factor, eq. (8): SIL fit at {fit.rate_hz:g} Hz, "
+        f"band {settings.band_hz[0]:g}-{settings.band_hz[1]:g} Hz"
+    )
+    for col in ("", "Table II", "SIL fit", "error"):
+        table.add_column(col, justify="right")
+    for name, t2, val in (
+        ("u1 [s]", nom.u1_s, fit.u1),
+        ("u2", nom.u2, fit.u2),
+        ("u3", nom.u3, fit.u3),
+    ):
+        table.add_row(name, f"{t2:.3g}", f"{val:.3g}", f"{100 * (val / t2 - 1):+.0f} %")
+    table.add_row("leak [1/s]", "-", f"{lam:.3g}", "")
+    Console().print(table)
+    console.print(
+        f"u2: the zero 1/(u1 u2) lies above the {fit.rate_hz / 2:g} Hz Nyquist "
+        "frequency and is not resolved at this rate"
+    )
+    console.print(f"figure: {png}\njson:   {out / 'identify.json'}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``hydro`` (all subcommands)."""
+    parser = argparse.ArgumentParser(
+        prog="hydro", description="hydro rig: SIL experiments, identification, analysis."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("params", help="parameter files")
+    psub = p.add_subparsers(dest="params_command", required=True)
+    pc = psub.add_parser("check", help="validate a params file (every node section)")
+    pc.add_argument("file", nargs="?", type=Path, default=None)
+    _add_setup_args(pc)
+    pc.set_defaults(func=cmd_params_check)
+
+    p = sub.add_parser("identify", help="fit the uncertainty factor of eq. (8)")
+    p.add_argument("--sim", action="store_true", help="identify the SIL plant")
+    p.add_argument("--json", action="store_true", help="print one JSON object only")
+    p.add_argument("--out", default="runs/identify", help="directory for figure and JSON")
+    p.add_argument("--rate-hz", type=float, default=None, help="sample rate (default rate_hz)")
+    p.add_argument("--duration", type=float, default=40.0, help="chirp length [s]")
+    p.add_argument(
+        "--band-hz",
+        type=float,
+        nargs=2,
+        default=(1.0, 50.0),
+        metavar=("LO", "HI"),
+        help="fitted band [Hz] (default 1 50)",
+    )
+    _add_setup_args(p)
+    p.set_defaults(func=cmd_identify)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``hydro`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ParamError as exc:
+        console.print(f"[red]parameter error:[/red] {exc}")
+        return 2
+    except KeyboardInterrupt:
+        console.print("[yellow]interrupted[/yellow]")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

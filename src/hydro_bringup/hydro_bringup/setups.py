@@ -1,0 +1,72 @@
+"""Where the parameter file is, which node reads which parameters, and typed views of them."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hydro_model import NOMINAL_SPECS, NominalParams, ParamSpec
+from hydro_plant_sim.params import PLANT_SPECS, PlantParams
+from hydro_runtime.common import COMMON_SPECS
+from hydro_runtime.params_file import ParamsFile, load_params_file
+
+__all__ = ["NODE_SPECS", "Setup", "default_params_file", "load_setup"]
+
+NODE_SPECS: dict[str, tuple[ParamSpec, ...]] = {
+    "plant_sim": COMMON_SPECS + NOMINAL_SPECS + PLANT_SPECS,
+}
+
+
+def default_params_file() -> Path:
+    """``$HYDRO_PARAMS``, else the repo's ``config/rig.yaml``, else the installed share copy."""
+    env = os.environ.get("HYDRO_PARAMS")
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        cand = parent / "config" / "rig.yaml"
+        if cand.is_file():
+            return cand
+        share = parent / "share" / "hydro_bringup" / "config" / "rig.yaml"
+        if share.is_file():
+            return share
+    raise FileNotFoundError("no config/rig.yaml found; pass --params FILE or set HYDRO_PARAMS")
+
+
+@dataclass(frozen=True)
+class Setup:
+    """Validated parameters of one run, per node, with typed views."""
+
+    path: Path
+    values: dict[str, dict[str, Any]]
+
+    @property
+    def nominal(self) -> NominalParams:
+        """Table II (what the servo believes)."""
+        return NominalParams.from_values(self.values["plant_sim"])
+
+    @property
+    def plant(self) -> PlantParams:
+        """The SIL plant's true parameters."""
+        return PlantParams.from_values(self.values["plant_sim"])
+
+    @property
+    def rate_hz(self) -> float:
+        """Node rate [Hz]."""
+        return float(self.values["plant_sim"]["rate_hz"])
+
+
+def load_setup(
+    path: str | Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None
+) -> Setup:
+    """Load and validate the whole file; ``overrides[node][key]`` replace values."""
+    pf: ParamsFile = load_params_file(path or default_params_file())
+    pf.validate_all(NODE_SPECS)
+    values = {
+        node: pf.for_node(node, list(specs), (overrides or {}).get(node))
+        for node, specs in NODE_SPECS.items()
+    }
+    return Setup(pf.path, values)

@@ -1,0 +1,29 @@
+"""Packaging for hydro_bringup: an ament_python package that also installs with pip."""
+
+from glob import glob
+
+from setuptools import setup
+
+package_name = "hydro_bringup"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=[package_name],
+    package_data={package_name: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+        ("share/" + package_name + "/config", glob("config/*")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="hydro rig engineers",
+    maintainer_email="rig@hydro.invalid",
+    description="Launch files, the hydro CLI, experiments, analysis and plots.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": ["hydro = hydro_bringup.cli:main"],
+    },
+)

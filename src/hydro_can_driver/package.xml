@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>hydro_can_driver</name>
+  <version>0.1.0</version>
+  <description>CAN driver for valve and sensors (DBC via cantools, python-can), and a device emulator.</description>
+  <maintainer email="rig@hydro.invalid">hydro rig engineers</maintainer>
+  <license>Apache-2.0</license>
+
+  <buildtool_depend>ament_python</buildtool_depend>
+  <exec_depend>hydro_model</exec_depend>
+  <exec_depend>hydro_runtime</exec_depend>
+  <exec_depend>hydro_plant_sim</exec_depend>
+  <exec_depend>python3-can</exec_depend>
+  <exec_depend>python3-cantools</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

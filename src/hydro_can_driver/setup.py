@@ -1,0 +1,29 @@
+"""Packaging for hydro_can_driver: an ament_python package that also installs with pip."""
+
+
+from setuptools import setup
+
+package_name = "hydro_can_driver"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=[package_name],
+    package_data={package_name: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="hydro rig engineers",
+    maintainer_email="rig@hydro.invalid",
+    description="CAN driver for valve and sensors (DBC via cantools, python-can), and a device emulator.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "can_driver = hydro_can_driver.node:main",
+            "rig_emulator = hydro_can_driver.emulator_node:main",
+        ],
+    },
+)

@@ -1,0 +1,101 @@
+"""Identification of the uncertainty factor of eq. (8) from a sampled ``v -> C_f`` record.
+
+The record is ``v_k`` (the nominal-integrator input, held over each sample) and ``y_k = C_f``
+sampled at ``rate_hz``. The empirical transfer function of ``v_k -> y_{k+1} - y_k`` is
+compared with the exact zero-order-hold image of the model
+
+    P(s) = unc(s) / (s + lam),   unc(s) = (u1 u2 u3 s + u3) / (u1 s + 1)      (eq. 8)
+
+where ``lam`` [1/s] absorbs valve leakage (``lam = 0`` is eq. 8 itself). Fitting the ZOH
+image, not the continuous model, keeps the half-sample hold delay out of ``u1``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import scipy.optimize as so
+import scipy.signal as sg
+
+__all__ = ["FactorFit", "empirical_response", "factor_response", "fit_uncertainty_factor"]
+
+
+@dataclass(frozen=True)
+class FactorFit:
+    """Fitted uncertainty factor and how it was obtained."""
+
+    u1: float
+    u2: float
+    u3: float
+    leak_rate_1_s: float
+    rate_hz: float
+    band_hz: tuple[float, float]
+    points: int
+    rms_log_error: float
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-ready mapping."""
+        d = asdict(self)
+        d["band_hz"] = list(self.band_hz)
+        return d
+
+
+def empirical_response(
+    v: np.ndarray, y: np.ndarray, rate_hz: float, nperseg: int = 4096
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Welch estimate of ``v_k -> y_{k+1} - y_k``: frequencies [Hz], response, coherence."""
+    dy = np.diff(y)
+    vv = v[: dy.size]
+    f, pvy = sg.csd(vv, dy, fs=rate_hz, nperseg=nperseg)
+    _, pvv = sg.welch(vv, fs=rate_hz, nperseg=nperseg)
+    _, coh = sg.coherence(vv, dy, fs=rate_hz, nperseg=nperseg)
+    return f, pvy / pvv, coh
+
+
+def factor_response(
+    f_hz: np.ndarray, u1: float, u2: float, u3: float, lam: float, rate_hz: float
+) -> np.ndarray:
+    """ZOH image of ``unc(s)/(s+lam)`` times ``(z - 1)``, at ``f_hz`` (matches the estimate)."""
+    t = 1.0 / rate_hz
+    num = [u1 * u2 * u3, u3]
+    den = np.polymul([u1, 1.0], [1.0, lam])
+    b, a, _ = sg.cont2discrete((num, den), t, method="zoh")
+    z = np.exp(2j * np.pi * np.asarray(f_hz) * t)
+    return np.polyval(np.ravel(b), z) / np.polyval(a, z) * (z - 1.0)
+
+
+def fit_uncertainty_factor(
+    f_hz: np.ndarray,
+    response: np.ndarray,
+    coherence: np.ndarray,
+    rate_hz: float,
+    band_hz: tuple[float, float] = (1.0, 50.0),
+    min_coherence: float = 0.95,
+    initial: tuple[float, float, float] = (2.7e-3, 0.03, 1.3),
+) -> FactorFit:
+    """Least squares on log-magnitude and phase over ``band_hz`` where coherence is high.
+
+    ``u2`` is bounded to (1e-4, 1) as eq. (8) requires; ``u1``, ``u3``, ``lam`` positive.
+    """
+    sel = (f_hz >= band_hz[0]) & (f_hz <= band_hz[1]) & (coherence >= min_coherence)
+    if sel.sum() < 5:
+        raise ValueError(
+            f"only {int(sel.sum())} frequency points in {band_hz} Hz with coherence >= "
+            f"{min_coherence}; excite longer or stronger"
+        )
+    f = f_hz[sel]
+    h = response[sel]
+
+    def residual(q: np.ndarray) -> np.ndarray:
+        u1, u2, u3, lam = np.exp(q)
+        r = np.log(factor_response(f, u1, u2, u3, lam, rate_hz) / h)
+        return np.concatenate([r.real, r.imag])
+
+    lo = np.log([1e-6, 1e-4, 1e-3, 1e-3])
+    hi = np.log([1.0, 1.0, 1e3, 1e3])
+    x0 = np.clip(np.log([*initial, 1.0]), lo + 1e-9, hi - 1e-9)
+    sol = so.least_squares(residual, x0, bounds=(lo, hi))
+    u1, u2, u3, lam = (float(x) for x in np.exp(sol.x))
+    rms = float(np.sqrt(np.mean(sol.fun**2)))
+    return FactorFit(u1, u2, u3, lam, rate_hz, band_hz, int(sel.sum()), rms)

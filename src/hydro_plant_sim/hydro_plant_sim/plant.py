@@ -1,0 +1,248 @@
+"""The SIL plant as a block: spool command in, sensor samples out, advanced one tick a call."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hydro_model import NominalParams
+from hydro_model.cylinder import edge_gains
+
+from . import dynamics as dyn
+from .params import PlantParams
+
+__all__ = ["HydraulicPlant", "Measurement", "TrueState"]
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One sensor sample, as the rig's sensors would report it (SI units)."""
+
+    t_s: float
+    cap_pressure_pa: float
+    rod_pressure_pa: float
+    piston_m: float
+    joint_rad: float
+    pendulum_rad: float
+    spool_m: float
+
+
+@dataclass(frozen=True)
+class TrueState:
+    """Noise-free plant state, for analysis and tests."""
+
+    t_s: float
+    spool_m: float
+    piston_m: float
+    piston_rate_m_s: float
+    joint_rad: float
+    joint_rate_rad_s: float
+    pendulum_rad: float
+    pendulum_rate_rad_s: float
+    cap_pressure_pa: float
+    rod_pressure_pa: float
+    valve_cap_pressure_pa: float
+    valve_rod_pressure_pa: float
+
+
+def pack_parameters(pp: PlantParams, nom: NominalParams) -> np.ndarray:
+    """Pack the true plant parameters into the vector the compiled kernels read."""
+    prm = np.zeros(dyn.N_PRM)
+    n = pp.hose_segments
+    scale = pp.valve_flow_gain_scale
+    cs, ct, rs, rt = edge_gains(nom)
+    area = nom.cap_pipe_volume_m3 / pp.hose_length_m  # hose bore from pipe volume and length
+    diameter = math.sqrt(4.0 * area / math.pi)
+    seg = pp.hose_length_m / n
+    a, b, g0 = pp.lever_base_m, pp.lever_link_m, pp.lever_angle_rad
+    values = {
+        dyn.P_SUPPLY: nom.supply_pressure_pa,
+        dyn.P_BC: nom.cap_bulk_modulus_pa,
+        dyn.P_BR: nom.rod_bulk_modulus_pa,
+        dyn.P_AC: nom.cap_area_m2,
+        dyn.P_AR: nom.rod_area_m2,
+        dyn.P_SMAX: nom.cap_stroke_m,
+        dyn.P_HALF: 0.5 * nom.stroke_m,
+        dyn.P_SMIN: nom.rod_stroke_m,
+        dyn.P_K_CS: scale * cs,
+        dyn.P_K_CT: scale * ct,
+        dyn.P_K_RS: scale * rs,
+        dyn.P_K_RT: scale * rt,
+        # null leakage: two paths P->A->T and P->B->T, each two laminar edges in series
+        dyn.P_LEAK: pp.valve_null_leakage_m3_s / nom.supply_pressure_pa,
+        dyn.P_DPT: pp.orifice_transition_pa,
+        dyn.P_UMAX: pp.spool_limit_m,
+        dyn.P_WV: 2.0 * math.pi * pp.valve_natural_frequency_hz,
+        dyn.P_ZV: pp.valve_damping_ratio,
+        dyn.P_NSEG: n,
+        dyn.P_VSEG_C: nom.cap_pipe_volume_m3 / n,
+        dyn.P_VSEG_R: nom.rod_pipe_volume_m3 / n,
+        dyn.P_INERT: pp.oil_density_kg_m3 * seg / area,
+        dyn.P_RES: pp.hose_friction_scale
+        * 128.0
+        * pp.oil_viscosity_pa_s
+        * seg
+        / (math.pi * diameter**4),
+        dyn.P_MP: pp.piston_mass_kg,
+        dyn.P_DV: pp.viscous_friction_ns_m,
+        dyn.P_FC: pp.coulomb_friction_n,
+        dyn.P_VC: pp.coulomb_velocity_m_s,
+        dyn.P_KST: pp.end_stop_stiffness_n_m,
+        dyn.P_CST: pp.end_stop_damping_ns_m,
+        dyn.P_L1: pp.link_length_m,
+        dyn.P_LC1: pp.link_com_m,
+        dyn.P_M1: pp.link_mass_kg,
+        dyn.P_I1: pp.link_inertia_kgm2,
+        dyn.P_LO1: a,
+        dyn.P_LO2: b,
+        dyn.P_GAM0: g0,
+        dyn.P_CJ: pp.joint_damping_nms_rad,
+        dyn.P_CP: pp.pendulum_damping_nms_rad,
+        dyn.P_G: pp.gravity_m_s2,
+        dyn.P_M2: nom.pendulum_mass_kg,
+        dyn.P_L2: nom.pendulum_com_m,
+        dyn.P_I2: nom.pendulum_inertia_kgm2,
+        dyn.P_ELL0: math.sqrt(a * a + b * b - 2.0 * a * b * math.cos(g0)),
+    }
+    for k, v in values.items():
+        prm[k] = v
+    return prm
+
+
+class HydraulicPlant:
+    """Valve, two 1.9 m hoses, cylinder and the two-link chain, with seeded sensors.
+
+    ``step(u)`` holds the spool command ``u`` [m] over one tick of ``tick_s`` and
+    integrates with ``substeps`` RK4 steps; ``measure()`` samples the sensors.
+    """
+
+    _NOISE_BLOCK = 4096
+
+    def __init__(
+        self,
+        params: PlantParams,
+        nominal: NominalParams,
+        tick_s: float = 1e-3,
+        locked: bool = False,
+    ) -> None:
+        self.params = params
+        self.nominal = nominal
+        self.tick_s = tick_s
+        self.locked = locked
+        self.prm = pack_parameters(params, nominal)
+        self.n_seg = params.hose_segments
+        self.x = np.zeros(6 + 2 * (2 * self.n_seg + 1))
+        self.t_s = 0.0
+        self.ticks = 0
+        self._rng = np.random.default_rng(params.seed)
+        self._noise = np.empty((0, 3))
+        self._noise_i = 0
+        self.reset()
+
+    # --- state -----------------------------------------------------------------------
+    @property
+    def cap_port(self) -> int:
+        """Index of the cap pressure at the cylinder port (sensor location)."""
+        return 6 + self.n_seg
+
+    @property
+    def rod_port(self) -> int:
+        """Index of the rod pressure at the cylinder port (sensor location)."""
+        return 6 + 2 * self.n_seg + 1 + self.n_seg
+
+    @property
+    def pressure_indices(self) -> np.ndarray:
+        """State indices of every node pressure (both hoses)."""
+        n = self.n_seg
+        return np.r_[6 : 6 + n + 1, 6 + 2 * n + 1 : 6 + 3 * n + 2]
+
+    def reset(
+        self,
+        joint_rad: float = 0.0,
+        pendulum_rad: float = 0.0,
+        cap_pressure_pa: float | None = None,
+        rod_pressure_pa: float | None = None,
+    ) -> None:
+        """Rest state: fluid at rest, the given angles and pressures (defaults: params)."""
+        pc = self.params.initial_cap_pressure_pa if cap_pressure_pa is None else cap_pressure_pa
+        pr = self.params.initial_rod_pressure_pa if rod_pressure_pa is None else rod_pressure_pa
+        n = self.n_seg
+        x = np.zeros_like(self.x)
+        x[2] = joint_rad
+        x[3] = pendulum_rad
+        x[6 : 6 + n + 1] = pc
+        x[6 + 2 * n + 1 : 6 + 2 * n + 1 + n + 1] = pr
+        self.x = x
+        self.t_s = 0.0
+        self.ticks = 0
+
+    def step(self, u_cmd_m: float) -> None:
+        """Advance one tick with spool command ``u_cmd_m`` held constant."""
+        if not math.isfinite(u_cmd_m):
+            raise ValueError(f"spool command must be finite, got {u_cmd_m!r}")
+        dyn.rk4_tick(self.x, u_cmd_m, self.prm, self.locked, self.tick_s, self.params.substeps)
+        self.ticks += 1
+        self.t_s = self.ticks * self.tick_s
+
+    def piston(self) -> tuple[float, float]:
+        """Piston displacement [m] and velocity [m/s]."""
+        s, r, _ = dyn.cylinder_geometry(self.prm, float(self.x[2]))
+        return s, (0.0 if self.locked else r * float(self.x[4]))
+
+    def truth(self) -> TrueState:
+        """The noise-free state now."""
+        s, sd = self.piston()
+        x = self.x
+        return TrueState(
+            t_s=self.t_s,
+            spool_m=float(x[0]),
+            piston_m=s,
+            piston_rate_m_s=sd,
+            joint_rad=float(x[2]),
+            joint_rate_rad_s=float(x[4]),
+            pendulum_rad=float(x[3]),
+            pendulum_rate_rad_s=float(x[5]),
+            cap_pressure_pa=float(x[self.cap_port]),
+            rod_pressure_pa=float(x[self.rod_port]),
+            valve_cap_pressure_pa=float(x[6]),
+            valve_rod_pressure_pa=float(x[6 + 2 * self.n_seg + 1]),
+        )
+
+    def energy(self) -> float:
+        """Mechanical plus hydraulic energy [J] (see :func:`dynamics.energy`)."""
+        return dyn.energy(self.x, self.prm)
+
+    # --- sensors ---------------------------------------------------------------------
+    def _draw(self) -> np.ndarray:
+        if self._noise_i >= len(self._noise):
+            self._noise = self._rng.standard_normal((self._NOISE_BLOCK, 3))
+            self._noise_i = 0
+        row = self._noise[self._noise_i]
+        self._noise_i += 1
+        return row
+
+    def measure(self) -> Measurement:
+        """Sample every sensor: noise and quantisation as configured, seeded RNG."""
+        p = self.params
+        z = self._draw()
+        s, _ = self.piston()
+        x = self.x
+        return Measurement(
+            t_s=self.t_s,
+            cap_pressure_pa=_quant(
+                x[self.cap_port] + p.pressure_noise_pa * z[0], p.pressure_resolution_pa
+            ),
+            rod_pressure_pa=_quant(
+                x[self.rod_port] + p.pressure_noise_pa * z[1], p.pressure_resolution_pa
+            ),
+            piston_m=_quant(s, p.position_resolution_m),
+            joint_rad=_quant(float(x[2]), p.encoder_resolution_rad),
+            pendulum_rad=_quant(float(x[3]), p.encoder_resolution_rad),
+            spool_m=float(x[0]) + p.spool_noise_m * z[2],
+        )
+
+
+def _quant(value: float, quantum: float) -> float:
+    return float(value) if quantum <= 0.0 else round(float(value) / quantum) * quantum

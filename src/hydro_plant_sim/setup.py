@@ -1,0 +1,26 @@
+"""Packaging for hydro_plant_sim: an ament_python package that also installs with pip."""
+
+
+from setuptools import setup
+
+package_name = "hydro_plant_sim"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=[package_name],
+    package_data={package_name: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="hydro rig engineers",
+    maintainer_email="rig@hydro.invalid",
+    description="High-fidelity SIL plant: valve, hoses, cylinder, two-link chain with pendulum, sensors; its node.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": ["plant_sim = hydro_plant_sim.node:main"],
+    },
+)

@@ -1,0 +1,94 @@
+"""ROS 2 parameter files (``node: ros__parameters: ...``), loaded and validated without ROS.
+
+The same file works with ``--ros-args --params-file`` on a ROS machine. Keys under the
+wildcard section ``/**`` are shared by every node (the Table II facts live there once);
+nested maps are flattened to dotted names as ROS does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from hydro_model.paramspec import ParamError, ParamSpec, validate_values
+
+__all__ = ["WILDCARD", "ParamsFile", "load_params_file"]
+
+WILDCARD = "/**"
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+class ParamsFile:
+    """A parsed parameter file: ``sections[node_name] -> {key: value}``."""
+
+    def __init__(self, path: Path, sections: dict[str, dict[str, Any]]) -> None:
+        self.path = path
+        self.sections = sections
+
+    def for_node(
+        self, node: str, specs: Sequence[ParamSpec], overrides: Mapping[str, Any] | None = None
+    ) -> dict[str, Any]:
+        """Validated parameters of ``node``: wildcard values, then its own, then overrides."""
+        names = {s.name for s in specs}
+        merged = {k: v for k, v in self.sections.get(WILDCARD, {}).items() if k in names}
+        merged.update(self.sections.get(node.lstrip("/"), {}))
+        if overrides:
+            merged.update(overrides)
+        return validate_values(merged, specs, f"{self.path} [{node}]")
+
+    def validate_all(self, node_specs: Mapping[str, Iterable[ParamSpec]]) -> None:
+        """Check every section: known node names only, every key declared somewhere."""
+        all_names = {s.name for specs in node_specs.values() for s in specs}
+        for section, values in self.sections.items():
+            if section == WILDCARD:
+                unknown = sorted(set(values) - all_names)
+                if unknown:
+                    raise ParamError(
+                        f"{self.path} [{WILDCARD}]: unknown parameter(s) {', '.join(unknown)}"
+                    )
+                continue
+            if section not in node_specs:
+                raise ParamError(
+                    f"{self.path}: unknown node section '{section}'; "
+                    f"known: {', '.join(sorted(node_specs))}"
+                )
+        for node, specs in node_specs.items():
+            self.for_node(node, list(specs))
+
+
+def load_params_file(path: str | Path) -> ParamsFile:
+    """Parse a ROS 2 params file; malformed YAML or layout raises :class:`ParamError`."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ParamError(f"{path}: cannot read parameter file: {exc.strerror}") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ParamError(f"{path}: not valid YAML: {exc}") from exc
+    if not isinstance(data, Mapping):
+        raise ParamError(f"{path}: expected a map of node names to 'ros__parameters'")
+    sections: dict[str, dict[str, Any]] = {}
+    for node, body in data.items():
+        if not isinstance(body, Mapping) or "ros__parameters" not in body:
+            raise ParamError(f"{path}: section '{node}' must contain 'ros__parameters'")
+        params = body["ros__parameters"]
+        if not isinstance(params, Mapping):
+            raise ParamError(f"{path}: '{node}.ros__parameters' must be a map")
+        name = str(node) if str(node) == WILDCARD else str(node).lstrip("/")
+        sections[name] = _flatten(params)
+    return ParamsFile(path, sections)

@@ -1,0 +1,26 @@
+"""Packaging for hydro_servo: an ament_python package that also installs with pip."""
+
+
+from setuptools import setup
+
+package_name = "hydro_servo"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=[package_name],
+    package_data={package_name: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="hydro rig engineers",
+    maintainer_email="rig@hydro.invalid",
+    description="Conventional and proposed 2DOF force servos (paper eqs. 8-15) and the servo node.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": ["force_servo = hydro_servo.node:main"],
+    },
+)

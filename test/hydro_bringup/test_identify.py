@@ -1,0 +1,49 @@
+"""Identification of the SIL plant (issue acceptance: u1 within 30 %, u3 within 15 %)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hydro_bringup.cli import main
+
+
+@pytest.fixture(scope="module")
+def ident(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ident")
+    return out
+
+
+def test_identify_sim_json(ident, capsys, nominal):
+    assert main(["identify", "--sim", "--json", "--out", str(ident)]) == 0
+    result = json.loads(capsys.readouterr().out)
+    for key in ("u1", "u2", "u3", "sample_rate_hz"):
+        assert key in result
+    assert result["sample_rate_hz"] == 1000.0
+    assert result["u1"] == pytest.approx(nominal.u1_s, rel=0.30)
+    assert result["u3"] == pytest.approx(nominal.u3, rel=0.15)
+    assert 0.0 < result["u2"] < 1.0
+    assert (ident / "identify_bode.png").stat().st_size > 10_000
+
+
+def test_identify_table_output(ident, capsys):
+    assert main(["identify", "--sim", "--duration", "20", "--out", str(ident / "t")]) == 0
+    out = capsys.readouterr().out
+    assert "Table II" in out and "u3" in out
+
+
+def test_uncalibrated_hose_misses_table2(ident, capsys, nominal):
+    """Steady laminar friction alone does not reproduce u1: the calibration matters."""
+    args = [
+        "identify",
+        "--sim",
+        "--json",
+        "--out",
+        str(ident / "raw"),
+        "--set",
+        "plant_sim.hose_friction_scale=1.0",
+    ]
+    assert main(args) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert abs(result["u1"] / nominal.u1_s - 1.0) > 0.3

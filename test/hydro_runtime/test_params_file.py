@@ -1,0 +1,87 @@
+"""Parameter files: every kind of mistake stops start-up with file, key and range named."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from hydro_bringup.setups import load_setup
+from hydro_model import ParamError
+
+from ..conftest import PARAMS
+
+
+def _write(tmp_path: Path, mutate) -> Path:
+    data = yaml.safe_load(PARAMS.read_text())
+    mutate(data)
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _plant(d):
+    return d["plant_sim"]["ros__parameters"]
+
+
+def _shared(d):
+    return d["/**"]["ros__parameters"]
+
+
+def test_repo_file_is_valid():
+    setup = load_setup(PARAMS)
+    assert setup.nominal.cap_area_m2 == pytest.approx(7.0e-4)
+    assert setup.plant.hose_length_m == pytest.approx(1.9)
+
+
+@pytest.mark.parametrize(
+    ("mutate", "expect"),
+    [
+        (lambda d: _plant(d).pop("hose_length_m"), ["missing parameter 'hose_length_m'", "m"]),
+        (lambda d: _plant(d).update(hose_lenght_m=1.9), ["unknown parameter", "hose_lenght_m"]),
+        (lambda d: _plant(d).update(hose_segments="eight"), ["'hose_segments'", "number"]),
+        (lambda d: _plant(d).update(hose_segments=2.5), ["'hose_segments'", "whole number"]),
+        (
+            lambda d: _shared(d).update(cap_area_m2=-1.0),
+            ["'cap_area_m2'", "out of range", "[1e-06"],
+        ),
+        (lambda d: _shared(d).update(flow_gain_reading="both"), ["flow_gain_reading", "'eq3'"]),
+        (lambda d: _plant(d).update(seed=True), ["'seed'", "number"]),
+        (lambda d: _shared(d).update(typo_key=1), ["/**", "typo_key"]),
+        (lambda d: d.update(servo_x={"ros__parameters": {}}), ["unknown node section 'servo_x'"]),
+        (lambda d: d.update(plant_sim={"params": {}}), ["'plant_sim'", "ros__parameters"]),
+    ],
+)
+def test_each_mistake_is_named(tmp_path, mutate, expect):
+    path = _write(tmp_path, mutate)
+    with pytest.raises(ParamError) as err:
+        load_setup(path)
+    msg = str(err.value)
+    assert str(path) in msg
+    for part in expect:
+        assert part in msg
+
+
+def test_malformed_yaml(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("plant_sim:\n  ros__parameters: [unclosed\n")
+    with pytest.raises(ParamError, match="not valid YAML"):
+        load_setup(path)
+
+
+def test_nan_is_rejected(tmp_path):
+    path = _write(tmp_path, lambda d: _plant(d).update(piston_mass_kg=float("nan")))
+    with pytest.raises(ParamError, match="finite"):
+        load_setup(path)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ParamError, match="cannot read"):
+        load_setup(tmp_path / "nope.yaml")
+
+
+def test_overrides_are_validated():
+    with pytest.raises(ParamError, match="out of range"):
+        load_setup(PARAMS, {"plant_sim": {"hose_segments": 0}})
+    assert load_setup(PARAMS, {"plant_sim": {"seed": 9}}).plant.seed == 9
