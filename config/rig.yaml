@@ -29,15 +29,29 @@
     pendulum_inertia_kgm2: 1.8e-4  # [T2] I2, taken about the pendulum's centre of mass
     # --- shared by the valve side and the servo --------------------------------------
     rate_hz: 1000.0                # [assumed] node rate (the paper does not give its loop rate)
+    tr_s: 0.005                    # [assumed] Tr = 5 ms (servo and balancer model): the force
+                                   #   error on a moving piston is Tr k(s) ds/dt (README)
     spool_limit_m: 1.0e-3          # [assumed] +-1 mm spool travel: with Cc of Table II this is
                                    #   ~30 l/min at 3.5 MPa drop, a typical servo valve size
+
+    # --- mechanism (the paper: "given exactly in [20]", not in this paper) ----------
+    piston_mass_kg: 0.5                 # [assumed] piston and rod
+    link_length_m: 1.0                  # [assumed] l1: catching from -16 deg takes ~25 deg of joint
+                                        #   travel at 1.0 m, ~30 at 0.6 m and ~60 at 0.3 m (README)
+    link_com_m: 0.5                     # [assumed] lc1 (uniform link)
+    link_mass_kg: 1.0                   # [assumed] m1 (aluminium tube)
+    link_inertia_kgm2: 0.333            # [assumed] I1 about the joint axis (m1 l1^2 / 3)
+    lever_base_m: 0.08                  # [assumed] lo1
+    lever_link_m: 0.08                  # [assumed] lo2
+    lever_angle_rad: 1.5707963267948966 # [assumed] 90 deg at phi = 0: lever arm 57 mm, +-34 deg travel
+    gravity_m_s2: 9.81
 
 plant_sim:
   ros__parameters:
     # valve
     valve_natural_frequency_hz: 150.0   # [assumed] two-stage servo valve, 90 deg phase at ~150 Hz
     valve_damping_ratio: 0.7            # [assumed]
-    valve_flow_gain_scale: 1.0          # [calibrated] true/nominal flow gain; 1.0 already fits u3 (README)
+    valve_flow_gain_scale: 1.26         # [calibrated] true/nominal flow gain -> u3 (README)
     valve_null_leakage_m3_s: 1.2e-5     # [assumed] 0.7 l/min at 7 MPa, datasheet-typical null leakage
     orifice_transition_pa: 1.0e+5        # [assumed] laminar below 0.1 MPa drop
     # hoses: bore follows from V-min (Table II) and the length: 6.3 mm
@@ -45,25 +59,17 @@ plant_sim:
     hose_segments: 8                    # [assumed] lumped segments per hose (>= 4x the first mode)
     oil_density_kg_m3: 870.0            # [assumed] ISO VG 32 mineral oil
     oil_viscosity_pa_s: 0.028           # [assumed] ISO VG 32 at 40 C
-    hose_friction_scale: 5.0            # [calibrated] line resistance / steady laminar value -> u1 (README)
+    hose_unsteady_friction_scale: 9.0   # [calibrated] unsteady/steady wall friction -> u1 (README)
+    hose_unsteady_time_constant_s: 0.0116  # [assumed] r^2/(26.4 nu): slowest term of Trikha's
+                                        #   approximation of Zielke's unsteady friction
     # cylinder
-    piston_mass_kg: 0.5                 # [assumed] piston and rod
     viscous_friction_ns_m: 200.0        # [assumed]
     coulomb_friction_n: 20.0            # [assumed] seal friction of a small cylinder
     coulomb_velocity_m_s: 1.0e-3        # [assumed] smoothing of the Coulomb term
     end_stop_stiffness_n_m: 1.0e+7       # [assumed]
     end_stop_damping_ns_m: 1.0e+4        # [assumed]
-    # mechanism (paper: "given exactly in [20]", not in this paper)
-    link_length_m: 0.3                  # [assumed] l1
-    link_com_m: 0.15                    # [assumed] lc1
-    link_mass_kg: 2.0                   # [assumed] m1
-    link_inertia_kgm2: 0.06             # [assumed] I1 about the joint axis (2 kg, 0.3 m bar)
-    lever_base_m: 0.1                   # [assumed] lo1
-    lever_link_m: 0.1                   # [assumed] lo2
-    lever_angle_rad: 1.5707963267948966 # [assumed] 90 deg at phi = 0: lever arm 71 mm
     joint_damping_nms_rad: 0.01         # [assumed]
     pendulum_damping_nms_rad: 1.0e-4    # [assumed]
-    gravity_m_s2: 9.81
     # sensors (assumed at the cylinder ports)
     pressure_noise_pa: 2000.0           # [assumed] 0.02 % of a 10 MPa sensor
     pressure_resolution_pa: 153.0       # [assumed] 16 bit over 10 MPa
@@ -77,3 +83,37 @@ plant_sim:
     initial_rod_pressure_pa: 3.7e+6      # [paper] p-(0)
     safe_spool_m: 0.0                   # [assumed] centred spool blocks both ports
     command_timeout_s: 0.005            # [assumed] 5 missed ticks at 1 kHz -> safe state
+
+force_servo:
+  ros__parameters:
+    servo: proposed                # 'proposed' (2DOF, eq. 10) or 'conventional' (eq. 15)
+    kp_1_s: 30.0                   # [assumed] Kp, identical for both servos; <= 30 keeps the
+                                   #   1 kHz closed loop within 1 % of 1/(Tr s + 1) (README)
+    td_s: 0.002                    # [assumed] Td = 2 samples: the conventional pseudo-derivative
+    prewarp_hz: 70.0               # [assumed] Tustin prewarping: minimises the F_F error to 100 Hz
+    gf_guard_pa: 1.0e+5            # [assumed] g_f uses pressure drops of at least 0.1 MPa
+    input_timeout_s: 0.005         # [assumed] 5 ms without a complete sample set -> stop
+    enable_after_s: 0.0            # experiments set 0.1 s (the paper: control from t = 0.1 s)
+
+balancer:
+  ros__parameters:
+    law: lqr                       # 'paper' (F^d = K_theta theta), 'paper_pd', or 'lqr'
+    k_theta_n_deg: 2.0             # [assumed] paper law gain (README: sweep)
+    k_theta_dot_n_s_deg: 0.2       # [assumed] paper_pd damping gain
+    lqr_q: [100.0, 10000.0, 0.1, 0.1, 0.0]  # [assumed] weights: phi, theta, rates, F
+    lqr_r: 1.0e-4                  # [assumed] weight on F^d [N]
+    force_limit_n: 5000.0          # [assumed] |F^d| limit (a reference, not the force; A+ P = 4.9 kN)
+    angle_limit_deg: 30.0          # [assumed] give up beyond 30 deg
+    velocity_cutoff_hz: 20.0       # [assumed] rate estimates from 14-bit encoders
+
+force_step:
+  ros__parameters:
+    force_initial_n: 0.0
+    force_step_n: 500.0            # [paper] Fig. 8: step to 500 N
+    step_time_s: 0.1               # [paper] control starts at t = 0.1 s
+
+recorder:
+  ros__parameters:
+    bag_path: ""                   # set per run (hydro sets it to OUT/bag)
+    flush_period_s: 1.0            # [assumed] a killed run loses at most the last second
+    chunk_size_bytes: 65536        # [assumed] small chunks (DESIGN.md, "Bags")

@@ -1,6 +1,5 @@
 """Packaging for hydro_can_driver: an ament_python package that also installs with pip."""
 
-
 from setuptools import setup
 
 package_name = "hydro_can_driver"

@@ -42,7 +42,7 @@ def test_uncalibrated_hose_misses_table2(ident, capsys, nominal):
         "--out",
         str(ident / "raw"),
         "--set",
-        "plant_sim.hose_friction_scale=1.0",
+        "plant_sim.hose_unsteady_friction_scale=0.0",
     ]
     assert main(args) == 0
     result = json.loads(capsys.readouterr().out)

@@ -9,13 +9,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from hydro_model import ParamError
+from hydro_runtime.params_file import parse_value
 
+from .experiments.identify import IdentSettings
 from .setups import load_setup
 
 __all__ = ["main"]
@@ -30,7 +31,7 @@ def _overrides(items: Sequence[str]) -> dict[str, dict[str, Any]]:
         node, dot, name = key.partition(".")
         if not sep or not dot:
             raise ParamError(f"--set expects NODE.KEY=VALUE, got {item!r}")
-        out.setdefault(node, {})[name] = yaml.safe_load(raw)
+        out.setdefault(node, {})[name] = parse_value(raw)
     return out
 
 
@@ -71,7 +72,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
     from hydro_model.identification import factor_response
 
-    from .experiments.identify import IdentSettings, identify
+    from .experiments.identify import identify
     from .plots import bode_fit
 
     if not args.sim:
@@ -170,9 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--band-hz",
         type=float,
         nargs=2,
-        default=(1.0, 50.0),
+        default=IdentSettings.band_hz,
         metavar=("LO", "HI"),
-        help="fitted band [Hz] (default 1 50)",
+        help="fitted band [Hz] (default: 1 20, below the hose modes)",
     )
     _add_setup_args(p)
     p.set_defaults(func=cmd_identify)

@@ -8,16 +8,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hydro_model import NOMINAL_SPECS, NominalParams, ParamSpec
-from hydro_plant_sim.params import PLANT_SPECS, PlantParams
-from hydro_runtime.common import COMMON_SPECS
+from hydro_model import NominalParams, ParamSpec
+from hydro_pendulum.node import BalancerNode
+from hydro_plant_sim.node import PlantNode
+from hydro_plant_sim.params import PlantParams
+from hydro_runtime.node import Node
+from hydro_runtime.recorder_node import RecorderNode
+from hydro_servo.node import ServoNode
+from hydro_servo.reference import ForceStepNode
 from hydro_runtime.params_file import ParamsFile, load_params_file
 
-__all__ = ["NODE_SPECS", "Setup", "default_params_file", "load_setup"]
+__all__ = ["NODE_CLASSES", "NODE_SPECS", "Setup", "default_params_file", "load_setup"]
 
-NODE_SPECS: dict[str, tuple[ParamSpec, ...]] = {
-    "plant_sim": COMMON_SPECS + NOMINAL_SPECS + PLANT_SPECS,
+NODE_CLASSES: dict[str, type[Node]] = {
+    cls.NAME: cls for cls in (PlantNode, ServoNode, BalancerNode, ForceStepNode, RecorderNode)
 }
+NODE_SPECS: dict[str, tuple[ParamSpec, ...]] = {n: c.SPECS for n, c in NODE_CLASSES.items()}
 
 
 def default_params_file() -> Path:

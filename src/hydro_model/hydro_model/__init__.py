@@ -11,20 +11,25 @@ from .cylinder import (
     stiffness,
     volumes,
 )
+from .mechanism import MECHANISM_SPECS, ChainParams, cylinder_geometry, linearized_chain
 from .nominal import NOMINAL_SPECS, NominalParams, UncertaintyFactor
 from .paramspec import ParamError, ParamSpec, validate_values
 
 __all__ = [
+    "MECHANISM_SPECS",
     "NOMINAL_SPECS",
+    "ChainParams",
     "NominalParams",
     "ParamError",
     "ParamSpec",
     "UncertaintyFactor",
     "casimir",
     "casimir_potential",
+    "cylinder_geometry",
     "driving_force",
     "flows",
     "input_gain",
+    "linearized_chain",
     "nominal_rhs",
     "orifice_gains",
     "stiffness",

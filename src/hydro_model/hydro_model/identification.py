@@ -70,7 +70,7 @@ def fit_uncertainty_factor(
     response: np.ndarray,
     coherence: np.ndarray,
     rate_hz: float,
-    band_hz: tuple[float, float] = (1.0, 50.0),
+    band_hz: tuple[float, float] = (1.0, 20.0),
     min_coherence: float = 0.95,
     initial: tuple[float, float, float] = (2.7e-3, 0.03, 1.3),
 ) -> FactorFit:

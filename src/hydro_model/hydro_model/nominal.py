@@ -12,7 +12,7 @@ from typing import Any
 
 from .paramspec import ParamSpec
 
-__all__ = ["NOMINAL_SPECS", "NominalParams", "UncertaintyFactor"]
+__all__ = ["NOMINAL_SPECS", "SPOOL_LIMIT_SPEC", "TR_SPEC", "NominalParams", "UncertaintyFactor"]
 
 _T2 = "Table II"
 
@@ -51,6 +51,15 @@ NOMINAL_SPECS: tuple[ParamSpec, ...] = (
         0.0,
         100.0,
     ),
+)
+
+SPOOL_LIMIT_SPEC = ParamSpec(
+    "spool_limit_m", "float", "m", "valve spool travel limit (+-): plant and servo", 1e-6, 1e-1
+)
+
+TR_SPEC = ParamSpec(
+    "tr_s", "float", "s", "reference time constant Tr of the proposed servo, C_f/C_f^d = "
+    "1/(Tr s + 1): servo design and the balancer's inner-loop model", 1e-4, 10.0
 )
 
 

@@ -4,14 +4,18 @@ State vector ``x`` (SI units)::
 
     0 spool_m   1 spool_rate_m_s   2 phi_rad   3 theta_rad   4 phi_rate   5 theta_rate
     then, per side (cap first, rod second): N+1 node pressures [Pa] from the valve end
-    to the cylinder port, then N line flows [m^3/s] (positive from valve towards cylinder).
+    to the cylinder port, N line flows [m^3/s] (positive from valve towards cylinder) and
+    N unsteady-friction flows [m^3/s] (see below).
 
 Hydraulics: each hose is N lumped segments (compressibility, fluid inertia, laminar wall
 friction); the last node includes the cylinder chamber, whose volume follows eq. (1).
 Node pressures obey ``dp/dt = b/V (sum q - dV/dt)`` as in eq. (1); line momentum is
-``I dq/dt = pi(p_a) - pi(p_b) - R q`` with ``pi(p) = b (exp(p/b) - 1)`` (= p within 2.5 %
-at P), the choice for which the model is exactly passive with the storage
-``sum V (b (exp(p/b) - 1) - p)`` (see :func:`energy`). Valve flows are eqs. (2)-(3)
+``I dq/dt = pi(p_a) - pi(p_b) - R q - R_u (q - q_u)`` with ``pi(p) = b (exp(p/b) - 1)``
+(= p within 2.5 % at P), the choice for which the model is exactly passive with the storage
+``sum V (b (exp(p/b) - 1) - p)`` (see :func:`energy`). ``R`` is steady laminar friction;
+``R_u`` in parallel with an inertance ``R_u tau_u`` (``dq_u/dt = (q - q_u)/tau_u``) is the
+frequency-dependent wall friction: steady flow sees ``R`` only, flow oscillating faster than
+``1/tau_u`` sees ``R + R_u`` (a one-term approximation of unsteady laminar friction). Valve flows are eqs. (2)-(3)
 with the square root smoothed below ``orifice_transition_pa`` (laminar region).
 
 Mechanics: planar vertical two-link chain with absolute angles from upright, link 1 driven
@@ -32,6 +36,8 @@ __all__ = [
     "derivative",
     "energy",
     "rk4_tick",
+    "side_offset",
+    "state_size",
 ]
 
 # indices into the packed parameter vector
@@ -77,7 +83,20 @@ P_M2 = 38
 P_L2 = 39
 P_I2 = 40
 P_ELL0 = 41
-N_PRM = 42
+P_RES_U = 42  # unsteady wall-friction resistance per segment [Pa s/m^3]
+P_TAU_U = 43  # its time constant [s]
+N_PRM = 44
+
+
+@njit(cache=True)
+def side_offset(side: int, n: int) -> int:
+    """Index of the first node pressure of a side (0 cap, 1 rod) with ``n`` segments."""
+    return 6 + side * (3 * n + 1)
+
+
+def state_size(n: int) -> int:
+    """Length of the state vector for ``n`` segments per hose."""
+    return 6 + 2 * (3 * n + 1)
 
 
 @njit(cache=True)
@@ -114,10 +133,8 @@ def derivative(x: np.ndarray, u_cmd: float, prm: np.ndarray, locked: bool, dx: n
     s, r, rp = cylinder_geometry(prm, phi)
     sd = 0.0 if locked else r * dphi
     # offsets
-    oc = 6
-    ocq = oc + n + 1
-    orr = ocq + n
-    orq = orr + n + 1
+    oc = side_offset(0, n)
+    orr = side_offset(1, n)
     pc0 = x[oc]
     pr0 = x[orr]
     dpt = prm[P_DPT]
@@ -133,20 +150,27 @@ def derivative(x: np.ndarray, u_cmd: float, prm: np.ndarray, locked: bool, dx: n
     qr += leak * (ps - 2.0 * pr0)
     inert = prm[P_INERT]
     res = prm[P_RES]
+    res_u = prm[P_RES_U]
+    tau_u = prm[P_TAU_U]
     for side in range(2):
         if side == 0:
-            op, oq, b, vseg, qin = oc, ocq, prm[P_BC], prm[P_VSEG_C], qc
+            op, b, vseg, qin = oc, prm[P_BC], prm[P_VSEG_C], qc
             vch = prm[P_AC] * (prm[P_HALF] + s)
             dvch = prm[P_AC] * sd
         else:
-            op, oq, b, vseg, qin = orr, orq, prm[P_BR], prm[P_VSEG_R], qr
+            op, b, vseg, qin = orr, prm[P_BR], prm[P_VSEG_R], qr
             vch = prm[P_AR] * (prm[P_HALF] - s)
             dvch = -prm[P_AR] * sd
-        # line momentum
+        oq = op + n + 1
+        ou = oq + n
+        # line momentum, with steady and unsteady wall friction
         for i in range(n):
             pa = b * (math.exp(x[op + i] / b) - 1.0)
             pb = b * (math.exp(x[op + i + 1] / b) - 1.0)
-            dx[oq + i] = (pa - pb - res * x[oq + i]) / inert
+            q = x[oq + i]
+            dq_u = q - x[ou + i]
+            dx[oq + i] = (pa - pb - res * q - res_u * dq_u) / inert
+            dx[ou + i] = dq_u / tau_u
         # node continuity
         dx[op] = b / (0.5 * vseg) * (qin - x[oq])
         for i in range(1, n):
@@ -201,7 +225,7 @@ def _limit(x: np.ndarray, prm: np.ndarray) -> None:
     n = int(prm[P_NSEG])
     ps = prm[P_SUPPLY]
     for side in range(2):
-        op = 6 + side * (2 * n + 1)
+        op = side_offset(side, n)
         for i in range(n + 1):
             p = x[op + i]
             if p < 0.0:
@@ -257,7 +281,7 @@ def energy(x: np.ndarray, prm: np.ndarray) -> float:
     elif s < -prm[P_SMIN]:
         e += 0.5 * prm[P_KST] * (-prm[P_SMIN] - s) ** 2
     for side in range(2):
-        op = 6 + side * (2 * n + 1)
+        op = side_offset(side, n)
         b = prm[P_BC] if side == 0 else prm[P_BR]
         vseg = prm[P_VSEG_C] if side == 0 else prm[P_VSEG_R]
         area = prm[P_AC] if side == 0 else prm[P_AR]
@@ -270,4 +294,6 @@ def energy(x: np.ndarray, prm: np.ndarray) -> float:
             e += v * (b * math.expm1(p / b) - p)
         for i in range(n):
             e += 0.5 * prm[P_INERT] * x[op + n + 1 + i] ** 2
+            # the inertance of the unsteady-friction branch, R_u tau_u
+            e += 0.5 * prm[P_RES_U] * prm[P_TAU_U] * x[op + 2 * n + 1 + i] ** 2
     return float(e)

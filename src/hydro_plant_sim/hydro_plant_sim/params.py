@@ -10,6 +10,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
+from hydro_model.nominal import SPOOL_LIMIT_SPEC
 from hydro_model.paramspec import ParamSpec
 
 __all__ = ["PLANT_SPECS", "PlantParams"]
@@ -18,7 +19,7 @@ _F = "float"
 
 PLANT_SPECS: tuple[ParamSpec, ...] = (
     # valve
-    ParamSpec("spool_limit_m", _F, "m", "spool travel limit (+-)", 1e-6, 1e-1),
+    SPOOL_LIMIT_SPEC,
     ParamSpec("valve_natural_frequency_hz", _F, "Hz", "spool second-order bandwidth", 1.0, 5e3),
     ParamSpec("valve_damping_ratio", _F, "", "spool second-order damping ratio", 0.05, 5.0),
     ParamSpec("valve_flow_gain_scale", _F, "", "true / nominal flow gain (calibrated)", 0.1, 10.0),
@@ -33,27 +34,29 @@ PLANT_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("hose_segments", "int", "", "lumped segments per hose", 1, 64),
     ParamSpec("oil_density_kg_m3", _F, "kg/m^3", "oil density", 500.0, 1500.0),
     ParamSpec("oil_viscosity_pa_s", _F, "Pa*s", "dynamic viscosity of the oil", 1e-4, 1.0),
-    ParamSpec("hose_friction_scale", _F, "", "wall friction / steady laminar friction", 0.1, 100.0),
+    ParamSpec(
+        "hose_unsteady_friction_scale", _F, "",
+        "unsteady wall friction at high frequency / steady laminar friction", 0.0, 1000.0,
+    ),
+    ParamSpec(
+        "hose_unsteady_time_constant_s", _F, "s", "time constant of the unsteady friction",
+        1e-5, 10.0,
+    ),
     # cylinder
-    ParamSpec("piston_mass_kg", _F, "kg", "piston and rod mass", 1e-3, 100.0),
     ParamSpec("viscous_friction_ns_m", _F, "N*s/m", "cylinder viscous friction", 0.0, 1e6),
     ParamSpec("coulomb_friction_n", _F, "N", "cylinder Coulomb friction", 0.0, 1e5),
     ParamSpec("coulomb_velocity_m_s", _F, "m/s", "velocity scale of the Coulomb tanh", 1e-6, 1.0),
     ParamSpec("end_stop_stiffness_n_m", _F, "N/m", "end-stop contact stiffness", 1e3, 1e10),
     ParamSpec("end_stop_damping_ns_m", _F, "N*s/m", "end-stop contact damping", 0.0, 1e7),
-    # mechanism: link 1 (hydraulic joint) with the pendulum on its tip
-    ParamSpec("link_length_m", _F, "m", "joint axis to pendulum pivot l1", 1e-3, 10.0),
-    ParamSpec("link_com_m", _F, "m", "joint axis to link-1 centre of mass lc1", 0.0, 10.0),
-    ParamSpec("link_mass_kg", _F, "kg", "link-1 mass m1", 0.0, 1e3),
-    ParamSpec(
-        "link_inertia_kgm2", _F, "kg*m^2", "link-1 inertia about the joint axis I1", 1e-6, 1e3
-    ),
-    ParamSpec("lever_base_m", _F, "m", "joint axis to cylinder base pivot lo1", 1e-3, 10.0),
-    ParamSpec("lever_link_m", _F, "m", "joint axis to rod-end pivot on link 1 lo2", 1e-3, 10.0),
-    ParamSpec("lever_angle_rad", _F, "rad", "angle between lo1 and lo2 at phi = 0", 0.1, 3.04),
     ParamSpec("joint_damping_nms_rad", _F, "N*m*s/rad", "joint bearing damping", 0.0, 1e3),
     ParamSpec("pendulum_damping_nms_rad", _F, "N*m*s/rad", "pendulum pivot damping", 0.0, 1e3),
-    ParamSpec("gravity_m_s2", _F, "m/s^2", "gravitational acceleration", 0.0, 20.0),
+    ParamSpec(
+        "lock_piston", "bool", "", "clamp the mechanism (force-step experiments)", default=False
+    ),
+    ParamSpec("initial_joint_rad", _F, "rad", "joint angle phi at t = 0", -1.0, 1.0, default=0.0),
+    ParamSpec(
+        "initial_pendulum_rad", _F, "rad", "pendulum angle theta at t = 0", -1.5, 1.5, default=0.0
+    ),
     # sensors
     ParamSpec("pressure_noise_pa", _F, "Pa", "pressure sensor noise (1 sigma)", 0.0, 1e6),
     ParamSpec("pressure_resolution_pa", _F, "Pa", "pressure sensor quantum", 0.0, 1e6),
@@ -85,7 +88,8 @@ class PlantParams:
     hose_segments: int
     oil_density_kg_m3: float
     oil_viscosity_pa_s: float
-    hose_friction_scale: float
+    hose_unsteady_friction_scale: float
+    hose_unsteady_time_constant_s: float
     piston_mass_kg: float
     viscous_friction_ns_m: float
     coulomb_friction_n: float
@@ -113,6 +117,9 @@ class PlantParams:
     initial_rod_pressure_pa: float
     safe_spool_m: float
     command_timeout_s: float
+    lock_piston: bool
+    initial_joint_rad: float
+    initial_pendulum_rad: float
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> PlantParams:

@@ -57,6 +57,7 @@ def pack_parameters(pp: PlantParams, nom: NominalParams) -> np.ndarray:
     diameter = math.sqrt(4.0 * area / math.pi)
     seg = pp.hose_length_m / n
     a, b, g0 = pp.lever_base_m, pp.lever_link_m, pp.lever_angle_rad
+    laminar = 128.0 * pp.oil_viscosity_pa_s * seg / (math.pi * diameter**4)
     values = {
         dyn.P_SUPPLY: nom.supply_pressure_pa,
         dyn.P_BC: nom.cap_bulk_modulus_pa,
@@ -80,11 +81,9 @@ def pack_parameters(pp: PlantParams, nom: NominalParams) -> np.ndarray:
         dyn.P_VSEG_C: nom.cap_pipe_volume_m3 / n,
         dyn.P_VSEG_R: nom.rod_pipe_volume_m3 / n,
         dyn.P_INERT: pp.oil_density_kg_m3 * seg / area,
-        dyn.P_RES: pp.hose_friction_scale
-        * 128.0
-        * pp.oil_viscosity_pa_s
-        * seg
-        / (math.pi * diameter**4),
+        dyn.P_RES: laminar,
+        dyn.P_RES_U: pp.hose_unsteady_friction_scale * laminar,
+        dyn.P_TAU_U: pp.hose_unsteady_time_constant_s,
         dyn.P_MP: pp.piston_mass_kg,
         dyn.P_DV: pp.viscous_friction_ns_m,
         dyn.P_FC: pp.coulomb_friction_n,
@@ -133,7 +132,7 @@ class HydraulicPlant:
         self.locked = locked
         self.prm = pack_parameters(params, nominal)
         self.n_seg = params.hose_segments
-        self.x = np.zeros(6 + 2 * (2 * self.n_seg + 1))
+        self.x = np.zeros(dyn.state_size(self.n_seg))
         self.t_s = 0.0
         self.ticks = 0
         self._rng = np.random.default_rng(params.seed)
@@ -145,18 +144,19 @@ class HydraulicPlant:
     @property
     def cap_port(self) -> int:
         """Index of the cap pressure at the cylinder port (sensor location)."""
-        return 6 + self.n_seg
+        return int(dyn.side_offset(0, self.n_seg)) + self.n_seg
 
     @property
     def rod_port(self) -> int:
         """Index of the rod pressure at the cylinder port (sensor location)."""
-        return 6 + 2 * self.n_seg + 1 + self.n_seg
+        return int(dyn.side_offset(1, self.n_seg)) + self.n_seg
 
     @property
     def pressure_indices(self) -> np.ndarray:
         """State indices of every node pressure (both hoses)."""
         n = self.n_seg
-        return np.r_[6 : 6 + n + 1, 6 + 2 * n + 1 : 6 + 3 * n + 2]
+        c, r = int(dyn.side_offset(0, n)), int(dyn.side_offset(1, n))
+        return np.r_[c : c + n + 1, r : r + n + 1]
 
     def reset(
         self,
@@ -172,8 +172,9 @@ class HydraulicPlant:
         x = np.zeros_like(self.x)
         x[2] = joint_rad
         x[3] = pendulum_rad
-        x[6 : 6 + n + 1] = pc
-        x[6 + 2 * n + 1 : 6 + 2 * n + 1 + n + 1] = pr
+        c, r = int(dyn.side_offset(0, n)), int(dyn.side_offset(1, n))
+        x[c : c + n + 1] = pc
+        x[r : r + n + 1] = pr
         self.x = x
         self.t_s = 0.0
         self.ticks = 0
@@ -206,8 +207,8 @@ class HydraulicPlant:
             pendulum_rate_rad_s=float(x[5]),
             cap_pressure_pa=float(x[self.cap_port]),
             rod_pressure_pa=float(x[self.rod_port]),
-            valve_cap_pressure_pa=float(x[6]),
-            valve_rod_pressure_pa=float(x[6 + 2 * self.n_seg + 1]),
+            valve_cap_pressure_pa=float(x[dyn.side_offset(0, self.n_seg)]),
+            valve_rod_pressure_pa=float(x[dyn.side_offset(1, self.n_seg)]),
         )
 
     def energy(self) -> float:

@@ -31,7 +31,7 @@ class IdentSettings:
     f_stop_hz: float = 300.0
     force_amplitude_n: float = 100.0
     hold_gain_1_s: float = 20.0
-    band_hz: tuple[float, float] = (1.0, 50.0)
+    band_hz: tuple[float, float] = (1.0, 20.0)
     min_coherence: float = 0.95
     pressure_pa: float = 3.5e6
     gf_guard_pa: float = 1.0e5

@@ -1,0 +1,175 @@
+"""Summaries of a run, computed from its bag alone (``hydro analyze`` and every experiment).
+
+The bag's ``metadata.yaml`` carries the run settings in ``custom_data`` (experiment, servo,
+rate, areas, reference); everything else comes from the recorded topics.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hydro_runtime import topics as T
+from hydro_runtime.bag import read_bag, read_custom_data
+from hydro_runtime.messages import stamp_ns
+
+__all__ = ["RunSeries", "load_series", "pendulum_metrics", "step_metrics", "summarize"]
+
+SETTLE_DEG = 1.0
+
+
+@dataclass(frozen=True)
+class RunSeries:
+    """Time series of one run, on the measurement time base [s]."""
+
+    t_s: np.ndarray
+    cap_pa: np.ndarray
+    rod_pa: np.ndarray
+    force_n: np.ndarray
+    piston_m: np.ndarray
+    joint_rad: np.ndarray
+    pendulum_rad: np.ndarray
+    spool_m: np.ndarray
+    ref_t_s: np.ndarray
+    ref_n: np.ndarray
+    cmd_t_s: np.ndarray
+    cmd_m: np.ndarray
+    custom: dict[str, str]
+    counts: dict[str, int]
+
+    def rate(self, x: np.ndarray, cutoff_hz: float = 20.0) -> np.ndarray:
+        """Time derivative, smoothed by a zero-phase first-order filter pair."""
+        from scipy.signal import butter, filtfilt
+
+        dt = float(np.median(np.diff(self.t_s))) if self.t_s.size > 1 else 1.0
+        d = np.gradient(x, dt)
+        if d.size < 20:
+            return d
+        b, a = butter(1, cutoff_hz * 2 * dt)
+        return filtfilt(b, a, d)
+
+
+def load_series(bag: str | Path) -> RunSeries:
+    """Read the control topics of a bag into arrays."""
+    custom = read_custom_data(bag)
+    cap: dict[int, float] = {}
+    rod: dict[int, float] = {}
+    js: dict[int, np.ndarray] = {}
+    ref: list[tuple[int, float]] = []
+    cmd: list[tuple[int, float]] = []
+    counts: dict[str, int] = {}
+    for rec in read_bag(bag, [t.name for t in T.CONTROL_TOPICS]):
+        counts[rec.topic] = counts.get(rec.topic, 0) + 1
+        st = stamp_ns(rec.msg)
+        if rec.topic == T.CAP_PRESSURE.name:
+            cap[st] = rec.msg.fluid_pressure
+        elif rec.topic == T.ROD_PRESSURE.name:
+            rod[st] = rec.msg.fluid_pressure
+        elif rec.topic == T.JOINT_STATES.name:
+            js[st] = np.asarray(rec.msg.position)
+        elif rec.topic == T.FORCE_REF.name:
+            ref.append((st, rec.msg.wrench.force.x))
+        elif rec.topic == T.VALVE_COMMAND.name:
+            cmd.append((st, float(rec.msg.position[0])))
+    stamps = sorted(set(cap) & set(rod) & set(js))
+    if not stamps:
+        raise ValueError(f"{bag}: no complete sensor samples on the control topics")
+    t = np.array(stamps, dtype=np.int64) / 1e9
+    pc = np.array([cap[s] for s in stamps])
+    pr = np.array([rod[s] for s in stamps])
+    pos = np.array([js[s] for s in stamps])
+    a_cap = float(custom.get("cap_area_m2", "nan"))
+    a_rod = float(custom.get("rod_area_m2", "nan"))
+    ref_a = np.array(ref) if ref else np.zeros((0, 2))
+    cmd_a = np.array(cmd) if cmd else np.zeros((0, 2))
+    return RunSeries(
+        t, pc, pr, a_cap * pc - a_rod * pr, pos[:, 0], pos[:, 1], pos[:, 2], pos[:, 3],
+        ref_a[:, 0] / 1e9, ref_a[:, 1], cmd_a[:, 0] / 1e9, cmd_a[:, 1], custom, counts,
+    )
+
+
+def step_metrics(r: RunSeries) -> dict[str, Any]:
+    """Force-step figures: steady-state error (mean over the last 0.2 s), rise, overshoot."""
+    t0 = float(r.custom.get("step_time_s", r.custom.get("control_start_s", "0")))
+    f_ref = float(r.custom["force_ref_n"])
+    after = r.t_s >= t0
+    f0 = float(r.force_n[after][0])
+    last = r.t_s >= r.t_s[-1] - 0.2
+    err = abs(float(np.mean(r.force_n[last])) - f_ref)
+    span = f_ref - f0
+    tt, ff = r.t_s[after], r.force_n[after]
+    prog = (ff - f0) / span if span else np.zeros_like(ff)
+    i10 = np.argmax(prog >= 0.1) if (prog >= 0.1).any() else None
+    i90 = np.argmax(prog >= 0.9) if (prog >= 0.9).any() else None
+    rise = float(tt[i90] - tt[i10]) if i10 is not None and i90 is not None else None
+    return {
+        "force_ref_n": f_ref,
+        "steady_state_error_n": err,
+        "steady_state_error_rel": err / abs(f_ref) if f_ref else math.inf,
+        "rise_time_s": rise,
+        "overshoot_rel": max(0.0, float(np.max(prog)) - 1.0) if span else 0.0,
+        "force_at_control_start_n": f0,
+    }
+
+
+def pendulum_metrics(r: RunSeries) -> dict[str, Any]:
+    """Balancing figures: settle time (|theta| < 1 deg from then on), swings, drift."""
+    t0 = float(r.custom.get("control_start_s", "0"))
+    th = np.degrees(r.pendulum_rad)
+    outside = np.flatnonzero(np.abs(th) >= SETTLE_DEG)
+    end = float(r.t_s[-1])
+    if outside.size == 0:
+        settle = float(r.t_s[0])
+    elif outside[-1] + 1 < r.t_s.size:
+        settle = float(r.t_s[outside[-1] + 1])
+    else:
+        settle = None
+    last1 = r.t_s >= end - 1.0
+    max_last = float(np.max(np.abs(th[last1])))
+    window = (r.t_s >= t0) & (r.t_s <= (settle if settle is not None else end))
+    sgn = np.sign(th[window])
+    sgn = sgn[sgn != 0]
+    crossings = int(np.count_nonzero(np.diff(sgn))) if sgn.size > 1 else 0
+    limit = float(r.custom.get("angle_limit_deg", "90"))
+    gave_up = bool(np.any(np.abs(th) > limit))
+    balanced = bool(settle is not None and max_last < SETTLE_DEG and not gave_up
+                    and end - settle >= 1.0)
+    phi = np.degrees(r.joint_rad)
+    return {
+        "balanced": balanced,
+        "settle_time_s": settle,
+        "max_abs_theta_deg_last_1s": max_last,
+        "oscillations": crossings,
+        "max_abs_joint_deg": float(np.max(np.abs(phi))),
+        "joint_deg_final": float(phi[-1]),
+        "max_abs_piston_m": float(np.max(np.abs(r.piston_m))),
+    }
+
+
+def summarize(bag: str | Path, realtime_factor: float | None = None) -> dict[str, Any]:
+    """The run summary from the bag alone (``realtime_factor`` from the run, if given)."""
+    r = load_series(bag)
+    c = r.custom
+    duration = float(r.t_s[-1] - r.t_s[0])
+    rate = float(c.get("rate_hz", "nan"))
+    out: dict[str, Any] = {
+        "experiment": c.get("experiment", "unknown"),
+        "servo": c.get("servo", "unknown"),
+        "rate_hz": rate,
+        "duration_s": duration,
+        "realtime_factor": realtime_factor if realtime_factor is not None
+        else float(c.get("realtime_factor", "nan")),
+        "samples": int(r.t_s.size),
+        "message_counts": dict(sorted(r.counts.items())),
+    }
+    if "balancer_law" in c:
+        out["balancer_law"] = c["balancer_law"]
+    if out["experiment"] == "step":
+        out.update(step_metrics(r))
+    elif out["experiment"] == "pendulum":
+        out.update(pendulum_metrics(r))
+    return out

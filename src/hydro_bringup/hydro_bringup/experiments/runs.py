@@ -1,0 +1,149 @@
+"""The paper's two experiments on the SIL plant, as lockstep node graphs with a recorder.
+
+* step:     piston locked at mid-stroke, ``F^d`` steps to ``force_n`` when control starts
+* pendulum: the pendulum released from ``theta0``, balancer + servo from ``control_start_s``
+
+Each writes ``OUT/bag`` (rosbag2, MCAP), ``OUT/summary.json`` (computed from the bag) and
+figures in the manner of Figs. 6, 8 and 9.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hydro_runtime.lockstep import LockstepGraph
+from hydro_runtime.recorder_node import RecorderNode
+
+from ..analysis import load_series, summarize
+from ..plots import run_figures
+from ..setups import NODE_CLASSES, load_setup
+
+__all__ = ["ExperimentResult", "run_pendulum", "run_step"]
+
+CONTROL_START_S = 0.1  # the paper: control starts at t = 0.1 s
+
+
+@dataclass(frozen=True)
+class ExperimentResult:
+    """Where a run wrote its outputs, and its summary."""
+
+    out: Path
+    bag: Path
+    summary: dict[str, Any]
+    figures: list[Path]
+
+
+def _merge(a: Mapping[str, Mapping[str, Any]], b: Mapping[str, Mapping[str, Any]]
+           ) -> dict[str, dict[str, Any]]:
+    out = {k: dict(v) for k, v in a.items()}
+    for node, vals in b.items():
+        out.setdefault(node, {}).update(vals)
+    return out
+
+
+def _run(
+    experiment: str,
+    reference_node: str,
+    out: Path,
+    duration_s: float,
+    overrides: Mapping[str, Mapping[str, Any]],
+    params: Path | None,
+    progress: Callable[[float], None] | None,
+    extra_custom: Mapping[str, str],
+) -> ExperimentResult:
+    out = Path(out)
+    bag = out / "bag"
+    if bag.exists():
+        raise FileExistsError(f"{bag} exists; choose another --out or remove it")
+    out.mkdir(parents=True, exist_ok=True)
+    setup = load_setup(params, _merge(overrides, {"recorder": {"bag_path": str(bag)}}))
+    v = setup.values
+    custom = {
+        "experiment": experiment,
+        "servo": v["force_servo"]["servo"],
+        "rate_hz": repr(setup.rate_hz),
+        "cap_area_m2": repr(v["plant_sim"]["cap_area_m2"]),
+        "rod_area_m2": repr(v["plant_sim"]["rod_area_m2"]),
+        "control_start_s": repr(v["force_servo"]["enable_after_s"]),
+        "params_file": str(setup.path),
+        **extra_custom,
+    }
+    nodes = [
+        NODE_CLASSES["plant_sim"](v["plant_sim"]),
+        NODE_CLASSES[reference_node](v[reference_node]),
+        NODE_CLASSES["force_servo"](v["force_servo"]),
+    ]
+    recorder = RecorderNode(v["recorder"], custom_data=custom)
+    graph = LockstepGraph([*nodes, recorder])
+    try:
+        rtf = graph.run(duration_s, progress)
+    finally:
+        if recorder.writer is not None:
+            recorder.writer.custom_data["realtime_factor"] = repr(graph.realtime_factor)
+        graph.shutdown()
+    summary = summarize(bag, graph.realtime_factor)
+    for node in nodes:
+        summary.update(node.summary())
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    figures = run_figures(load_series(bag), out)
+    del rtf
+    return ExperimentResult(out, bag, summary, figures)
+
+
+def run_step(
+    out: Path,
+    servo: str = "proposed",
+    force_n: float = 500.0,
+    duration_s: float = 1.0,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    params: Path | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> ExperimentResult:
+    """Force step with the piston locked at mid-stroke (Fig. 8).
+
+    The servo holds ``F^d = 0`` from ``t = 0`` and the reference steps at ``t = 0.1 s``, so
+    both servos start the step from the same controlled steady state.
+    """
+    ov = _merge(
+        {
+            "plant_sim": {"lock_piston": True},
+            "force_servo": {"servo": servo, "enable_after_s": 0.0},
+            "force_step": {"force_step_n": force_n, "step_time_s": CONTROL_START_S},
+        },
+        overrides or {},
+    )
+    return _run("step", "force_step", out, duration_s, ov, params, progress,
+                {"force_ref_n": repr(float(force_n)), "step_time_s": repr(CONTROL_START_S)})
+
+
+def run_pendulum(
+    out: Path,
+    servo: str = "proposed",
+    theta0_deg: float = -16.0,
+    duration_s: float = 10.0,
+    law: str | None = None,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    params: Path | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> ExperimentResult:
+    """The paper's pendulum run: theta(0) = theta0, p+(0), p-(0) from the params file."""
+    base: dict[str, dict[str, Any]] = {
+        "plant_sim": {"initial_pendulum_rad": math.radians(theta0_deg)},
+        "force_servo": {"servo": servo, "enable_after_s": CONTROL_START_S},
+    }
+    if law:
+        base["balancer"] = {"law": law}
+    ov = _merge(base, overrides or {})
+    setup_law = law or (ov.get("balancer", {}).get("law"))
+    setup = load_setup(params, {k: v for k, v in ov.items() if k != "recorder"})
+    setup_law = setup_law or setup.values["balancer"]["law"]
+    return _run("pendulum", "balancer", out, duration_s, ov, params, progress, {
+        "theta0_deg": repr(float(theta0_deg)),
+        "balancer_law": setup_law,
+        "angle_limit_deg": repr(setup.values["balancer"]["angle_limit_deg"]),
+    })

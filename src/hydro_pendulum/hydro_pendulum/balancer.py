@@ -1,0 +1,122 @@
+"""Balancer laws for the inverted pendulum (Sec. IV and NOTES.md sec. 9).
+
+* ``paper``:    ``F^d = K_theta * theta`` with theta in degrees (the paper's law)
+* ``paper_pd``: ``F^d = K_theta * theta + K_theta_dot * theta_dot`` (degrees, deg/s): the
+  smallest extension, a damping term on the pendulum
+* ``lqr``:      state feedback on ``(phi, theta, phi_dot, theta_dot, F)`` from LQR on the
+  chain linearised at upright with the force servo as the inner loop (NOTES.md sec. 9). The
+  inner loop is the proposed servo's design intent, ``C_f -> C_f^d`` through
+  ``1/(Tr s + 1)``, which in force terms reads ``dF/dt = (F^d - F)/Tr - k(0) ds/dt``: the
+  servo lags the ``K(s)`` part of its reference, so a moving piston costs force.
+
+All laws saturate ``|F^d|`` to ``force_limit_n`` and give up (``F^d = 0`` from then on)
+once ``|theta|`` exceeds ``angle_limit_deg``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as la
+
+from hydro_model import ChainParams, NominalParams, cylinder_geometry, linearized_chain, stiffness
+
+__all__ = ["BALANCER_LAWS", "Balancer", "BalancerSettings", "lqr_gain", "servo_chain_model"]
+
+BALANCER_LAWS = ("paper", "paper_pd", "lqr")
+
+
+@dataclass(frozen=True)
+class BalancerSettings:
+    """Law, gains and limits."""
+
+    law: str
+    k_theta_n_deg: float
+    k_theta_dot_n_s_deg: float
+    lqr_q: tuple[float, ...]
+    lqr_r: float
+    force_limit_n: float
+    angle_limit_deg: float
+    velocity_cutoff_hz: float
+    rate_hz: float
+    tr_s: float
+
+
+def servo_chain_model(
+    chain: ChainParams, nom: NominalParams, tr_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``A, B`` of chain plus force-servo inner loop; state ``(phi, theta, dphi, dtheta, F)``,
+    input ``F^d`` [N]."""
+    a4, b4 = linearized_chain(chain, nom)
+    _, r = cylinder_geometry(chain, 0.0)
+    a = np.zeros((5, 5))
+    a[:4, :4] = a4
+    a[:4, 4] = b4[:, 0]
+    a[4, 2] = -stiffness(nom, 0.0) * r
+    a[4, 4] = -1.0 / tr_s
+    b = np.zeros((5, 1))
+    b[4, 0] = 1.0 / tr_s
+    return a, b
+
+
+def lqr_gain(
+    chain: ChainParams, nom: NominalParams, q: tuple[float, ...], r: float, tr_s: float
+) -> np.ndarray:
+    """LQR gain ``K`` (1x5) for ``F^d = -K x`` on :func:`servo_chain_model`."""
+    a, b = servo_chain_model(chain, nom, tr_s)
+    p = la.solve_continuous_are(a, b, np.diag(q), np.array([[r]]))
+    return (b.T @ p) / r
+
+
+class _Rate:
+    """Finite difference of a sampled angle, low-pass filtered (first order)."""
+
+    def __init__(self, rate_hz: float, cutoff_hz: float) -> None:
+        dt = 1.0 / rate_hz
+        tau = 1.0 / (2 * math.pi * cutoff_hz)
+        self.alpha = dt / (tau + dt)
+        self.dt = dt
+        self.prev: float | None = None
+        self.value = 0.0
+
+    def update(self, x: float) -> float:
+        if self.prev is not None:
+            self.value += self.alpha * ((x - self.prev) / self.dt - self.value)
+        self.prev = x
+        return self.value
+
+
+class Balancer:
+    """One balancer law with its limits and rate estimates."""
+
+    def __init__(self, settings: BalancerSettings, chain: ChainParams, nom: NominalParams) -> None:
+        if settings.law not in BALANCER_LAWS:
+            raise ValueError(f"balancer law {settings.law!r}; expected one of {BALANCER_LAWS}")
+        self.s = settings
+        self.k = (
+            lqr_gain(chain, nom, settings.lqr_q, settings.lqr_r, settings.tr_s)[0]
+            if settings.law == "lqr"
+            else np.zeros(5)
+        )
+        self._phi_rate = _Rate(settings.rate_hz, settings.velocity_cutoff_hz)
+        self._theta_rate = _Rate(settings.rate_hz, settings.velocity_cutoff_hz)
+        self.gave_up = False
+
+    def update(self, phi_rad: float, theta_rad: float, force_n: float = 0.0) -> float:
+        """Desired driving force ``F^d`` [N] for the sampled angles and measured force."""
+        dphi = self._phi_rate.update(phi_rad)
+        dtheta = self._theta_rate.update(theta_rad)
+        if self.gave_up or abs(math.degrees(theta_rad)) > self.s.angle_limit_deg:
+            self.gave_up = True
+            return 0.0
+        if self.s.law == "paper":
+            f = self.s.k_theta_n_deg * math.degrees(theta_rad)
+        elif self.s.law == "paper_pd":
+            f = self.s.k_theta_n_deg * math.degrees(theta_rad) + (
+                self.s.k_theta_dot_n_s_deg * math.degrees(dtheta))
+        else:
+            f = -float(self.k @ np.array([phi_rad, theta_rad, dphi, dtheta, force_n]))
+        lim = self.s.force_limit_n
+        return max(-lim, min(lim, f))

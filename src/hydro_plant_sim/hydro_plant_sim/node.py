@@ -1,0 +1,120 @@
+"""The SIL plant node: publishes what the rig's sensors would, applies valve commands.
+
+Each tick it first integrates the interval just ended with the spool position the
+:class:`~hydro_runtime.safety.ValveGuard` allows, then publishes sample ``k``. This is the
+node the CAN driver replaces on the rig: same topics in and out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, NominalParams
+from hydro_runtime import messages as m
+from hydro_runtime import topics as T
+from hydro_runtime.common import COMMON_SPECS
+from hydro_runtime.node import Context, Node
+from hydro_runtime.safety import ValveGuard
+
+from .params import PLANT_SPECS, PlantParams
+from .plant import HydraulicPlant, Measurement
+
+__all__ = ["PlantNode", "main"]
+
+
+class PlantNode(Node):
+    """Valve, hoses, cylinder and pendulum in simulation, behind the rig's topics."""
+
+    NAME = "plant_sim"
+    SPECS = (*COMMON_SPECS, *NOMINAL_SPECS, *MECHANISM_SPECS, *PLANT_SPECS)
+
+    def __init__(self, params: Mapping[str, Any]) -> None:
+        super().__init__(params)
+        self.nominal = NominalParams.from_values(self.params)
+        self.plant_params = PlantParams.from_values(self.params)
+        pp = self.plant_params
+        self.plant = HydraulicPlant(
+            pp, self.nominal, tick_s=1.0 / self.rate_hz, locked=pp.lock_piston
+        )
+        self.plant.reset(joint_rad=pp.initial_joint_rad, pendulum_rad=pp.initial_pendulum_rad)
+        self.guard = ValveGuard(
+            pp.spool_limit_m, pp.safe_spool_m, round(pp.command_timeout_s * 1e9)
+        )
+        self._started = False
+        self._last_reason = ""
+        self._diag_every = max(1, round(self.rate_hz))
+        self.late_ticks = 0
+        self.ticks = 0
+        self._cmd_this_tick = False
+
+    def setup(self, ctx: Context) -> None:
+        self._pub_cap = ctx.publisher(T.CAP_PRESSURE)
+        self._pub_rod = ctx.publisher(T.ROD_PRESSURE)
+        self._pub_js = ctx.publisher(T.JOINT_STATES)
+        self._pub_diag = ctx.publisher(T.DIAGNOSTICS)
+        ctx.subscribe(T.VALVE_COMMAND, self._on_command)
+        ctx.subscribe(T.ESTOP, self._on_estop)
+
+    def _on_command(self, msg: Any) -> None:
+        assert self.ctx is not None
+        u = float(msg.position[0]) if len(msg.position) else float("nan")
+        self.guard.command(u, m.stamp_ns(msg), self.ctx.monotonic_ns())
+        self._cmd_this_tick = True
+
+    def _on_estop(self, msg: Any) -> None:
+        self.guard.estop(bool(msg.data))
+
+    def tick(self) -> None:
+        assert self.ctx is not None
+        now = self.ctx.monotonic_ns()
+        if self._started:
+            if not self._cmd_this_tick:
+                self.late_ticks += 1
+            self.plant.step(self.guard.output(now))
+        self._started = True
+        self._cmd_this_tick = False
+        self.ticks += 1
+        self.publish_sample(self.plant.measure(), self.ctx.now_ns())
+        if self.guard.reason != self._last_reason or self.ticks % self._diag_every == 0:
+            self._last_reason = self.guard.reason
+            self._publish_diag()
+
+    def publish_sample(self, meas: Measurement, t_ns: int) -> None:
+        """Publish one sensor sample stamped ``t_ns``."""
+        self._pub_cap.publish(m.fluid_pressure(t_ns, "cap", meas.cap_pressure_pa))
+        self._pub_rod.publish(m.fluid_pressure(t_ns, "rod", meas.rod_pressure_pa))
+        self._pub_js.publish(
+            m.joint_state(
+                t_ns,
+                T.JOINT_NAMES,
+                (meas.piston_m, meas.joint_rad, meas.pendulum_rad, meas.spool_m),
+            )
+        )
+
+    def _publish_diag(self) -> None:
+        assert self.ctx is not None
+        level = m.OK if self.guard.reason == "ok" else m.WARN
+        self._pub_diag.publish(
+            m.diagnostic_array(
+                self.ctx.now_ns(),
+                [(level, "plant_sim: valve", self.guard.reason,
+                  {"rejected_commands": str(self.guard.rejected),
+                   "safe_cycles": str(self.guard.safe_cycles)})],
+            )
+        )
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "plant_ticks": self.ticks,
+            "late_ticks": self.late_ticks,
+            "rejected_commands": self.guard.rejected,
+            "safe_cycles": self.guard.safe_cycles,
+        }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``ros2 run hydro_plant_sim plant_sim`` / ``plant_sim`` console script."""
+    from hydro_runtime.entry import run_node
+
+    return run_node(PlantNode, argv)

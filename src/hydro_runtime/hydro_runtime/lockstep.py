@@ -1,0 +1,109 @@
+"""Lockstep transport: every node in one process, simulated time, a fixed order each tick.
+
+Each tick of ``tick_ns``: the clock is set to ``k * tick_ns``, then every node ticks in
+the order given (plant first: it integrates ``[k-1, k)`` with the command it holds and
+publishes sample ``k``; then the controllers; the servo's command for sample ``k`` is
+delivered before the plant integrates ``[k, k+1)``). Delivery is synchronous, so a run is
+deterministic and as fast as the code.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from .node import Node
+from .topics import Topic
+
+__all__ = ["LockstepGraph"]
+
+
+class _Pub:
+    def __init__(self, graph: LockstepGraph, topic: Topic) -> None:
+        self.topic = topic
+        self._subs = graph._subs[topic.name]
+
+    def publish(self, msg: Any) -> None:
+        for cb in self._subs:
+            cb(msg)
+
+
+class _Ctx:
+    def __init__(self, graph: LockstepGraph, node: Node) -> None:
+        self._g = graph
+        self._node = node
+
+    def now_ns(self) -> int:
+        return self._g.t_ns
+
+    def monotonic_ns(self) -> int:
+        return self._g.t_ns
+
+    def publisher(self, topic: Topic) -> _Pub:
+        self._g._types.setdefault(topic.name, topic.msgtype)
+        if self._g._types[topic.name] != topic.msgtype:
+            raise TypeError(f"{topic.name}: {topic.msgtype} vs {self._g._types[topic.name]}")
+        return _Pub(self._g, topic)
+
+    def subscribe(self, topic: Topic, callback: Callable[[Any], None]) -> None:
+        self._g._subs[topic.name].append(callback)
+
+    def log(self, level: str, text: str) -> None:
+        self._g.logs.append((self._g.t_ns, self._node.NAME, level, text))
+
+
+class LockstepGraph:
+    """Run nodes in lockstep; all must share one rate (the base tick)."""
+
+    def __init__(self, nodes: Sequence[Node]) -> None:
+        if not nodes:
+            raise ValueError("a graph needs at least one node")
+        periods = {n.period_ns for n in nodes}
+        if len(periods) != 1:
+            raise ValueError(f"lockstep nodes must share one rate, got periods {periods} ns")
+        self.nodes = list(nodes)
+        self.tick_ns = periods.pop()
+        self.t_ns = 0
+        self.ticks = 0
+        self.logs: list[tuple[int, str, str, str]] = []
+        self._subs: dict[str, list[Callable[[Any], None]]] = defaultdict(list)
+        self._types: dict[str, str] = {}
+        for node in self.nodes:
+            node.attach(_Ctx(self, node))
+        self.wall_s = 0.0
+
+    def run(
+        self,
+        duration_s: float,
+        progress: Callable[[float], None] | None = None,
+        stop: Callable[[], bool] | None = None,
+    ) -> float:
+        """Advance ``duration_s`` of simulated time; returns the real-time factor."""
+        n = round(duration_s * 1e9 / self.tick_ns)
+        ticks = [node.tick for node in self.nodes]
+        every = max(1, n // 200)
+        t0 = time.perf_counter()
+        for k in range(n):
+            self.t_ns = self.ticks * self.tick_ns
+            for tick in ticks:
+                tick()
+            self.ticks += 1
+            if progress is not None and k % every == 0:
+                progress(k / n)
+            if stop is not None and stop():
+                break
+        self.wall_s += time.perf_counter() - t0
+        return self.realtime_factor
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated seconds per wall-clock second so far."""
+        sim_s = self.ticks * self.tick_ns / 1e9
+        return sim_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+    def shutdown(self) -> None:
+        """Shut every node down (recorder closes its bag)."""
+        for node in self.nodes:
+            node.shutdown()

@@ -1,0 +1,121 @@
+"""Standard ROS 2 messages (rosbags' Jazzy type store) and small constructors for them."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from functools import cache
+from typing import Any
+
+import numpy as np
+from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.store import Typestore
+
+__all__ = [
+    "bool_msg",
+    "deserialize",
+    "diagnostic_array",
+    "fluid_pressure",
+    "joint_state",
+    "msgdef",
+    "serialize",
+    "stamp_ns",
+    "typestore",
+    "wrench_x",
+]
+
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+
+
+@cache
+def typestore() -> Typestore:
+    """The ROS 2 Jazzy type store (common_interfaces definitions)."""
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+_T = typestore().types
+Time = _T["builtin_interfaces/msg/Time"]
+Header = _T["std_msgs/msg/Header"]
+FluidPressure = _T["sensor_msgs/msg/FluidPressure"]
+JointState = _T["sensor_msgs/msg/JointState"]
+WrenchStamped = _T["geometry_msgs/msg/WrenchStamped"]
+Wrench = _T["geometry_msgs/msg/Wrench"]
+Vector3 = _T["geometry_msgs/msg/Vector3"]
+DiagnosticArray = _T["diagnostic_msgs/msg/DiagnosticArray"]
+DiagnosticStatus = _T["diagnostic_msgs/msg/DiagnosticStatus"]
+KeyValue = _T["diagnostic_msgs/msg/KeyValue"]
+Bool = _T["std_msgs/msg/Bool"]
+_EMPTY = np.zeros(0)
+_ZERO3 = Vector3(x=0.0, y=0.0, z=0.0)
+
+
+def header(t_ns: int, frame_id: str = "") -> Any:
+    """A header stamped ``t_ns`` nanoseconds."""
+    return Header(stamp=Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000),
+                  frame_id=frame_id)
+
+
+def stamp_ns(msg: Any) -> int:
+    """The header stamp of ``msg`` in nanoseconds."""
+    st = msg.header.stamp
+    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
+
+
+def fluid_pressure(t_ns: int, frame_id: str, pressure_pa: float, variance: float = 0.0) -> Any:
+    """``sensor_msgs/FluidPressure`` [Pa]."""
+    return FluidPressure(header=header(t_ns, frame_id), fluid_pressure=float(pressure_pa),
+                         variance=float(variance))
+
+
+def joint_state(t_ns: int, names: Sequence[str], positions: Sequence[float]) -> Any:
+    """``sensor_msgs/JointState`` with positions only."""
+    return JointState(header=header(t_ns), name=list(names),
+                      position=np.asarray(positions, dtype=np.float64),
+                      velocity=_EMPTY, effort=_EMPTY)
+
+
+def wrench_x(t_ns: int, force_x_n: float, frame_id: str = "cylinder") -> Any:
+    """``geometry_msgs/WrenchStamped`` carrying a force along the cylinder axis [N]."""
+    return WrenchStamped(header=header(t_ns, frame_id),
+                         wrench=Wrench(force=Vector3(x=float(force_x_n), y=0.0, z=0.0),
+                                       torque=_ZERO3))
+
+
+def bool_msg(value: bool) -> Any:
+    """``std_msgs/Bool``."""
+    return Bool(data=bool(value))
+
+
+def diagnostic_array(t_ns: int, statuses: Sequence[tuple[int, str, str, dict[str, str]]]) -> Any:
+    """``diagnostic_msgs/DiagnosticArray`` from ``(level, name, message, values)`` tuples."""
+    return DiagnosticArray(
+        header=header(t_ns),
+        status=[
+            DiagnosticStatus(level=level, name=name, message=msg,
+                             hardware_id="hydro_rig",
+                             values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+            for level, name, msg, values in statuses
+        ],
+    )
+
+
+def serialize(msg: Any, msgtype: str) -> bytes:
+    """Plain little-endian CDR bytes (with the 4-byte encapsulation header)."""
+    return bytes(typestore().serialize_cdr(msg, msgtype))
+
+
+def deserialize(data: bytes | memoryview, msgtype: str) -> Any:
+    """Inverse of :func:`serialize`."""
+    return typestore().deserialize_cdr(data, msgtype)
+
+
+@cache
+def msgdef(msgtype: str) -> str:
+    """The ``ros2msg`` schema text of ``msgtype`` (for MCAP and rosbag2)."""
+    text, _ = typestore().generate_msgdef(msgtype, ros_version=2)
+    return text
+
+
+def is_finite(*values: float) -> bool:
+    """True when every value is a finite number."""
+    return all(math.isfinite(v) for v in values)

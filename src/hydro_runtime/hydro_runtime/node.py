@@ -1,0 +1,80 @@
+"""The node contract: what a node declares and what a transport gives it.
+
+A node is a class with a ``NAME``, the ``SPECS`` of its parameters, a ``setup`` that
+declares publishers and subscriptions on the :class:`Context` it is handed, and a
+periodic ``tick`` at ``rate_hz``. It never imports a transport: lockstep, DDS and rclpy
+all run the same class.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
+from typing import Any, ClassVar, Protocol
+
+from hydro_model.paramspec import ParamSpec
+
+from .topics import Topic
+
+__all__ = ["Context", "Node", "Publisher"]
+
+
+class Publisher(Protocol):
+    """Publishes messages of one topic."""
+
+    topic: Topic
+
+    def publish(self, msg: Any) -> None:
+        """Send ``msg`` (a rosbags message object of the topic's type)."""
+
+
+class Context(Protocol):
+    """What a transport provides to a node."""
+
+    def now_ns(self) -> int:
+        """ROS time [ns]: simulated in lockstep, the system clock otherwise."""
+
+    def monotonic_ns(self) -> int:
+        """Monotonic time [ns] for watchdogs (never jumps; simulated only in lockstep)."""
+
+    def publisher(self, topic: Topic) -> Publisher:
+        """Declare a publisher."""
+
+    def subscribe(self, topic: Topic, callback: Callable[[Any], None]) -> None:
+        """Declare a subscription; ``callback(msg)`` runs in the node's thread."""
+
+    def log(self, level: str, text: str) -> None:
+        """Log a line (``info``, ``warn``, ``error``)."""
+
+
+class Node(ABC):
+    """Base class of every hydro node."""
+
+    NAME: ClassVar[str]
+    SPECS: ClassVar[tuple[ParamSpec, ...]]
+
+    def __init__(self, params: Mapping[str, Any]) -> None:
+        self.params = dict(params)
+        self.rate_hz = float(self.params["rate_hz"])
+        self.period_ns = round(1e9 / self.rate_hz)
+        self.ctx: Context | None = None
+
+    def attach(self, ctx: Context) -> None:
+        """Called by the transport once, before the first tick."""
+        self.ctx = ctx
+        self.setup(ctx)
+
+    @abstractmethod
+    def setup(self, ctx: Context) -> None:
+        """Declare publishers and subscriptions."""
+
+    @abstractmethod
+    def tick(self) -> None:
+        """The periodic update, every ``period_ns``."""
+
+    def shutdown(self) -> None:
+        """Release resources (files, buses); called once when the transport stops."""
+
+    def summary(self) -> dict[str, Any]:
+        """Counters and figures the node wants reported at the end of a run."""
+        return {}

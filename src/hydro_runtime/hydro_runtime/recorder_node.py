@@ -1,0 +1,86 @@
+"""The bag recorder as a node: subscribes to every topic and writes a rosbag2 MCAP bag."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+from hydro_model.paramspec import ParamSpec
+
+from .bag import BagWriter
+from .common import COMMON_SPECS
+from .messages import serialize
+from .node import Context, Node
+from .topics import TOPICS, Topic
+
+__all__ = ["RecorderNode", "main"]
+
+
+class RecorderNode(Node):
+    """Records ``topics`` (default: all of :data:`TOPICS`) into ``bag_path``."""
+
+    NAME = "recorder"
+    SPECS = (
+        *COMMON_SPECS,
+        ParamSpec("bag_path", "str", "", "bag directory to create (must not exist)", default=""),
+        ParamSpec("flush_period_s", "float", "s", "flush chunks and metadata this often",
+                  0.05, 60.0, default=1.0),
+        ParamSpec("chunk_size_bytes", "int", "B", "MCAP chunk size", 1024, 2**26,
+                  default=65536),
+    )
+
+    def __init__(
+        self,
+        params: Mapping[str, Any],
+        topics: Sequence[Topic] = TOPICS,
+        custom_data: Mapping[str, str] | None = None,
+    ) -> None:
+        super().__init__(params)
+        self.custom_data = dict(custom_data or {})
+        if not self.params["bag_path"]:
+            raise ValueError("recorder: parameter 'bag_path' must name the bag directory")
+        self.topics = list(topics)
+        self.writer: BagWriter | None = None
+
+    def setup(self, ctx: Context) -> None:
+        self.writer = BagWriter(
+            self.params["bag_path"],
+            self.topics,
+            chunk_size=int(self.params["chunk_size_bytes"]),
+            flush_period_s=float(self.params["flush_period_s"]),
+            custom_data=self.custom_data,
+        )
+        for topic in self.topics:
+            ctx.subscribe(topic, self._writer_for(ctx, topic))
+
+    def _writer_for(self, ctx: Context, topic: Topic) -> Callable[[Any], None]:
+        writer = self.writer
+        assert writer is not None
+        name, msgtype = topic.name, topic.msgtype
+
+        def on_msg(msg: Any) -> None:
+            writer.write(name, ctx.now_ns(), serialize(msg, msgtype))
+
+        return on_msg
+
+    def write_raw(self, topic: str, t_ns: int, data: bytes) -> None:
+        """Record an already serialized message (used by the DDS transport)."""
+        assert self.writer is not None
+        self.writer.write(topic, t_ns, data)
+
+    def tick(self) -> None:
+        """Nothing periodic: the writer flushes on its own schedule."""
+
+    def shutdown(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+    def summary(self) -> dict[str, Any]:
+        return {"bag_message_counts": self.writer.counts if self.writer else {}}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``ros2 run hydro_runtime recorder`` / ``recorder`` console script."""
+    from .entry import run_node
+
+    return run_node(RecorderNode, argv)

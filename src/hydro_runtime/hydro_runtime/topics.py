@@ -1,0 +1,76 @@
+"""Every topic of the graph: name, ROS 2 message type and QoS (the one place for them)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = [
+    "CAP_PRESSURE",
+    "CONTROL_TOPICS",
+    "DIAGNOSTICS",
+    "ESTOP",
+    "FORCE_REF",
+    "JOINT_STATES",
+    "JOINT_NAMES",
+    "ROD_PRESSURE",
+    "TOPICS",
+    "VALVE_COMMAND",
+    "Qos",
+    "Topic",
+]
+
+
+@dataclass(frozen=True)
+class Qos:
+    """ROS 2 QoS, mapped one to one onto DDS (DESIGN.md)."""
+
+    reliable: bool = True
+    depth: int = 50
+    transient_local: bool = False
+
+
+@dataclass(frozen=True)
+class Topic:
+    """A named topic with its standard message type (``pkg/msg/Name``) and QoS."""
+
+    name: str
+    msgtype: str
+    qos: Qos = Qos()
+    doc: str = ""
+
+
+CONTROL = Qos(reliable=True, depth=50)
+
+CAP_PRESSURE = Topic(
+    "/rig/pressure/cap", "sensor_msgs/msg/FluidPressure", CONTROL, "cap pressure p+ [Pa]"
+)
+ROD_PRESSURE = Topic(
+    "/rig/pressure/rod", "sensor_msgs/msg/FluidPressure", CONTROL, "rod pressure p- [Pa]"
+)
+JOINT_STATES = Topic(
+    "/rig/joint_states",
+    "sensor_msgs/msg/JointState",
+    CONTROL,
+    "positions of piston [m], joint [rad], pendulum [rad], valve spool [m]",
+)
+VALVE_COMMAND = Topic(
+    "/valve/command",
+    "sensor_msgs/msg/JointState",
+    CONTROL,
+    "spool setpoint [m] (name 'valve_spool'); stamp = the measurement it was computed from",
+)
+FORCE_REF = Topic(
+    "/servo/force_ref",
+    "geometry_msgs/msg/WrenchStamped",
+    CONTROL,
+    "desired driving force F^d [N] in force.x; stamp = the measurement it came from",
+)
+DIAGNOSTICS = Topic(
+    "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", Qos(True, 20), "node health"
+)
+ESTOP = Topic("/rig/estop", "std_msgs/msg/Bool", Qos(True, 1, True), "emergency stop (latched)")
+
+JOINT_NAMES = ("piston", "joint", "pendulum", "valve_spool")
+
+CONTROL_TOPICS = (CAP_PRESSURE, ROD_PRESSURE, JOINT_STATES, FORCE_REF, VALVE_COMMAND)
+TOPICS = (*CONTROL_TOPICS, DIAGNOSTICS, ESTOP)
