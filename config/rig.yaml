@@ -78,7 +78,7 @@ plant_sim:
     spool_noise_m: 1.0e-6               # [assumed] spool LVDT noise
     seed: 1
     # integration, initial state, safety
-    substeps: 20                        # [assumed] 50 us RK4 steps (stable for the hose modes)
+    substeps: 10                        # [assumed] 100 us RK4 steps: same results as 50 us (README)
     initial_cap_pressure_pa: 2.9e+6      # [paper] p+(0) of the pendulum experiment
     initial_rod_pressure_pa: 3.7e+6      # [paper] p-(0)
     safe_spool_m: 0.0                   # [assumed] centred spool blocks both ports
@@ -115,5 +115,5 @@ force_step:
 recorder:
   ros__parameters:
     bag_path: ""                   # set per run (hydro sets it to OUT/bag)
-    flush_period_s: 1.0            # [assumed] a killed run loses at most the last second
+    split_period_s: 1.0            # [assumed] one MCAP file a second: a kill loses at most 1 s
     chunk_size_bytes: 65536        # [assumed] small chunks (DESIGN.md, "Bags")

@@ -87,8 +87,20 @@ def load_series(bag: str | Path) -> RunSeries:
     ref_a = np.array(ref) if ref else np.zeros((0, 2))
     cmd_a = np.array(cmd) if cmd else np.zeros((0, 2))
     return RunSeries(
-        t, pc, pr, a_cap * pc - a_rod * pr, pos[:, 0], pos[:, 1], pos[:, 2], pos[:, 3],
-        ref_a[:, 0] / 1e9, ref_a[:, 1], cmd_a[:, 0] / 1e9, cmd_a[:, 1], custom, counts,
+        t,
+        pc,
+        pr,
+        a_cap * pc - a_rod * pr,
+        pos[:, 0],
+        pos[:, 1],
+        pos[:, 2],
+        pos[:, 3],
+        ref_a[:, 0] / 1e9,
+        ref_a[:, 1],
+        cmd_a[:, 0] / 1e9,
+        cmd_a[:, 1],
+        custom,
+        counts,
     )
 
 
@@ -136,8 +148,9 @@ def pendulum_metrics(r: RunSeries) -> dict[str, Any]:
     crossings = int(np.count_nonzero(np.diff(sgn))) if sgn.size > 1 else 0
     limit = float(r.custom.get("angle_limit_deg", "90"))
     gave_up = bool(np.any(np.abs(th) > limit))
-    balanced = bool(settle is not None and max_last < SETTLE_DEG and not gave_up
-                    and end - settle >= 1.0)
+    balanced = bool(
+        settle is not None and max_last < SETTLE_DEG and not gave_up and end - settle >= 1.0
+    )
     phi = np.degrees(r.joint_rad)
     return {
         "balanced": balanced,
@@ -150,9 +163,11 @@ def pendulum_metrics(r: RunSeries) -> dict[str, Any]:
     }
 
 
-def summarize(bag: str | Path, realtime_factor: float | None = None) -> dict[str, Any]:
+def summarize(
+    bag: str | Path, realtime_factor: float | None = None, series: RunSeries | None = None
+) -> dict[str, Any]:
     """The run summary from the bag alone (``realtime_factor`` from the run, if given)."""
-    r = load_series(bag)
+    r = series if series is not None else load_series(bag)
     c = r.custom
     duration = float(r.t_s[-1] - r.t_s[0])
     rate = float(c.get("rate_hz", "nan"))
@@ -161,7 +176,8 @@ def summarize(bag: str | Path, realtime_factor: float | None = None) -> dict[str
         "servo": c.get("servo", "unknown"),
         "rate_hz": rate,
         "duration_s": duration,
-        "realtime_factor": realtime_factor if realtime_factor is not None
+        "realtime_factor": realtime_factor
+        if realtime_factor is not None
         else float(c.get("realtime_factor", "nan")),
         "samples": int(r.t_s.size),
         "message_counts": dict(sorted(r.counts.items())),

@@ -14,7 +14,9 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from hydro_model import ParamError
+from hydro_pendulum.balancer import BALANCER_LAWS
 from hydro_runtime.params_file import parse_value
+from hydro_servo.servo import SERVO_KINDS
 
 from .experiments.identify import IdentSettings
 from .setups import load_setup
@@ -147,6 +149,107 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- hydro sim step | pendulum, hydro analyze ---------------------------------------
+_SUMMARY_ORDER = (
+    "experiment",
+    "servo",
+    "balancer_law",
+    "rate_hz",
+    "duration_s",
+    "realtime_factor",
+    "force_ref_n",
+    "steady_state_error_n",
+    "steady_state_error_rel",
+    "rise_time_s",
+    "overshoot_rel",
+    "balanced",
+    "settle_time_s",
+    "max_abs_theta_deg_last_1s",
+    "oscillations",
+    "max_abs_joint_deg",
+    "late_ticks",
+    "safe_cycles",
+)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def print_summary(summary: dict[str, Any], title: str) -> None:
+    """The summary as a table on stdout."""
+    table = Table(title=title)
+    table.add_column("key")
+    table.add_column("value", justify="right")
+    for key in _SUMMARY_ORDER:
+        if key in summary:
+            table.add_row(key, _fmt(summary[key]))
+    Console().print(table)
+
+
+def _run_experiment(args: argparse.Namespace, kind: str) -> int:
+    from .experiments.runs import run_pendulum, run_step
+
+    overrides = _overrides(args.set)
+    out = Path(args.out)
+    with _progress() as prog:
+        task = prog.add_task(
+            f"{kind}, {args.servo} servo (lockstep, {args.duration:g} s)", total=1.0
+        )
+
+        def tick(x: float) -> None:
+            prog.update(task, completed=x)
+
+        if kind == "step":
+            res = run_step(out, args.servo, args.force, args.duration, overrides, args.params, tick)
+        else:
+            res = run_pendulum(
+                out, args.servo, args.theta0, args.duration, args.law, overrides, args.params, tick
+            )
+    if args.json:
+        print(json.dumps(res.summary))
+    else:
+        print_summary(res.summary, f"{kind}: {args.servo} servo")
+        console.print(f"bag:     {res.bag}\nsummary: {out / 'summary.json'}")
+        for fig in res.figures:
+            console.print(f"figure:  {fig}")
+    return 0
+
+
+def cmd_sim_step(args: argparse.Namespace) -> int:
+    return _run_experiment(args, "step")
+
+
+def cmd_sim_pendulum(args: argparse.Namespace) -> int:
+    return _run_experiment(args, "pendulum")
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from .analysis import load_series, summarize
+    from .plots import run_figures
+
+    bag = Path(args.bag)
+    if not (bag / "metadata.yaml").is_file():
+        console.print(f"[red]{bag} is not a rosbag2 directory (no metadata.yaml)[/red]")
+        return 2
+    series = load_series(bag)
+    summary = summarize(bag, series=series)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    figures = run_figures(series, out)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print_summary(summary, f"analysis of {bag}")
+        console.print(f"summary: {out / 'summary.json'}")
+        for fig in figures:
+            console.print(f"figure:  {fig}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``hydro`` (all subcommands)."""
     parser = argparse.ArgumentParser(
@@ -177,6 +280,38 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_setup_args(p)
     p.set_defaults(func=cmd_identify)
+
+    p = sub.add_parser("sim", help="the paper's experiments on the SIL plant (lockstep)")
+    ssub = p.add_subparsers(dest="sim_command", required=True)
+    for name, helptext in (
+        ("step", "force step, piston locked at mid-stroke (Fig. 8)"),
+        ("pendulum", "inverted pendulum from theta0 (Figs. 6, 7, 9)"),
+    ):
+        q = ssub.add_parser(name, help=helptext)
+        q.add_argument("--servo", choices=SERVO_KINDS, default="proposed")
+        q.add_argument("--out", required=True, help="output directory (bag, summary, figures)")
+        q.add_argument("--json", action="store_true", help="print the summary as JSON")
+        if name == "step":
+            q.add_argument("--force", type=float, default=500.0, help="F^d after the step [N]")
+            q.add_argument("--duration", type=float, default=1.0, help="simulated time [s]")
+            q.set_defaults(func=cmd_sim_step)
+        else:
+            q.add_argument("--theta0", type=float, default=-16.0, help="initial angle [deg]")
+            q.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
+            q.add_argument(
+                "--law",
+                choices=BALANCER_LAWS,
+                default=None,
+                help="balancer law (default: the params file)",
+            )
+            q.set_defaults(func=cmd_sim_pendulum)
+        _add_setup_args(q)
+
+    p = sub.add_parser("analyze", help="recompute a run's summary and figures from its bag")
+    p.add_argument("bag", help="rosbag2 directory written by hydro")
+    p.add_argument("--out", required=True, help="directory for summary.json and figures")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=cmd_analyze)
     return parser
 
 
@@ -187,6 +322,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except ParamError as exc:
         console.print(f"[red]parameter error:[/red] {exc}")
+        return 2
+    except FileExistsError as exc:
+        console.print(f"[red]{exc}[/red]")
         return 2
     except KeyboardInterrupt:
         console.print("[yellow]interrupted[/yellow]")

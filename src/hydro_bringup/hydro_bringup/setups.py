@@ -13,10 +13,10 @@ from hydro_pendulum.node import BalancerNode
 from hydro_plant_sim.node import PlantNode
 from hydro_plant_sim.params import PlantParams
 from hydro_runtime.node import Node
+from hydro_runtime.params_file import ParamsFile, load_params_file
 from hydro_runtime.recorder_node import RecorderNode
 from hydro_servo.node import ServoNode
 from hydro_servo.reference import ForceStepNode
-from hydro_runtime.params_file import ParamsFile, load_params_file
 
 __all__ = ["NODE_CLASSES", "NODE_SPECS", "Setup", "default_params_file", "load_setup"]
 

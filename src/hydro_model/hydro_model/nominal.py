@@ -58,8 +58,13 @@ SPOOL_LIMIT_SPEC = ParamSpec(
 )
 
 TR_SPEC = ParamSpec(
-    "tr_s", "float", "s", "reference time constant Tr of the proposed servo, C_f/C_f^d = "
-    "1/(Tr s + 1): servo design and the balancer's inner-loop model", 1e-4, 10.0
+    "tr_s",
+    "float",
+    "s",
+    "reference time constant Tr of the proposed servo, C_f/C_f^d = "
+    "1/(Tr s + 1): servo design and the balancer's inner-loop model",
+    1e-4,
+    10.0,
 )
 
 

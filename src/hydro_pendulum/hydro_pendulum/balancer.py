@@ -115,7 +115,8 @@ class Balancer:
             f = self.s.k_theta_n_deg * math.degrees(theta_rad)
         elif self.s.law == "paper_pd":
             f = self.s.k_theta_n_deg * math.degrees(theta_rad) + (
-                self.s.k_theta_dot_n_s_deg * math.degrees(dtheta))
+                self.s.k_theta_dot_n_s_deg * math.degrees(dtheta)
+            )
         else:
             f = -float(self.k @ np.array([phi_rad, theta_rad, dphi, dtheta, force_n]))
         lim = self.s.force_limit_n

@@ -28,8 +28,14 @@ BALANCER_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("law", "str", "", "balancer law", choices=BALANCER_LAWS),
     ParamSpec("k_theta_n_deg", "float", "N/deg", "paper law gain K_theta", -1e5, 1e5),
     ParamSpec("k_theta_dot_n_s_deg", "float", "N*s/deg", "paper_pd damping gain", -1e5, 1e5),
-    ParamSpec("lqr_q", "float_list", "",
-              "LQR state weights (phi, theta [rad], phi_dot, theta_dot [rad/s], F [N])", 0.0, 1e12),
+    ParamSpec(
+        "lqr_q",
+        "float_list",
+        "",
+        "LQR state weights (phi, theta [rad], phi_dot, theta_dot [rad/s], F [N])",
+        0.0,
+        1e12,
+    ),
     ParamSpec("lqr_r", "float", "1/N^2", "LQR force weight", 1e-12, 1e12),
     ParamSpec("force_limit_n", "float", "N", "|F^d| limit", 0.0, 1e5),
     ParamSpec("angle_limit_deg", "float", "deg", "give up beyond this |theta|", 1.0, 90.0),
@@ -50,11 +56,20 @@ class BalancerNode(Node):
         if len(p["lqr_q"]) != 5:
             raise ValueError("balancer: parameter 'lqr_q' needs 5 weights")
         self.balancer = Balancer(
-            BalancerSettings(p["law"], p["k_theta_n_deg"], p["k_theta_dot_n_s_deg"],
-                             tuple(p["lqr_q"]), p["lqr_r"], p["force_limit_n"],
-                             p["angle_limit_deg"], p["velocity_cutoff_hz"], self.rate_hz,
-                             p["tr_s"]),
-            ChainParams.from_values(p), NominalParams.from_values(p),
+            BalancerSettings(
+                p["law"],
+                p["k_theta_n_deg"],
+                p["k_theta_dot_n_s_deg"],
+                tuple(p["lqr_q"]),
+                p["lqr_r"],
+                p["force_limit_n"],
+                p["angle_limit_deg"],
+                p["velocity_cutoff_hz"],
+                self.rate_hz,
+                p["tr_s"],
+            ),
+            ChainParams.from_values(p),
+            NominalParams.from_values(p),
         )
         self.nominal = NominalParams.from_values(p)
         self._cap = float("nan")
@@ -89,9 +104,19 @@ class BalancerNode(Node):
         assert self.ctx is not None
         if self.balancer.gave_up and not self._reported:
             self._reported = True
-            self._diag.publish(m.diagnostic_array(self.ctx.now_ns(), [
-                (m.ERROR, "balancer", "pendulum past the angle limit: gave up, F^d = 0",
-                 {"angle_limit_deg": str(self.params["angle_limit_deg"])})]))
+            self._diag.publish(
+                m.diagnostic_array(
+                    self.ctx.now_ns(),
+                    [
+                        (
+                            m.ERROR,
+                            "balancer",
+                            "pendulum past the angle limit: gave up, F^d = 0",
+                            {"angle_limit_deg": str(self.params["angle_limit_deg"])},
+                        )
+                    ],
+                )
+            )
 
     def summary(self) -> dict[str, Any]:
         return {"balancer_gave_up": self.balancer.gave_up, "balancer_dropped": self.dropped}

@@ -15,8 +15,9 @@ Node pressures obey ``dp/dt = b/V (sum q - dV/dt)`` as in eq. (1); line momentum
 ``sum V (b (exp(p/b) - 1) - p)`` (see :func:`energy`). ``R`` is steady laminar friction;
 ``R_u`` in parallel with an inertance ``R_u tau_u`` (``dq_u/dt = (q - q_u)/tau_u``) is the
 frequency-dependent wall friction: steady flow sees ``R`` only, flow oscillating faster than
-``1/tau_u`` sees ``R + R_u`` (a one-term approximation of unsteady laminar friction). Valve flows are eqs. (2)-(3)
-with the square root smoothed below ``orifice_transition_pa`` (laminar region).
+``1/tau_u`` sees ``R + R_u`` (a one-term approximation of unsteady laminar friction).
+Valve flows are eqs. (2)-(3) with the square root smoothed below
+``orifice_transition_pa`` (laminar region).
 
 Mechanics: planar vertical two-link chain with absolute angles from upright, link 1 driven
 by the cylinder through a triangular lever, the pendulum on its tip; full nonlinear

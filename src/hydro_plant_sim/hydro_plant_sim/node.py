@@ -98,9 +98,17 @@ class PlantNode(Node):
         self._pub_diag.publish(
             m.diagnostic_array(
                 self.ctx.now_ns(),
-                [(level, "plant_sim: valve", self.guard.reason,
-                  {"rejected_commands": str(self.guard.rejected),
-                   "safe_cycles": str(self.guard.safe_cycles)})],
+                [
+                    (
+                        level,
+                        "plant_sim: valve",
+                        self.guard.reason,
+                        {
+                            "rejected_commands": str(self.guard.rejected),
+                            "safe_cycles": str(self.guard.safe_cycles),
+                        },
+                    )
+                ],
             )
         )
 

@@ -1,12 +1,14 @@
 """rosbag2 bags: a directory with ``metadata.yaml`` and one MCAP file (profile ``ros2``).
 
-The writer uses the ``mcap`` library with small chunks and an explicit flush, and rewrites
-``metadata.yaml`` at every flush, so a killed recorder leaves a readable bag holding
-everything up to its last flush. Reading goes through ``rosbags`` (an independent reader).
+The writer uses the ``mcap`` library with small chunks and splits the bag into one finished
+MCAP file per ``split_period_s``, listing only finished files in ``metadata.yaml``: a killed
+recorder leaves a readable bag holding everything but its last split period. Reading goes
+through ``rosbags`` (an independent reader).
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import time
 from collections.abc import Iterator, Sequence
@@ -32,7 +34,7 @@ from rosbags.rosbag2.metadata import dump_qos_v9
 from .messages import deserialize, msgdef, typestore
 from .topics import Qos, Topic
 
-__all__ = ["BagMessage", "BagWriter", "read_bag", "read_custom_data"]
+__all__ = ["BackgroundBagWriter", "BagMessage", "BagWriter", "read_bag", "read_custom_data"]
 
 _INF = QosTime(sec=2147483647, nsec=4294967295)
 
@@ -52,15 +54,31 @@ def _qos_profile(q: Qos) -> list[dict[str, Any]]:
     return dump_qos_v9([profile])
 
 
+@dataclass
+class _File:
+    """One MCAP file of a bag and what it holds."""
+
+    path: Path
+    count: int = 0
+    t_min: int = 2**63 - 1
+    t_max: int = 0
+
+
 class BagWriter:
-    """Write CDR messages of known topics into ``directory`` (created, must not exist)."""
+    """Write CDR messages of known topics into ``directory`` (created, must not exist).
+
+    The bag is split into MCAP files of ``split_period_s`` wall-clock seconds, as
+    ``ros2 bag record --max-bag-duration`` does. Each file is finished (summary, footer)
+    before the next one starts and only finished files are listed in ``metadata.yaml``,
+    so a killed recorder leaves a valid bag holding all but the last split period.
+    """
 
     def __init__(
         self,
         directory: str | Path,
         topics: Sequence[Topic],
         chunk_size: int = 64 * 1024,
-        flush_period_s: float = 1.0,
+        split_period_s: float = 1.0,
         compression: bool = True,
         custom_data: dict[str, str] | None = None,
     ) -> None:
@@ -68,88 +86,90 @@ class BagWriter:
         if self.directory.exists():
             raise FileExistsError(f"{self.directory} exists already; not overwriting a bag")
         self.directory.mkdir(parents=True)
-        self.mcap_path = self.directory / f"{self.directory.name}_0.mcap"
-        self._file = self.mcap_path.open("wb")
-        self._writer = Writer(
-            self._file,
-            chunk_size=chunk_size,
-            compression=CompressionType.ZSTD if compression else CompressionType.NONE,
-        )
-        self._writer.start(profile="ros2", library="hydro_runtime")
-        self._topics: dict[str, Topic] = {}
-        self._channels: dict[str, int] = {}
-        self._counts: dict[str, int] = {}
-        self._schemas: dict[str, int] = {}
-        self._t_min = 2**63 - 1
-        self._t_max = 0
-        self._flush_period_s = flush_period_s
-        self._last_flush = time.monotonic()
-        self.closed = False
+        self._chunk_size = chunk_size
+        self._compression = CompressionType.ZSTD if compression else CompressionType.NONE
+        self._split_s = split_period_s
+        self._topics: dict[str, Topic] = {t.name: t for t in topics}
+        self._counts: dict[str, int] = dict.fromkeys(self._topics, 0)
+        self._done: list[_File] = []
         self.custom_data: dict[str, str] = dict(custom_data or {})
-        for topic in topics:
-            self.add_topic(topic)
+        self.closed = False
+        self._open_file()
         self._write_metadata()
 
-    def add_topic(self, topic: Topic) -> None:
-        """Register a channel (schema ``ros2msg``, encoding ``cdr``, per-channel QoS)."""
-        if topic.name in self._channels:
-            return
-        sid = self._schemas.get(topic.msgtype)
-        if sid is None:
-            sid = self._writer.register_schema(
-                topic.msgtype, "ros2msg", msgdef(topic.msgtype).encode()
+    def _open_file(self) -> None:
+        path = self.directory / f"{self.directory.name}_{len(self._done)}.mcap"
+        self._cur = _File(path)
+        self._fh = path.open("wb")
+        self._writer = Writer(self._fh, chunk_size=self._chunk_size, compression=self._compression)
+        self._writer.start(profile="ros2", library="hydro_runtime")
+        self._channels: dict[str, int] = {}
+        schemas: dict[str, int] = {}
+        for topic in self._topics.values():
+            sid = schemas.get(topic.msgtype)
+            if sid is None:
+                sid = self._writer.register_schema(
+                    topic.msgtype, "ros2msg", msgdef(topic.msgtype).encode()
+                )
+                schemas[topic.msgtype] = sid
+            qos_text = yaml.safe_dump(_qos_profile(topic.qos), sort_keys=False)
+            self._channels[topic.name] = self._writer.register_channel(
+                topic.name, "cdr", sid, {"offered_qos_profiles": qos_text}
             )
-            self._schemas[topic.msgtype] = sid
-        qos_text = yaml.safe_dump(_qos_profile(topic.qos), sort_keys=False)
-        self._channels[topic.name] = self._writer.register_channel(
-            topic.name, "cdr", sid, {"offered_qos_profiles": qos_text}
-        )
-        self._topics[topic.name] = topic
-        self._counts[topic.name] = 0
+        self._opened = time.monotonic()
+
+    def _finish_file(self) -> None:
+        self._writer.finish()
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._fh.close()
+        self._done.append(self._cur)
 
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
         """Append one serialized message received at ``t_ns``."""
         self._writer.add_message(self._channels[topic], t_ns, data, t_ns)
         self._counts[topic] += 1
-        if t_ns < self._t_min:
-            self._t_min = t_ns
-        if t_ns > self._t_max:
-            self._t_max = t_ns
-        now = time.monotonic()
-        if now - self._last_flush >= self._flush_period_s:
-            self.flush(now)
+        cur = self._cur
+        cur.count += 1
+        if t_ns < cur.t_min:
+            cur.t_min = t_ns
+        if t_ns > cur.t_max:
+            cur.t_max = t_ns
+        if cur.count % 256 == 0 and time.monotonic() - self._opened >= self._split_s:
+            self.split()
 
     @property
     def counts(self) -> dict[str, int]:
         """Messages written per topic."""
         return dict(self._counts)
 
-    def flush(self, now: float | None = None) -> None:
-        """Close the open chunk, write it out and rewrite ``metadata.yaml``."""
-        self._writer.flush()
-        self._file.flush()
-        os.fsync(self._file.fileno())
+    def split(self) -> None:
+        """Finish the current file, list it in ``metadata.yaml`` and start the next one."""
+        self._finish_file()
         self._write_metadata()
-        self._last_flush = time.monotonic() if now is None else now
+        self._open_file()
 
     def close(self) -> None:
-        """Finish the MCAP (summary, index) and write the final ``metadata.yaml``."""
+        """Finish the last file and write the final ``metadata.yaml``."""
         if self.closed:
             return
-        self._writer.finish()
-        self._file.close()
+        self._finish_file()
+        if self._done[-1].count == 0 and len(self._done) > 1:
+            self._done.pop().path.unlink()
         self._write_metadata()
         self.closed = True
 
     def _write_metadata(self) -> None:
-        total = sum(self._counts.values())
-        start = self._t_min if total else 0
-        duration = max(0, self._t_max - start) if total else 0
+        files = [f for f in self._done if f.count or len(self._done) == 1]
+        total = sum(f.count for f in files)
+        start = min((f.t_min for f in files if f.count), default=0)
+        end = max((f.t_max for f in files if f.count), default=0)
+        counts = self._counts  # metadata is written only when every message is in a listed file
         info = {
             "version": 9,
             "storage_identifier": "mcap",
-            "relative_file_paths": [self.mcap_path.name],
-            "duration": {"nanoseconds": duration},
+            "relative_file_paths": [f.path.name for f in files],
+            "duration": {"nanoseconds": max(0, end - start)},
             "starting_time": {"nanoseconds_since_epoch": start},
             "message_count": total,
             "topics_with_message_count": [
@@ -161,7 +181,7 @@ class BagWriter:
                         "offered_qos_profiles": _qos_profile(t.qos),
                         "type_description_hash": typestore().hash_rihs01(t.msgtype),
                     },
-                    "message_count": self._counts[t.name],
+                    "message_count": counts[t.name],
                 }
                 for t in self._topics.values()
             ],
@@ -169,11 +189,12 @@ class BagWriter:
             "compression_mode": "",
             "files": [
                 {
-                    "path": self.mcap_path.name,
-                    "starting_time": {"nanoseconds_since_epoch": start},
-                    "duration": {"nanoseconds": duration},
-                    "message_count": total,
+                    "path": f.path.name,
+                    "starting_time": {"nanoseconds_since_epoch": f.t_min if f.count else 0},
+                    "duration": {"nanoseconds": max(0, f.t_max - f.t_min) if f.count else 0},
+                    "message_count": f.count,
                 }
+                for f in files
             ],
             "custom_data": dict(self.custom_data) or None,
             "ros_distro": "jazzy",
@@ -181,6 +202,94 @@ class BagWriter:
         tmp = self.directory / "metadata.yaml.tmp"
         tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
         tmp.replace(self.directory / "metadata.yaml")
+
+
+def _writer_main(conn: Any, args: tuple[Any, ...]) -> None:
+    """Child process of :class:`BackgroundBagWriter`: owns the :class:`BagWriter`."""
+    error = ""
+    writer = None
+    try:
+        writer = BagWriter(*args)
+        while True:
+            item = conn.recv()
+            if isinstance(item, list):
+                for topic, t_ns, data in item:
+                    writer.write(topic, t_ns, data)
+            else:
+                writer.custom_data.update(item)
+                break
+    except Exception as exc:  # reported to the parent, which raises it
+        error = f"{type(exc).__name__}: {exc}"
+    finally:
+        if writer is not None:
+            writer.close()
+        conn.send(error)
+        conn.close()
+
+
+class BackgroundBagWriter:
+    """A :class:`BagWriter` in its own process, fed with batches over a pipe.
+
+    The caller only serializes; MCAP framing, compression and disk writes run on the other
+    core. Same arguments and ``write``/``close`` as :class:`BagWriter`.
+    """
+
+    def __init__(
+        self,
+        directory: str | Path,
+        topics: Sequence[Topic],
+        chunk_size: int = 64 * 1024,
+        split_period_s: float = 1.0,
+        compression: bool = True,
+        custom_data: dict[str, str] | None = None,
+        batch: int = 500,
+    ) -> None:
+        directory = Path(directory)
+        if directory.exists():
+            raise FileExistsError(f"{directory} exists already; not overwriting a bag")
+        # fork: the child needs no re-import of __main__; callers with threads (DDS) use
+        # the in-process BagWriter instead (recorder parameter writer_process: false)
+        ctx = mp.get_context("fork")
+        self._conn, child = ctx.Pipe()
+        args = (directory, list(topics), chunk_size, split_period_s, compression, custom_data)
+        self._proc = ctx.Process(
+            target=_writer_main, args=(child, args), daemon=True, name="bag-writer"
+        )
+        self._proc.start()
+        child.close()
+        self.directory = directory
+        self.custom_data: dict[str, str] = dict(custom_data or {})
+        self._buf: list[tuple[str, int, bytes]] = []
+        self._batch = batch
+        self._counts: dict[str, int] = {t.name: 0 for t in topics}
+        self.closed = False
+
+    def write(self, topic: str, t_ns: int, data: bytes) -> None:
+        """Queue one serialized message."""
+        self._buf.append((topic, t_ns, data))
+        self._counts[topic] += 1
+        if len(self._buf) >= self._batch:
+            self._conn.send(self._buf)
+            self._buf = []
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic."""
+        return dict(self._counts)
+
+    def close(self) -> None:
+        """Send what is left, finish the bag in the child and wait for it."""
+        if self.closed:
+            return
+        self.closed = True
+        if self._buf:
+            self._conn.send(self._buf)
+            self._buf = []
+        self._conn.send(dict(self.custom_data))
+        error = self._conn.recv()
+        self._proc.join(timeout=30)
+        if error:
+            raise RuntimeError(f"bag writer for {self.directory} failed: {error}")
 
 
 def read_custom_data(directory: str | Path) -> dict[str, str]:

@@ -51,8 +51,9 @@ _ZERO3 = Vector3(x=0.0, y=0.0, z=0.0)
 
 def header(t_ns: int, frame_id: str = "") -> Any:
     """A header stamped ``t_ns`` nanoseconds."""
-    return Header(stamp=Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000),
-                  frame_id=frame_id)
+    return Header(
+        stamp=Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000), frame_id=frame_id
+    )
 
 
 def stamp_ns(msg: Any) -> int:
@@ -63,22 +64,28 @@ def stamp_ns(msg: Any) -> int:
 
 def fluid_pressure(t_ns: int, frame_id: str, pressure_pa: float, variance: float = 0.0) -> Any:
     """``sensor_msgs/FluidPressure`` [Pa]."""
-    return FluidPressure(header=header(t_ns, frame_id), fluid_pressure=float(pressure_pa),
-                         variance=float(variance))
+    return FluidPressure(
+        header=header(t_ns, frame_id), fluid_pressure=float(pressure_pa), variance=float(variance)
+    )
 
 
 def joint_state(t_ns: int, names: Sequence[str], positions: Sequence[float]) -> Any:
     """``sensor_msgs/JointState`` with positions only."""
-    return JointState(header=header(t_ns), name=list(names),
-                      position=np.asarray(positions, dtype=np.float64),
-                      velocity=_EMPTY, effort=_EMPTY)
+    return JointState(
+        header=header(t_ns),
+        name=list(names),
+        position=np.asarray(positions, dtype=np.float64),
+        velocity=_EMPTY,
+        effort=_EMPTY,
+    )
 
 
 def wrench_x(t_ns: int, force_x_n: float, frame_id: str = "cylinder") -> Any:
     """``geometry_msgs/WrenchStamped`` carrying a force along the cylinder axis [N]."""
-    return WrenchStamped(header=header(t_ns, frame_id),
-                         wrench=Wrench(force=Vector3(x=float(force_x_n), y=0.0, z=0.0),
-                                       torque=_ZERO3))
+    return WrenchStamped(
+        header=header(t_ns, frame_id),
+        wrench=Wrench(force=Vector3(x=float(force_x_n), y=0.0, z=0.0), torque=_ZERO3),
+    )
 
 
 def bool_msg(value: bool) -> Any:
@@ -91,9 +98,13 @@ def diagnostic_array(t_ns: int, statuses: Sequence[tuple[int, str, str, dict[str
     return DiagnosticArray(
         header=header(t_ns),
         status=[
-            DiagnosticStatus(level=level, name=name, message=msg,
-                             hardware_id="hydro_rig",
-                             values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+            DiagnosticStatus(
+                level=level,
+                name=name,
+                message=msg,
+                hardware_id="hydro_rig",
+                values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
+            )
             for level, name, msg, values in statuses
         ],
     )

@@ -72,7 +72,7 @@ class Node(ABC):
     def tick(self) -> None:
         """The periodic update, every ``period_ns``."""
 
-    def shutdown(self) -> None:
+    def shutdown(self) -> None:  # noqa: B027 - an optional hook
         """Release resources (files, buses); called once when the transport stops."""
 
     def summary(self) -> dict[str, Any]:

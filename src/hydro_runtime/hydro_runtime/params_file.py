@@ -7,9 +7,9 @@ nested maps are flattened to dotted names as ROS does.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-import re
 from typing import Any
 
 import yaml
@@ -41,7 +41,7 @@ _Loader.add_implicit_resolver(
 
 def parse_value(text: str) -> Any:
     """Parse one YAML scalar or list the way the params files are parsed."""
-    return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+    return yaml.load(text, Loader=_Loader)
 
 
 def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -101,7 +101,7 @@ def load_params_file(path: str | Path) -> ParamsFile:
     except OSError as exc:
         raise ParamError(f"{path}: cannot read parameter file: {exc.strerror}") from exc
     try:
-        data = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+        data = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         raise ParamError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(data, Mapping):

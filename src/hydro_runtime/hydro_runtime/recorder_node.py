@@ -7,9 +7,9 @@ from typing import Any
 
 from hydro_model.paramspec import ParamSpec
 
-from .bag import BagWriter
+from .bag import BackgroundBagWriter, BagWriter
+from .cdr import encoder_for
 from .common import COMMON_SPECS
-from .messages import serialize
 from .node import Context, Node
 from .topics import TOPICS, Topic
 
@@ -23,10 +23,17 @@ class RecorderNode(Node):
     SPECS = (
         *COMMON_SPECS,
         ParamSpec("bag_path", "str", "", "bag directory to create (must not exist)", default=""),
-        ParamSpec("flush_period_s", "float", "s", "flush chunks and metadata this often",
-                  0.05, 60.0, default=1.0),
-        ParamSpec("chunk_size_bytes", "int", "B", "MCAP chunk size", 1024, 2**26,
-                  default=65536),
+        ParamSpec(
+            "split_period_s",
+            "float",
+            "s",
+            "start a new MCAP file this often: a kill loses at most this much",
+            0.05,
+            3600.0,
+            default=1.0,
+        ),
+        ParamSpec("chunk_size_bytes", "int", "B", "MCAP chunk size", 1024, 2**26, default=65536),
+        ParamSpec("writer_process", "bool", "", "write the MCAP in a child process", default=True),
     )
 
     def __init__(
@@ -40,14 +47,15 @@ class RecorderNode(Node):
         if not self.params["bag_path"]:
             raise ValueError("recorder: parameter 'bag_path' must name the bag directory")
         self.topics = list(topics)
-        self.writer: BagWriter | None = None
+        self.writer: BagWriter | BackgroundBagWriter | None = None
 
     def setup(self, ctx: Context) -> None:
-        self.writer = BagWriter(
+        cls = BackgroundBagWriter if self.params["writer_process"] else BagWriter
+        self.writer = cls(
             self.params["bag_path"],
             self.topics,
             chunk_size=int(self.params["chunk_size_bytes"]),
-            flush_period_s=float(self.params["flush_period_s"]),
+            split_period_s=float(self.params["split_period_s"]),
             custom_data=self.custom_data,
         )
         for topic in self.topics:
@@ -56,10 +64,10 @@ class RecorderNode(Node):
     def _writer_for(self, ctx: Context, topic: Topic) -> Callable[[Any], None]:
         writer = self.writer
         assert writer is not None
-        name, msgtype = topic.name, topic.msgtype
+        name, encode = topic.name, encoder_for(topic.msgtype)
 
         def on_msg(msg: Any) -> None:
-            writer.write(name, ctx.now_ns(), serialize(msg, msgtype))
+            writer.write(name, ctx.now_ns(), encode(msg))
 
         return on_msg
 
@@ -69,7 +77,7 @@ class RecorderNode(Node):
         self.writer.write(topic, t_ns, data)
 
     def tick(self) -> None:
-        """Nothing periodic: the writer flushes on its own schedule."""
+        """Nothing periodic: the writer splits files on its own schedule."""
 
     def shutdown(self) -> None:
         if self.writer is not None:

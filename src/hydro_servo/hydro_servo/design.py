@@ -69,7 +69,7 @@ class Tf:
     poles: tuple[complex, ...]
     gain: float
 
-    TOL: ClassVar[float] = 1e-6
+    TOL: ClassVar[float] = 1e-4  # roots closer than this (relative) are one root
 
     @staticmethod
     def of(num: list[float] | np.ndarray, den: list[float] | np.ndarray) -> Tf:
@@ -105,11 +105,23 @@ class Tf:
         common, pa, pb = _common(list(self.poles), list(o.poles))
         roots = [*self.zeros, *o.zeros, *self.poles, *o.poles]
         w = max([1.0, *(abs(r) for r in roots)])
-        na = self.gain * w ** (len(self.zeros) + len(pb)) * (
-            np.real(np.poly([z / w for z in [*self.zeros, *pb]])) if (self.zeros or pb) else np.ones(1)
+        na = (
+            self.gain
+            * w ** (len(self.zeros) + len(pb))
+            * (
+                np.real(np.poly([z / w for z in [*self.zeros, *pb]]))
+                if (self.zeros or pb)
+                else np.ones(1)
+            )
         )
-        nb = o.gain * w ** (len(o.zeros) + len(pa)) * (
-            np.real(np.poly([z / w for z in [*o.zeros, *pa]])) if (o.zeros or pa) else np.ones(1)
+        nb = (
+            o.gain
+            * w ** (len(o.zeros) + len(pa))
+            * (
+                np.real(np.poly([z / w for z in [*o.zeros, *pa]]))
+                if (o.zeros or pa)
+                else np.ones(1)
+            )
         )
         num = np.polyadd(na, nb)
         num = np.trim_zeros(np.where(np.abs(num) < 1e-14 * np.max(np.abs(num)), 0.0, num), "f")
@@ -209,7 +221,11 @@ def printed_q13(unc: UncertaintyFactor, kp_1_s: float) -> Tf:
     q2 = u1**2 * u2**2 * (u2 - 2 - 2 * sq + kp * u1 * u2**2 * u3)
     q1 = 2 * u1 * u2 * (3 * u2 - 4 + kp * u1 * u2**2 * u3 + sq * (u2 - 4 + kp * u1**2 * u2**3 * u3))
     q0 = (
-        8 * u2 - u2**2 - 8 + sq * (2 * u2 - 6) - 2 * (1 - u2) ** 1.5
+        8 * u2
+        - u2**2
+        - 8
+        + sq * (2 * u2 - 6)
+        - 2 * (1 - u2) ** 1.5
         + kp * u1 * u2**2 * u3 * (2 + 2 * sq - u2)
     )
     den = [

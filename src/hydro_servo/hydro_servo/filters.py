@@ -22,7 +22,9 @@ from .design import Tf
 __all__ = ["DiscreteFilter", "tustin"]
 
 
-def tustin(tf: Tf, rate_hz: float, prewarp_hz: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def tustin(
+    tf: Tf, rate_hz: float, prewarp_hz: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Bilinear (Tustin) discretisation of ``tf``, prewarped at ``prewarp_hz`` if given."""
     num, den = tf.s_coeffs()
     t = 1.0 / rate_hz

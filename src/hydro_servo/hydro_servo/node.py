@@ -32,8 +32,15 @@ SERVO_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("prewarp_hz", "float", "Hz", "Tustin prewarping frequency", 0.1, 1e4),
     ParamSpec("gf_guard_pa", "float", "Pa", "smallest pressure drop used in g_f", 1.0, 1e6),
     ParamSpec("input_timeout_s", "float", "s", "inputs older than this are stale", 1e-4, 10.0),
-    ParamSpec("enable_after_s", "float", "s", "command the safe spool until this time",
-              0.0, 1e6, default=0.0),
+    ParamSpec(
+        "enable_after_s",
+        "float",
+        "s",
+        "command the safe spool until this time",
+        0.0,
+        1e6,
+        default=0.0,
+    ),
     SPOOL_LIMIT_SPEC,
 )
 
@@ -50,8 +57,16 @@ class ServoNode(Node):
         self.nominal = NominalParams.from_values(p)
         self.servo = ForceServo(
             self.nominal,
-            ServoSettings(p["servo"], p["kp_1_s"], p["tr_s"], p["td_s"], self.rate_hz,
-                          p["spool_limit_m"], p["gf_guard_pa"], p["prewarp_hz"]),
+            ServoSettings(
+                p["servo"],
+                p["kp_1_s"],
+                p["tr_s"],
+                p["td_s"],
+                self.rate_hz,
+                p["spool_limit_m"],
+                p["gf_guard_pa"],
+                p["prewarp_hz"],
+            ),
         )
         self.timeout_ns = round(p["input_timeout_s"] * 1e9)
         self.enable_ns = round(p["enable_after_s"] * 1e9)
@@ -137,15 +152,29 @@ class ServoNode(Node):
         if self.state != self._last_state:
             self._last_state = self.state
             level = m.OK if self.state == "ok" or self.state.startswith("disabled") else m.WARN
-            self._diag.publish(m.diagnostic_array(
-                self.ctx.now_ns(),
-                [(level, "force_servo", self.state,
-                  {"servo": self.params["servo"], "dropped_non_finite": str(self.dropped)})],
-            ))
+            self._diag.publish(
+                m.diagnostic_array(
+                    self.ctx.now_ns(),
+                    [
+                        (
+                            level,
+                            "force_servo",
+                            self.state,
+                            {
+                                "servo": self.params["servo"],
+                                "dropped_non_finite": str(self.dropped),
+                            },
+                        )
+                    ],
+                )
+            )
 
     def summary(self) -> dict[str, Any]:
-        return {"servo_commands": self.commands, "servo_saturated": self.saturated,
-                "servo_dropped_non_finite": self.dropped}
+        return {
+            "servo_commands": self.commands,
+            "servo_saturated": self.saturated,
+            "servo_dropped_non_finite": self.dropped,
+        }
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -84,8 +84,9 @@ class ForceServo:
         r = f_ref_n + k
         y = k + force
         v = self.ff.step(r) - self.kp * y
-        g = input_gain(nom, s_m, p_cap_pa, p_rod_pa, 1.0 if v >= 0 else -1.0,
-                       self.settings.gf_guard_pa)
+        g = input_gain(
+            nom, s_m, p_cap_pa, p_rod_pa, 1.0 if v >= 0 else -1.0, self.settings.gf_guard_pa
+        )
         u = v / g
         lim = self.settings.spool_limit_m
         sat = abs(u) > lim

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,12 +39,24 @@ class ExperimentResult:
     figures: list[Path]
 
 
-def _merge(a: Mapping[str, Mapping[str, Any]], b: Mapping[str, Mapping[str, Any]]
-           ) -> dict[str, dict[str, Any]]:
+def _merge(
+    a: Mapping[str, Mapping[str, Any]], b: Mapping[str, Mapping[str, Any]]
+) -> dict[str, dict[str, Any]]:
     out = {k: dict(v) for k, v in a.items()}
     for node, vals in b.items():
         out.setdefault(node, {}).update(vals)
     return out
+
+
+def _set_custom(bag: Path, values: Mapping[str, str]) -> None:
+    """Add entries to a finished bag's ``custom_data`` (run figures known only at the end)."""
+    import yaml
+
+    meta_path = bag / "metadata.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    info = meta["rosbag2_bagfile_information"]
+    info["custom_data"] = {**(info.get("custom_data") or {}), **values}
+    meta_path.write_text(yaml.safe_dump(meta, sort_keys=False))
 
 
 def _run(
@@ -80,18 +93,21 @@ def _run(
     ]
     recorder = RecorderNode(v["recorder"], custom_data=custom)
     graph = LockstepGraph([*nodes, recorder])
+    t0 = time.perf_counter()
     try:
-        rtf = graph.run(duration_s, progress)
+        graph.run(duration_s, progress)
     finally:
-        if recorder.writer is not None:
-            recorder.writer.custom_data["realtime_factor"] = repr(graph.realtime_factor)
+        # the real-time factor includes finishing the bag (the recorder's share)
         graph.shutdown()
-    summary = summarize(bag, graph.realtime_factor)
+        rtf = graph.ticks * graph.tick_ns / 1e9 / (time.perf_counter() - t0)
+        if recorder.writer is not None:
+            _set_custom(bag, {"realtime_factor": repr(rtf)})
+    series = load_series(bag)
+    summary = summarize(bag, rtf, series)
     for node in nodes:
         summary.update(node.summary())
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    figures = run_figures(load_series(bag), out)
-    del rtf
+    figures = run_figures(series, out)
     return ExperimentResult(out, bag, summary, figures)
 
 
@@ -117,8 +133,16 @@ def run_step(
         },
         overrides or {},
     )
-    return _run("step", "force_step", out, duration_s, ov, params, progress,
-                {"force_ref_n": repr(float(force_n)), "step_time_s": repr(CONTROL_START_S)})
+    return _run(
+        "step",
+        "force_step",
+        out,
+        duration_s,
+        ov,
+        params,
+        progress,
+        {"force_ref_n": repr(float(force_n)), "step_time_s": repr(CONTROL_START_S)},
+    )
 
 
 def run_pendulum(
@@ -142,8 +166,17 @@ def run_pendulum(
     setup_law = law or (ov.get("balancer", {}).get("law"))
     setup = load_setup(params, {k: v for k, v in ov.items() if k != "recorder"})
     setup_law = setup_law or setup.values["balancer"]["law"]
-    return _run("pendulum", "balancer", out, duration_s, ov, params, progress, {
-        "theta0_deg": repr(float(theta0_deg)),
-        "balancer_law": setup_law,
-        "angle_limit_deg": repr(setup.values["balancer"]["angle_limit_deg"]),
-    })
+    return _run(
+        "pendulum",
+        "balancer",
+        out,
+        duration_s,
+        ov,
+        params,
+        progress,
+        {
+            "theta0_deg": repr(float(theta0_deg)),
+            "balancer_law": setup_law,
+            "angle_limit_deg": repr(setup.values["balancer"]["angle_limit_deg"]),
+        },
+    )

@@ -1,0 +1,103 @@
+"""The paper's two experiments in SIL: acceptance figures, bags, summaries, analysis."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+import yaml
+from rosbags.rosbag2 import Reader
+
+from hydro_bringup.analysis import summarize
+from hydro_bringup.cli import main
+from hydro_bringup.experiments.runs import run_pendulum, run_step
+from hydro_runtime import topics as T
+
+WALL_CLOCK_KEYS = {"realtime_factor"}
+COMMON_KEYS = {"experiment", "servo", "rate_hz", "duration_s", "realtime_factor"}
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    base = tmp_path_factory.mktemp("runs")
+    return {
+        ("pendulum", s): run_pendulum(base / f"pendulum_{s}", s) for s in ("proposed", "conventional")
+    } | {("step", s): run_step(base / f"step_{s}", s) for s in ("proposed", "conventional")}
+
+
+def test_pendulum_proposed_balances_within_2s(runs):
+    s = runs[("pendulum", "proposed")].summary
+    assert s["balanced"] is True
+    assert s["settle_time_s"] <= 2.0
+    assert s["max_abs_theta_deg_last_1s"] < 1.0
+
+
+def test_step_proposed_steady_state_error(runs):
+    s = runs[("step", "proposed")].summary
+    assert s["force_ref_n"] == 500.0
+    assert s["steady_state_error_rel"] <= 0.056
+
+
+@pytest.mark.parametrize("exp", ["pendulum", "step"])
+def test_conventional_reported_with_identical_gains(runs, exp):
+    a, b = runs[(exp, "proposed")], runs[(exp, "conventional")]
+    assert b.summary["servo"] == "conventional"
+    meta = {}
+    for r in (a, b):
+        info = yaml.safe_load((r.bag / "metadata.yaml").read_text())
+        meta[r.summary["servo"]] = info["rosbag2_bagfile_information"]["custom_data"]
+    same = {k for k in meta["proposed"] if meta["proposed"][k] == meta["conventional"][k]}
+    assert set(meta["proposed"]) - same <= {"servo", "realtime_factor"}
+
+
+def test_summary_keys(runs):
+    for (exp, _), r in runs.items():
+        s = json.loads((r.out / "summary.json").read_text())
+        assert COMMON_KEYS <= set(s)
+        if exp == "step":
+            assert {"force_ref_n", "steady_state_error_n", "steady_state_error_rel",
+                    "rise_time_s", "overshoot_rel"} <= set(s)
+        else:
+            assert {"balanced", "settle_time_s", "max_abs_theta_deg_last_1s",
+                    "oscillations"} <= set(s)
+        for fig in r.figures:
+            assert fig.stat().st_size > 10_000
+
+
+def test_bag_holds_every_control_sample(runs):
+    r = runs[("pendulum", "proposed")]
+    with Reader(r.bag) as reader:
+        counts = {}
+        for c in reader.connections:
+            counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
+    for topic in T.CONTROL_TOPICS:
+        assert counts[topic.name] == 10_000
+
+
+@pytest.mark.parametrize("key", [("pendulum", "proposed"), ("step", "conventional")])
+def test_analyze_reproduces_the_run_summary(runs, key, tmp_path, capsys):
+    r = runs[key]
+    assert main(["analyze", str(r.bag), "--out", str(tmp_path), "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    node_keys = set(r.summary) - set(summarize(r.bag))
+    for k, v in r.summary.items():
+        if k in WALL_CLOCK_KEYS or k in node_keys:
+            continue
+        assert again[k] == v, k
+    assert math.isclose(again["realtime_factor"], r.summary["realtime_factor"])
+
+
+def test_cli_sim_pendulum_prints_table_and_paths(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["sim", "pendulum", "--duration", "2", "--out", str(out)]) == 0
+    text = capsys.readouterr()
+    assert "settle_time_s" in text.out and "balanced" in text.out
+    assert str(out / "bag") in text.err
+    assert main(["sim", "pendulum", "--duration", "2", "--out", str(out)]) == 2  # no overwrite
+
+
+def test_paper_law_is_selectable(tmp_path):
+    r = run_pendulum(tmp_path / "paper", law="paper", duration_s=3.0)
+    assert r.summary["balancer_law"] == "paper"
+    assert "balanced" in r.summary

@@ -1,0 +1,83 @@
+"""Discretisation at 1 kHz: frequency response and the sampled closed loop (NOTES sec. 6)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.signal as sg
+
+from hydro_servo.servo import ForceServo, ServoSettings
+
+
+def _servo(setup, kind="proposed"):
+    v = setup.values["force_servo"]
+    return ForceServo(
+        setup.nominal,
+        ServoSettings(
+            kind,
+            v["kp_1_s"],
+            v["tr_s"],
+            v["td_s"],
+            setup.rate_hz,
+            v["spool_limit_m"],
+            v["gf_guard_pa"],
+            v["prewarp_hz"],
+        ),
+    )
+
+
+def test_discrete_ff_matches_continuous_to_100hz(setup):
+    servo = _servo(setup)
+    f = np.linspace(0.5, 100.0, 400)
+    cont = servo.feedforward_tf(2j * np.pi * f)
+    _, disc = sg.freqz(servo.ff.b, servo.ff.a, worN=2 * np.pi * f / setup.rate_hz)
+    err = np.abs(disc - cont) / np.abs(cont)
+    assert err.max() <= 0.02, f"max relative error {err.max():.4f}"
+
+
+def test_sampled_closed_loop_on_nominal_plant_is_first_order(setup):
+    """Nominal plant unc(s)/s (exact ZOH), sampled servo: step within 1 % of 1/(Tr s+1)."""
+    servo = _servo(setup)
+    unc = setup.nominal.uncertainty
+    num, den = unc.num_den()
+    t_s = 1.0 / setup.rate_hz
+    a, b, c, _ = sg.tf2ss(num, np.polymul(den, [1.0, 0.0]))
+    ad, bd, cd, _, _ = sg.cont2discrete((a, b, c, np.zeros((1, 1))), t_s, "zoh")
+    servo.ff.reset(0.0)
+    x = np.zeros((a.shape[0], 1))
+    n = 300
+    y = np.empty(n)
+    for k in range(n):
+        y[k] = (cd @ x).item()
+        v = servo.ff.step(1.0) - servo.kp * y[k]
+        x = ad @ x + bd * v
+    tr = setup.values["force_servo"]["tr_s"]
+    ideal = 1.0 - np.exp(-np.arange(n) * t_s / tr)
+    assert np.max(np.abs(y - ideal)) <= 0.01
+    assert y[-1] == pytest.approx(1.0, abs=1e-3)
+
+
+def test_conventional_feedforward_is_kp_plus_pseudo_derivative(setup):
+    servo = _servo(setup, "conventional")
+    td = setup.values["force_servo"]["td_s"]
+    kp = servo.kp
+    s = 2j * np.pi * np.array([1.0, 10.0, 50.0])
+    assert np.allclose(servo.feedforward_tf(s), kp + s / (td * s + 1), rtol=1e-9)
+    assert servo.ff.dc_gain == pytest.approx(kp)
+
+
+def test_both_servos_share_the_feedback_gain(setup):
+    assert _servo(setup).kp == pytest.approx(_servo(setup, "conventional").kp)
+
+
+def test_spool_command_is_v_over_gf_and_saturates(setup):
+    servo = _servo(setup)
+    nom = setup.nominal
+    servo.reset(0.0, 0.0)
+    out = servo.update(10.0, 0.0, 3.5e6, 3.5e6)
+    from hydro_model import input_gain
+
+    g = input_gain(nom, 0.0, 3.5e6, 3.5e6, 1.0 if out.v_n_s >= 0 else -1.0, 1e5)
+    assert out.u_m == pytest.approx(out.v_n_s / g)
+    big = servo.update(1e7, 0.0, 3.5e6, 3.5e6)
+    assert big.saturated and big.u_m == pytest.approx(setup.values["force_servo"]["spool_limit_m"])
