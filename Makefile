@@ -23,7 +23,7 @@ $(STAMP): requirements.txt $(SETUPS) Makefile
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/hydro sim pendulum --servo proposed --theta0 -16 --out $(OUT)/demo
+	$(VENV)/bin/hydro sim pendulum --servo proposed --theta0 -16 --out $(OUT)/demo --overwrite
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src test

@@ -51,7 +51,7 @@ plant_sim:
     # valve
     valve_natural_frequency_hz: 150.0   # [assumed] two-stage servo valve, 90 deg phase at ~150 Hz
     valve_damping_ratio: 0.7            # [assumed]
-    valve_flow_gain_scale: 1.26         # [calibrated] true/nominal flow gain -> u3 (README)
+    valve_flow_gain_scale: 1.19         # [calibrated] true/nominal flow gain -> u3 (README)
     valve_null_leakage_m3_s: 1.2e-5     # [assumed] 0.7 l/min at 7 MPa, datasheet-typical null leakage
     orifice_transition_pa: 1.0e+5        # [assumed] laminar below 0.1 MPa drop
     # hoses: bore follows from V-min (Table II) and the length: 6.3 mm

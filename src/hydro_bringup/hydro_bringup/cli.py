@@ -194,6 +194,10 @@ def _run_experiment(args: argparse.Namespace, kind: str) -> int:
 
     overrides = _overrides(args.set)
     out = Path(args.out)
+    if args.overwrite and out.exists():
+        import shutil
+
+        shutil.rmtree(out)
     with _progress() as prog:
         task = prog.add_task(
             f"{kind}, {args.servo} servo (lockstep, {args.duration:g} s)", total=1.0
@@ -250,6 +254,16 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_results(args: argparse.Namespace) -> int:
+    from .experiments.results import run_results
+
+    with console.status("running") as status:
+        rep = run_results(Path(args.out), progress=lambda text: status.update(text))
+    print(rep.markdown)
+    console.print(f"written: {Path(args.out) / 'results.md'} and the runs under {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``hydro`` (all subcommands)."""
     parser = argparse.ArgumentParser(
@@ -291,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--servo", choices=SERVO_KINDS, default="proposed")
         q.add_argument("--out", required=True, help="output directory (bag, summary, figures)")
         q.add_argument("--json", action="store_true", help="print the summary as JSON")
+        q.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
         if name == "step":
             q.add_argument("--force", type=float, default=500.0, help="F^d after the step [N]")
             q.add_argument("--duration", type=float, default=1.0, help="simulated time [s]")
@@ -306,6 +321,10 @@ def build_parser() -> argparse.ArgumentParser:
             )
             q.set_defaults(func=cmd_sim_pendulum)
         _add_setup_args(q)
+
+    p = sub.add_parser("results", help="paper vs SIL: both servos, both experiments, sweep")
+    p.add_argument("--out", default="runs/results", help="output directory (replaced)")
+    p.set_defaults(func=cmd_results)
 
     p = sub.add_parser("analyze", help="recompute a run's summary and figures from its bag")
     p.add_argument("bag", help="rosbag2 directory written by hydro")

@@ -1,0 +1,148 @@
+"""``hydro results``: paper versus SIL for both servos and both experiments, plus the sweep.
+
+Every figure in the README's "Results" section comes from one run of this module.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .runs import run_pendulum, run_step
+
+__all__ = ["PAPER", "ResultsReport", "k_theta_sweep", "run_results"]
+
+# what the paper reports (experiment, Sec. IV-B; NOTES.md sec. 7)
+PAPER: dict[str, dict[str, Any]] = {
+    "step/proposed": {"steady_state_error_n": 28.0, "steady_state_error_rel": 0.056},
+    "step/conventional": {"steady_state_error_n": 230.0, "steady_state_error_rel": 0.46},
+    "pendulum/proposed": {"balanced": True, "settle_time_s": 1.5, "oscillations": "3 (swings)"},
+    "pendulum/conventional": {"balanced": False},
+}
+
+
+@dataclass(frozen=True)
+class ResultsReport:
+    """Summaries of every run and the markdown written from them."""
+
+    summaries: dict[str, dict[str, Any]]
+    sweep: list[dict[str, Any]]
+    markdown: str
+
+
+def k_theta_sweep(
+    out: Path,
+    gains: list[float],
+    laws: tuple[str, ...] = ("paper", "paper_pd"),
+    duration_s: float = 10.0,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Pendulum runs over ``K_theta`` for the paper's law and its damped extension."""
+    rows = []
+    for law in laws:
+        for k in gains:
+            if progress:
+                progress(f"sweep {law} K_theta = {k:g} N/deg")
+            d = out / f"{law}_k{k:g}"
+            r = run_pendulum(
+                d,
+                "proposed",
+                duration_s=duration_s,
+                law=law,
+                overrides={"balancer": {"k_theta_n_deg": k}},
+            )
+            s = r.summary
+            rows.append(
+                {
+                    "law": law,
+                    "k_theta_n_deg": k,
+                    "balanced": s["balanced"],
+                    "settle_time_s": s["settle_time_s"],
+                    "max_abs_theta_deg_last_1s": s["max_abs_theta_deg_last_1s"],
+                    "max_abs_joint_deg": s["max_abs_joint_deg"],
+                    "gave_up": s.get("balancer_gave_up"),
+                }
+            )
+            shutil.rmtree(d / "bag")  # keep summaries and figures, not 20 bags
+    return rows
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return str(v)
+
+
+def _markdown(summaries: dict[str, dict[str, Any]], sweep: list[dict[str, Any]]) -> str:
+    lines = ["| experiment | servo | figure | paper | SIL |", "|---|---|---|---|---|"]
+    keys = {
+        "step": ("steady_state_error_n", "steady_state_error_rel", "rise_time_s", "overshoot_rel"),
+        "pendulum": (
+            "balanced",
+            "settle_time_s",
+            "oscillations",
+            "max_abs_theta_deg_last_1s",
+            "max_abs_joint_deg",
+            "realtime_factor",
+        ),
+    }
+    for name, s in summaries.items():
+        exp, servo = name.split("/")
+        for k in keys[exp]:
+            lines.append(
+                f"| {exp} | {servo} | `{k}` | {_cell(PAPER[name].get(k))} | {_cell(s.get(k))} |"
+            )
+    lines += [
+        "",
+        "| law | K_theta [N/deg] | balanced | settle [s] | max abs theta last 1 s "
+        "[deg] | max abs joint [deg] | gave up |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in sweep:
+        lines.append(
+            f"| {row['law']} | {row['k_theta_n_deg']:g} | {_cell(row['balanced'])} | "
+            f"{_cell(row['settle_time_s'])} | "
+            f"{_cell(row['max_abs_theta_deg_last_1s'])} | "
+            f"{_cell(row['max_abs_joint_deg'])} | {_cell(row['gave_up'])} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def run_results(
+    out: Path,
+    sweep_gains: list[float] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> ResultsReport:
+    """Run everything into ``out`` (replaced if it exists) and write ``results.md``."""
+    out = Path(out)
+    if out.exists():
+        shutil.rmtree(out)
+    summaries: dict[str, dict[str, Any]] = {}
+    for servo in ("proposed", "conventional"):
+        if progress:
+            progress(f"step, {servo}")
+        summaries[f"step/{servo}"] = run_step(out / f"step_{servo}", servo).summary
+    for servo in ("proposed", "conventional"):
+        if progress:
+            progress(f"pendulum, {servo}")
+        summaries[f"pendulum/{servo}"] = run_pendulum(
+            out / f"pendulum_{servo}", servo, duration_s=20.0
+        ).summary
+    gains = sweep_gains if sweep_gains is not None else list(np.geomspace(0.5, 64, 8))
+    sweep = k_theta_sweep(out / "sweep", [float(round(g, 3)) for g in gains], progress=progress)
+    md = _markdown(summaries, sweep)
+    (out / "results.md").write_text(md)
+    (out / "results.json").write_text(
+        json.dumps({"runs": summaries, "sweep": sweep}, indent=2) + "\n"
+    )
+    return ResultsReport(summaries, sweep, md)
