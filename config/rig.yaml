@@ -100,7 +100,8 @@ balancer:
     law: lqr                       # 'paper' (F^d = K_theta theta), 'paper_pd', or 'lqr'
     k_theta_n_deg: 2.0             # [assumed] paper law gain (README: sweep)
     k_theta_dot_n_s_deg: 0.2       # [assumed] paper_pd damping gain
-    lqr_q: [100.0, 10000.0, 0.1, 0.1, 0.0]  # [assumed] weights: phi, theta, rates, F
+    lqr_q: [3000.0, 100000.0, 1.0, 1.0, 0.0]  # [assumed] phi, theta, rates, F: keeps the catch
+                                   #   within ~18 deg of the -34 deg joint stop (README)
     lqr_r: 1.0e-4                  # [assumed] weight on F^d [N]
     force_limit_n: 5000.0          # [assumed] |F^d| limit (a reference, not the force; A+ P = 4.9 kN)
     angle_limit_deg: 30.0          # [assumed] give up beyond 30 deg

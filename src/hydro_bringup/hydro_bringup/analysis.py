@@ -78,14 +78,15 @@ def load_series(bag: str | Path) -> RunSeries:
     stamps = sorted(set(cap) & set(rod) & set(js))
     if not stamps:
         raise ValueError(f"{bag}: no complete sensor samples on the control topics")
-    t = np.array(stamps, dtype=np.int64) / 1e9
+    t0 = stamps[0]  # times are relative to the first sample (DDS stamps are epoch times)
+    t = (np.array(stamps, dtype=np.int64) - t0) / 1e9
     pc = np.array([cap[s] for s in stamps])
     pr = np.array([rod[s] for s in stamps])
     pos = np.array([js[s] for s in stamps])
     a_cap = float(custom.get("cap_area_m2", "nan"))
     a_rod = float(custom.get("rod_area_m2", "nan"))
-    ref_a = np.array(ref) if ref else np.zeros((0, 2))
-    cmd_a = np.array(cmd) if cmd else np.zeros((0, 2))
+    ref_a = np.array(ref, dtype=np.float64) if ref else np.zeros((0, 2))
+    cmd_a = np.array(cmd, dtype=np.float64) if cmd else np.zeros((0, 2))
     return RunSeries(
         t,
         pc,
@@ -95,9 +96,9 @@ def load_series(bag: str | Path) -> RunSeries:
         pos[:, 1],
         pos[:, 2],
         pos[:, 3],
-        ref_a[:, 0] / 1e9,
+        (ref_a[:, 0] - t0) / 1e9,
         ref_a[:, 1],
-        cmd_a[:, 0] / 1e9,
+        (cmd_a[:, 0] - t0) / 1e9,
         cmd_a[:, 1],
         custom,
         counts,

@@ -30,8 +30,11 @@ def bench_lockstep(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dic
         d = out / f"lockstep_{i}"
         shutil.rmtree(d, ignore_errors=True)
         rtf.append(run_pendulum(d, duration_s=duration_s).summary["realtime_factor"])
-    return {"pendulum_realtime_factor_best": max(rtf), "pendulum_realtime_factor_all": rtf,
-            "duration_s": duration_s}
+    return {
+        "pendulum_realtime_factor_best": max(rtf),
+        "pendulum_realtime_factor_all": rtf,
+        "duration_s": duration_s,
+    }
 
 
 def main(argv: Sequence[str] | None = None) -> int:

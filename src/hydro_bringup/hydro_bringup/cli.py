@@ -264,6 +264,86 @@ def cmd_results(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_launch(args: argparse.Namespace) -> int:
+    from .analysis import summarize
+    from .experiments.runs import _merge, pendulum_overrides, run_metadata
+    from .launcher import SIM_GRAPH, launch
+
+    if args.target != "sim":
+        return cmd_launch_rig(args)
+    out = Path(args.out)
+    if args.overwrite and out.exists():
+        import shutil
+
+        shutil.rmtree(out)
+    ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
+    setup = load_setup(args.params, ov)
+    custom = run_metadata(setup, "pendulum", {"theta0_deg": repr(args.theta0), "transport": "dds"})
+    prio = {"plant_sim": args.rt_priority, "force_servo": args.rt_priority}
+    res = launch(
+        out,
+        SIM_GRAPH,
+        args.duration,
+        ov,
+        custom,
+        args.params,
+        rt_priority=prio,
+        say=lambda text: console.print(text),
+    )
+    return _report_launch(res, summarize, args, expected_nodes=[n for n, *_ in SIM_GRAPH])
+
+
+def _report_launch(
+    res: Any, summarize: Any, args: argparse.Namespace, expected_nodes: list[str]
+) -> int:
+    summary: dict[str, Any] = {}
+    if (res.bag / "metadata.yaml").is_file():
+        try:
+            summary = summarize(res.bag)
+        except ValueError as exc:
+            console.print(f"[red]bag without samples: {exc}[/red]")
+    plant = res.stats.get(expected_nodes[-1], {})
+    for key in ("latency_p50_us", "latency_p99_us", "latency_max_us", "late_fraction"):
+        summary[key] = plant.get(key)
+    summary["period_jitter_p99_us"] = {
+        n: s.get("period_jitter_p99_us") for n, s in res.stats.items()
+    }
+    summary["cpu_percent"] = {n: round(v, 1) for n, v in res.cpu_percent.items()}
+    summary["plant_ticks"] = plant.get("plant_ticks", plant.get("ticks"))
+    summary["expected_samples"] = round(args.duration * load_setup(args.params).rate_hz)
+    summary["exit_message"] = res.message
+    summary["realtime_factor"] = 1.0
+    (res.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print_summary(summary, f"hydro launch {args.target} (DDS, one process per node)")
+        table = Table(title="timing")
+        for col in ("node", "period jitter p99 [us]", "cpu [%]"):
+            table.add_column(col, justify="right")
+        for n in expected_nodes:
+            table.add_row(
+                n, _fmt(summary["period_jitter_p99_us"].get(n)), _fmt(summary["cpu_percent"].get(n))
+            )
+        Console().print(table)
+        console.print(
+            f"latency p50/p99/max [us]: {_fmt(summary['latency_p50_us'])} / "
+            f"{_fmt(summary['latency_p99_us'])} / {_fmt(summary['latency_max_us'])}"
+            f", late_fraction {_fmt(summary['late_fraction'])}"
+        )
+        console.print(
+            f"bag: {res.bag}\nlogs: {res.out / 'logs'}\nsummary: {res.out / 'summary.json'}"
+        )
+    if res.exit_code:
+        console.print(f"[red]{res.message}[/red]")
+    return res.exit_code
+
+
+def cmd_launch_rig(args: argparse.Namespace) -> int:
+    console.print("[red]hydro launch rig needs the CAN driver (not installed in this build)[/red]")
+    return 2
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``hydro`` (all subcommands)."""
     parser = argparse.ArgumentParser(
@@ -321,6 +401,26 @@ def build_parser() -> argparse.ArgumentParser:
             )
             q.set_defaults(func=cmd_sim_pendulum)
         _add_setup_args(q)
+
+    p = sub.add_parser("launch", help="the node graph as separate processes over DDS")
+    p.add_argument("target", choices=("sim", "rig"), help="sim: SIL plant; rig: CAN driver")
+    p.add_argument(
+        "--duration", type=float, default=None, help="run this long [s] (default: until Ctrl-C)"
+    )
+    p.add_argument("--out", required=True, help="output directory (bag, logs, summary)")
+    p.add_argument("--servo", choices=SERVO_KINDS, default="proposed")
+    p.add_argument("--theta0", type=float, default=-16.0, help="initial pendulum angle [deg]")
+    p.add_argument("--law", choices=BALANCER_LAWS, default=None, help="balancer law")
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=30,
+        help="SCHED_FIFO priority of plant and servo (0: none)",
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    _add_setup_args(p)
+    p.set_defaults(func=cmd_launch)
 
     p = sub.add_parser("results", help="paper vs SIL: both servos, both experiments, sweep")
     p.add_argument("--out", default="runs/results", help="output directory (replaced)")

@@ -48,6 +48,7 @@ class BalancerNode(Node):
     """Computes ``F^d`` on every joint-state sample."""
 
     NAME = "balancer"
+    TICK_DIVIDER = 2  # event-driven: the tick is a watchdog, 500 Hz is plenty
     SPECS = (*COMMON_SPECS, *NOMINAL_SPECS, *MECHANISM_SPECS, *BALANCER_SPECS)
 
     def __init__(self, params: Mapping[str, Any]) -> None:
@@ -80,9 +81,9 @@ class BalancerNode(Node):
     def setup(self, ctx: Context) -> None:
         self._pub = ctx.publisher(T.FORCE_REF)
         self._diag = ctx.publisher(T.DIAGNOSTICS)
+        ctx.subscribe(T.CAP_PRESSURE, self._on_cap, wake=False)
+        ctx.subscribe(T.ROD_PRESSURE, self._on_rod, wake=False)
         ctx.subscribe(T.JOINT_STATES, self._on_js)
-        ctx.subscribe(T.CAP_PRESSURE, self._on_cap)
-        ctx.subscribe(T.ROD_PRESSURE, self._on_rod)
 
     def _on_cap(self, msg: Any) -> None:
         self._cap = float(msg.fluid_pressure)

@@ -10,6 +10,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
+
 from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, NominalParams
 from hydro_runtime import messages as m
 from hydro_runtime import topics as T
@@ -47,6 +49,7 @@ class PlantNode(Node):
         self.late_ticks = 0
         self.ticks = 0
         self._cmd_this_tick = False
+        self._latency_ns: list[int] = []  # sample stamp -> command arrival, system clock
 
     def setup(self, ctx: Context) -> None:
         self._pub_cap = ctx.publisher(T.CAP_PRESSURE)
@@ -59,7 +62,9 @@ class PlantNode(Node):
     def _on_command(self, msg: Any) -> None:
         assert self.ctx is not None
         u = float(msg.position[0]) if len(msg.position) else float("nan")
-        self.guard.command(u, m.stamp_ns(msg), self.ctx.monotonic_ns())
+        stamp = m.stamp_ns(msg)
+        self.guard.command(u, stamp, self.ctx.monotonic_ns())
+        self._latency_ns.append(self.ctx.now_ns() - stamp)
         self._cmd_this_tick = True
 
     def _on_estop(self, msg: Any) -> None:
@@ -113,7 +118,12 @@ class PlantNode(Node):
         )
 
     def summary(self) -> dict[str, Any]:
+        lat = np.asarray(self._latency_ns, dtype=float) / 1e3
         return {
+            "latency_p50_us": float(np.percentile(lat, 50)) if lat.size else None,
+            "latency_p99_us": float(np.percentile(lat, 99)) if lat.size else None,
+            "latency_max_us": float(lat.max()) if lat.size else None,
+            "late_fraction": self.late_ticks / max(1, self.ticks - 1),
             "plant_ticks": self.ticks,
             "late_ticks": self.late_ticks,
             "rejected_commands": self.guard.rejected,

@@ -139,6 +139,13 @@ class HydraulicPlant:
         self._noise = np.empty((0, 3))
         self._noise_i = 0
         self.reset()
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Run the compiled kernels once on a scratch state (loads numba's cache now,
+        not in the first real-time tick)."""
+        scratch = self.x.copy()
+        dyn.rk4_tick(scratch, 0.0, self.prm, self.locked, self.tick_s, 1)
 
     # --- state -----------------------------------------------------------------------
     @property

@@ -9,7 +9,6 @@ through ``rosbags`` (an independent reader).
 from __future__ import annotations
 
 import multiprocessing as mp
-import os
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -119,9 +118,9 @@ class BagWriter:
         self._opened = time.monotonic()
 
     def _finish_file(self) -> None:
+        # flushed to the OS: a killed process loses nothing of it (no fsync, which would
+        # stall the recorder for milliseconds; only a machine crash could lose it)
         self._writer.finish()
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
         self._fh.close()
         self._done.append(self._cur)
 

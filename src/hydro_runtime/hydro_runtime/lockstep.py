@@ -47,7 +47,8 @@ class _Ctx:
             raise TypeError(f"{topic.name}: {topic.msgtype} vs {self._g._types[topic.name]}")
         return _Pub(self._g, topic)
 
-    def subscribe(self, topic: Topic, callback: Callable[[Any], None]) -> None:
+    def subscribe(self, topic: Topic, callback: Callable[[Any], None], wake: bool = True) -> None:
+        del wake  # delivery is synchronous here
         self._g._subs[topic.name].append(callback)
 
     def log(self, level: str, text: str) -> None:

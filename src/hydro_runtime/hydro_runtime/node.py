@@ -40,8 +40,12 @@ class Context(Protocol):
     def publisher(self, topic: Topic) -> Publisher:
         """Declare a publisher."""
 
-    def subscribe(self, topic: Topic, callback: Callable[[Any], None]) -> None:
-        """Declare a subscription; ``callback(msg)`` runs in the node's thread."""
+    def subscribe(self, topic: Topic, callback: Callable[[Any], None], wake: bool = True) -> None:
+        """Declare a subscription; ``callback(msg)`` runs in the node's thread.
+
+        ``wake=False``: an arrival on this topic alone need not wake the node; it is
+        delivered with the next waking topic or tick (a hint for real-time transports).
+        """
 
     def log(self, level: str, text: str) -> None:
         """Log a line (``info``, ``warn``, ``error``)."""
@@ -52,6 +56,9 @@ class Node(ABC):
 
     NAME: ClassVar[str]
     SPECS: ClassVar[tuple[ParamSpec, ...]]
+    #: Event-driven nodes (they compute in their callbacks) tick only as a watchdog; a real-time
+    #: transport may then call ``tick`` every this many periods instead of every period.
+    TICK_DIVIDER: ClassVar[int] = 1
 
     def __init__(self, params: Mapping[str, Any]) -> None:
         self.params = dict(params)

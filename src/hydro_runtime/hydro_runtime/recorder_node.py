@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -20,6 +21,7 @@ class RecorderNode(Node):
     """Records ``topics`` (default: all of :data:`TOPICS`) into ``bag_path``."""
 
     NAME = "recorder"
+    TICK_DIVIDER = 2  # event-driven: the tick is a watchdog, 500 Hz is plenty
     SPECS = (
         *COMMON_SPECS,
         ParamSpec("bag_path", "str", "", "bag directory to create (must not exist)", default=""),
@@ -34,6 +36,9 @@ class RecorderNode(Node):
         ),
         ParamSpec("chunk_size_bytes", "int", "B", "MCAP chunk size", 1024, 2**26, default=65536),
         ParamSpec("writer_process", "bool", "", "write the MCAP in a child process", default=True),
+        ParamSpec(
+            "custom_data", "str", "", "JSON object stored in metadata.yaml custom_data", default=""
+        ),
     )
 
     def __init__(
@@ -43,14 +48,18 @@ class RecorderNode(Node):
         custom_data: Mapping[str, str] | None = None,
     ) -> None:
         super().__init__(params)
-        self.custom_data = dict(custom_data or {})
+        extra = json.loads(self.params["custom_data"]) if self.params["custom_data"] else {}
+        self.custom_data = {**{str(k): str(v) for k, v in extra.items()}, **(custom_data or {})}
         if not self.params["bag_path"]:
             raise ValueError("recorder: parameter 'bag_path' must name the bag directory")
         self.topics = list(topics)
         self.writer: BagWriter | BackgroundBagWriter | None = None
 
     def setup(self, ctx: Context) -> None:
-        cls = BackgroundBagWriter if self.params["writer_process"] else BagWriter
+        raw = getattr(ctx, "subscribe_raw", None)
+        # a child process is forked only where no middleware threads exist (lockstep)
+        use_child = self.params["writer_process"] and raw is None
+        cls = BackgroundBagWriter if use_child else BagWriter
         self.writer = cls(
             self.params["bag_path"],
             self.topics,
@@ -59,7 +68,20 @@ class RecorderNode(Node):
             custom_data=self.custom_data,
         )
         for topic in self.topics:
-            ctx.subscribe(topic, self._writer_for(ctx, topic))
+            if raw is not None:
+                # not latency-critical: read everything at the (watchdog) tick
+                raw(topic, self._raw_writer(topic.name), wake=False, depth=2000)
+            else:
+                ctx.subscribe(topic, self._writer_for(ctx, topic))
+
+    def _raw_writer(self, name: str) -> Callable[[bytes, int], None]:
+        writer = self.writer
+        assert writer is not None
+
+        def on_raw(data: bytes, t_ns: int) -> None:
+            writer.write(name, t_ns, bytes(data))
+
+        return on_raw
 
     def _writer_for(self, ctx: Context, topic: Topic) -> Callable[[Any], None]:
         writer = self.writer

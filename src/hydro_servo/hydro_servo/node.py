@@ -1,10 +1,13 @@
 """The force-servo node: pressures, piston position and ``F^d`` in, spool command out.
 
-It computes as soon as it holds a complete, consistent sample set (both pressures, the
-joint states and a force reference, all stamped with the same measurement time), so the
-command for sample ``k`` leaves with the stamp of sample ``k``. Its tick is a watchdog: when
-no complete set arrived within ``input_timeout_s`` it stops commanding (the valve side then
-goes safe) and says so on ``/diagnostics``.
+It computes as soon as it holds a complete sensor sample (both pressures and the joint
+states, all stamped with the same measurement time ``k``), with the newest force reference
+if that is at most ``input_timeout_s`` older than the sample (in lockstep it is always the
+reference computed from sample ``k``; over DDS it may be the one from ``k - 1``, which keeps
+the balancer out of the sensor-to-valve path). The command for sample ``k`` leaves with the
+stamp of sample ``k``. The tick is a watchdog: when no complete set arrived within
+``input_timeout_s`` the servo stops commanding (the valve side then goes safe) and says so
+on ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -12,6 +15,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
+
+import numpy as np
 
 from hydro_model import NOMINAL_SPECS, NominalParams, ParamSpec
 from hydro_model.nominal import SPOOL_LIMIT_SPEC, TR_SPEC
@@ -49,6 +54,7 @@ class ServoNode(Node):
     """Runs :class:`~hydro_servo.servo.ForceServo` on the rig's topics."""
 
     NAME = "force_servo"
+    TICK_DIVIDER = 2  # event-driven: the tick is a watchdog, 500 Hz is plenty
     SPECS = (*COMMON_SPECS, *NOMINAL_SPECS, *SERVO_SPECS)
 
     def __init__(self, params: Mapping[str, Any]) -> None:
@@ -70,78 +76,97 @@ class ServoNode(Node):
         )
         self.timeout_ns = round(p["input_timeout_s"] * 1e9)
         self.enable_ns = round(p["enable_after_s"] * 1e9)
-        self._cap: tuple[int, float] | None = None
-        self._rod: tuple[int, float] | None = None
-        self._piston: tuple[int, float] | None = None
+        self._pending: dict[int, list[float]] = {}  # stamp -> [p+, p-, s]
+        self.skipped_incomplete = 0
+        self.skipped_stale_ref = 0
         self._ref: tuple[int, float] | None = None
         self._done_stamp = -1
         self._last_cmd_mono = 0
         self._enabled = False  # filters initialised
+        self._first_stamp: int | None = None
         self.state = "waiting for inputs"
         self._last_state = ""
         self.commands = 0
         self.saturated = 0
         self.dropped = 0
+        self._age_ns: list[int] = []  # sample stamp -> command sent, system clock
 
     def setup(self, ctx: Context) -> None:
         self._pub = ctx.publisher(T.VALVE_COMMAND)
         self._diag = ctx.publisher(T.DIAGNOSTICS)
-        ctx.subscribe(T.CAP_PRESSURE, self._on_cap)
-        ctx.subscribe(T.ROD_PRESSURE, self._on_rod)
+        # the plant publishes cap, rod, then joint states: the last one wakes the servo
+        ctx.subscribe(T.CAP_PRESSURE, self._on_cap, wake=False)
+        ctx.subscribe(T.ROD_PRESSURE, self._on_rod, wake=False)
+        ctx.subscribe(T.FORCE_REF, self._on_ref, wake=False)
         ctx.subscribe(T.JOINT_STATES, self._on_js)
-        ctx.subscribe(T.FORCE_REF, self._on_ref)
         self._last_cmd_mono = ctx.monotonic_ns()
 
-    # --- inputs: keep the latest finite value of each, then try to compute ------------
-    def _take(self, value: float, stamp: int) -> tuple[int, float] | None:
+    # --- inputs: gather each sample's three parts by stamp, compute when complete -----
+    def _part(self, stamp: int, index: int, value: float) -> None:
         if not math.isfinite(value):
             self.dropped += 1
-            return None
-        return stamp, value
+            return
+        if stamp <= self._done_stamp:
+            return  # older than what was already computed
+        parts = self._pending.setdefault(stamp, [math.nan, math.nan, math.nan])
+        parts[index] = value
+        if not any(math.isnan(x) for x in parts):
+            self._compute(stamp, parts)
 
     def _on_cap(self, msg: Any) -> None:
-        self._cap = self._take(float(msg.fluid_pressure), m.stamp_ns(msg)) or self._cap
-        self._try()
+        self._part(m.stamp_ns(msg), 0, float(msg.fluid_pressure))
 
     def _on_rod(self, msg: Any) -> None:
-        self._rod = self._take(float(msg.fluid_pressure), m.stamp_ns(msg)) or self._rod
-        self._try()
+        self._part(m.stamp_ns(msg), 1, float(msg.fluid_pressure))
 
     def _on_js(self, msg: Any) -> None:
-        s = float(msg.position[0]) if len(msg.position) else float("nan")
-        self._piston = self._take(s, m.stamp_ns(msg)) or self._piston
-        self._try()
+        s = float(msg.position[0]) if len(msg.position) else math.nan
+        self._part(m.stamp_ns(msg), 2, s if math.isfinite(s) else math.inf)
 
     def _on_ref(self, msg: Any) -> None:
-        self._ref = self._take(float(msg.wrench.force.x), m.stamp_ns(msg)) or self._ref
-        self._try()
+        f = float(msg.wrench.force.x)
+        if not math.isfinite(f):
+            self.dropped += 1
+            return
+        self._ref = (m.stamp_ns(msg), f)
 
-    def _try(self) -> None:
-        if self._cap is None or self._rod is None or self._piston is None or self._ref is None:
+    def _compute(self, stamp: int, parts: list[float]) -> None:
+        older = [k for k in self._pending if k <= stamp]
+        self.skipped_incomplete += len(older) - 1
+        for old in older:
+            del self._pending[old]
+        if not math.isfinite(parts[2]):
+            self.dropped += 1
             return
-        stamp = self._cap[0]
-        if not (stamp == self._rod[0] == self._piston[0] == self._ref[0]) or (
-            stamp <= self._done_stamp
-        ):
-            return
+        if self._first_stamp is None:
+            self._first_stamp = stamp  # the control-start delay counts from the first sample
+        disabled = stamp - self._first_stamp < self.enable_ns
+        ref_ok = self._ref is not None and stamp - self._ref[0] <= self.timeout_ns
+        if not ref_ok and not disabled:
+            self.skipped_stale_ref += 1
+            return  # no fresh reference: stop commanding, the watchdog reports it
         self._done_stamp = stamp
         assert self.ctx is not None
-        now = self.ctx.now_ns()
-        s_m, f_ref = self._piston[1], self._ref[1]
-        if not self._enabled:
-            # the filters run from the first sample on, so a reference step that coincides
-            # with the start of control reaches the feedforward as a step
-            self.servo.reset(f_ref, s_m)
-            self._enabled = True
-        out = self.servo.update(f_ref, s_m, self._cap[1], self._rod[1])
-        if now < self.enable_ns:
+        p_cap, p_rod, s_m = parts
+        out = None
+        if ref_ok:
+            assert self._ref is not None
+            f_ref = self._ref[1]
+            if not self._enabled:
+                # the filters run from the first sample on, so a reference step that
+                # coincides with the start of control reaches the feedforward as a step
+                self.servo.reset(f_ref, s_m)
+                self._enabled = True
+            out = self.servo.update(f_ref, s_m, p_cap, p_rod)
+        if disabled or out is None:
             u = 0.0
-            self.state = f"disabled until t = {self.enable_ns / 1e9:g} s"
+            self.state = f"disabled for the first {self.enable_ns / 1e9:g} s"
         else:
             u = out.u_m
             self.saturated += out.saturated
             self.state = "ok"
         self._pub.publish(m.joint_state(stamp, ("valve_spool",), (u,)))
+        self._age_ns.append(self.ctx.now_ns() - stamp)
         self.commands += 1
         self._last_cmd_mono = self.ctx.monotonic_ns()
 
@@ -170,10 +195,15 @@ class ServoNode(Node):
             )
 
     def summary(self) -> dict[str, Any]:
+        age = np.asarray(self._age_ns, dtype=float) / 1e3
         return {
             "servo_commands": self.commands,
             "servo_saturated": self.saturated,
             "servo_dropped_non_finite": self.dropped,
+            "servo_skipped_incomplete": self.skipped_incomplete,
+            "servo_skipped_stale_ref": self.skipped_stale_ref,
+            "servo_compute_age_p50_us": float(np.percentile(age, 50)) if age.size else None,
+            "servo_compute_age_p99_us": float(np.percentile(age, 99)) if age.size else None,
         }
 
 

@@ -22,9 +22,9 @@ from hydro_runtime.recorder_node import RecorderNode
 
 from ..analysis import load_series, summarize
 from ..plots import run_figures
-from ..setups import NODE_CLASSES, load_setup
+from ..setups import NODE_CLASSES, Setup, load_setup
 
-__all__ = ["ExperimentResult", "run_pendulum", "run_step"]
+__all__ = ["ExperimentResult", "pendulum_overrides", "run_metadata", "run_pendulum", "run_step"]
 
 CONTROL_START_S = 0.1  # the paper: control starts at t = 0.1 s
 
@@ -46,6 +46,34 @@ def _merge(
     for node, vals in b.items():
         out.setdefault(node, {}).update(vals)
     return out
+
+
+def run_metadata(setup: Setup, experiment: str, extra: Mapping[str, str]) -> dict[str, str]:
+    """What a bag's ``custom_data`` records about its run (``hydro analyze`` reads it)."""
+    v = setup.values
+    return {
+        "experiment": experiment,
+        "servo": v["force_servo"]["servo"],
+        "rate_hz": repr(setup.rate_hz),
+        "cap_area_m2": repr(v["plant_sim"]["cap_area_m2"]),
+        "rod_area_m2": repr(v["plant_sim"]["rod_area_m2"]),
+        "control_start_s": repr(v["force_servo"]["enable_after_s"]),
+        "balancer_law": v["balancer"]["law"],
+        "angle_limit_deg": repr(v["balancer"]["angle_limit_deg"]),
+        "params_file": str(setup.path),
+        **extra,
+    }
+
+
+def pendulum_overrides(servo: str, theta0_deg: float, law: str | None) -> dict[str, dict[str, Any]]:
+    """Parameter overrides of the paper's pendulum run."""
+    base: dict[str, dict[str, Any]] = {
+        "plant_sim": {"initial_pendulum_rad": math.radians(theta0_deg)},
+        "force_servo": {"servo": servo, "enable_after_s": CONTROL_START_S},
+    }
+    if law:
+        base["balancer"] = {"law": law}
+    return base
 
 
 def _set_custom(bag: Path, values: Mapping[str, str]) -> None:
@@ -76,16 +104,7 @@ def _run(
     out.mkdir(parents=True, exist_ok=True)
     setup = load_setup(params, _merge(overrides, {"recorder": {"bag_path": str(bag)}}))
     v = setup.values
-    custom = {
-        "experiment": experiment,
-        "servo": v["force_servo"]["servo"],
-        "rate_hz": repr(setup.rate_hz),
-        "cap_area_m2": repr(v["plant_sim"]["cap_area_m2"]),
-        "rod_area_m2": repr(v["plant_sim"]["rod_area_m2"]),
-        "control_start_s": repr(v["force_servo"]["enable_after_s"]),
-        "params_file": str(setup.path),
-        **extra_custom,
-    }
+    custom = run_metadata(setup, experiment, extra_custom)
     nodes = [
         NODE_CLASSES["plant_sim"](v["plant_sim"]),
         NODE_CLASSES[reference_node](v[reference_node]),

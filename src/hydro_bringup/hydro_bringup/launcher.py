@@ -1,0 +1,229 @@
+"""``hydro launch``: every node in its own process over DDS, a recorder, one supervisor.
+
+The supervisor writes one params file for the run (the rig's plus the run's overrides),
+starts the recorder and controllers first and the plant (or CAN driver) last, once every
+writer and reader has matched its peers, so the bag holds every sample. Ctrl-C or SIGTERM
+stops all nodes and finalises the bag; a node that dies stops the rest, and the exit
+message names it and its exit code.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import psutil
+import yaml
+
+from .setups import load_setup
+
+__all__ = ["LaunchResult", "NodeProc", "launch"]
+
+
+@dataclass
+class NodeProc:
+    """A node process of the run."""
+
+    name: str
+    executable: str
+    env: dict[str, str]
+    proc: subprocess.Popen[bytes] | None = None
+    ps: psutil.Process | None = None
+    cpu_s: float = 0.0
+    cpu_at_start: float = 0.0
+    started: float = 0.0
+    ended: float = 0.0
+    log: Path | None = None
+
+
+@dataclass
+class LaunchResult:
+    """How the run ended and where it wrote."""
+
+    exit_code: int
+    message: str
+    out: Path
+    bag: Path
+    stats: dict[str, dict[str, Any]] = field(default_factory=dict)
+    cpu_percent: dict[str, float] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+
+def _exe(name: str) -> str:
+    cand = Path(sys.executable).with_name(name)
+    return str(cand) if cand.exists() else name
+
+
+def _write_params(path: Path, values: Mapping[str, Mapping[str, Any]]) -> None:
+    doc = {node: {"ros__parameters": dict(v)} for node, v in values.items()}
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+
+
+def launch(
+    out: Path,
+    nodes: Sequence[tuple[str, str, str]],
+    duration_s: float | None,
+    overrides: Mapping[str, Mapping[str, Any]],
+    custom: Mapping[str, str],
+    params: Path | None = None,
+    on_start: Callable[[list[NodeProc]], None] | None = None,
+    say: Callable[[str], None] = print,
+    rt_priority: Mapping[str, int] | None = None,
+    cpus: Mapping[str, str] | None = None,
+) -> LaunchResult:
+    """Run ``nodes`` (name, executable, peers to wait for), the last one started last.
+
+    Stops after ``duration_s`` (or on SIGINT/SIGTERM); returns the exit code and figures.
+    """
+    out = Path(out)
+    bag = out / "bag"
+    if bag.exists():
+        raise FileExistsError(f"{bag} exists; choose another --out or remove it")
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    (out / "stats").mkdir(parents=True, exist_ok=True)
+    ov = {k: dict(v) for k, v in overrides.items()}
+    ov.setdefault("recorder", {}).update(
+        {"bag_path": str(bag), "writer_process": False, "custom_data": json.dumps(dict(custom))}
+    )
+    setup = load_setup(params, ov)
+    run_params = out / "params.yaml"
+    _write_params(run_params, setup.values)
+    procs: list[NodeProc] = []
+    rt_priority = dict(rt_priority or {})
+    cpus = dict(cpus or {})
+    stop = {"flag": False}
+
+    def on_signal(*_: Any) -> None:
+        stop["flag"] = True
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    code, message = 0, "finished"
+    t_start = time.monotonic()
+    try:
+        for i, (name, exe, wait) in enumerate(nodes):
+            clock = i == len(nodes) - 1  # the last node drives time and ends the run
+            env = dict(
+                os.environ,
+                HYDRO_TRANSPORT="dds",
+                HYDRO_WAIT=wait,
+                HYDRO_DURATION_S=str(duration_s) if clock and duration_s else "",
+                HYDRO_RT_PRIORITY=str(rt_priority.get(name, 0)),
+                HYDRO_CPUS=cpus.get(name, ""),
+                HYDRO_STATS_FILE=str(out / "stats" / f"{name}.json"),
+            )
+            np_ = NodeProc(name, _exe(exe), env, log=out / "logs" / f"{name}.log")
+            fh = np_.log.open("wb")
+            np_.proc = subprocess.Popen(
+                [
+                    np_.executable,
+                    "--ros-args",
+                    "--params-file",
+                    str(run_params),
+                    "-r",
+                    f"__node:={name}",
+                ],
+                env=env,
+                stdout=fh,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+            np_.ps = psutil.Process(np_.proc.pid)
+            np_.started = time.monotonic()
+            procs.append(np_)
+        if on_start:
+            on_start(procs)
+        # wait until the last node (the plant) says it is ready: then the clock runs
+        ready_by = time.monotonic() + 60.0
+        last = procs[-1]
+        while not _ready(last) and time.monotonic() < ready_by and not stop["flag"]:
+            dead = _first_dead(procs)
+            if dead:
+                break
+            time.sleep(0.02)
+        say(f"all {len(procs)} nodes running")
+        for p in procs:
+            p.cpu_at_start = _cpu(p)
+            p.started = time.monotonic()
+        while not stop["flag"]:
+            dead = _first_dead(procs)
+            if dead is not None:
+                rc = dead.proc.returncode if dead.proc else -1
+                if dead is last and rc == 0 and duration_s is not None:
+                    break  # the clock node ran its duration
+                code = 1
+                message = f"node '{dead.name}' exited with code {rc}; stopping the others"
+                break
+            for p in procs:
+                _sample_cpu(p)
+            time.sleep(0.01)
+        if stop["flag"]:
+            message = "interrupted: stopping all nodes"
+    finally:
+        # plant first (it stops the clock), the recorder last so it sees everything
+        for p in procs[::-1]:
+            _sample_cpu(p)
+            p.ended = time.monotonic()
+            if p.proc and p.proc.poll() is None:
+                p.proc.send_signal(signal.SIGTERM)
+                try:
+                    p.proc.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    p.proc.kill()
+                    p.proc.wait()
+        for s, h in old.items():
+            signal.signal(s, h)
+    wall = time.monotonic() - t_start
+    stats = {}
+    for p in procs:
+        f = out / "stats" / f"{p.name}.json"
+        if f.is_file():
+            stats[p.name] = json.loads(f.read_text())
+    cpu = {
+        p.name: 100.0 * (p.cpu_s - p.cpu_at_start) / max(1e-9, p.ended - p.started) for p in procs
+    }
+    return LaunchResult(code, message, out, bag, stats, cpu, wall)
+
+
+def _ready(p: NodeProc) -> bool:
+    return p.log is not None and p.log.is_file() and b"ready" in p.log.read_bytes()
+
+
+def _first_dead(procs: Sequence[NodeProc]) -> NodeProc | None:
+    for p in procs:
+        if p.proc is not None and p.proc.poll() is not None:
+            return p
+    return None
+
+
+def _cpu(p: NodeProc) -> float:
+    try:
+        if p.ps is not None:
+            t = p.ps.cpu_times()
+            return float(t.user + t.system)
+    except psutil.Error:
+        pass
+    return p.cpu_s
+
+
+def _sample_cpu(p: NodeProc) -> None:
+    p.cpu_s = max(p.cpu_s, _cpu(p))
+
+
+SIM_GRAPH: tuple[tuple[str, str, str], ...] = (
+    ("recorder", "recorder", ""),
+    ("balancer", "balancer", "w:/servo/force_ref=2;r:/rig/joint_states=1"),
+    ("force_servo", "force_servo", "w:/valve/command=2;r:/rig/pressure/cap=1;r:/servo/force_ref=1"),
+    (
+        "plant_sim",
+        "plant_sim",
+        "w:/rig/pressure/cap=3;w:/rig/pressure/rod=3;w:/rig/joint_states=3;r:/valve/command=1",
+    ),
+)

@@ -1,0 +1,282 @@
+"""Run one node in its own process over Cyclone DDS, in real time.
+
+Writers send the node's messages as plain CDR (the same bytes the recorder and rosbags
+produce) through ``ddspy_write``; readers take raw samples and decode them with rosbags,
+so the Python IDL machinery is only used to register types. The loop waits on a WaitSet
+until data arrives or the next tick is due; ticks follow absolute deadlines on the
+monotonic clock (drift-free); a late tick still runs (ticks catch up), and only a node
+more than 100 periods behind skips ahead and counts the ticks it lost.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from cyclonedds._clayer import ddspy_take, ddspy_write
+from cyclonedds.core import (
+    InstanceState,
+    Policy,
+    Qos,
+    ReadCondition,
+    SampleState,
+    ViewState,
+    WaitSet,
+)
+from cyclonedds.domain import DomainParticipant
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic as DdsTopic
+from cyclonedds.util import duration
+
+from ..cdr import encoder_for
+from ..messages import deserialize
+from ..node import Node
+from ..topics import Qos as RosQos
+from ..topics import Topic
+from .config import apply_default_config
+from .idl import dds_topic_name, idl_type
+
+__all__ = ["DdsTransport", "LoopStats", "dds_qos"]
+
+_MASK = SampleState.Any | ViewState.Any | InstanceState.Any
+_MAX_CATCH_UP = 100  # periods
+
+
+def dds_qos(q: RosQos) -> Qos:
+    """ROS QoS mapped one to one (plus XCDR1 data representation, as rmw_cyclonedds)."""
+    return Qos(
+        Policy.Reliability.Reliable(duration(milliseconds=100))
+        if q.reliable
+        else Policy.Reliability.BestEffort,
+        Policy.History.KeepLast(q.depth),
+        Policy.Durability.TransientLocal if q.transient_local else Policy.Durability.Volatile,
+        Policy.DataRepresentation(use_cdrv0_representation=True),
+    )
+
+
+@dataclass
+class LoopStats:
+    """Timing of the tick loop (monotonic clock)."""
+
+    ticks: int = 0
+    skipped: int = 0
+    jitter_ns: list[int] = field(default_factory=list)
+
+    def summary(self) -> dict[str, Any]:
+        """Percentiles in microseconds."""
+        import numpy as np
+
+        j = np.asarray(self.jitter_ns, dtype=float) / 1e3
+        return {
+            "ticks": self.ticks,
+            "skipped_ticks": self.skipped,
+            "period_jitter_p50_us": float(np.percentile(j, 50)) if j.size else math.nan,
+            "period_jitter_p99_us": float(np.percentile(j, 99)) if j.size else math.nan,
+            "period_jitter_max_us": float(j.max()) if j.size else math.nan,
+        }
+
+
+class _Pub:
+    def __init__(self, writer: DataWriter, topic: Topic) -> None:
+        self.topic = topic
+        self._ref = writer._ref
+        self._encode = encoder_for(topic.msgtype)
+        self.writer = writer
+
+    def publish(self, msg: Any) -> None:
+        data = self._encode(msg)
+        pad = -len(data) % 4
+        ret = ddspy_write(self._ref, data + b"\0" * pad if pad else data)
+        if ret < 0:
+            raise RuntimeError(f"DDS write on {self.topic.name} failed ({ret})")
+
+
+def _realtime_priority(name: str) -> None:
+    """CPU affinity ``HYDRO_CPUS`` and SCHED_FIFO at ``HYDRO_RT_PRIORITY``, where set."""
+    cpus = os.environ.get("HYDRO_CPUS")
+    if cpus:
+        try:
+            os.sched_setaffinity(0, {int(c) for c in cpus.split(",")})
+        except (OSError, ValueError) as exc:
+            print(f"[warn] [{name}] CPU affinity {cpus} not set: {exc}", flush=True)
+    prio = int(os.environ.get("HYDRO_RT_PRIORITY", "0"))
+    if prio <= 0:
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+    except (PermissionError, OSError) as exc:
+        print(f"[warn] [{name}] real-time priority {prio} not granted: {exc}", flush=True)
+
+
+class DdsTransport:
+    """One participant, the node's readers and writers, and its real-time loop."""
+
+    def __init__(
+        self, node: Node, domain_id: int = 0, remaps: dict[str, str] | None = None
+    ) -> None:
+        apply_default_config()
+        # before the participant exists, so that Cyclone's receive threads inherit it
+        _realtime_priority(node.NAME)
+        self.node = node
+        self.remaps = dict(remaps or {})
+        self.dp = DomainParticipant(domain_id)
+        self.waitset = WaitSet(self.dp)
+        self._topics: dict[str, DdsTopic] = {}
+        self._readers: list[tuple[DataReader, Topic, list[Callable[[Any], None]], bool]] = []
+        self.writers: list[DataWriter] = []
+        self._writer_topics: list[str] = []
+        self._conditions: list[ReadCondition] = []
+        self.stats = LoopStats()
+        self._stop = False
+        self._in_tick = False
+        self._tick_time_ns = 0
+        node.attach(self)
+
+    # --- Context ------------------------------------------------------------------------
+    def now_ns(self) -> int:
+        """System time; during a tick, the tick's scheduled time (evenly spaced stamps)."""
+        return self._tick_time_ns if self._in_tick else time.time_ns()
+
+    def monotonic_ns(self) -> int:
+        return time.monotonic_ns()
+
+    def log(self, level: str, text: str) -> None:
+        print(f"[{level}] [{self.node.NAME}] {text}", flush=True)
+
+    def _name(self, topic: Topic) -> str:
+        return dds_topic_name(self.remaps.get(topic.name, topic.name))
+
+    def _topic(self, topic: Topic) -> DdsTopic:
+        name = self._name(topic)
+        if name not in self._topics:
+            self._topics[name] = DdsTopic(self.dp, name, idl_type(topic.msgtype))
+        return self._topics[name]
+
+    def publisher(self, topic: Topic) -> _Pub:
+        w = DataWriter(self.dp, self._topic(topic), dds_qos(topic.qos))
+        self.writers.append(w)
+        self._writer_topics.append(topic.name)
+        return _Pub(w, topic)
+
+    def subscribe(self, topic: Topic, callback: Callable[[Any], None], wake: bool = True) -> None:
+        self._add_reader(topic, callback, raw=False, wake=wake)
+
+    def subscribe_raw(
+        self, topic: Topic, callback: Callable[[bytes, int], None], wake: bool = True,
+        depth: int | None = None,
+    ) -> None:
+        """Deliver ``(cdr_bytes, receive_time_ns)`` without decoding (the recorder).
+
+        ``depth`` overrides the reader's history depth (not an RxO policy): a recorder
+        that may stall on disk keeps a deeper queue.
+        """
+        self._add_reader(topic, callback, raw=True, wake=wake, depth=depth)
+
+    def _add_reader(
+        self, topic: Topic, callback: Callable[..., None], raw: bool, wake: bool,
+        depth: int | None = None,
+    ) -> None:
+        qos = topic.qos if depth is None else RosQos(topic.qos.reliable, depth,
+                                                     topic.qos.transient_local)
+        r = DataReader(self.dp, self._topic(topic), dds_qos(qos))
+        if wake:
+            self._conditions.append(ReadCondition(r, _MASK))
+            self.waitset.attach(self._conditions[-1])
+        self._readers.append((r, topic, [callback], raw))
+
+    # --- running ------------------------------------------------------------------------
+    def matched(self) -> dict[str, int]:
+        """Matched peers per endpoint: ``w:/topic`` (readers seen), ``r:/topic`` (writers)."""
+        out = {
+            f"w:{t}": len(w.get_matched_subscriptions())
+            for t, w in zip(self._writer_topics, self.writers, strict=True)
+        }
+        out.update({f"r:{t.name}": len(r.get_matched_publications()) for r, t, *_ in self._readers})
+        return out
+
+    def wait_for_peers(self, wanted: dict[str, int], timeout_s: float) -> bool:
+        """Block until each endpoint in ``wanted`` (``w:/topic`` or ``r:/topic``) has as
+        many matched peers as asked."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            have = self.matched()
+            if all(have.get(k, 0) >= n for k, n in wanted.items()):
+                return True
+            time.sleep(0.005)
+        return False
+
+    def _drain(self) -> int:
+        n = 0
+        for reader, topic, callbacks, raw in self._readers:
+            samples = ddspy_take(reader._ref, _MASK, 64)
+            if isinstance(samples, int):
+                continue
+            for data, info in samples:
+                if not info.valid_data:
+                    continue
+                n += 1
+                if raw:
+                    now = time.time_ns()
+                    for cb in callbacks:
+                        cb(data, now)
+                else:
+                    msg = deserialize(data, topic.msgtype)
+                    for cb in callbacks:
+                        cb(msg)
+        return n
+
+    def stop(self, *_: Any) -> None:
+        """Ask the loop to finish (signal handler)."""
+        self._stop = True
+
+    def spin(self, duration_s: float | None = None) -> None:
+        """Tick at ``rate_hz`` until stopped (SIGINT/SIGTERM) or ``duration_s`` elapsed."""
+        signal.signal(signal.SIGTERM, self.stop)
+        signal.signal(signal.SIGINT, self.stop)
+        period = self.node.period_ns * self.node.TICK_DIVIDER
+        start = time.monotonic_ns()
+        epoch = time.time_ns() - start  # system time of a monotonic instant
+        end = start + round(duration_s * 1e9) if duration_s else None
+        deadline = start
+        tick = self.node.tick
+        stats = self.stats
+        try:
+            while not self._stop:
+                now = time.monotonic_ns()
+                if now >= deadline:
+                    late = now - deadline
+                    if late > _MAX_CATCH_UP * period:
+                        # hopelessly behind (suspended?): skip ahead, count what was lost
+                        skipped = late // period
+                        stats.skipped += int(skipped)
+                        deadline += skipped * period
+                    # a tick less than _MAX_CATCH_UP periods late still runs: time-driven
+                    # nodes (the plant) keep exactly rate x duration samples
+                    stats.jitter_ns.append(now - deadline)
+                    self._tick_time_ns = epoch + deadline
+                    self._in_tick = True
+                    try:
+                        tick()
+                    finally:
+                        self._in_tick = False
+                    stats.ticks += 1
+                    deadline += period
+                    if end is not None and now >= end:
+                        break
+                    self._drain()
+                    continue
+                wait = deadline - now
+                if wait > 50_000:
+                    if self._conditions:
+                        self.waitset.wait(duration(microseconds=(wait - 30_000) // 1000))
+                    else:  # nothing wakes this node: sleep to the tick
+                        time.sleep((wait - 30_000) / 1e9)
+                self._drain()
+        finally:
+            self.node.shutdown()
