@@ -16,7 +16,12 @@
   <exec_depend>hydro_can_driver</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-psutil</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+
+  <!-- from PyPI, not rosdep: rich (pinned in requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 

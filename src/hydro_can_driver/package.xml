@@ -12,10 +12,11 @@
   <exec_depend>hydro_runtime</exec_depend>
   <exec_depend>hydro_plant_sim</exec_depend>
   <exec_depend>python3-can</exec_depend>
-  <exec_depend>python3-cantools</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+
+  <!-- from PyPI, not rosdep: cantools (pinned in requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -18,6 +18,8 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
 
+  <!-- from PyPI, not rosdep: rosbags, mcap, cyclonedds, rich (pinned in requirements.txt) -->
+
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -344,6 +344,21 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
     return 2
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    from hydro_runtime.dds.replay import replay
+
+    bag = Path(args.bag)
+    if not (bag / "metadata.yaml").is_file():
+        console.print(f"[red]{bag} is not a rosbag2 directory (no metadata.yaml)[/red]")
+        return 2
+    with _progress() as prog:
+        task = prog.add_task(f"replaying {bag} at x{args.rate:g}", total=1.0)
+        n = replay(bag, args.rate, args.topics or None, args.wait,
+                   lambda x: prog.update(task, completed=x))
+    console.print(f"published {n} messages")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``hydro`` (all subcommands)."""
     parser = argparse.ArgumentParser(
@@ -421,6 +436,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     _add_setup_args(p)
     p.set_defaults(func=cmd_launch)
+
+    p = sub.add_parser("replay", help="republish a bag over DDS with its recorded timing")
+    p.add_argument("bag", help="rosbag2 directory")
+    p.add_argument("--rate", type=float, default=1.0, help="time scale (2 = twice as fast)")
+    p.add_argument("--topics", nargs="*", default=None, help="only these topics")
+    p.add_argument("--wait", type=float, default=2.0,
+                   help="wait up to this long [s] for subscribers before playing")
+    p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("results", help="paper vs SIL: both servos, both experiments, sweep")
     p.add_argument("--out", default="runs/results", help="output directory (replaced)")
