@@ -34,6 +34,10 @@
     spool_limit_m: 1.0e-3          # [assumed] +-1 mm spool travel: with Cc of Table II this is
                                    #   ~30 l/min at 3.5 MPa drop, a typical servo valve size
 
+    # --- safety, for whichever node drives the valve (plant_sim or can_driver) --------
+    safe_spool_m: 0.0              # [assumed] centred spool blocks both ports
+    command_timeout_s: 0.005       # [assumed] 5 missed ticks at 1 kHz -> safe state
+
     # --- mechanism (the paper: "given exactly in [20]", not in this paper) ----------
     piston_mass_kg: 0.5                 # [assumed] piston and rod
     link_length_m: 1.0                  # [assumed] l1: catching from -16 deg takes ~25 deg of joint
@@ -81,8 +85,6 @@ plant_sim:
     substeps: 10                        # [assumed] 100 us RK4 steps: same results as 50 us (README)
     initial_cap_pressure_pa: 2.9e+6      # [paper] p+(0) of the pendulum experiment
     initial_rod_pressure_pa: 3.7e+6      # [paper] p-(0)
-    safe_spool_m: 0.0                   # [assumed] centred spool blocks both ports
-    command_timeout_s: 0.005            # [assumed] 5 missed ticks at 1 kHz -> safe state
 
 force_servo:
   ros__parameters:
@@ -118,3 +120,18 @@ recorder:
     bag_path: ""                   # set per run (hydro sets it to OUT/bag)
     split_period_s: 1.0            # [assumed] one MCAP file a second: a kill loses at most 1 s
     chunk_size_bytes: 65536        # [assumed] small chunks (DESIGN.md, "Bags")
+
+can_driver:
+  ros__parameters:
+    can_interface: socketcan       # [assumed] the rig PC: SocketCAN on can0 at 1 Mbit/s
+    can_channel: can0
+    can_bitrate: 1000000
+    sensor_timeout_s: 0.003        # [assumed] 3 missed frames at 1 kHz -> device lost, valve safe
+    reconnect_period_s: 0.5
+    stamp_source: frame            # message stamps from the frames' (kernel) timestamps
+
+rig_emulator:
+  ros__parameters:
+    can_interface: virtual         # overridden per run: virtual (lockstep) or socketcand (hub)
+    can_channel: vcan0
+    jitter_us: 0.0                 # [assumed] real-time runs set 50 us of send jitter

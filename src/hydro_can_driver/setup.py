@@ -23,6 +23,7 @@ setup(
         "console_scripts": [
             "can_driver = hydro_can_driver.node:main",
             "rig_emulator = hydro_can_driver.emulator_node:main",
+            "can_hub = hydro_can_driver.hub:main",
         ],
     },
 )

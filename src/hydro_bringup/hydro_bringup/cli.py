@@ -353,8 +353,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return 2
     with _progress() as prog:
         task = prog.add_task(f"replaying {bag} at x{args.rate:g}", total=1.0)
-        n = replay(bag, args.rate, args.topics or None, args.wait,
-                   lambda x: prog.update(task, completed=x))
+        n = replay(
+            bag, args.rate, args.topics or None, args.wait, lambda x: prog.update(task, completed=x)
+        )
     console.print(f"published {n} messages")
     return 0
 
@@ -441,8 +442,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("bag", help="rosbag2 directory")
     p.add_argument("--rate", type=float, default=1.0, help="time scale (2 = twice as fast)")
     p.add_argument("--topics", nargs="*", default=None, help="only these topics")
-    p.add_argument("--wait", type=float, default=2.0,
-                   help="wait up to this long [s] for subscribers before playing")
+    p.add_argument(
+        "--wait",
+        type=float,
+        default=2.0,
+        help="wait up to this long [s] for subscribers before playing",
+    )
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("results", help="paper vs SIL: both servos, both experiments, sweep")

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hydro_can_driver.emulator_node import RigEmulatorNode
+from hydro_can_driver.node import CanDriverNode
 from hydro_model import NominalParams, ParamSpec
 from hydro_pendulum.node import BalancerNode
 from hydro_plant_sim.node import PlantNode
@@ -21,7 +23,16 @@ from hydro_servo.reference import ForceStepNode
 __all__ = ["NODE_CLASSES", "NODE_SPECS", "Setup", "default_params_file", "load_setup"]
 
 NODE_CLASSES: dict[str, type[Node]] = {
-    cls.NAME: cls for cls in (PlantNode, ServoNode, BalancerNode, ForceStepNode, RecorderNode)
+    cls.NAME: cls
+    for cls in (
+        PlantNode,
+        ServoNode,
+        BalancerNode,
+        ForceStepNode,
+        RecorderNode,
+        CanDriverNode,
+        RigEmulatorNode,
+    )
 }
 NODE_SPECS: dict[str, tuple[ParamSpec, ...]] = {n: c.SPECS for n, c in NODE_CLASSES.items()}
 
@@ -70,9 +81,10 @@ def load_setup(
 ) -> Setup:
     """Load and validate the whole file; ``overrides[node][key]`` replace values."""
     pf: ParamsFile = load_params_file(path or default_params_file())
-    pf.validate_all(NODE_SPECS)
+    extra = {n: c.PARAM_SECTIONS for n, c in NODE_CLASSES.items()}
+    pf.validate_all(NODE_SPECS, extra)
     values = {
-        node: pf.for_node(node, list(specs), (overrides or {}).get(node))
+        node: pf.for_node(node, list(specs), (overrides or {}).get(node), extra[node])
         for node, specs in NODE_SPECS.items()
     }
     return Setup(pf.path, values)

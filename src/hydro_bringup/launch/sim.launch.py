@@ -1,6 +1,6 @@
 """SIL graph: simulated plant, force servo, balancer and (optionally) the bag recorder.
 
-    ros2 launch hydro_bringup sim.launch.py servo:=proposed record:=true
+ros2 launch hydro_bringup sim.launch.py servo:=proposed record:=true
 """
 
 from pathlib import Path
@@ -17,23 +17,55 @@ def generate_launch_description():
     share = Path(get_package_share_directory("hydro_bringup"))
     params = LaunchConfiguration("params_file")
     servo = LaunchConfiguration("servo")
-    return LaunchDescription([
-        DeclareLaunchArgument("servo", default_value="proposed",
-                              description="force servo: proposed or conventional"),
-        DeclareLaunchArgument("params_file", default_value=str(share / "config" / "rig.yaml"),
-                              description="ROS 2 parameter file for every node"),
-        DeclareLaunchArgument("record", default_value="true",
-                              description="record the control topics to an MCAP bag"),
-        DeclareLaunchArgument("bag_path", default_value="hydro_sim_bag",
-                              description="bag directory (must not exist)"),
-        Node(package="hydro_plant_sim", executable="plant_sim", name="plant_sim",
-             parameters=[params]),
-        Node(package="hydro_pendulum", executable="balancer", name="balancer",
-             parameters=[params]),
-        Node(package="hydro_servo", executable="force_servo", name="force_servo",
-             parameters=[params, {"servo": servo}]),
-        Node(package="hydro_runtime", executable="recorder", name="recorder",
-             parameters=[params, {"bag_path": LaunchConfiguration("bag_path"),
-                                  "writer_process": False}],
-             condition=IfCondition(LaunchConfiguration("record"))),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "servo",
+                default_value="proposed",
+                description="force servo: proposed or conventional",
+            ),
+            DeclareLaunchArgument(
+                "params_file",
+                default_value=str(share / "config" / "rig.yaml"),
+                description="ROS 2 parameter file for every node",
+            ),
+            DeclareLaunchArgument(
+                "record",
+                default_value="true",
+                description="record the control topics to an MCAP bag",
+            ),
+            DeclareLaunchArgument(
+                "bag_path",
+                default_value="hydro_sim_bag",
+                description="bag directory (must not exist)",
+            ),
+            Node(
+                package="hydro_plant_sim",
+                executable="plant_sim",
+                name="plant_sim",
+                parameters=[params],
+            ),
+            Node(
+                package="hydro_pendulum",
+                executable="balancer",
+                name="balancer",
+                parameters=[params],
+            ),
+            Node(
+                package="hydro_servo",
+                executable="force_servo",
+                name="force_servo",
+                parameters=[params, {"servo": servo}],
+            ),
+            Node(
+                package="hydro_runtime",
+                executable="recorder",
+                name="recorder",
+                parameters=[
+                    params,
+                    {"bag_path": LaunchConfiguration("bag_path"), "writer_process": False},
+                ],
+                condition=IfCondition(LaunchConfiguration("record")),
+            ),
+        ]
+    )

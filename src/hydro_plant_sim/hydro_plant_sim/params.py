@@ -12,6 +12,7 @@ from typing import Any
 
 from hydro_model.nominal import SPOOL_LIMIT_SPEC
 from hydro_model.paramspec import ParamSpec
+from hydro_runtime.safety import SAFETY_SPECS
 
 __all__ = ["PLANT_SPECS", "PlantParams"]
 
@@ -76,9 +77,7 @@ PLANT_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("substeps", "int", "", "RK4 substeps per tick", 1, 1000),
     ParamSpec("initial_cap_pressure_pa", _F, "Pa", "p+ at t = 0", 0.0, 1e8),
     ParamSpec("initial_rod_pressure_pa", _F, "Pa", "p- at t = 0", 0.0, 1e8),
-    # safety (the valve side owns the safe state)
-    ParamSpec("safe_spool_m", _F, "m", "spool position commanded in the safe state", -1e-1, 1e-1),
-    ParamSpec("command_timeout_s", _F, "s", "a valve command older than this is stale", 1e-4, 10.0),
+    *SAFETY_SPECS,
 )
 
 

@@ -59,6 +59,9 @@ class Node(ABC):
     #: Event-driven nodes (they compute in their callbacks) tick only as a watchdog; a real-time
     #: transport may then call ``tick`` every this many periods instead of every period.
     TICK_DIVIDER: ClassVar[int] = 1
+    #: Further params-file sections this node reads before its own (the rig emulator reads
+    #: the SIL plant's ``plant_sim`` section: it is that plant behind a CAN bus).
+    PARAM_SECTIONS: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, params: Mapping[str, Any]) -> None:
         self.params = dict(params)

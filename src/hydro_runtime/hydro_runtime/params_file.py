@@ -63,17 +63,28 @@ class ParamsFile:
         self.sections = sections
 
     def for_node(
-        self, node: str, specs: Sequence[ParamSpec], overrides: Mapping[str, Any] | None = None
+        self,
+        node: str,
+        specs: Sequence[ParamSpec],
+        overrides: Mapping[str, Any] | None = None,
+        extra_sections: Sequence[str] = (),
     ) -> dict[str, Any]:
-        """Validated parameters of ``node``: wildcard values, then its own, then overrides."""
+        """Validated parameters of ``node``: wildcard values, then ``extra_sections`` (only
+        the keys ``node`` declares), then its own section, then overrides."""
         names = {s.name for s in specs}
         merged = {k: v for k, v in self.sections.get(WILDCARD, {}).items() if k in names}
+        for extra in extra_sections:
+            merged.update({k: v for k, v in self.sections.get(extra, {}).items() if k in names})
         merged.update(self.sections.get(node.lstrip("/"), {}))
         if overrides:
             merged.update(overrides)
         return validate_values(merged, specs, f"{self.path} [{node}]")
 
-    def validate_all(self, node_specs: Mapping[str, Iterable[ParamSpec]]) -> None:
+    def validate_all(
+        self,
+        node_specs: Mapping[str, Iterable[ParamSpec]],
+        extra_sections: Mapping[str, Sequence[str]] | None = None,
+    ) -> None:
         """Check every section: known node names only, every key declared somewhere."""
         all_names = {s.name for specs in node_specs.values() for s in specs}
         for section, values in self.sections.items():
@@ -90,7 +101,7 @@ class ParamsFile:
                     f"known: {', '.join(sorted(node_specs))}"
                 )
         for node, specs in node_specs.items():
-            self.for_node(node, list(specs))
+            self.for_node(node, list(specs), None, (extra_sections or {}).get(node, ()))
 
 
 def load_params_file(path: str | Path) -> ParamsFile:

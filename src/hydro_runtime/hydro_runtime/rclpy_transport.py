@@ -38,7 +38,8 @@ def _ros_qos(topic: Topic) -> Any:
         history=HistoryPolicy.KEEP_LAST,
         depth=q.depth,
         reliability=ReliabilityPolicy.RELIABLE if q.reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if q.transient_local
+        durability=DurabilityPolicy.TRANSIENT_LOCAL
+        if q.transient_local
         else DurabilityPolicy.VOLATILE,
     )
 
@@ -71,15 +72,28 @@ class _RclpyContext:
         del wake
         msgtype = topic.msgtype
         self.ros.create_subscription(
-            _ros_type(msgtype), topic.name,
-            lambda data: callback(deserialize(data, msgtype)), _ros_qos(topic), raw=True)
+            _ros_type(msgtype),
+            topic.name,
+            lambda data: callback(deserialize(data, msgtype)),
+            _ros_qos(topic),
+            raw=True,
+        )
 
-    def subscribe_raw(self, topic: Topic, callback: Callable[[bytes, int], None],
-                      wake: bool = True, depth: int | None = None) -> None:
+    def subscribe_raw(
+        self,
+        topic: Topic,
+        callback: Callable[[bytes, int], None],
+        wake: bool = True,
+        depth: int | None = None,
+    ) -> None:
         del wake, depth
         self.ros.create_subscription(
-            _ros_type(topic.msgtype), topic.name,
-            lambda data: callback(bytes(data), self.now_ns()), _ros_qos(topic), raw=True)
+            _ros_type(topic.msgtype),
+            topic.name,
+            lambda data: callback(bytes(data), self.now_ns()),
+            _ros_qos(topic),
+            raw=True,
+        )
 
     def log(self, level: str, text: str) -> None:
         getattr(self.ros.get_logger(), {"warn": "warning"}.get(level, level))(text)
@@ -93,8 +107,11 @@ def run_rclpy(cls: type[Node], argv: Sequence[str]) -> int:
     rclpy.init(args=["hydro", *argv])
     ros = rclpy.create_node(cls.NAME, automatically_declare_parameters_from_overrides=True)
     try:
-        values = {p.name: p.value for p in ros._parameters.values()
-                  if p.name in {s.name for s in cls.SPECS}}
+        values = {
+            p.name: p.value
+            for p in ros._parameters.values()
+            if p.name in {s.name for s in cls.SPECS}
+        }
         params = validate_values(values, cls.SPECS, f"node {ros.get_fully_qualified_name()}")
         node = cls(params)
     except (ParamError, ValueError) as exc:

@@ -4,7 +4,19 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["ValveGuard"]
+from hydro_model.paramspec import ParamSpec
+
+__all__ = ["SAFETY_SPECS", "ValveGuard"]
+
+#: Parameters of whichever node drives the valve (SIL plant or CAN driver).
+SAFETY_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "safe_spool_m", "float", "m", "spool position commanded in the safe state", -1e-1, 1e-1
+    ),
+    ParamSpec(
+        "command_timeout_s", "float", "s", "a valve command older than this is stale", 1e-4, 10.0
+    ),
+)
 
 
 class ValveGuard:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import uuid
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -96,6 +97,7 @@ def _run(
     params: Path | None,
     progress: Callable[[float], None] | None,
     extra_custom: Mapping[str, str],
+    valve_side: tuple[str, ...] = ("plant_sim",),
 ) -> ExperimentResult:
     out = Path(out)
     bag = out / "bag"
@@ -106,7 +108,7 @@ def _run(
     v = setup.values
     custom = run_metadata(setup, experiment, extra_custom)
     nodes = [
-        NODE_CLASSES["plant_sim"](v["plant_sim"]),
+        *(NODE_CLASSES[n](v[n]) for n in valve_side),
         NODE_CLASSES[reference_node](v[reference_node]),
         NODE_CLASSES["force_servo"](v["force_servo"]),
     ]
@@ -173,29 +175,22 @@ def run_pendulum(
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
     params: Path | None = None,
     progress: Callable[[float], None] | None = None,
+    via_can: bool = False,
 ) -> ExperimentResult:
-    """The paper's pendulum run: theta(0) = theta0, p+(0), p-(0) from the params file."""
-    base: dict[str, dict[str, Any]] = {
-        "plant_sim": {"initial_pendulum_rad": math.radians(theta0_deg)},
-        "force_servo": {"servo": servo, "enable_after_s": CONTROL_START_S},
-    }
-    if law:
-        base["balancer"] = {"law": law}
-    ov = _merge(base, overrides or {})
-    setup_law = law or (ov.get("balancer", {}).get("law"))
-    setup = load_setup(params, {k: v for k, v in ov.items() if k != "recorder"})
-    setup_law = setup_law or setup.values["balancer"]["law"]
-    return _run(
-        "pendulum",
-        "balancer",
-        out,
-        duration_s,
-        ov,
-        params,
-        progress,
-        {
-            "theta0_deg": repr(float(theta0_deg)),
-            "balancer_law": setup_law,
-            "angle_limit_deg": repr(setup.values["balancer"]["angle_limit_deg"]),
-        },
-    )
+    """The paper's pendulum run: theta(0) = theta0, p+(0), p-(0) from the params file.
+
+    ``via_can``: the emulated rig and the CAN driver on a python-can virtual bus instead of
+    the plant node (the whole CAN path, frames and DBC included, in lockstep).
+    """
+    ov = _merge(pendulum_overrides(servo, theta0_deg, law), overrides or {})
+    extra = {"theta0_deg": repr(float(theta0_deg))}
+    valve_side: tuple[str, ...] = ("plant_sim",)
+    if via_can:
+        channel = f"hydro-{uuid.uuid4().hex[:8]}"
+        bus = {"can_interface": "virtual", "can_channel": channel}
+        ov = _merge(ov, {"rig_emulator": {**bus, **ov.get("plant_sim", {})},
+                         "can_driver": {**bus, "stamp_source": "receive"}})
+        valve_side = ("rig_emulator", "can_driver")
+        extra["transport"] = "lockstep, CAN (virtual bus)"
+    return _run("pendulum", "balancer", out, duration_s, ov, params, progress, extra,
+                valve_side)

@@ -49,8 +49,10 @@ def replay(
             dt = DdsTopic(dp, dds_topic_name(c.topic), idl_type(c.msgtype))
             writers[c.id] = DataWriter(dp, dt, dds_qos(topic.qos))
         end = time.monotonic() + wait_for_readers_s
-        while wait_for_readers_s and time.monotonic() < end and not all(
-            w.get_matched_subscriptions() for w in writers.values()
+        while (
+            wait_for_readers_s
+            and time.monotonic() < end
+            and not all(w.get_matched_subscriptions() for w in writers.values())
         ):
             time.sleep(0.01)
         total = sum(c.msgcount for c in conns) or 1

@@ -168,7 +168,10 @@ class DdsTransport:
         self._add_reader(topic, callback, raw=False, wake=wake)
 
     def subscribe_raw(
-        self, topic: Topic, callback: Callable[[bytes, int], None], wake: bool = True,
+        self,
+        topic: Topic,
+        callback: Callable[[bytes, int], None],
+        wake: bool = True,
         depth: int | None = None,
     ) -> None:
         """Deliver ``(cdr_bytes, receive_time_ns)`` without decoding (the recorder).
@@ -179,11 +182,18 @@ class DdsTransport:
         self._add_reader(topic, callback, raw=True, wake=wake, depth=depth)
 
     def _add_reader(
-        self, topic: Topic, callback: Callable[..., None], raw: bool, wake: bool,
+        self,
+        topic: Topic,
+        callback: Callable[..., None],
+        raw: bool,
+        wake: bool,
         depth: int | None = None,
     ) -> None:
-        qos = topic.qos if depth is None else RosQos(topic.qos.reliable, depth,
-                                                     topic.qos.transient_local)
+        qos = (
+            topic.qos
+            if depth is None
+            else RosQos(topic.qos.reliable, depth, topic.qos.transient_local)
+        )
         r = DataReader(self.dp, self._topic(topic), dds_qos(qos))
         if wake:
             self._conditions.append(ReadCondition(r, _MASK))

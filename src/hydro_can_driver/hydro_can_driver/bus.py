@@ -1,0 +1,48 @@
+"""python-can buses from parameters: ``socketcan``/``can0`` on the rig, ``virtual`` in one
+process, ``socketcand`` over loopback TCP (the hub of :mod:`hydro_can_driver.hub`)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import can
+
+from hydro_model.paramspec import ParamSpec
+
+__all__ = ["BUS_SPECS", "open_bus"]
+
+BUS_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "can_interface",
+        "str",
+        "",
+        "python-can interface",
+        choices=("socketcan", "virtual", "socketcand", "pcan", "kvaser", "vector", "slcan"),
+    ),
+    ParamSpec("can_channel", "str", "", "python-can channel (can0, vcan0, ...)"),
+    ParamSpec("can_host", "str", "", "socketcand: host", default="127.0.0.1"),
+    ParamSpec("can_port", "int", "", "socketcand: TCP port", 1, 65535, default=29536),
+    ParamSpec(
+        "can_bitrate",
+        "int",
+        "bit/s",
+        "bus bitrate (interfaces that set it)",
+        10_000,
+        8_000_000,
+        default=1_000_000,
+    ),
+)
+
+
+def open_bus(p: Mapping[str, Any]) -> can.BusABC:
+    """Open the bus the parameters name."""
+    iface = p["can_interface"]
+    kw: dict[str, Any] = {}
+    if iface == "virtual":
+        kw = {"preserve_timestamps": True, "receive_own_messages": False}
+    elif iface == "socketcand":
+        kw = {"host": p["can_host"], "port": int(p["can_port"]), "tcp_tune": True}
+    elif iface in ("pcan", "kvaser", "vector", "slcan"):
+        kw = {"bitrate": int(p["can_bitrate"])}
+    return can.Bus(interface=iface, channel=p["can_channel"], **kw)

@@ -1,0 +1,281 @@
+"""The CAN driver node: the rig's sensors and valve behind the same topics as the SIL plant.
+
+Each cycle it reads every frame waiting on the bus, validates it against the DBC (length,
+ranges; see :mod:`hydro_can_driver.codec`) and publishes a sample once the Pressures and
+Positions frames with the same counter are in. Valve commands are sent as CiA 408 setpoint
+frames as they arrive and at least once a cycle; the :class:`ValveGuard` decides what may
+be sent. A silent device, an error frame or a bus error (``CanOperationError``) puts the valve
+in its safe state and is reported on ``/diagnostics`` naming the device; after a bus error
+the driver reopens the bus every ``reconnect_period_s``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import can
+
+from hydro_model import ParamSpec
+from hydro_model.nominal import SPOOL_LIMIT_SPEC
+from hydro_runtime import messages as m
+from hydro_runtime import topics as T
+from hydro_runtime.common import COMMON_SPECS
+from hydro_runtime.node import Context, Node
+from hydro_runtime.safety import SAFETY_SPECS, ValveGuard
+
+from .bus import BUS_SPECS, open_bus
+from .codec import FrameCodec
+
+__all__ = ["DEVICES", "CanDriverNode", "main"]
+
+#: device -> the frame that proves it alive
+DEVICES = {"valve": "ValveActual", "pressure sensors": "Pressures", "position sensors": "Positions"}
+
+
+class CanDriverNode(Node):
+    """python-can + cantools driver publishing the plant's topics."""
+
+    NAME = "can_driver"
+    SPECS = (
+        *COMMON_SPECS,
+        *BUS_SPECS,
+        *SAFETY_SPECS,
+        SPOOL_LIMIT_SPEC,
+        ParamSpec("dbc_path", "str", "", "CAN database (default: config/rig.dbc)", default=""),
+        ParamSpec(
+            "sensor_timeout_s",
+            "float",
+            "s",
+            "a device silent this long is lost",
+            1e-4,
+            10.0,
+            default=0.003,
+        ),
+        ParamSpec(
+            "reconnect_period_s",
+            "float",
+            "s",
+            "retry a failed bus this often",
+            1e-3,
+            60.0,
+            default=0.5,
+        ),
+        ParamSpec(
+            "stamp_source",
+            "str",
+            "",
+            "'frame': frame timestamps; 'receive': the node clock when read (lockstep)",
+            choices=("frame", "receive"),
+            default="frame",
+        ),
+    )
+
+    def __init__(self, params: Mapping[str, Any], bus: can.BusABC | None = None) -> None:
+        super().__init__(params)
+        p = self.params
+        self.codec = FrameCodec(p["dbc_path"] or None)
+        self.limit = p["spool_limit_m"]
+        self.guard = ValveGuard(self.limit, p["safe_spool_m"], round(p["command_timeout_s"] * 1e9))
+        self.timeout_ns = round(p["sensor_timeout_s"] * 1e9)
+        self.bus = bus
+        self._bus_given = bus is not None
+        self._setpoint_id = self.codec.frame_id("ValveSetpoint")
+        self._last_rx: dict[str, int] = {}
+        self._pending: dict[int, dict[str, Any]] = {}  # counter -> frames of one sample
+        self._spool_m = 0.0
+        self._counter = 0
+        self._sent_this_cycle = False
+        self._silent: set[str] = set()
+        self._last_error_frame = -(10**18)
+        self._bus_error = ""
+        self._next_reconnect = 0
+        self._started_ns: int | None = None
+        self.stats = {
+            "frames_rx": 0,
+            "frames_tx": 0,
+            "samples": 0,
+            "error_frames": 0,
+            "bus_errors": 0,
+            "reconnects": 0,
+        }
+        self._last_diag = ""
+
+    # --- setup --------------------------------------------------------------------------
+    def setup(self, ctx: Context) -> None:
+        self._pub_cap = ctx.publisher(T.CAP_PRESSURE)
+        self._pub_rod = ctx.publisher(T.ROD_PRESSURE)
+        self._pub_js = ctx.publisher(T.JOINT_STATES)
+        self._pub_diag = ctx.publisher(T.DIAGNOSTICS)
+        ctx.subscribe(T.VALVE_COMMAND, self._on_command)
+        ctx.subscribe(T.ESTOP, lambda msg: self.guard.estop(bool(msg.data)))
+        if self.bus is None:
+            self._open()
+
+    def _open(self) -> None:
+        try:
+            self.bus = open_bus(self.params)
+            self._bus_error = ""
+        except (can.CanError, OSError) as exc:
+            self.bus = None
+            self._fail(f"cannot open bus: {exc}")
+
+    def _fail(self, why: str) -> None:
+        assert self.ctx is not None
+        self.stats["bus_errors"] += 1
+        self._bus_error = why
+        self._next_reconnect = self.ctx.monotonic_ns() + round(
+            self.params["reconnect_period_s"] * 1e9
+        )
+        if self.bus is not None and not self._bus_given:
+            try:
+                self.bus.shutdown()
+            except can.CanError:
+                pass
+            self.bus = None
+
+    # --- valve side -----------------------------------------------------------------------
+    def _on_command(self, msg: Any) -> None:
+        assert self.ctx is not None
+        u = float(msg.position[0]) if len(msg.position) else math.nan
+        self.guard.command(u, m.stamp_ns(msg), self.ctx.monotonic_ns())
+        self._send_setpoint()
+
+    def _send_setpoint(self) -> None:
+        assert self.ctx is not None
+        if self.bus is None:
+            return
+        u = self.guard.output(self.ctx.monotonic_ns())
+        if self._silent or self._bus_error:
+            u = self.params["safe_spool_m"]
+        data = self.codec.encode_setpoint(u, self.limit, self._counter)
+        try:
+            self.bus.send(
+                can.Message(arbitration_id=self._setpoint_id, data=data, is_extended_id=False)
+            )
+            self.stats["frames_tx"] += 1
+            self._sent_this_cycle = True
+        except can.CanError as exc:  # CanOperationError and friends: safe state, retry
+            self._fail(f"send failed: {exc}")
+
+    # --- sensor side ----------------------------------------------------------------------
+    def _handle(self, frame: can.Message, now_mono: int) -> None:
+        self.stats["frames_rx"] += 1
+        if frame.is_error_frame:
+            self.stats["error_frames"] += 1
+            self._last_error_frame = now_mono
+            return
+        dec = self.codec.decode(frame.arbitration_id, frame.data)
+        if dec is None:
+            return
+        for device, name in DEVICES.items():
+            if name == dec.name:
+                self._last_rx[device] = now_mono
+        if dec.name == "ValveActual":
+            self._spool_m = dec.values["SpoolActual"] / 100.0 * self.limit
+        elif dec.name in ("Pressures", "Positions"):
+            assert self.ctx is not None
+            stamp = (
+                round(frame.timestamp * 1e9)
+                if self.params["stamp_source"] == "frame"
+                else self.ctx.now_ns()
+            )
+            part = self._pending.setdefault(int(dec.values["Counter"]), {"stamp": stamp})
+            part[dec.name] = dec.values
+            if "Pressures" in part and "Positions" in part:
+                self._publish(part)
+
+    def _publish(self, part: dict[str, Any]) -> None:
+        counter = int(part["Pressures"]["Counter"])
+        for k in [k for k in self._pending if k == counter or (counter - k) % 256 < 128]:
+            del self._pending[k]
+        t = int(part["stamp"])
+        pr, po = part["Pressures"], part["Positions"]
+        self._pub_cap.publish(m.fluid_pressure(t, "cap", pr["CapPressure"]))
+        self._pub_rod.publish(m.fluid_pressure(t, "rod", pr["RodPressure"]))
+        self._pub_js.publish(
+            m.joint_state(
+                t, T.JOINT_NAMES, (po["Piston"], po["Joint"], po["Pendulum"], self._spool_m)
+            )
+        )
+        self.stats["samples"] += 1
+
+    # --- the cycle ------------------------------------------------------------------------
+    def tick(self) -> None:
+        assert self.ctx is not None
+        now = self.ctx.monotonic_ns()
+        if self._started_ns is None:
+            self._started_ns = now
+        if self.bus is None:
+            if self._bus_error and now >= self._next_reconnect:
+                self.stats["reconnects"] += 1
+                self._open()
+            self._check(now)
+            return
+        try:
+            while (frame := self.bus.recv(timeout=0.0)) is not None:
+                self._handle(frame, now)
+        except can.CanError as exc:
+            self._fail(f"receive failed: {exc}")
+        self._check(now)
+        if not self._sent_this_cycle:
+            self._send_setpoint()  # keep-alive, or the safe setpoint
+        self._sent_this_cycle = False
+        self._counter += 1
+
+    def _check(self, now: int) -> None:
+        grace = self._started_ns is not None and now - self._started_ns < 2 * self.timeout_ns
+        silent = (
+            set()
+            if grace
+            else {d for d in DEVICES if now - self._last_rx.get(d, -(10**18)) > self.timeout_ns}
+        )
+        if now - self._last_error_frame <= self.timeout_ns:
+            silent.add("bus (error frames)")
+        self._silent = silent
+        if self._bus_error:
+            why = f"bus error: {self._bus_error}"
+        elif self._silent:
+            why = "silent: " + ", ".join(sorted(self._silent)) + " -> valve safe"
+        else:
+            why = "ok"
+        self._report(m.OK if why == "ok" else m.ERROR, why)
+
+    def _report(self, level: int, why: str) -> None:
+        assert self.ctx is not None
+        if why == self._last_diag:
+            return
+        self._last_diag = why
+        rejected = {k: str(v) for k, v in self.codec.rejected.items()}
+        self._pub_diag.publish(
+            m.diagnostic_array(
+                self.ctx.now_ns(),
+                [
+                    (
+                        level,
+                        "can_driver",
+                        why,
+                        {**{k: str(v) for k, v in self.stats.items()}, **rejected},
+                    )
+                ],
+            )
+        )
+
+    def shutdown(self) -> None:
+        if self.bus is not None and not self._bus_given:
+            self.bus.shutdown()
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            **self.stats,
+            "rejected_frames": dict(self.codec.rejected),
+            "safe_cycles": self.guard.safe_cycles,
+        }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``ros2 run hydro_can_driver can_driver`` / ``can_driver`` console script."""
+    from hydro_runtime.entry import run_node
+
+    return run_node(CanDriverNode, argv)
