@@ -102,9 +102,9 @@ def test_launch_files_compile_and_name_real_executables(name):
     assert len(nodes) >= 4
     for package, executable in nodes:
         assert executable in _console_scripts(package), (package, executable)
-    text = path.read_text()
-    for arg in ("servo", "params_file", "record"):
-        assert f'DeclareLaunchArgument("{arg}"' in text
+    declared = {ast.literal_eval(n.args[0]) for n in ast.walk(ast.parse(path.read_text()))
+                if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "DeclareLaunchArgument"}
+    assert {"servo", "params_file", "record"} <= declared
     data_files = ast.unparse(_setup_kwargs("hydro_bringup")["data_files"])
     assert "launch/*.launch.py" in data_files and "config/*" in data_files
 

@@ -294,7 +294,11 @@ def cmd_launch(args: argparse.Namespace) -> int:
 
 
 def _report_launch(
-    res: Any, summarize: Any, args: argparse.Namespace, expected_nodes: list[str]
+    res: Any,
+    summarize: Any,
+    args: argparse.Namespace,
+    expected_nodes: list[str],
+    timing_node: str = "plant_sim",
 ) -> int:
     summary: dict[str, Any] = {}
     if (res.bag / "metadata.yaml").is_file():
@@ -302,7 +306,7 @@ def _report_launch(
             summary = summarize(res.bag)
         except ValueError as exc:
             console.print(f"[red]bag without samples: {exc}[/red]")
-    plant = res.stats.get(expected_nodes[-1], {})
+    plant = res.stats.get(timing_node, {})
     for key in ("latency_p50_us", "latency_p99_us", "latency_max_us", "late_fraction"):
         summary[key] = plant.get(key)
     summary["period_jitter_p99_us"] = {
@@ -340,8 +344,76 @@ def _report_launch(
 
 
 def cmd_launch_rig(args: argparse.Namespace) -> int:
-    console.print("[red]hydro launch rig needs the CAN driver (not installed in this build)[/red]")
-    return 2
+    """The rig graph: CAN driver instead of the plant; ``--emulate`` adds the emulated rig on
+    a loopback CAN hub (python-can's socketcand interface)."""
+    from .analysis import summarize
+    from .experiments.runs import _merge, pendulum_overrides, run_metadata
+    from .launcher import EMULATOR, RIG_GRAPH, launch
+
+    out = Path(args.out)
+    if args.overwrite and out.exists():
+        import shutil
+
+        shutil.rmtree(out)
+    ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
+    driver = {"rx_thread": True, "stamp_source": "receive"}
+    helpers: list[tuple[str, list[str], str]] = []
+    graph = list(RIG_GRAPH)
+    if args.emulate:
+        port = _free_port()
+        bus = {"can_interface": "socketcand", "can_channel": "vcan0", "can_port": port}
+        driver.update(bus)
+        ov = _merge(
+            ov, {"rig_emulator": {**bus, **ov.get("plant_sim", {}), "jitter_us": args.jitter_us}}
+        )
+        helpers.append(("can_hub", ["can_hub", "--port", str(port)], "listening"))
+        graph.append(EMULATOR)
+    else:
+        driver.update({"can_interface": args.can_interface, "can_channel": args.can_channel})
+    ov = _merge(ov, {"can_driver": driver})
+    setup = load_setup(args.params, ov)
+    custom = run_metadata(
+        setup,
+        "pendulum",
+        {
+            "theta0_deg": repr(args.theta0),
+            "transport": "dds, CAN "
+            + (
+                "emulated rig on a loopback hub"
+                if args.emulate
+                else f"{args.can_interface}:{args.can_channel}"
+            ),
+        },
+    )
+    prio = {
+        "can_driver": args.rt_priority,
+        "force_servo": args.rt_priority,
+        "rig_emulator": args.rt_priority,
+    }
+    duration = args.duration
+    res = launch(
+        out,
+        graph,
+        duration,
+        ov,
+        custom,
+        args.params,
+        rt_priority=prio,
+        say=lambda text: console.print(text),
+        helpers=helpers,
+        sequential=True,
+    )
+    return _report_launch(
+        res, summarize, args, expected_nodes=[n for n, *_ in graph], timing_node="can_driver"
+    )
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -435,6 +507,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    p.add_argument(
+        "--emulate",
+        action="store_true",
+        help="rig: run against the emulated rig on a loopback CAN hub",
+    )
+    p.add_argument("--can-interface", default="socketcan", help="rig: python-can interface")
+    p.add_argument("--can-channel", default="can0", help="rig: python-can channel")
+    p.add_argument(
+        "--jitter-us",
+        type=float,
+        default=50.0,
+        help="rig --emulate: random send delay of each emulated frame [us]",
+    )
     _add_setup_args(p)
     p.set_defaults(func=cmd_launch)
 

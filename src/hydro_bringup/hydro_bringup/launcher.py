@@ -78,8 +78,14 @@ def launch(
     say: Callable[[str], None] = print,
     rt_priority: Mapping[str, int] | None = None,
     cpus: Mapping[str, str] | None = None,
+    helpers: Sequence[tuple[str, list[str], str]] = (),
+    sequential: bool = False,
 ) -> LaunchResult:
     """Run ``nodes`` (name, executable, peers to wait for), the last one started last.
+
+    ``helpers`` (name, argv, line it prints when ready) start first, e.g. the CAN hub;
+    ``sequential`` starts the last (clock) node only once every other node is ready (for a
+    clock node without DDS peers to wait for, such as the emulated rig).
 
     Stops after ``duration_s`` (or on SIGINT/SIGTERM); returns the exit code and figures.
     """
@@ -107,8 +113,22 @@ def launch(
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     code, message = 0, "finished"
     t_start = time.monotonic()
+    helper_procs: list[subprocess.Popen[bytes]] = []
     try:
+        for hname, argv, ready_line in helpers:
+            log = (out / "logs" / f"{hname}.log").open("wb")
+            hp = subprocess.Popen(
+                [_exe(argv[0]), *argv[1:]],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+            helper_procs.append(hp)
+            _wait_line(out / "logs" / f"{hname}.log", ready_line, 10.0)
         for i, (name, exe, wait) in enumerate(nodes):
+            if sequential and i == len(nodes) - 1:
+                for q in procs:  # the clock node starts once every other node is ready
+                    _wait_line(q.log, "ready", 60.0, q)
             clock = i == len(nodes) - 1  # the last node drives time and ends the run
             env = dict(
                 os.environ,
@@ -178,6 +198,9 @@ def launch(
                 except subprocess.TimeoutExpired:
                     p.proc.kill()
                     p.proc.wait()
+        for hp in helper_procs:
+            hp.terminate()
+            hp.wait(timeout=10)
         for s, h in old.items():
             signal.signal(s, h)
     wall = time.monotonic() - t_start
@@ -190,6 +213,18 @@ def launch(
         p.name: 100.0 * (p.cpu_s - p.cpu_at_start) / max(1e-9, p.ended - p.started) for p in procs
     }
     return LaunchResult(code, message, out, bag, stats, cpu, wall)
+
+
+def _wait_line(
+    path: Path | None, line: str, timeout_s: float, proc: NodeProc | None = None
+) -> None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if path is not None and path.is_file() and line.encode() in path.read_bytes():
+            return
+        if proc is not None and proc.proc is not None and proc.proc.poll() is not None:
+            return
+        time.sleep(0.02)
 
 
 def _ready(p: NodeProc) -> bool:
@@ -227,3 +262,16 @@ SIM_GRAPH: tuple[tuple[str, str, str], ...] = (
         "w:/rig/pressure/cap=3;w:/rig/pressure/rod=3;w:/rig/joint_states=3;r:/valve/command=1",
     ),
 )
+
+
+RIG_GRAPH: tuple[tuple[str, str, str], ...] = (
+    ("recorder", "recorder", ""),
+    ("balancer", "balancer", "w:/servo/force_ref=2;r:/rig/joint_states=1"),
+    ("force_servo", "force_servo", "w:/valve/command=2;r:/rig/pressure/cap=1;r:/servo/force_ref=1"),
+    (
+        "can_driver",
+        "can_driver",
+        "w:/rig/pressure/cap=3;w:/rig/pressure/rod=3;w:/rig/joint_states=3;r:/valve/command=1",
+    ),
+)
+EMULATOR = ("rig_emulator", "rig_emulator", "")

@@ -8,6 +8,7 @@ amount in real-time runs. Fault injection for tests: :attr:`silence` names frame
 
 from __future__ import annotations
 
+import logging
 import random
 import time
 from collections.abc import Mapping, Sequence
@@ -26,6 +27,8 @@ from .bus import BUS_SPECS, open_bus
 from .codec import FrameCodec
 
 __all__ = ["RigEmulatorNode", "main"]
+
+logging.getLogger("can.interfaces.socketcand").setLevel(logging.ERROR)
 
 
 class RigEmulatorNode(Node):

@@ -11,11 +11,13 @@ the driver reopens the bus every ``reconnect_period_s``.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import can
+import numpy as np
 
 from hydro_model import ParamSpec
 from hydro_model.nominal import SPOOL_LIMIT_SPEC
@@ -29,6 +31,9 @@ from .bus import BUS_SPECS, open_bus
 from .codec import FrameCodec
 
 __all__ = ["DEVICES", "CanDriverNode", "main"]
+
+# python-can's socketcand client warns on every TCP read that ends mid-frame (normal at 1 kHz)
+logging.getLogger("can.interfaces.socketcand").setLevel(logging.ERROR)
 
 #: device -> the frame that proves it alive
 DEVICES = {"valve": "ValveActual", "pressure sensors": "Pressures", "position sensors": "Positions"}
@@ -70,6 +75,14 @@ class CanDriverNode(Node):
             choices=("frame", "receive"),
             default="frame",
         ),
+        ParamSpec(
+            "rx_thread",
+            "bool",
+            "",
+            "receive in a python-can Notifier thread (real "
+            "time: a sample is published as its last frame arrives); else every tick",
+            default=False,
+        ),
     )
 
     def __init__(self, params: Mapping[str, Any], bus: can.BusABC | None = None) -> None:
@@ -101,6 +114,10 @@ class CanDriverNode(Node):
             "reconnects": 0,
         }
         self._last_diag = ""
+        self._notifier: can.Notifier | None = None
+        self._latency_ns: list[int] = []  # sample stamp -> command arrival
+        self._awaiting: int | None = None  # stamp of the sample whose command is due
+        self.late = 0
 
     # --- setup --------------------------------------------------------------------------
     def setup(self, ctx: Context) -> None:
@@ -120,6 +137,14 @@ class CanDriverNode(Node):
         except (can.CanError, OSError) as exc:
             self.bus = None
             self._fail(f"cannot open bus: {exc}")
+            return
+        if self.params["rx_thread"]:
+            self._notifier = can.Notifier(self.bus, [self._on_frame], timeout=0.1)
+
+    def _on_frame(self, frame: can.Message) -> None:
+        """Notifier thread: handle a frame as it arrives."""
+        assert self.ctx is not None
+        self._handle(frame, self.ctx.monotonic_ns())
 
     def _fail(self, why: str) -> None:
         assert self.ctx is not None
@@ -128,6 +153,9 @@ class CanDriverNode(Node):
         self._next_reconnect = self.ctx.monotonic_ns() + round(
             self.params["reconnect_period_s"] * 1e9
         )
+        if self._notifier is not None:
+            self._notifier.stop()
+            self._notifier = None
         if self.bus is not None and not self._bus_given:
             try:
                 self.bus.shutdown()
@@ -139,7 +167,11 @@ class CanDriverNode(Node):
     def _on_command(self, msg: Any) -> None:
         assert self.ctx is not None
         u = float(msg.position[0]) if len(msg.position) else math.nan
-        self.guard.command(u, m.stamp_ns(msg), self.ctx.monotonic_ns())
+        stamp = m.stamp_ns(msg)
+        self.guard.command(u, stamp, self.ctx.monotonic_ns())
+        self._latency_ns.append(self.ctx.now_ns() - stamp)
+        if stamp == self._awaiting:
+            self._awaiting = None
         self._send_setpoint()
 
     def _send_setpoint(self) -> None:
@@ -194,6 +226,9 @@ class CanDriverNode(Node):
         pr, po = part["Pressures"], part["Positions"]
         self._pub_cap.publish(m.fluid_pressure(t, "cap", pr["CapPressure"]))
         self._pub_rod.publish(m.fluid_pressure(t, "rod", pr["RodPressure"]))
+        if self._awaiting is not None:
+            self.late += 1  # the command for the previous sample had not arrived
+        self._awaiting = t
         self._pub_js.publish(
             m.joint_state(
                 t, T.JOINT_NAMES, (po["Piston"], po["Joint"], po["Pendulum"], self._spool_m)
@@ -213,11 +248,14 @@ class CanDriverNode(Node):
                 self._open()
             self._check(now)
             return
-        try:
-            while (frame := self.bus.recv(timeout=0.0)) is not None:
-                self._handle(frame, now)
-        except can.CanError as exc:
-            self._fail(f"receive failed: {exc}")
+        if self._notifier is None:
+            try:
+                while (frame := self.bus.recv(timeout=0.0)) is not None:
+                    self._handle(frame, now)
+            except can.CanError as exc:
+                self._fail(f"receive failed: {exc}")
+        elif self._notifier.exception is not None:
+            self._fail(f"receive failed: {self._notifier.exception}")
         self._check(now)
         if not self._sent_this_cycle:
             self._send_setpoint()  # keep-alive, or the safe setpoint
@@ -263,14 +301,26 @@ class CanDriverNode(Node):
         )
 
     def shutdown(self) -> None:
+        if self._notifier is not None:
+            self._notifier.stop()
         if self.bus is not None and not self._bus_given:
             self.bus.shutdown()
 
     def summary(self) -> dict[str, Any]:
+        lat = np.asarray(self._latency_ns, dtype=float) / 1e3
+
+        def pct(q: float) -> float | None:
+            return float(np.percentile(lat, q)) if lat.size else None
+
         return {
             **self.stats,
             "rejected_frames": dict(self.codec.rejected),
             "safe_cycles": self.guard.safe_cycles,
+            "latency_p50_us": pct(50),
+            "latency_p99_us": pct(99),
+            "latency_max_us": pct(100),
+            "late_fraction": self.late / max(1, self.stats["samples"] - 1),
+            "plant_ticks": self.stats["samples"],
         }
 
 

@@ -188,9 +188,13 @@ def run_pendulum(
     if via_can:
         channel = f"hydro-{uuid.uuid4().hex[:8]}"
         bus = {"can_interface": "virtual", "can_channel": channel}
-        ov = _merge(ov, {"rig_emulator": {**bus, **ov.get("plant_sim", {})},
-                         "can_driver": {**bus, "stamp_source": "receive"}})
+        ov = _merge(
+            ov,
+            {
+                "rig_emulator": {**bus, **ov.get("plant_sim", {})},
+                "can_driver": {**bus, "stamp_source": "receive"},
+            },
+        )
         valve_side = ("rig_emulator", "can_driver")
         extra["transport"] = "lockstep, CAN (virtual bus)"
-    return _run("pendulum", "balancer", out, duration_s, ov, params, progress, extra,
-                valve_side)
+    return _run("pendulum", "balancer", out, duration_s, ov, params, progress, extra, valve_side)
