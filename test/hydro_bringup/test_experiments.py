@@ -22,7 +22,8 @@ COMMON_KEYS = {"experiment", "servo", "rate_hz", "duration_s", "realtime_factor"
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("runs")
     return {
-        ("pendulum", s): run_pendulum(base / f"pendulum_{s}", s) for s in ("proposed", "conventional")
+        ("pendulum", s): run_pendulum(base / f"pendulum_{s}", s)
+        for s in ("proposed", "conventional")
     } | {("step", s): run_step(base / f"step_{s}", s) for s in ("proposed", "conventional")}
 
 
@@ -56,11 +57,20 @@ def test_summary_keys(runs):
         s = json.loads((r.out / "summary.json").read_text())
         assert COMMON_KEYS <= set(s)
         if exp == "step":
-            assert {"force_ref_n", "steady_state_error_n", "steady_state_error_rel",
-                    "rise_time_s", "overshoot_rel"} <= set(s)
+            assert {
+                "force_ref_n",
+                "steady_state_error_n",
+                "steady_state_error_rel",
+                "rise_time_s",
+                "overshoot_rel",
+            } <= set(s)
         else:
-            assert {"balanced", "settle_time_s", "max_abs_theta_deg_last_1s",
-                    "oscillations"} <= set(s)
+            assert {
+                "balanced",
+                "settle_time_s",
+                "max_abs_theta_deg_last_1s",
+                "oscillations",
+            } <= set(s)
         for fig in r.figures:
             assert fig.stat().st_size > 10_000
 

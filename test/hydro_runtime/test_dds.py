@@ -17,11 +17,12 @@ import pytest
 from ..conftest import REPO
 
 BIN = Path(sys.executable).parent
-ENV = dict(os.environ, HYDRO_TRANSPORT="dds",
-           CYCLONEDDS_URI=(REPO / "config" / "cyclonedds.xml").as_uri())
+ENV = dict(
+    os.environ, HYDRO_TRANSPORT="dds", CYCLONEDDS_URI=(REPO / "config" / "cyclonedds.xml").as_uri()
+)
 
 # a peer that knows nothing of hydro: its own IDL types named by the ROS 2 mapping
-PEER = textwrap.dedent('''
+PEER = textwrap.dedent("""
     import sys, time
     from dataclasses import dataclass
     from cyclonedds.domain import DomainParticipant
@@ -83,15 +84,20 @@ PEER = textwrap.dedent('''
     print("frames", sorted({f for f, _ in got}))
     print("pressure", sum(p for _, p in got) / max(1, len(got)))
     print("spool", max(spool) if spool else 0.0)
-''')
+""")
 
 
 def test_plain_cyclonedds_peer_reads_pressures_and_drives_the_valve(tmp_path):
-    plant = subprocess.Popen([str(BIN / "plant_sim"), "--ros-args", "-p", "lock_piston:=true"],
-                             env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    plant = subprocess.Popen(
+        [str(BIN / "plant_sim"), "--ros-args", "-p", "lock_piston:=true"],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
     try:
-        peer = subprocess.run([sys.executable, "-c", PEER], env=ENV, capture_output=True,
-                              text=True, timeout=60)
+        peer = subprocess.run(
+            [sys.executable, "-c", PEER], env=ENV, capture_output=True, text=True, timeout=60
+        )
     finally:
         plant.send_signal(signal.SIGTERM)
         plant.wait(timeout=10)
@@ -107,7 +113,7 @@ def test_replay_reaches_a_plain_subscriber_in_order_at_rate(tmp_path):
     from hydro_bringup.experiments.runs import run_step
 
     run = run_step(tmp_path / "rec", duration_s=1.0)
-    script = textwrap.dedent('''
+    script = textwrap.dedent("""
         import sys, time
         from cyclonedds.domain import DomainParticipant
         from cyclonedds.topic import Topic
@@ -130,9 +136,10 @@ def test_replay_reaches_a_plain_subscriber_in_order_at_rate(tmp_path):
             time.sleep(0.0005)
         print(len(vals), times[-1] - times[0] if times else 0.0)
         print(" ".join(repr(v) for v in vals))
-    ''')
-    sub = subprocess.Popen([sys.executable, "-c", script], env=ENV, stdout=subprocess.PIPE,
-                           text=True)
+    """)
+    sub = subprocess.Popen(
+        [sys.executable, "-c", script], env=ENV, stdout=subprocess.PIPE, text=True
+    )
     assert sub.stdout.readline().strip() == "ready"
     from hydro_runtime.bag import read_bag
     from hydro_runtime.dds.replay import replay
@@ -150,17 +157,22 @@ def test_replay_reaches_a_plain_subscriber_in_order_at_rate(tmp_path):
 
 def test_launch_kill_one_node_stops_all_and_names_it(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([str(BIN / "hydro"), "launch", "sim", "--duration", "60",
-                             "--out", str(out), "--json"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [str(BIN / "hydro"), "launch", "sim", "--duration", "60", "--out", str(out), "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         victim = None
         end = time.time() + 60
         while time.time() < end and victim is None:
             for child in psutil.Process(proc.pid).children(recursive=True):
-                if "force_servo" in " ".join(child.cmdline()) and (
-                        out / "logs" / "plant_sim.log").is_file() and b"ready" in (
-                        out / "logs" / "plant_sim.log").read_bytes():
+                if (
+                    "force_servo" in " ".join(child.cmdline())
+                    and (out / "logs" / "plant_sim.log").is_file()
+                    and b"ready" in (out / "logs" / "plant_sim.log").read_bytes()
+                ):
                     victim = child
             time.sleep(0.1)
         assert victim is not None, "the graph never came up"

@@ -20,8 +20,11 @@ PKGS = sorted(p.name for p in (REPO / "src").iterdir() if (p / "package.xml").is
 
 def _setup_kwargs(pkg: str) -> dict:
     tree = ast.parse((REPO / "src" / pkg / "setup.py").read_text())
-    call = next(n for n in ast.walk(tree) if isinstance(n, ast.Call)
-                and getattr(n.func, "id", "") == "setup")
+    call = next(
+        n
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "setup"
+    )
     return {kw.arg: kw.value for kw in call.keywords}
 
 
@@ -42,8 +45,15 @@ def _hydro_imports(pkg: str) -> set[str]:
 
 
 def test_all_seven_packages():
-    assert PKGS == ["hydro_bringup", "hydro_can_driver", "hydro_model", "hydro_pendulum",
-                    "hydro_plant_sim", "hydro_runtime", "hydro_servo"]
+    assert PKGS == [
+        "hydro_bringup",
+        "hydro_can_driver",
+        "hydro_model",
+        "hydro_pendulum",
+        "hydro_plant_sim",
+        "hydro_runtime",
+        "hydro_servo",
+    ]
 
 
 @pytest.mark.parametrize("pkg", PKGS)
@@ -102,8 +112,11 @@ def test_launch_files_compile_and_name_real_executables(name):
     assert len(nodes) >= 4
     for package, executable in nodes:
         assert executable in _console_scripts(package), (package, executable)
-    declared = {ast.literal_eval(n.args[0]) for n in ast.walk(ast.parse(path.read_text()))
-                if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "DeclareLaunchArgument"}
+    declared = {
+        ast.literal_eval(n.args[0])
+        for n in ast.walk(ast.parse(path.read_text()))
+        if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "DeclareLaunchArgument"
+    }
     assert {"servo", "params_file", "record"} <= declared
     data_files = ast.unparse(_setup_kwargs("hydro_bringup")["data_files"])
     assert "launch/*.launch.py" in data_files and "config/*" in data_files
@@ -112,8 +125,20 @@ def test_launch_files_compile_and_name_real_executables(name):
 def test_node_accepts_ros_arguments():
     from hydro_runtime.entry import parse_ros_args
 
-    ros = parse_ros_args(["--ros-args", "--params-file", "a.yaml", "-r", "__node:=servo2",
-                          "-r", "/valve/command:=/v2", "-p", "kp_1_s:=12.5", "--log-level",
-                          "info"])
+    ros = parse_ros_args(
+        [
+            "--ros-args",
+            "--params-file",
+            "a.yaml",
+            "-r",
+            "__node:=servo2",
+            "-r",
+            "/valve/command:=/v2",
+            "-p",
+            "kp_1_s:=12.5",
+            "--log-level",
+            "info",
+        ]
+    )
     assert ros.params_files == [Path("a.yaml")] and ros.node_name == "servo2"
     assert ros.remaps == {"/valve/command": "/v2"} and ros.params == {"kp_1_s": 12.5}

@@ -1,7 +1,8 @@
 """``make bench``: speed figures, each a ratio or a best-of-N on this machine.
 
 * lockstep: real-time factor of the 10 s pendulum run, recorder included (best of 3)
-* dds / can: added by their issues (see ``--help``)
+* can: the CAN driver's frames per second on one core, and its CPU share at the rig's rate
+* dds: ``hydro launch sim --duration 10`` three times (latency, late fraction, counts)
 """
 
 from __future__ import annotations
@@ -37,6 +38,120 @@ def bench_lockstep(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dic
     }
 
 
+def bench_can(out: Path, ticks: int = 10_000) -> dict[str, Any]:
+    """CAN driver throughput: CPU time of its cycles at the rig's frame pattern.
+
+    Per 1 ms cycle the rig sends ValveActual, Pressures and Positions and the driver sends
+    one setpoint; the driver's share is measured with ``time.process_time`` around its tick
+    and its command callback only (frame generation is not counted).
+    """
+    import uuid
+
+    import can
+
+    from hydro_runtime import messages as m
+    from hydro_runtime import topics as T
+    from hydro_runtime.lockstep import LockstepGraph
+
+    from .setups import NODE_CLASSES, load_setup
+
+    channel = f"bench-{uuid.uuid4().hex[:8]}"
+    setup = load_setup(
+        None,
+        {
+            "can_driver": {
+                "can_interface": "virtual",
+                "can_channel": channel,
+                "stamp_source": "receive",
+            }
+        },
+    )
+    drv = NODE_CLASSES["can_driver"](setup.values["can_driver"])
+    graph = LockstepGraph([drv])
+    rig = can.Bus(interface="virtual", channel=channel)
+    c = drv.codec
+    frames = []
+    for k in range(256):
+        frames.append(
+            [
+                can.Message(
+                    arbitration_id=c.frame_id(name),
+                    is_extended_id=False,
+                    data=c.encode(name, values | {"Counter": k}),
+                )
+                for name, values in (
+                    ("ValveActual", {"SpoolActual": 1.0, "Status": 0, "ErrorCode": 0}),
+                    ("Pressures", {"CapPressure": 3e6, "RodPressure": 3.5e6, "Status": 0}),
+                    ("Positions", {"Piston": 0.001, "Joint": 0.01, "Pendulum": 0.02}),
+                )
+            ]
+        )
+    cmd = m.joint_state(0, ["valve_spool"], [2e-4])
+    cpu = 0.0
+    for k in range(ticks):
+        for f in frames[k % 256]:
+            rig.send(f)
+        t0 = time.process_time()
+        graph.t_ns = k * 1_000_000
+        drv.tick()
+        drv._on_command(cmd)
+        cpu += time.process_time() - t0
+        while rig.recv(timeout=0.0) is not None:
+            pass
+    rig.shutdown()
+    graph.shutdown()
+    handled = drv.stats["frames_rx"] + drv.stats["frames_tx"]
+    return {
+        "frames_handled": handled,
+        "frames_per_s_one_core": handled / cpu,
+        "cpu_share_at_rig_rate": cpu / (ticks * 1e-3),
+        "rig_frame_rate_per_s": handled / (ticks * 1e-3),
+        "samples_published": drv.stats["samples"],
+        "topic_names": [T.CAP_PRESSURE.name, T.ROD_PRESSURE.name, T.JOINT_STATES.name],
+    }
+
+
+def bench_dds(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dict[str, Any]:
+    """``hydro launch sim`` for ``duration_s``, ``repeats`` times: the issue's figures."""
+    import subprocess
+
+    runs = []
+    for i in range(repeats):
+        d = out / f"dds_{i}"
+        shutil.rmtree(d, ignore_errors=True)
+        proc = subprocess.run(
+            [
+                str(Path(sys.executable).with_name("hydro")),
+                "launch",
+                "sim",
+                "--duration",
+                str(duration_s),
+                "--out",
+                str(d),
+                "--json",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        s = json.loads(proc.stdout)
+        counts = s.get("message_counts", {})
+        runs.append(
+            {
+                "balanced": s.get("balanced"),
+                "late_fraction": s.get("late_fraction"),
+                "latency_p50_us": s.get("latency_p50_us"),
+                "latency_p99_us": s.get("latency_p99_us"),
+                "latency_max_us": s.get("latency_max_us"),
+                "min_control_topic_count": min(counts.values()) if counts else 0,
+                "expected_samples": s.get("expected_samples"),
+                "cpu_percent": s.get("cpu_percent"),
+                "period_jitter_p99_us": s.get("period_jitter_p99_us"),
+            }
+        )
+    return {"runs": runs}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmarks and print a table; JSON goes to OUT/bench.json."""
     parser = argparse.ArgumentParser(prog="python -m hydro_bringup.bench", description=__doc__)
@@ -46,7 +161,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {"started": time.strftime("%Y-%m-%dT%H:%M:%S")}
-    benches = {"lockstep": bench_lockstep}
+    benches = {"lockstep": bench_lockstep, "can": bench_can, "dds": bench_dds}
     for name, fn in benches.items():
         if args.only and args.only != name:
             continue
