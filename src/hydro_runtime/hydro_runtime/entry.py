@@ -161,7 +161,15 @@ def run_node(cls: type[Node], argv: Sequence[str] | None = None) -> int:
             return 3
     print(f"{cls.NAME}: ready", flush=True)
     run_for = os.environ.get("HYDRO_DURATION_S")
-    transport.spin(float(run_for) if run_for else None)
+    profile_dir = os.environ.get("HYDRO_PROFILE_DIR")
+    if profile_dir:  # developer aid: cProfile of the node's loop
+        import cProfile
+
+        prof = cProfile.Profile()
+        prof.runcall(transport.spin, float(run_for) if run_for else None)
+        prof.dump_stats(str(Path(profile_dir) / f"{cls.NAME}.prof"))
+    else:
+        transport.spin(float(run_for) if run_for else None)
     stats_file = os.environ.get("HYDRO_STATS_FILE")
     if stats_file:
         Path(stats_file).write_text(
