@@ -14,6 +14,7 @@ from hydro_model import NominalParams, ParamSpec
 from hydro_pendulum.node import BalancerNode
 from hydro_plant_sim.node import PlantNode
 from hydro_plant_sim.params import PlantParams
+from hydro_runtime.config_paths import find_config
 from hydro_runtime.node import Node
 from hydro_runtime.params_file import ParamsFile, load_params_file
 from hydro_runtime.recorder_node import RecorderNode
@@ -40,17 +41,7 @@ NODE_SPECS: dict[str, tuple[ParamSpec, ...]] = {n: c.SPECS for n, c in NODE_CLAS
 def default_params_file() -> Path:
     """``$HYDRO_PARAMS``, else the repo's ``config/rig.yaml``, else the installed share copy."""
     env = os.environ.get("HYDRO_PARAMS")
-    if env:
-        return Path(env)
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        cand = parent / "config" / "rig.yaml"
-        if cand.is_file():
-            return cand
-        share = parent / "share" / "hydro_bringup" / "config" / "rig.yaml"
-        if share.is_file():
-            return share
-    raise FileNotFoundError("no config/rig.yaml found; pass --params FILE or set HYDRO_PARAMS")
+    return Path(env) if env else find_config("rig.yaml")
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,8 @@ from typing import Any
 import cantools
 from cantools.database.can import Database
 
+from hydro_runtime.config_paths import find_config
+
 __all__ = ["SPOOL_FULL_SCALE", "FrameCodec", "default_dbc_path"]
 
 SPOOL_FULL_SCALE = 16384  # CiA 408: +-16384 counts = +-100 % of the spool travel
@@ -22,15 +24,7 @@ SPOOL_FULL_SCALE = 16384  # CiA 408: +-16384 counts = +-100 % of the spool trave
 
 def default_dbc_path() -> Path:
     """``config/rig.dbc`` of the repo, or of the installed ``hydro_bringup`` share."""
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        for cand in (
-            parent / "config" / "rig.dbc",
-            parent / "share" / "hydro_bringup" / "config" / "rig.dbc",
-        ):
-            if cand.is_file():
-                return cand
-    raise FileNotFoundError("config/rig.dbc not found; set the dbc_path parameter")
+    return find_config("rig.dbc")
 
 
 @cache

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from .nominal import NominalParams
-from .paramspec import ParamSpec
+from .paramspec import ParamSpec, fields_from
 
 __all__ = ["MECHANISM_SPECS", "ChainParams", "cylinder_geometry", "linearized_chain"]
 
@@ -54,7 +54,7 @@ class ChainParams:
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> ChainParams:
         """Build from a validated parameter mapping (extra keys are ignored)."""
-        return cls(**{f.name: values[f.name] for f in fields(cls)})
+        return cls(**fields_from(cls, values))
 
 
 def cylinder_geometry(c: ChainParams, phi_rad: float) -> tuple[float, float]:

@@ -7,10 +7,10 @@ has its own "true" hose, valve and flow-gain parameters (see ``hydro_plant_sim.p
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
-from .paramspec import ParamSpec
+from .paramspec import ParamSpec, fields_from
 
 __all__ = ["NOMINAL_SPECS", "SPOOL_LIMIT_SPEC", "TR_SPEC", "NominalParams", "UncertaintyFactor"]
 
@@ -117,7 +117,7 @@ class NominalParams:
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> NominalParams:
         """Build from a validated parameter mapping (extra keys are ignored)."""
-        return cls(**{f.name: values[f.name] for f in fields(cls)})
+        return cls(**fields_from(cls, values))
 
     @property
     def stroke_m(self) -> float:

@@ -11,7 +11,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ParamError", "ParamSpec", "validate_values"]
+__all__ = ["ParamError", "ParamSpec", "fields_from", "validate_values"]
 
 
 class ParamError(ValueError):
@@ -106,3 +106,10 @@ def validate_values(
         else:
             raise ParamError(f"{where}: missing parameter '{name}' ({spec.doc}; {spec.allowed()})")
     return out
+
+
+def fields_from(cls: type[Any], values: Mapping[str, Any]) -> dict[str, Any]:
+    """The entries of ``values`` that are fields of the dataclass ``cls`` (extras ignored)."""
+    import dataclasses
+
+    return {f.name: values[f.name] for f in dataclasses.fields(cls)}

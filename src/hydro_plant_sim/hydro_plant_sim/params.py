@@ -7,11 +7,11 @@ Every value and its source (Table II, the paper's text, or "assumed: why") is in
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 from hydro_model.nominal import SPOOL_LIMIT_SPEC
-from hydro_model.paramspec import ParamSpec
+from hydro_model.paramspec import ParamSpec, fields_from
 from hydro_runtime.safety import SAFETY_SPECS
 
 __all__ = ["PLANT_SPECS", "PlantParams"]
@@ -131,4 +131,4 @@ class PlantParams:
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> PlantParams:
         """Build from a validated parameter mapping (extra keys are ignored)."""
-        return cls(**{f.name: values[f.name] for f in fields(cls)})
+        return cls(**fields_from(cls, values))

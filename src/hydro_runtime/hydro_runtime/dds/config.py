@@ -5,20 +5,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from ..config_paths import find_config
+
 __all__ = ["apply_default_config", "default_config_path"]
 
 
 def default_config_path() -> Path:
     """``config/cyclonedds.xml`` of the repo, or of the installed ``hydro_bringup`` share."""
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        for cand in (
-            parent / "config" / "cyclonedds.xml",
-            parent / "share" / "hydro_bringup" / "config" / "cyclonedds.xml",
-        ):
-            if cand.is_file():
-                return cand
-    raise FileNotFoundError("config/cyclonedds.xml not found; set CYCLONEDDS_URI")
+    return find_config("cyclonedds.xml")
 
 
 def apply_default_config() -> str:
