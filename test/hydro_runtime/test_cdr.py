@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from hydro_runtime import messages as m
-from hydro_runtime.cdr import encoder_for
+from hydro_runtime.cdr import decoder_for, encoder_for
 
 CASES = [
     ("sensor_msgs/msg/FluidPressure", m.fluid_pressure(1_234_567_890_123, "cap", 3.1e6, 2.0)),
@@ -28,3 +28,10 @@ def test_identical_to_rosbags(msgtype, msg):
     assert data == m.serialize(msg, msgtype)
     back = m.deserialize(data, msgtype)
     assert m.stamp_ns(back) == m.stamp_ns(msg)
+
+
+@pytest.mark.parametrize(("msgtype", "msg"), CASES)
+def test_fast_decoders_agree_with_rosbags(msgtype, msg):
+    data = m.serialize(msg, msgtype)
+    ours, theirs = decoder_for(msgtype)(data), m.deserialize(data, msgtype)
+    assert m.serialize(ours, msgtype) == m.serialize(theirs, msgtype) == data

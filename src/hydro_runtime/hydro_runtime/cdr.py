@@ -3,7 +3,8 @@
 The recorder serializes every control message at 1 kHz; the generic ``rosbags`` serializer
 costs about 3 us a message, these about 1 us. Each encoder is checked byte for byte against
 ``rosbags`` in ``test/hydro_runtime/test_cdr.py``, and :func:`encoder_for` falls back to
-``rosbags`` for every other type.
+``rosbags`` for every other type; :func:`decoder_for` is the reverse (used by the DDS
+transport, where every node decodes every sample it receives).
 """
 
 from __future__ import annotations
@@ -15,9 +16,18 @@ from typing import Any
 
 import numpy as np
 
-from .messages import serialize
+from .messages import (
+    JointState,
+    Vector3,
+    Wrench,
+    WrenchStamped,
+    deserialize,
+    fluid_pressure,
+    header,
+    serialize,
+)
 
-__all__ = ["encoder_for"]
+__all__ = ["decoder_for", "encoder_for"]
 
 _ENCAP = b"\x00\x01\x00\x00"
 _STAMP = struct.Struct("<iI")
@@ -109,3 +119,73 @@ def encoder_for(msgtype: str) -> Callable[[Any], bytes]:
     if fast is not None:
         return fast
     return lambda msg: serialize(msg, msgtype)
+
+
+# --- decoding -------------------------------------------------------------------------------
+def _read_header(data: bytes) -> tuple[int, str, int]:
+    """Stamp [ns], frame id and the offset after the header (offsets include the 4-byte
+    encapsulation; CDR alignment is relative to the byte after it)."""
+    sec, nsec, n = struct.unpack_from("<iII", data, 4)
+    frame = data[16 : 16 + n - 1].decode()
+    return sec * 1_000_000_000 + nsec, frame, 16 + n
+
+
+def _align(pos: int, n: int) -> int:
+    return pos + (-(pos - 4) % n)
+
+
+def _fluid_pressure_from(data: bytes) -> Any:
+    t, frame, pos = _read_header(data)
+    p, var = _DD.unpack_from(data, _align(pos, 8))
+    return fluid_pressure(t, frame, p, var)
+
+
+def _wrench_stamped_from(data: bytes) -> Any:
+    t, frame, pos = _read_header(data)
+    fx, fy, fz, tx, ty, tz = _D6.unpack_from(data, _align(pos, 8))
+    return WrenchStamped(
+        header=header(t, frame),
+        wrench=Wrench(force=Vector3(x=fx, y=fy, z=fz), torque=Vector3(x=tx, y=ty, z=tz)),
+    )
+
+
+def _joint_state_from(data: bytes) -> Any:
+    t, frame, pos = _read_header(data)
+    pos = _align(pos, 4)
+    (count,) = _U32.unpack_from(data, pos)
+    pos += 4
+    names = []
+    for _ in range(count):
+        pos = _align(pos, 4)
+        (n,) = _U32.unpack_from(data, pos)
+        names.append(data[pos + 4 : pos + 3 + n].decode())
+        pos += 4 + n
+    seqs = []
+    for _ in range(3):
+        pos = _align(pos, 4)
+        (n,) = _U32.unpack_from(data, pos)
+        pos += 4
+        if n:
+            pos = _align(pos, 8)
+            seqs.append(np.frombuffer(data, dtype="<f8", count=n, offset=pos).copy())
+            pos += 8 * n
+        else:
+            seqs.append(np.zeros(0))
+    return JointState(
+        header=header(t, frame), name=names, position=seqs[0], velocity=seqs[1], effort=seqs[2]
+    )
+
+
+_FAST_DECODE: dict[str, Callable[[bytes], Any]] = {
+    "sensor_msgs/msg/FluidPressure": _fluid_pressure_from,
+    "geometry_msgs/msg/WrenchStamped": _wrench_stamped_from,
+    "sensor_msgs/msg/JointState": _joint_state_from,
+}
+
+
+def decoder_for(msgtype: str) -> Callable[[bytes], Any]:
+    """A function ``CDR bytes -> message`` for ``msgtype`` (rosbags for other types)."""
+    fast = _FAST_DECODE.get(msgtype)
+    if fast is not None:
+        return fast
+    return lambda data: deserialize(data, msgtype)

@@ -34,8 +34,7 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic as DdsTopic
 from cyclonedds.util import duration
 
-from ..cdr import encoder_for
-from ..messages import deserialize
+from ..cdr import decoder_for, encoder_for
 from ..node import Node
 from ..topics import Qos as RosQos
 from ..topics import Topic
@@ -132,6 +131,7 @@ class DdsTransport:
         self.writers: list[DataWriter] = []
         self._writer_topics: list[str] = []
         self._conditions: list[ReadCondition] = []
+        self._decoders: dict[str, Callable[[bytes], Any]] = {}
         self.stats = LoopStats()
         self._stop = False
         self._in_tick = False
@@ -195,6 +195,7 @@ class DdsTransport:
             else RosQos(topic.qos.reliable, depth, topic.qos.transient_local)
         )
         r = DataReader(self.dp, self._topic(topic), dds_qos(qos))
+        self._decoders[topic.msgtype] = decoder_for(topic.msgtype)
         if wake:
             self._conditions.append(ReadCondition(r, _MASK))
             self.waitset.attach(self._conditions[-1])
@@ -223,6 +224,7 @@ class DdsTransport:
 
     def _drain(self) -> int:
         n = 0
+        decoders = self._decoders
         for reader, topic, callbacks, raw in self._readers:
             samples = ddspy_take(reader._ref, _MASK, 64)
             if isinstance(samples, int):
@@ -236,7 +238,7 @@ class DdsTransport:
                     for cb in callbacks:
                         cb(data, now)
                 else:
-                    msg = deserialize(data, topic.msgtype)
+                    msg = decoders[topic.msgtype](data)
                     for cb in callbacks:
                         cb(msg)
         return n
