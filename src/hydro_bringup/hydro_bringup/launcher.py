@@ -137,6 +137,8 @@ def launch(
                 HYDRO_DURATION_S=str(duration_s) if clock and duration_s else "",
                 HYDRO_RT_PRIORITY=str(rt_priority.get(name, 0)),
                 HYDRO_CPUS=cpus.get(name, ""),
+                # the recorder may lag (deep reader queues); the control loop may not
+                HYDRO_NICE="10" if name == "recorder" else "0",
                 HYDRO_STATS_FILE=str(out / "stats" / f"{name}.json"),
             )
             np_ = NodeProc(name, _exe(exe), env, log=out / "logs" / f"{name}.log")

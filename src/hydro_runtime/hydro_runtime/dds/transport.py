@@ -97,13 +97,17 @@ class _Pub:
 
 
 def _realtime_priority(name: str) -> None:
-    """CPU affinity ``HYDRO_CPUS`` and SCHED_FIFO at ``HYDRO_RT_PRIORITY``, where set."""
+    """CPU affinity ``HYDRO_CPUS``, niceness ``HYDRO_NICE`` and SCHED_FIFO at
+    ``HYDRO_RT_PRIORITY``, where set."""
     cpus = os.environ.get("HYDRO_CPUS")
     if cpus:
         try:
             os.sched_setaffinity(0, {int(c) for c in cpus.split(",")})
         except (OSError, ValueError) as exc:
             print(f"[warn] [{name}] CPU affinity {cpus} not set: {exc}", flush=True)
+    nice = int(os.environ.get("HYDRO_NICE", "0"))
+    if nice:
+        os.nice(nice)
     prio = int(os.environ.get("HYDRO_RT_PRIORITY", "0"))
     if prio <= 0:
         return
