@@ -192,3 +192,43 @@ def test_launch_kill_one_node_stops_all_and_names_it(tmp_path):
 
     assert sum(1 for _ in read_bag(out / "bag", ["/rig/pressure/cap"])) > 500
     assert time.monotonic() - t_kill < 15
+
+
+def test_ros_discovery_info_names_the_node():
+    script = textwrap.dedent("""
+        import time
+        from cyclonedds.domain import DomainParticipant
+        from cyclonedds.topic import Topic
+        from cyclonedds.sub import DataReader
+        from hydro_runtime.dds.idl import idl_type
+        from hydro_runtime.dds.transport import dds_qos
+        from hydro_runtime.topics import Qos
+        dp = DomainParticipant(0)
+        r = DataReader(dp, Topic(dp, "ros_discovery_info",
+                                 idl_type("rmw_dds_common/msg/ParticipantEntitiesInfo")),
+                       dds_qos(Qos(True, 1, True)))
+        end = time.time() + 20
+        while time.time() < end:
+            for s in r.take(N=10):
+                for n in s.node_entities_info_seq:
+                    print(n.node_name, len(n.reader_gid_seq), len(n.writer_gid_seq), flush=True)
+                    if n.node_name == "plant_two":
+                        raise SystemExit(0)
+            time.sleep(0.05)
+    """)
+    plant = subprocess.Popen(
+        [str(BIN / "plant_sim"), "--ros-args", "-r", "__node:=plant_two"],
+        env=ENV,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        out = subprocess.run(
+            [sys.executable, "-c", script], env=ENV, capture_output=True, text=True, timeout=60
+        ).stdout
+    finally:
+        plant.send_signal(signal.SIGTERM)
+        plant.wait(timeout=10)
+    line = next(x for x in out.splitlines() if x.startswith("plant_two"))
+    _, readers, writers = line.split()
+    assert int(readers) == 2 and int(writers) == 4  # command, estop; 3 sensors, diagnostics

@@ -148,7 +148,9 @@ def run_node(cls: type[Node], argv: Sequence[str] | None = None) -> int:
         return 2
     from .dds.transport import DdsTransport
 
-    transport = DdsTransport(node, int(os.environ.get("ROS_DOMAIN_ID", "0")), ros.remaps)
+    transport = DdsTransport(
+        node, int(os.environ.get("ROS_DOMAIN_ID", "0")), ros.remaps, ros.node_name
+    )
     wanted = parse_wait_spec(os.environ.get("HYDRO_WAIT", ""))
     if wanted:
         timeout = float(os.environ.get("HYDRO_PEER_TIMEOUT_S", "20"))

@@ -121,7 +121,11 @@ class DdsTransport:
     """One participant, the node's readers and writers, and its real-time loop."""
 
     def __init__(
-        self, node: Node, domain_id: int = 0, remaps: dict[str, str] | None = None
+        self,
+        node: Node,
+        domain_id: int = 0,
+        remaps: dict[str, str] | None = None,
+        node_name: str | None = None,
     ) -> None:
         apply_default_config()
         # before the participant exists, so that Cyclone's receive threads inherit it
@@ -137,10 +141,38 @@ class DdsTransport:
         self._conditions: list[ReadCondition] = []
         self._decoders: dict[str, Callable[[bytes], Any]] = {}
         self.stats = LoopStats()
+        self.node_name = node_name or node.NAME
         self._stop = False
         self._in_tick = False
         self._tick_time_ns = 0
         node.attach(self)
+        self._announce()
+
+    def _announce(self) -> None:
+        """Publish ``ros_discovery_info`` (rmw_dds_common), so ``ros2 node list`` and the
+        graph tools see this node with its readers and writers."""
+        info_t = idl_type("rmw_dds_common/msg/ParticipantEntitiesInfo")
+        node_t = idl_type("rmw_dds_common/msg/NodeEntitiesInfo")
+        gid_t = idl_type("rmw_dds_common/msg/Gid")
+
+        def gid(entity: Any) -> Any:
+            return gid_t(data=list(entity.guid.bytes))
+
+        topic = DdsTopic(self.dp, "ros_discovery_info", info_t)
+        self._discovery = DataWriter(self.dp, topic, dds_qos(RosQos(True, 1, True)))
+        self._discovery.write(
+            info_t(
+                gid=gid(self.dp),
+                node_entities_info_seq=[
+                    node_t(
+                        node_namespace="/",
+                        node_name=self.node_name,
+                        reader_gid_seq=[gid(r) for r, *_ in self._readers],
+                        writer_gid_seq=[gid(w) for w in self.writers],
+                    )
+                ],
+            )
+        )
 
     # --- Context ------------------------------------------------------------------------
     def now_ns(self) -> int:
