@@ -323,7 +323,7 @@ def _report_launch(
     else:
         print_summary(summary, f"hydro launch {args.target} (DDS, one process per node)")
         table = Table(title="timing")
-        for col in ("node", "period jitter p99 [us]", "cpu [%]"):
+        for col in ("node", "period jitter p99 \\[us]", "cpu \\[%]"):
             table.add_column(col, justify="right")
         for n in expected_nodes:
             table.add_row(
@@ -331,7 +331,7 @@ def _report_launch(
             )
         Console().print(table)
         console.print(
-            f"latency p50/p99/max [us]: {_fmt(summary['latency_p50_us'])} / "
+            f"latency p50/p99/max \\[us]: {_fmt(summary['latency_p50_us'])} / "
             f"{_fmt(summary['latency_p99_us'])} / {_fmt(summary['latency_max_us'])}"
             f", late_fraction {_fmt(summary['late_fraction'])}"
         )
