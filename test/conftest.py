@@ -25,3 +25,8 @@ def nominal(setup: Setup):
 @pytest.fixture(scope="session")
 def plant_params(setup: Setup):
     return setup.plant
+
+
+@pytest.fixture(scope="session")
+def chain(setup: Setup):
+    return setup.chain

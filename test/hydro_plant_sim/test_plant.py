@@ -18,9 +18,9 @@ def _no_leak(pp, **kw):
     return dataclasses.replace(pp, valve_null_leakage_m3_s=0.0, **kw)
 
 
-def test_rk4_matches_radau_on_spool_step(nominal, plant_params):
+def test_rk4_matches_radau_on_spool_step(nominal, plant_params, chain):
     """1 s open-loop spool step: fixed-step RK4 vs Radau (rtol 1e-9) within 1 %."""
-    plant = HydraulicPlant(plant_params, nominal)
+    plant = HydraulicPlant(plant_params, nominal, chain)
     plant.reset()
     x0 = plant.x.copy()
     u = 2.0e-5
@@ -80,16 +80,16 @@ def _dominant_hz(signal, rate_hz):
     return f[np.argmax(spec[1:]) + 1]
 
 
-def test_closed_valve_oil_column_frequency(nominal, plant_params):
+def test_closed_valve_oil_column_frequency(nominal, plant_params, chain):
     """Valve closed: the load oscillates on the oil columns at sqrt(k/M) within 5 %."""
     pp = _no_leak(
         plant_params,
-        link_inertia_kgm2=0.6,
         coulomb_friction_n=0.0,
         viscous_friction_ns_m=0.0,
         spool_noise_m=0.0,
     )
-    plant = HydraulicPlant(pp, nominal, tick_s=1e-4)
+    heavy = dataclasses.replace(chain, link_inertia_kgm2=0.6)
+    plant = HydraulicPlant(pp, nominal, heavy, tick_s=1e-4)
     plant.reset(cap_pressure_pa=3.3e6, rod_pressure_pa=3.7e6)
     s = []
     for _ in range(4000):
@@ -102,9 +102,9 @@ def test_closed_valve_oil_column_frequency(nominal, plant_params):
     assert measured == pytest.approx(predicted, rel=0.05)
 
 
-def test_energy_never_grows_with_valve_closed(nominal, plant_params):
+def test_energy_never_grows_with_valve_closed(nominal, plant_params, chain):
     pp = _no_leak(plant_params)
-    plant = HydraulicPlant(pp, nominal)
+    plant = HydraulicPlant(pp, nominal, chain)
     plant.reset(joint_rad=0.05, pendulum_rad=0.02, cap_pressure_pa=2.5e6, rod_pressure_pa=4.0e6)
     energies = [plant.energy()]
     for _ in range(1500):
@@ -115,8 +115,8 @@ def test_energy_never_grows_with_valve_closed(nominal, plant_params):
     assert np.max(np.diff(e)) <= 1e-9 * np.max(np.abs(e))
 
 
-def test_pressures_stay_in_supply_range(nominal, plant_params):
-    plant = HydraulicPlant(plant_params, nominal, locked=True)
+def test_pressures_stay_in_supply_range(nominal, plant_params, chain):
+    plant = HydraulicPlant(plant_params, nominal, chain, locked=True)
     for _ in range(200):
         plant.step(plant_params.spool_limit_m)
     t = plant.truth()
@@ -124,28 +124,28 @@ def test_pressures_stay_in_supply_range(nominal, plant_params):
     assert nominal.supply_pressure_pa - 1e5 < t.cap_pressure_pa <= nominal.supply_pressure_pa
 
 
-def test_spool_saturates_and_follows_second_order(nominal, plant_params):
-    plant = HydraulicPlant(plant_params, nominal, locked=True)
+def test_spool_saturates_and_follows_second_order(nominal, plant_params, chain):
+    plant = HydraulicPlant(plant_params, nominal, chain, locked=True)
     plant.step(10.0)  # far beyond the limit
     for _ in range(20):
         plant.step(10.0)
     assert plant.truth().spool_m == pytest.approx(plant_params.spool_limit_m, rel=1e-6)
-    fresh = HydraulicPlant(plant_params, nominal, locked=True)
+    fresh = HydraulicPlant(plant_params, nominal, chain, locked=True)
     fresh.step(1e-4)
     assert 0 < fresh.truth().spool_m < 1e-4  # the spool lags its command
 
 
-def test_end_stop_limits_travel(nominal, plant_params):
-    plant = HydraulicPlant(plant_params, nominal)
+def test_end_stop_limits_travel(nominal, plant_params, chain):
+    plant = HydraulicPlant(plant_params, nominal, chain)
     for _ in range(1500):
         plant.step(plant_params.spool_limit_m)
     assert plant.truth().piston_m < nominal.cap_stroke_m + 2e-3
 
 
-def test_sensors_are_seeded_noisy_and_quantised(nominal, plant_params):
-    a = HydraulicPlant(plant_params, nominal, locked=True)
-    b = HydraulicPlant(plant_params, nominal, locked=True)
-    c = HydraulicPlant(dataclasses.replace(plant_params, seed=99), nominal, locked=True)
+def test_sensors_are_seeded_noisy_and_quantised(nominal, plant_params, chain):
+    a = HydraulicPlant(plant_params, nominal, chain, locked=True)
+    b = HydraulicPlant(plant_params, nominal, chain, locked=True)
+    c = HydraulicPlant(dataclasses.replace(plant_params, seed=99), nominal, chain, locked=True)
     ma = [a.measure() for _ in range(50)]
     mb = [b.measure() for _ in range(50)]
     mc = [c.measure() for _ in range(50)]
@@ -160,7 +160,7 @@ def test_sensors_are_seeded_noisy_and_quantised(nominal, plant_params):
     )
 
 
-def test_nan_command_is_refused(nominal, plant_params):
-    plant = HydraulicPlant(plant_params, nominal)
+def test_nan_command_is_refused(nominal, plant_params, chain):
+    plant = HydraulicPlant(plant_params, nominal, chain)
     with pytest.raises(ValueError, match="finite"):
         plant.step(float("nan"))

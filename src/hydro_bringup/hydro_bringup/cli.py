@@ -93,7 +93,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     with _progress() as prog:
         task = prog.add_task("chirp on the SIL plant", total=1.0)
         fit, (f, h, coh) = identify(
-            nom, setup.plant, settings, lambda x: prog.update(task, completed=x)
+            nom, setup.plant, setup.chain, settings, lambda x: prog.update(task, completed=x)
         )
     out = Path(args.out)
     sel = (f > 0) & (f <= settings.f_stop_hz)

@@ -10,7 +10,7 @@ from typing import Any
 
 from hydro_can_driver.emulator_node import RigEmulatorNode
 from hydro_can_driver.node import CanDriverNode
-from hydro_model import NominalParams, ParamSpec
+from hydro_model import ChainParams, NominalParams, ParamSpec
 from hydro_pendulum.node import BalancerNode
 from hydro_plant_sim.node import PlantNode
 from hydro_plant_sim.params import PlantParams
@@ -60,6 +60,11 @@ class Setup:
     def plant(self) -> PlantParams:
         """The SIL plant's true parameters."""
         return PlantParams.from_values(self.values["plant_sim"])
+
+    @property
+    def chain(self) -> ChainParams:
+        """The mechanism (link, lever, piston mass)."""
+        return ChainParams.from_values(self.values["plant_sim"])
 
     @property
     def rate_hz(self) -> float:

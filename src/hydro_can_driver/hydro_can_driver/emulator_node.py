@@ -16,7 +16,7 @@ from typing import Any
 
 import can
 
-from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, NominalParams, ParamSpec
+from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, ChainParams, NominalParams, ParamSpec
 from hydro_plant_sim.params import PLANT_SPECS, PlantParams
 from hydro_plant_sim.plant import HydraulicPlant
 from hydro_runtime.common import COMMON_SPECS
@@ -60,7 +60,11 @@ class RigEmulatorNode(Node):
         self.nominal = NominalParams.from_values(p)
         pp = PlantParams.from_values(p)
         self.plant = HydraulicPlant(
-            pp, self.nominal, tick_s=1.0 / self.rate_hz, locked=pp.lock_piston
+            pp,
+            self.nominal,
+            ChainParams.from_values(p),
+            tick_s=1.0 / self.rate_hz,
+            locked=pp.lock_piston,
         )
         self.plant.reset(joint_rad=pp.initial_joint_rad, pendulum_rad=pp.initial_pendulum_rad)
         self.guard = ValveGuard(

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, NominalParams
+from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, ChainParams, NominalParams
 from hydro_runtime import messages as m
 from hydro_runtime import topics as T
 from hydro_runtime.common import COMMON_SPECS
@@ -37,7 +37,11 @@ class PlantNode(Node):
         self.plant_params = PlantParams.from_values(self.params)
         pp = self.plant_params
         self.plant = HydraulicPlant(
-            pp, self.nominal, tick_s=1.0 / self.rate_hz, locked=pp.lock_piston
+            pp,
+            self.nominal,
+            ChainParams.from_values(self.params),
+            tick_s=1.0 / self.rate_hz,
+            locked=pp.lock_piston,
         )
         self.plant.reset(joint_rad=pp.initial_joint_rad, pendulum_rad=pp.initial_pendulum_rad)
         self.guard = ValveGuard(

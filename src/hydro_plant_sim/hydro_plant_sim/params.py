@@ -83,7 +83,7 @@ PLANT_SPECS: tuple[ParamSpec, ...] = (
 
 @dataclass(frozen=True)
 class PlantParams:
-    """Typed view of :data:`PLANT_SPECS`."""
+    """Typed view of :data:`PLANT_SPECS` (the mechanism is :class:`hydro_model.ChainParams`)."""
 
     spool_limit_m: float
     valve_natural_frequency_hz: float
@@ -97,22 +97,13 @@ class PlantParams:
     oil_viscosity_pa_s: float
     hose_unsteady_friction_scale: float
     hose_unsteady_time_constant_s: float
-    piston_mass_kg: float
     viscous_friction_ns_m: float
     coulomb_friction_n: float
     coulomb_velocity_m_s: float
     end_stop_stiffness_n_m: float
     end_stop_damping_ns_m: float
-    link_length_m: float
-    link_com_m: float
-    link_mass_kg: float
-    link_inertia_kgm2: float
-    lever_base_m: float
-    lever_link_m: float
-    lever_angle_rad: float
     joint_damping_nms_rad: float
     pendulum_damping_nms_rad: float
-    gravity_m_s2: float
     pressure_noise_pa: float
     pressure_resolution_pa: float
     position_resolution_m: float

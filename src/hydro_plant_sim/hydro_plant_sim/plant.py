@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hydro_model import NominalParams
+from hydro_model import ChainParams, NominalParams
 from hydro_model.cylinder import edge_gains
 
 from . import dynamics as dyn
@@ -47,7 +47,7 @@ class TrueState:
     valve_rod_pressure_pa: float
 
 
-def pack_parameters(pp: PlantParams, nom: NominalParams) -> np.ndarray:
+def pack_parameters(pp: PlantParams, nom: NominalParams, chain: ChainParams) -> np.ndarray:
     """Pack the true plant parameters into the vector the compiled kernels read."""
     prm = np.zeros(dyn.N_PRM)
     n = pp.hose_segments
@@ -56,7 +56,7 @@ def pack_parameters(pp: PlantParams, nom: NominalParams) -> np.ndarray:
     area = nom.cap_pipe_volume_m3 / pp.hose_length_m  # hose bore from pipe volume and length
     diameter = math.sqrt(4.0 * area / math.pi)
     seg = pp.hose_length_m / n
-    a, b, g0 = pp.lever_base_m, pp.lever_link_m, pp.lever_angle_rad
+    a, b, g0 = chain.lever_base_m, chain.lever_link_m, chain.lever_angle_rad
     laminar = 128.0 * pp.oil_viscosity_pa_s * seg / (math.pi * diameter**4)
     values = {
         dyn.P_SUPPLY: nom.supply_pressure_pa,
@@ -84,22 +84,22 @@ def pack_parameters(pp: PlantParams, nom: NominalParams) -> np.ndarray:
         dyn.P_RES: laminar,
         dyn.P_RES_U: pp.hose_unsteady_friction_scale * laminar,
         dyn.P_TAU_U: pp.hose_unsteady_time_constant_s,
-        dyn.P_MP: pp.piston_mass_kg,
+        dyn.P_MP: chain.piston_mass_kg,
         dyn.P_DV: pp.viscous_friction_ns_m,
         dyn.P_FC: pp.coulomb_friction_n,
         dyn.P_VC: pp.coulomb_velocity_m_s,
         dyn.P_KST: pp.end_stop_stiffness_n_m,
         dyn.P_CST: pp.end_stop_damping_ns_m,
-        dyn.P_L1: pp.link_length_m,
-        dyn.P_LC1: pp.link_com_m,
-        dyn.P_M1: pp.link_mass_kg,
-        dyn.P_I1: pp.link_inertia_kgm2,
+        dyn.P_L1: chain.link_length_m,
+        dyn.P_LC1: chain.link_com_m,
+        dyn.P_M1: chain.link_mass_kg,
+        dyn.P_I1: chain.link_inertia_kgm2,
         dyn.P_LO1: a,
         dyn.P_LO2: b,
         dyn.P_GAM0: g0,
         dyn.P_CJ: pp.joint_damping_nms_rad,
         dyn.P_CP: pp.pendulum_damping_nms_rad,
-        dyn.P_G: pp.gravity_m_s2,
+        dyn.P_G: chain.gravity_m_s2,
         dyn.P_M2: nom.pendulum_mass_kg,
         dyn.P_L2: nom.pendulum_com_m,
         dyn.P_I2: nom.pendulum_inertia_kgm2,
@@ -123,6 +123,7 @@ class HydraulicPlant:
         self,
         params: PlantParams,
         nominal: NominalParams,
+        chain: ChainParams,
         tick_s: float = 1e-3,
         locked: bool = False,
     ) -> None:
@@ -130,7 +131,8 @@ class HydraulicPlant:
         self.nominal = nominal
         self.tick_s = tick_s
         self.locked = locked
-        self.prm = pack_parameters(params, nominal)
+        self.chain = chain
+        self.prm = pack_parameters(params, nominal, chain)
         self.n_seg = params.hose_segments
         self.x = np.zeros(dyn.state_size(self.n_seg))
         self.t_s = 0.0

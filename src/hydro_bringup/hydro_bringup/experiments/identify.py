@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hydro_model import NominalParams, casimir, input_gain
+from hydro_model import ChainParams, NominalParams, casimir, input_gain
 from hydro_model.identification import FactorFit, empirical_response, fit_uncertainty_factor
 from hydro_plant_sim.params import PlantParams
 from hydro_plant_sim.plant import HydraulicPlant
@@ -49,12 +49,13 @@ class IdentRecord:
 def run_chirp(
     nominal: NominalParams,
     plant_params: PlantParams,
+    chain: ChainParams,
     settings: IdentSettings,
     progress: Callable[[float], None] | None = None,
 ) -> IdentRecord:
     """Drive the locked SIL plant with an exponential chirp in ``v`` and record ``C_f``."""
     t_s = 1.0 / settings.rate_hz
-    plant = HydraulicPlant(plant_params, nominal, tick_s=t_s, locked=True)
+    plant = HydraulicPlant(plant_params, nominal, chain, tick_s=t_s, locked=True)
     plant.reset(cap_pressure_pa=settings.pressure_pa, rod_pressure_pa=settings.pressure_pa)
     n = round(settings.duration_s * settings.rate_hz)
     t = np.arange(n) * t_s
@@ -90,11 +91,12 @@ def run_chirp(
 def identify(
     nominal: NominalParams,
     plant_params: PlantParams,
+    chain: ChainParams,
     settings: IdentSettings,
     progress: Callable[[float], None] | None = None,
 ) -> tuple[FactorFit, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Run the chirp and fit eq. (8); returns the fit and ``(f_hz, response, coherence)``."""
-    rec = run_chirp(nominal, plant_params, settings, progress)
+    rec = run_chirp(nominal, plant_params, chain, settings, progress)
     f, h, coh = empirical_response(rec.v, rec.y, rec.rate_hz)
     fit = fit_uncertainty_factor(
         f,
