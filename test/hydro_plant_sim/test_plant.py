@@ -164,3 +164,14 @@ def test_nan_command_is_refused(nominal, plant_params, chain):
     plant = HydraulicPlant(plant_params, nominal, chain)
     with pytest.raises(ValueError, match="finite"):
         plant.step(float("nan"))
+
+
+@pytest.mark.parametrize("phi", [-0.5, -0.2, 0.0, 0.3, 0.8])
+def test_compiled_geometry_matches_hydro_model(nominal, plant_params, chain, phi):
+    """The plant's compiled lever geometry and hydro_model's are the same function."""
+    from hydro_model import cylinder_geometry
+
+    plant = HydraulicPlant(plant_params, nominal, chain)
+    s_c, r_c, _ = dyn.cylinder_geometry(plant.prm, phi)
+    s_m, r_m = cylinder_geometry(chain, phi)
+    assert s_c == pytest.approx(s_m, abs=1e-12) and r_c == pytest.approx(r_m, rel=1e-12)
