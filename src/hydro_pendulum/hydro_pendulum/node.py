@@ -48,7 +48,7 @@ class BalancerNode(Node):
     """Computes ``F^d`` on every joint-state sample."""
 
     NAME = "balancer"
-    TICK_DIVIDER = 2  # event-driven: the tick is a watchdog, 500 Hz is plenty
+    TICK_DIVIDER = 4  # event-driven: the tick is a watchdog, 250 Hz is plenty
     SPECS = (*COMMON_SPECS, *NOMINAL_SPECS, *MECHANISM_SPECS, *BALANCER_SPECS)
 
     def __init__(self, params: Mapping[str, Any]) -> None:

@@ -21,7 +21,7 @@ class RecorderNode(Node):
     """Records ``topics`` (default: all of :data:`TOPICS`) into ``bag_path``."""
 
     NAME = "recorder"
-    TICK_DIVIDER = 2  # event-driven: the tick is a watchdog, 500 Hz is plenty
+    TICK_DIVIDER = 10  # reads its queues (2000 deep) every 10 ms over DDS
     SPECS = (
         *COMMON_SPECS,
         ParamSpec("bag_path", "str", "", "bag directory to create (must not exist)", default=""),

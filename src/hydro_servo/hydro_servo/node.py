@@ -54,7 +54,7 @@ class ServoNode(Node):
     """Runs :class:`~hydro_servo.servo.ForceServo` on the rig's topics."""
 
     NAME = "force_servo"
-    TICK_DIVIDER = 2  # event-driven: the tick is a watchdog, 500 Hz is plenty
+    TICK_DIVIDER = 4  # event-driven: the tick is a watchdog, 250 Hz is plenty
     SPECS = (*COMMON_SPECS, *NOMINAL_SPECS, *SERVO_SPECS)
 
     def __init__(self, params: Mapping[str, Any]) -> None:

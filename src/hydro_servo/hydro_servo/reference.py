@@ -18,7 +18,7 @@ class ForceStepNode(Node):
     """Publishes ``F^d`` for every joint-state sample, stamped with that sample's time."""
 
     NAME = "force_step"
-    TICK_DIVIDER = 2  # event-driven: the tick is a watchdog, 500 Hz is plenty
+    TICK_DIVIDER = 4  # event-driven: the tick is a watchdog, 250 Hz is plenty
     SPECS = (
         *COMMON_SPECS,
         ParamSpec("force_initial_n", "float", "N", "F^d before the step", -1e5, 1e5, default=0.0),
