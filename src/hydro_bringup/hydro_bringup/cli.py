@@ -314,7 +314,9 @@ def _report_launch(
     }
     summary["cpu_percent"] = {n: round(v, 1) for n, v in res.cpu_percent.items()}
     summary["plant_ticks"] = plant.get("plant_ticks", plant.get("ticks"))
-    summary["expected_samples"] = round(args.duration * load_setup(args.params).rate_hz)
+    summary["expected_samples"] = (
+        round(args.duration * load_setup(args.params).rate_hz) if args.duration else None
+    )
     summary["exit_message"] = res.message
     summary["realtime_factor"] = 1.0
     (res.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
