@@ -232,3 +232,30 @@ def test_ros_discovery_info_names_the_node():
     line = next(x for x in out.splitlines() if x.startswith("plant_two"))
     _, readers, writers = line.split()
     assert int(readers) == 2 and int(writers) == 4  # command, estop; 3 sensors, diagnostics
+
+
+def test_launch_sigterm_stops_all_and_finalises_the_bag(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [str(BIN / "hydro"), "launch", "sim", "--out", str(out), "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    log = out / "logs" / "plant_sim.log"
+    end = time.time() + 60
+    while time.time() < end and not (log.is_file() and b"ready" in log.read_bytes()):
+        time.sleep(0.1)
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGTERM)
+    stdout, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0
+    summary = json.loads(stdout)
+    assert "interrupted" in summary["exit_message"]
+    children = [
+        p for p in psutil.process_iter(["cmdline"]) if str(out) in " ".join(p.info["cmdline"] or [])
+    ]
+    assert children == []  # every node process is gone
+    from hydro_runtime.bag import read_bag
+
+    assert sum(1 for _ in read_bag(out / "bag", ["/rig/joint_states"])) > 1000
