@@ -107,7 +107,10 @@ balancer:
     lqr_r: 1.0e-4                  # [assumed] weight on F^d [N]
     force_limit_n: 5000.0          # [assumed] |F^d| limit (a reference, not the force; A+ P = 4.9 kN)
     angle_limit_deg: 30.0          # [assumed] give up beyond 30 deg
-    velocity_cutoff_hz: 20.0       # [assumed] rate estimates from 14-bit encoders
+    velocity_cutoff_hz: 5.0        # [assumed] rate estimates from 14-bit encoders (README)
+    output_cutoff_hz: 30.0         # [assumed] F^d low-pass: without it the proposed servo's
+                                   #   feedforward (HF gain 5300) turns encoder steps into
+                                   #   +-0.5 mm spool chatter; 15 Hz loses the pendulum
 
 force_step:
   ros__parameters:

@@ -153,7 +153,10 @@ def pendulum_metrics(r: RunSeries) -> dict[str, Any]:
         settle is not None and max_last < SETTLE_DEG and not gave_up and end - settle >= 1.0
     )
     phi = np.degrees(r.joint_rad)
+    late = r.cmd_t_s >= end / 2  # spool chatter once the catch is over
+    chatter = float(np.std(r.cmd_m[late])) if late.any() else None
     return {
+        "spool_command_std_m_second_half": chatter,
         "balanced": balanced,
         "settle_time_s": settle,
         "max_abs_theta_deg_last_1s": max_last,

@@ -10,7 +10,9 @@
   servo lags the ``K(s)`` part of its reference, so a moving piston costs force.
 
 All laws saturate ``|F^d|`` to ``force_limit_n`` and give up (``F^d = 0`` from then on)
-once ``|theta|`` exceeds ``angle_limit_deg``.
+once ``|theta|`` exceeds ``angle_limit_deg``. ``F^d`` can be low-passed (``output_cutoff_hz``):
+the proposed servo's feedforward has a high-frequency gain of 1/(u2 u3 Tr), so encoder
+quantisation in ``F^d`` would reach the spool amplified.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ class BalancerSettings:
     velocity_cutoff_hz: float
     rate_hz: float
     tr_s: float
+    output_cutoff_hz: float = 0.0
 
 
 def servo_chain_model(
@@ -103,6 +106,10 @@ class Balancer:
         self._phi_rate = _Rate(settings.rate_hz, settings.velocity_cutoff_hz)
         self._theta_rate = _Rate(settings.rate_hz, settings.velocity_cutoff_hz)
         self.gave_up = False
+        fc = settings.output_cutoff_hz
+        dt = 1.0 / settings.rate_hz
+        self._out_alpha = dt / (1.0 / (2 * math.pi * fc) + dt) if fc > 0 else 1.0
+        self._out: float | None = None
 
     def update(self, phi_rad: float, theta_rad: float, force_n: float = 0.0) -> float:
         """Desired driving force ``F^d`` [N] for the sampled angles and measured force."""
@@ -120,4 +127,8 @@ class Balancer:
         else:
             f = -float(self.k @ np.array([phi_rad, theta_rad, dphi, dtheta, force_n]))
         lim = self.s.force_limit_n
-        return max(-lim, min(lim, f))
+        f = max(-lim, min(lim, f))
+        if self._out_alpha < 1.0:  # first-order low-pass: F_F would amplify this noise
+            self._out = f if self._out is None else self._out + self._out_alpha * (f - self._out)
+            f = self._out
+        return f

@@ -40,6 +40,9 @@ BALANCER_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("force_limit_n", "float", "N", "|F^d| limit", 0.0, 1e5),
     ParamSpec("angle_limit_deg", "float", "deg", "give up beyond this |theta|", 1.0, 90.0),
     ParamSpec("velocity_cutoff_hz", "float", "Hz", "rate-estimate low-pass cutoff", 0.1, 1e3),
+    ParamSpec(
+        "output_cutoff_hz", "float", "Hz", "F^d low-pass cutoff (0: none)", 0.0, 1e3, default=0.0
+    ),
     TR_SPEC,
 )
 
@@ -68,6 +71,7 @@ class BalancerNode(Node):
                 p["velocity_cutoff_hz"],
                 self.rate_hz,
                 p["tr_s"],
+                p["output_cutoff_hz"],
             ),
             ChainParams.from_values(p),
             NominalParams.from_values(p),

@@ -24,7 +24,12 @@ PAPER: dict[str, dict[str, Any]] = {
     "step/conventional": {"steady_state_error_n": 230.0, "steady_state_error_rel": 0.46},
     "pendulum/proposed": {"balanced": True, "settle_time_s": 1.5, "oscillations": "3 (swings)"},
     "pendulum/conventional": {"balanced": False},
+    "pendulum-unfiltered/proposed": {},
+    "pendulum-unfiltered/conventional": {},
 }
+
+#: the balancer without its rate and output filters (velocity 20 Hz, F^d unfiltered)
+UNFILTERED = {"balancer": {"velocity_cutoff_hz": 20.0, "output_cutoff_hz": 0.0}}
 
 
 @dataclass(frozen=True)
@@ -98,7 +103,7 @@ def _markdown(summaries: dict[str, dict[str, Any]], sweep: list[dict[str, Any]])
     }
     for name, s in summaries.items():
         exp, servo = name.split("/")
-        for k in keys[exp]:
+        for k in keys[exp.split("-")[0]]:
             lines.append(
                 f"| {exp} | {servo} | `{k}` | {_cell(PAPER[name].get(k))} | {_cell(s.get(k))} |"
             )
@@ -137,6 +142,12 @@ def run_results(
             progress(f"pendulum, {servo}")
         summaries[f"pendulum/{servo}"] = run_pendulum(
             out / f"pendulum_{servo}", servo, duration_s=20.0
+        ).summary
+    for servo in ("proposed", "conventional"):
+        if progress:
+            progress(f"pendulum, {servo}, unfiltered balancer")
+        summaries[f"pendulum-unfiltered/{servo}"] = run_pendulum(
+            out / f"pendulum_unfiltered_{servo}", servo, duration_s=20.0, overrides=UNFILTERED
         ).summary
     gains = sweep_gains if sweep_gains is not None else list(np.geomspace(0.5, 64, 8))
     sweep = k_theta_sweep(out / "sweep", [float(round(g, 3)) for g in gains], progress=progress)
