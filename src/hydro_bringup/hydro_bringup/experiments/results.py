@@ -98,6 +98,7 @@ def _markdown(summaries: dict[str, dict[str, Any]], sweep: list[dict[str, Any]])
             "oscillations",
             "max_abs_theta_deg_last_1s",
             "max_abs_joint_deg",
+            "spool_command_std_m_second_half",
             "realtime_factor",
         ),
     }
