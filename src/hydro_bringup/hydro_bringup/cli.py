@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -195,8 +196,6 @@ def _run_experiment(args: argparse.Namespace, kind: str) -> int:
     overrides = _overrides(args.set)
     out = Path(args.out)
     if args.overwrite and out.exists():
-        import shutil
-
         shutil.rmtree(out)
     with _progress() as prog:
         task = prog.add_task(
@@ -273,8 +272,6 @@ def cmd_launch(args: argparse.Namespace) -> int:
         return cmd_launch_rig(args)
     out = Path(args.out)
     if args.overwrite and out.exists():
-        import shutil
-
         shutil.rmtree(out)
     ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
     setup = load_setup(args.params, ov)
@@ -354,8 +351,6 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     if args.overwrite and out.exists():
-        import shutil
-
         shutil.rmtree(out)
     ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
     driver = {"rx_thread": True, "stamp_source": "receive"}
@@ -368,6 +363,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
         ov = _merge(
             ov, {"rig_emulator": {**bus, **ov.get("plant_sim", {}), "jitter_us": args.jitter_us}}
         )
+        # (a SCHED_FIFO hub was tried: with it the late fraction went from 4 % to 76 %)
         helpers.append(("can_hub", ["can_hub", "--port", str(port)], "listening"))
         graph.append(EMULATOR)
     else:
