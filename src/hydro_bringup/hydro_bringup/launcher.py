@@ -254,26 +254,16 @@ def _sample_cpu(p: NodeProc) -> None:
     p.cpu_s = max(p.cpu_s, _cpu(p))
 
 
-SIM_GRAPH: tuple[tuple[str, str, str], ...] = (
+#: the nodes on the sensor/valve side's topics; each waits for the peers named (see
+#: ``HYDRO_WAIT``), so the clock node starts only when every subscriber is matched
+CONTROLLERS: tuple[tuple[str, str, str], ...] = (
     ("recorder", "recorder", ""),
     ("balancer", "balancer", "w:/servo/force_ref=2;r:/rig/joint_states=1"),
     ("force_servo", "force_servo", "w:/valve/command=2;r:/rig/pressure/cap=1;r:/servo/force_ref=1"),
-    (
-        "plant_sim",
-        "plant_sim",
-        "w:/rig/pressure/cap=3;w:/rig/pressure/rod=3;w:/rig/joint_states=3;r:/valve/command=1",
-    ),
 )
-
-
-RIG_GRAPH: tuple[tuple[str, str, str], ...] = (
-    ("recorder", "recorder", ""),
-    ("balancer", "balancer", "w:/servo/force_ref=2;r:/rig/joint_states=1"),
-    ("force_servo", "force_servo", "w:/valve/command=2;r:/rig/pressure/cap=1;r:/servo/force_ref=1"),
-    (
-        "can_driver",
-        "can_driver",
-        "w:/rig/pressure/cap=3;w:/rig/pressure/rod=3;w:/rig/joint_states=3;r:/valve/command=1",
-    ),
+_VALVE_SIDE_WAIT = (
+    "w:/rig/pressure/cap=3;w:/rig/pressure/rod=3;w:/rig/joint_states=3;r:/valve/command=1"
 )
+SIM_GRAPH = (*CONTROLLERS, ("plant_sim", "plant_sim", _VALVE_SIDE_WAIT))
+RIG_GRAPH = (*CONTROLLERS, ("can_driver", "can_driver", _VALVE_SIDE_WAIT))
 EMULATOR = ("rig_emulator", "rig_emulator", "")
