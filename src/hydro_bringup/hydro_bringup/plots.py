@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -49,6 +50,17 @@ def bode_fit(
     return path
 
 
+def _finish(fig: Any, axes: Any, path: Path, title: str) -> Path:
+    """Grid, title, layout; write the PNG and free the figure."""
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _fig_time(series: object, path: Path, title: str) -> Path:
     s = series
     fig, axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
@@ -65,13 +77,7 @@ def _fig_time(series: object, path: Path, title: str) -> Path:
     axes[2].set_ylabel("angle [deg]")
     axes[2].set_xlabel("time [s]")
     axes[2].legend(loc="upper right")
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    axes[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, axes, path, title)
 
 
 def _fig_step(series: object, path: Path, title: str) -> Path:
@@ -84,13 +90,7 @@ def _fig_step(series: object, path: Path, title: str) -> Path:
     axes[1].set_ylabel("force [N]")
     axes[1].set_xlabel("time [s]")
     axes[1].legend()
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    axes[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, axes, path, title)
 
 
 def _fig_phase(series: object, path: Path, title: str) -> Path:
