@@ -26,6 +26,7 @@ from hydro_runtime import topics as T
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
 from hydro_runtime.safety import SAFETY_SPECS, ValveGuard
+from hydro_runtime.sensor_topics import SensorPublisher
 
 from .bus import BUS_SPECS, open_bus
 from .codec import FrameCodec
@@ -121,9 +122,7 @@ class CanDriverNode(Node):
 
     # --- setup --------------------------------------------------------------------------
     def setup(self, ctx: Context) -> None:
-        self._pub_cap = ctx.publisher(T.CAP_PRESSURE)
-        self._pub_rod = ctx.publisher(T.ROD_PRESSURE)
-        self._pub_js = ctx.publisher(T.JOINT_STATES)
+        self._sensors = SensorPublisher(ctx)
         self._pub_diag = ctx.publisher(T.DIAGNOSTICS)
         ctx.subscribe(T.VALVE_COMMAND, self._on_command)
         ctx.subscribe(T.ESTOP, lambda msg: self.guard.estop(bool(msg.data)))
@@ -224,15 +223,14 @@ class CanDriverNode(Node):
             del self._pending[k]
         t = int(part["stamp"])
         pr, po = part["Pressures"], part["Positions"]
-        self._pub_cap.publish(m.fluid_pressure(t, "cap", pr["CapPressure"]))
-        self._pub_rod.publish(m.fluid_pressure(t, "rod", pr["RodPressure"]))
         if self._awaiting is not None:
             self.late += 1  # the command for the previous sample had not arrived
         self._awaiting = t
-        self._pub_js.publish(
-            m.joint_state(
-                t, T.JOINT_NAMES, (po["Piston"], po["Joint"], po["Pendulum"], self._spool_m)
-            )
+        self._sensors.publish(
+            t,
+            pr["CapPressure"],
+            pr["RodPressure"],
+            (po["Piston"], po["Joint"], po["Pendulum"], self._spool_m),
         )
         self.stats["samples"] += 1
 

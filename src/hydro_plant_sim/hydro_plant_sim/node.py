@@ -18,6 +18,7 @@ from hydro_runtime import topics as T
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
 from hydro_runtime.safety import ValveGuard
+from hydro_runtime.sensor_topics import SensorPublisher
 
 from .params import PLANT_SPECS, PlantParams
 from .plant import HydraulicPlant, Measurement
@@ -56,9 +57,7 @@ class PlantNode(Node):
         self._latency_ns: list[int] = []  # sample stamp -> command arrival, system clock
 
     def setup(self, ctx: Context) -> None:
-        self._pub_cap = ctx.publisher(T.CAP_PRESSURE)
-        self._pub_rod = ctx.publisher(T.ROD_PRESSURE)
-        self._pub_js = ctx.publisher(T.JOINT_STATES)
+        self._sensors = SensorPublisher(ctx)
         self._pub_diag = ctx.publisher(T.DIAGNOSTICS)
         ctx.subscribe(T.VALVE_COMMAND, self._on_command)
         ctx.subscribe(T.ESTOP, self._on_estop)
@@ -91,14 +90,11 @@ class PlantNode(Node):
 
     def publish_sample(self, meas: Measurement, t_ns: int) -> None:
         """Publish one sensor sample stamped ``t_ns``."""
-        self._pub_cap.publish(m.fluid_pressure(t_ns, "cap", meas.cap_pressure_pa))
-        self._pub_rod.publish(m.fluid_pressure(t_ns, "rod", meas.rod_pressure_pa))
-        self._pub_js.publish(
-            m.joint_state(
-                t_ns,
-                T.JOINT_NAMES,
-                (meas.piston_m, meas.joint_rad, meas.pendulum_rad, meas.spool_m),
-            )
+        self._sensors.publish(
+            t_ns,
+            meas.cap_pressure_pa,
+            meas.rod_pressure_pa,
+            (meas.piston_m, meas.joint_rad, meas.pendulum_rad, meas.spool_m),
         )
 
     def _publish_diag(self) -> None:
