@@ -343,8 +343,8 @@ def _report_launch(
 
 
 def cmd_launch_rig(args: argparse.Namespace) -> int:
-    """The rig graph: CAN driver instead of the plant; ``--emulate`` adds the emulated rig on
-    a loopback CAN hub (python-can's socketcand interface)."""
+    """The rig graph: CAN driver instead of the plant; ``--emulate`` adds the emulated rig,
+    which serves its CAN bus over loopback TCP (the driver: python-can's socketcand client)."""
     from .analysis import summarize
     from .experiments.runs import _merge, pendulum_overrides, run_metadata
     from .launcher import EMULATOR, RIG_GRAPH, launch
@@ -354,18 +354,22 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
         shutil.rmtree(out)
     ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
     driver = {"rx_thread": True, "stamp_source": "receive"}
-    helpers: list[tuple[str, list[str], str]] = []
     graph = list(RIG_GRAPH)
+    clock = None
     if args.emulate:
         port = _free_port()
-        bus = {"can_interface": "socketcand", "can_channel": "vcan0", "can_port": port}
-        driver.update(bus)
-        ov = _merge(
-            ov, {"rig_emulator": {**bus, **ov.get("plant_sim", {}), "jitter_us": args.jitter_us}}
-        )
-        # (a SCHED_FIFO hub was tried: with it the late fraction went from 4 % to 76 %)
-        helpers.append(("can_hub", ["can_hub", "--port", str(port)], "listening"))
-        graph.append(EMULATOR)
+        bus = {"can_channel": "vcan0", "can_port": port}
+        driver.update({**bus, "can_interface": "socketcand"})
+        emulator = {
+            **bus,
+            **ov.get("plant_sim", {}),
+            "can_interface": "socketcand_server",
+            "jitter_us": args.jitter_us,
+            "wait_for_driver_s": 60.0,
+        }
+        ov = _merge(ov, {"rig_emulator": emulator})
+        graph.insert(0, EMULATOR)  # it serves the bus; its clock starts with the driver
+        clock = EMULATOR[0]
     else:
         driver.update({"can_interface": args.can_interface, "can_channel": args.can_channel})
     ov = _merge(ov, {"can_driver": driver})
@@ -377,7 +381,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
             "theta0_deg": repr(args.theta0),
             "transport": "dds, CAN "
             + (
-                "emulated rig on a loopback hub"
+                "emulated rig (socketcand over loopback TCP)"
                 if args.emulate
                 else f"{args.can_interface}:{args.can_channel}"
             ),
@@ -398,8 +402,8 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
         args.params,
         rt_priority=prio,
         say=lambda text: console.print(text),
-        helpers=helpers,
-        sequential=True,
+        clock=clock,
+        await_line={EMULATOR[0]: "serving the CAN bus"},
     )
     return _report_launch(
         res, summarize, args, expected_nodes=[n for n, *_ in graph], timing_node="can_driver"
@@ -508,7 +512,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--emulate",
         action="store_true",
-        help="rig: run against the emulated rig on a loopback CAN hub",
+        help="rig: run against the emulated rig (a CAN bus over loopback TCP)",
     )
     p.add_argument("--can-interface", default="socketcan", help="rig: python-can interface")
     p.add_argument("--can-channel", default="can0", help="rig: python-can channel")
@@ -516,7 +520,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--jitter-us",
         type=float,
         default=50.0,
-        help="rig --emulate: random send delay of each emulated frame [us]",
+        help="rig --emulate: random delay of each cycle's sensor frames [us]",
     )
     _add_setup_args(p)
     p.set_defaults(func=cmd_launch)

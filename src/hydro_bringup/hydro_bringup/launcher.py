@@ -78,14 +78,14 @@ def launch(
     say: Callable[[str], None] = print,
     rt_priority: Mapping[str, int] | None = None,
     cpus: Mapping[str, str] | None = None,
-    helpers: Sequence[tuple[str, list[str], str]] = (),
-    sequential: bool = False,
+    clock: str | None = None,
+    await_line: Mapping[str, str] | None = None,
 ) -> LaunchResult:
-    """Run ``nodes`` (name, executable, peers to wait for), the last one started last.
+    """Run ``nodes`` (name, executable, peers to wait for) in the order given.
 
-    ``helpers`` (name, argv, line it prints when ready) start first, e.g. the CAN hub;
-    ``sequential`` starts the last (clock) node only once every other node is ready (for a
-    clock node without DDS peers to wait for, such as the emulated rig).
+    ``clock`` (default: the last node) drives time: it runs ``duration_s`` and its exit ends
+    the run. ``await_line`` names nodes whose log line must appear before the next node
+    starts (e.g. the emulated rig serving its CAN bus before the driver connects).
 
     Stops after ``duration_s`` (or on SIGINT/SIGTERM); returns the exit code and figures.
     """
@@ -113,28 +113,15 @@ def launch(
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     code, message = 0, "finished"
     t_start = time.monotonic()
-    helper_procs: list[subprocess.Popen[bytes]] = []
+    clock = clock or nodes[-1][0]
+    await_line = dict(await_line or {})
     try:
-        for hname, argv, ready_line in helpers:
-            log = (out / "logs" / f"{hname}.log").open("wb")
-            hp = subprocess.Popen(
-                [_exe(argv[0]), *argv[1:]],
-                stdout=log,
-                stderr=subprocess.STDOUT,
-                start_new_session=True,
-            )
-            helper_procs.append(hp)
-            _wait_line(out / "logs" / f"{hname}.log", ready_line, 10.0)
-        for i, (name, exe, wait) in enumerate(nodes):
-            if sequential and i == len(nodes) - 1:
-                for q in procs:  # the clock node starts once every other node is ready
-                    _wait_line(q.log, "ready", 60.0, q)
-            clock = i == len(nodes) - 1  # the last node drives time and ends the run
+        for name, exe, wait in nodes:
             env = dict(
                 os.environ,
                 HYDRO_TRANSPORT="dds",
                 HYDRO_WAIT=wait,
-                HYDRO_DURATION_S=str(duration_s) if clock and duration_s else "",
+                HYDRO_DURATION_S=str(duration_s) if name == clock and duration_s else "",
                 HYDRO_RT_PRIORITY=str(rt_priority.get(name, 0)),
                 HYDRO_CPUS=cpus.get(name, ""),
                 # the recorder may lag (deep reader queues); the control loop may not
@@ -160,11 +147,13 @@ def launch(
             np_.ps = psutil.Process(np_.proc.pid)
             np_.started = time.monotonic()
             procs.append(np_)
+            if name in await_line:
+                _wait_line(np_.log, await_line[name], 30.0, np_)
         if on_start:
             on_start(procs)
-        # wait until the last node (the plant) says it is ready: then the clock runs
+        # wait until the clock node (the plant) says it is ready: then the clock runs
         ready_by = time.monotonic() + 60.0
-        last = procs[-1]
+        last = next(p for p in procs if p.name == clock)
         while not _ready(last) and time.monotonic() < ready_by and not stop["flag"]:
             dead = _first_dead(procs)
             if dead:
@@ -189,8 +178,8 @@ def launch(
         if stop["flag"]:
             message = "interrupted: stopping all nodes"
     finally:
-        # plant first (it stops the clock), the recorder last so it sees everything
-        for p in procs[::-1]:
+        # the clock first, then the rest in reverse start order: the recorder last
+        for p in sorted(procs[::-1], key=lambda q: q.name != clock):
             _sample_cpu(p)
             p.ended = time.monotonic()
             if p.proc and p.proc.poll() is None:
@@ -200,9 +189,6 @@ def launch(
                 except subprocess.TimeoutExpired:
                     p.proc.kill()
                     p.proc.wait()
-        for hp in helper_procs:
-            hp.terminate()
-            hp.wait(timeout=10)
         for s, h in old.items():
             signal.signal(s, h)
     wall = time.monotonic() - t_start
@@ -266,4 +252,5 @@ _VALVE_SIDE_WAIT = (
 )
 SIM_GRAPH = (*CONTROLLERS, ("plant_sim", "plant_sim", _VALVE_SIDE_WAIT))
 RIG_GRAPH = (*CONTROLLERS, ("can_driver", "can_driver", _VALVE_SIDE_WAIT))
+#: the emulated rig starts first (it serves the CAN bus) and is the clock of the run
 EMULATOR = ("rig_emulator", "rig_emulator", "")

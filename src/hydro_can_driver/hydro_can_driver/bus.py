@@ -1,5 +1,6 @@
 """python-can buses from parameters: ``socketcan``/``can0`` on the rig, ``virtual`` in one
-process, ``socketcand`` over loopback TCP (the hub of :mod:`hydro_can_driver.hub`)."""
+process; across processes over loopback TCP, ``socketcand`` (python-can's client) and
+``socketcand_server`` (the serving end, :mod:`hydro_can_driver.socketcand_server`)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ import can
 
 from hydro_model.paramspec import ParamSpec
 
+from .socketcand_server import SocketcandServerBus
+
 __all__ = ["BUS_SPECS", "open_bus"]
 
 BUS_SPECS: tuple[ParamSpec, ...] = (
@@ -18,11 +21,22 @@ BUS_SPECS: tuple[ParamSpec, ...] = (
         "str",
         "",
         "python-can interface",
-        choices=("socketcan", "virtual", "socketcand", "pcan", "kvaser", "vector", "slcan"),
+        choices=(
+            "socketcan",
+            "virtual",
+            "socketcand",
+            "socketcand_server",
+            "pcan",
+            "kvaser",
+            "vector",
+            "slcan",
+        ),
     ),
     ParamSpec("can_channel", "str", "", "python-can channel (can0, vcan0, ...)"),
-    ParamSpec("can_host", "str", "", "socketcand: host", default="127.0.0.1"),
-    ParamSpec("can_port", "int", "", "socketcand: TCP port", 1, 65535, default=29536),
+    ParamSpec("can_host", "str", "", "socketcand(_server): host", default="127.0.0.1"),
+    ParamSpec(
+        "can_port", "int", "", "socketcand(_server): TCP port (0: any)", 0, 65535, default=29536
+    ),
     ParamSpec(
         "can_bitrate",
         "int",
@@ -38,6 +52,8 @@ BUS_SPECS: tuple[ParamSpec, ...] = (
 def open_bus(p: Mapping[str, Any]) -> can.BusABC:
     """Open the bus the parameters name."""
     iface = p["can_interface"]
+    if iface == "socketcand_server":
+        return SocketcandServerBus(p["can_channel"], p["can_host"], int(p["can_port"]))
     kw: dict[str, Any] = {}
     if iface == "virtual":
         kw = {"preserve_timestamps": True, "receive_own_messages": False}

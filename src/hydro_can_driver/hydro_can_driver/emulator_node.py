@@ -2,12 +2,16 @@
 
 It applies ValveSetpoint frames (with the valve electronics' own watchdog: a setpoint older
 than ``command_timeout_s`` centres the spool) and sends ValveActual, Pressures and Positions
-frames every cycle, as the devices would; ``jitter_us`` delays each frame by a random
-amount in real-time runs. Fault injection for tests: :attr:`silence` names frames to stop.
+frames every cycle, as the devices would on a SYNC: one after the other, ``jitter_us`` (a
+random delay per cycle, real-time runs) after the sample. Across processes it serves its bus
+itself (``can_interface: socketcand_server``), and with ``wait_for_driver_s`` its clock starts
+with the driver's first setpoint frame. Fault injection for tests: :attr:`silence` names
+frames to stop.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import random
 import time
@@ -18,13 +22,14 @@ import can
 
 from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, ChainParams, NominalParams, ParamSpec
 from hydro_plant_sim.params import PLANT_SPECS, PlantParams
-from hydro_plant_sim.plant import HydraulicPlant
+from hydro_plant_sim.plant import HydraulicPlant, Measurement
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
 from hydro_runtime.safety import ValveGuard
 
 from .bus import BUS_SPECS, open_bus
 from .codec import FrameCodec
+from .socketcand_server import SocketcandServerBus
 
 __all__ = ["RigEmulatorNode", "main"]
 
@@ -50,6 +55,16 @@ class RigEmulatorNode(Node):
             "random delay of each frame (real time only)",
             0.0,
             1000.0,
+            default=0.0,
+        ),
+        ParamSpec(
+            "wait_for_driver_s",
+            "float",
+            "s",
+            "before the first cycle, wait this long for the driver's first setpoint frame "
+            "(0: start at once)",
+            0.0,
+            600.0,
             default=0.0,
         ),
     )
@@ -86,14 +101,34 @@ class RigEmulatorNode(Node):
     def setup(self, ctx: Context) -> None:
         if self.bus is None:
             self.bus = open_bus(self.params)
+        if isinstance(self.bus, SocketcandServerBus):
+            host, port = self.bus.address
+            ctx.log("info", f"serving the CAN bus (socketcand) on {host}:{port}")
+        if self.params["wait_for_driver_s"] > 0:
+            self._wait_for_setpoint(self.params["wait_for_driver_s"])
+
+    def _wait_for_setpoint(self, timeout_s: float) -> None:
+        assert self.bus is not None and self.ctx is not None
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            frame = self.bus.recv(timeout=0.05)
+            if frame is not None and frame.arbitration_id == self._ids["ValveSetpoint"]:
+                self._apply(frame, self.ctx.monotonic_ns())
+                return
+        raise TimeoutError(f"no ValveSetpoint frame from the driver within {timeout_s:g} s")
+
+    def _apply(self, frame: can.Message, now_ns: int) -> None:
+        if frame.arbitration_id != self._ids["ValveSetpoint"]:
+            return
+        dec = self.codec.decode(frame.arbitration_id, frame.data)
+        if dec is not None:
+            u = dec.values["Setpoint"] / 100.0 * self.guard.limit_m
+            self.guard.command(u if dec.values["Enable"] else 0.0, 0, now_ns)
 
     def _send(self, name: str, values: dict[str, Any], t_ns: int) -> None:
         assert self.bus is not None
         if name in self.silence:
             return
-        jitter = self.params["jitter_us"]
-        if jitter > 0:
-            time.sleep(self._rng.uniform(0.0, jitter) * 1e-6)
         self.bus.send(
             can.Message(
                 arbitration_id=self._ids[name],
@@ -108,12 +143,7 @@ class RigEmulatorNode(Node):
         assert self.ctx is not None and self.bus is not None
         now = self.ctx.monotonic_ns()
         while (frame := self.bus.recv(timeout=0.0)) is not None:
-            if frame.arbitration_id != self._ids["ValveSetpoint"]:
-                continue
-            dec = self.codec.decode(frame.arbitration_id, frame.data)
-            if dec is not None:
-                u = dec.values["Setpoint"] / 100.0 * self.guard.limit_m
-                self.guard.command(u if dec.values["Enable"] else 0.0, 0, now)
+            self._apply(frame, now)
         if self._started:
             self.plant.step(self.guard.output(now))
         self._started = True
@@ -122,6 +152,14 @@ class RigEmulatorNode(Node):
         k = self.ticks % 256
         spool_pct = max(-100.0, min(100.0, 100.0 * meas.spool_m / self.guard.limit_m))
         status = 0 if self.guard.reason == "ok" else 1
+        jitter = self.params["jitter_us"]
+        if jitter > 0:
+            time.sleep(self._rng.uniform(0.0, jitter) * 1e-6)
+        with getattr(self.bus, "batch", contextlib.nullcontext)():
+            self._send_cycle(t, k, spool_pct, status, meas)
+        self.ticks += 1
+
+    def _send_cycle(self, t: int, k: int, spool_pct: float, status: int, meas: Measurement) -> None:
         self._send(
             "ValveActual",
             {"SpoolActual": spool_pct, "Status": status, "ErrorCode": 0, "Counter": k},
@@ -147,7 +185,6 @@ class RigEmulatorNode(Node):
             },
             t,
         )
-        self.ticks += 1
 
     def shutdown(self) -> None:
         if self.bus is not None and self._own_bus:

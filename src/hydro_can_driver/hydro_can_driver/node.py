@@ -158,7 +158,7 @@ class CanDriverNode(Node):
         if self.bus is not None and not self._bus_given:
             try:
                 self.bus.shutdown()
-            except can.CanError:
+            except (can.CanError, OSError):
                 pass
             self.bus = None
 
@@ -187,7 +187,8 @@ class CanDriverNode(Node):
             )
             self.stats["frames_tx"] += 1
             self._sent_this_cycle = True
-        except can.CanError as exc:  # CanOperationError and friends: safe state, retry
+        # CanOperationError and friends; OSError: a socket-based interface lost its peer
+        except (can.CanError, OSError) as exc:
             self._fail(f"send failed: {exc}")
 
     # --- sensor side ----------------------------------------------------------------------
@@ -250,7 +251,7 @@ class CanDriverNode(Node):
             try:
                 while (frame := self.bus.recv(timeout=0.0)) is not None:
                     self._handle(frame, now)
-            except can.CanError as exc:
+            except (can.CanError, OSError) as exc:
                 self._fail(f"receive failed: {exc}")
         elif self._notifier.exception is not None:
             self._fail(f"receive failed: {self._notifier.exception}")
