@@ -108,9 +108,11 @@ balancer:
     force_limit_n: 5000.0          # [assumed] |F^d| limit (a reference, not the force; A+ P = 4.9 kN)
     angle_limit_deg: 30.0          # [assumed] give up beyond 30 deg
     velocity_cutoff_hz: 5.0        # [assumed] rate estimates from 14-bit encoders (README)
-    output_cutoff_hz: 30.0         # [assumed] F^d low-pass: without it the proposed servo's
+    output_cutoff_hz: 60.0         # [assumed] F^d low-pass: without it the proposed servo's
                                    #   feedforward (HF gain 5300) turns encoder steps into
-                                   #   +-0.5 mm spool chatter; 15 Hz loses the pendulum
+                                   #   +-0.5 mm spool chatter; 30 Hz leaves a delay margin of
+                                   #   1 sample, 60 Hz of 3 (`hydro delay-margin`, README)
+    reference_delay_samples: 0     # experiments only: F^d published this many samples late
 
 force_step:
   ros__parameters:

@@ -9,6 +9,11 @@ import pytest
 
 from hydro_model import ChainParams, linearized_chain
 from hydro_pendulum.balancer import Balancer, BalancerSettings, servo_chain_model
+from hydro_pendulum.node import BalancerNode
+from hydro_runtime import messages as m
+from hydro_runtime import topics as T
+from hydro_runtime.lockstep import LockstepGraph
+from hydro_runtime.node import Node
 
 
 def _settings(setup, **kw):
@@ -65,3 +70,60 @@ def test_paper_law_alone_cannot_stabilise_the_chain(setup):
             gain = np.array([[0.0, -k * 180 / np.pi, 0.0, -kd * 180 / np.pi]])
             worst.append(np.linalg.eigvals(a - b @ gain).real.max())
     assert min(worst) > -1e-9  # at best marginal: never asymptotically stable
+
+
+class _Feed(Node):
+    """Publishes joint states and pressures each tick; keeps every F^d with its stamp."""
+
+    NAME = "feed"
+    SPECS = ()
+
+    def __init__(self) -> None:
+        super().__init__({"rate_hz": 1000.0})
+        self.refs: list[tuple[int, float]] = []
+        self.sent: list[int] = []
+
+    def setup(self, ctx):
+        self._js = ctx.publisher(T.JOINT_STATES)
+        self._cap = ctx.publisher(T.CAP_PRESSURE)
+        self._rod = ctx.publisher(T.ROD_PRESSURE)
+        ctx.subscribe(
+            T.FORCE_REF, lambda msg: self.refs.append((m.stamp_ns(msg), msg.wrench.force.x))
+        )
+
+    def tick(self):
+        t = self.ctx.now_ns()
+        theta = 0.01 * len(self.sent)  # a ramp: every F^d differs
+        self._cap.publish(m.fluid_pressure(t, "cap", 3e6))
+        self._rod.publish(m.fluid_pressure(t, "rod", 3e6))
+        self._js.publish(m.joint_state(t, ["piston", "joint", "pendulum"], [0.0, 0.0, theta]))
+        self.sent.append(t)
+
+
+@pytest.mark.parametrize("delay", [0, 3])
+def test_reference_delay_publishes_each_sample_d_samples_late(setup, delay):
+    from hydro_bringup.setups import load_setup
+
+    from ..conftest import PARAMS
+
+    values = load_setup(PARAMS, {"balancer": {"reference_delay_samples": delay}}).values
+    feed, bal = _Feed(), BalancerNode(values["balancer"])
+    g = LockstepGraph([feed, bal])
+    g.run(0.02)
+    stamps = [s for s, _ in feed.refs]
+    # every sample's F^d, in order, with that sample's stamp; the last `delay` still queued
+    assert stamps == feed.sent[: len(feed.sent) - delay]
+    ref0 = BalancerNode(values["balancer"])
+    g0 = LockstepGraph([(f0 := _Feed()), ref0])
+    g0.run(0.02)
+    assert [f for _, f in feed.refs] == [f for _, f in f0.refs][: len(feed.refs)]
+    g.shutdown()
+    g0.shutdown()
+
+
+def test_delay_margin_experiment_finds_the_loop_breaking(tmp_path):
+    from hydro_bringup.experiments.results import delay_margin
+
+    rows = delay_margin(tmp_path, delays=(0, 8), servos=("proposed",), duration_s=4.0)
+    assert [r["delay_samples"] for r in rows] == [0, 8]
+    assert rows[0]["balanced"] and not rows[1]["balanced"]

@@ -3,6 +3,10 @@
 * lockstep: real-time factor of the 10 s pendulum run, recorder included (best of 3)
 * can: the CAN driver's frames per second on one core, and its CPU share at the rig's rate
 * dds: ``hydro launch sim --duration 10`` three times (latency, late fraction, counts)
+* rig: ``hydro launch rig --emulate --duration 10`` five times (the CAN path in real time)
+
+Each launched run records the hypervisor's steal time during it: on a shared VM it is the
+best single predictor of a bad run.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-__all__ = ["bench_lockstep", "main"]
+__all__ = ["bench_dds", "bench_lockstep", "bench_rig", "main"]
 
 
 def bench_lockstep(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dict[str, Any]:
@@ -111,19 +115,33 @@ def bench_can(out: Path, ticks: int = 10_000) -> dict[str, Any]:
     }
 
 
-def bench_dds(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dict[str, Any]:
-    """``hydro launch sim`` for ``duration_s``, ``repeats`` times: the issue's figures."""
+def _steal_s() -> float | None:
+    """CPU time the hypervisor took from this VM so far (``/proc/stat``), all CPUs [s]."""
+    try:
+        fields = Path("/proc/stat").read_text().splitlines()[0].split()
+        import os
+
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _bench_launch(
+    out: Path, target: Sequence[str], name: str, repeats: int, duration_s: float
+) -> dict[str, Any]:
+    """``hydro launch TARGET`` for ``duration_s``, ``repeats`` times, with the steal time."""
     import subprocess
 
     runs = []
     for i in range(repeats):
-        d = out / f"dds_{i}"
+        d = out / f"{name}_{i}"
         shutil.rmtree(d, ignore_errors=True)
+        steal0 = _steal_s()
         proc = subprocess.run(
             [
                 str(Path(sys.executable).with_name("hydro")),
                 "launch",
-                "sim",
+                *target,
                 "--duration",
                 str(duration_s),
                 "--out",
@@ -134,11 +152,13 @@ def bench_dds(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dict[str
             text=True,
             timeout=600,
         )
+        steal1 = _steal_s()
         s = json.loads(proc.stdout)
         counts = s.get("message_counts", {})
         runs.append(
             {
                 "balanced": s.get("balanced"),
+                "settle_time_s": s.get("settle_time_s"),
                 "late_fraction": s.get("late_fraction"),
                 "latency_p50_us": s.get("latency_p50_us"),
                 "latency_p99_us": s.get("latency_p99_us"),
@@ -147,21 +167,32 @@ def bench_dds(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dict[str
                 "expected_samples": s.get("expected_samples"),
                 "cpu_percent": s.get("cpu_percent"),
                 "period_jitter_p99_us": s.get("period_jitter_p99_us"),
+                "steal_s": None if steal0 is None or steal1 is None else steal1 - steal0,
             }
         )
-    return {"runs": runs}
+    return {"runs": runs, "balanced": sum(bool(r["balanced"]) for r in runs)}
+
+
+def bench_dds(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dict[str, Any]:
+    """``hydro launch sim`` for ``duration_s``, ``repeats`` times: the issue's figures."""
+    return _bench_launch(out, ["sim"], "dds", repeats, duration_s)
+
+
+def bench_rig(out: Path, repeats: int = 5, duration_s: float = 10.0) -> dict[str, Any]:
+    """``hydro launch rig --emulate``: the CAN path in real time (socketcand over TCP)."""
+    return _bench_launch(out, ["rig", "--emulate"], "rig", repeats, duration_s)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmarks and print a table; JSON goes to OUT/bench.json."""
     parser = argparse.ArgumentParser(prog="python -m hydro_bringup.bench", description=__doc__)
     parser.add_argument("--out", default="runs/bench")
-    parser.add_argument("--only", choices=("lockstep", "dds", "can"), default=None)
+    parser.add_argument("--only", choices=("lockstep", "dds", "can", "rig"), default=None)
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {"started": time.strftime("%Y-%m-%dT%H:%M:%S")}
-    benches = {"lockstep": bench_lockstep, "can": bench_can, "dds": bench_dds}
+    benches = {"lockstep": bench_lockstep, "can": bench_can, "dds": bench_dds, "rig": bench_rig}
     for name, fn in benches.items():
         if args.only and args.only != name:
             continue

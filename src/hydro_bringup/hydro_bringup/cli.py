@@ -263,6 +263,31 @@ def cmd_results(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_delay_margin(args: argparse.Namespace) -> int:
+    from .experiments.results import delay_margin, delay_markdown
+
+    out = Path(args.out)
+    if out.exists():
+        shutil.rmtree(out)
+    delays = tuple(range(args.max_delay + 1))
+    with console.status("running") as status:
+        rows = delay_margin(
+            out,
+            delays,
+            tuple(args.servo),
+            _overrides(args.set),
+            args.duration,
+            progress=lambda text: status.update(text),
+        )
+    md = delay_markdown(rows)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "delay_margin.md").write_text(md)
+    (out / "delay_margin.json").write_text(json.dumps(rows, indent=2) + "\n")
+    print(md)
+    console.print(f"written: {out / 'delay_margin.md'}")
+    return 0
+
+
 def cmd_launch(args: argparse.Namespace) -> int:
     from .analysis import summarize
     from .experiments.runs import _merge, pendulum_overrides, run_metadata
@@ -540,6 +565,29 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("results", help="paper vs SIL: both servos, both experiments, sweep")
     p.add_argument("--out", default="runs/results", help="output directory (replaced)")
     p.set_defaults(func=cmd_results)
+
+    p = sub.add_parser(
+        "delay-margin",
+        help="pendulum runs with F^d reaching the servo 0..N samples late (lockstep)",
+    )
+    p.add_argument("--out", default="runs/delay_margin", help="output directory (replaced)")
+    p.add_argument("--max-delay", type=int, default=5, help="largest delay [samples]")
+    p.add_argument(
+        "--servo",
+        nargs="+",
+        default=["proposed", "conventional"],
+        choices=["proposed", "conventional"],
+        help="servos to run",
+    )
+    p.add_argument("--duration", type=float, default=10.0, help="run length [s]")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NODE.KEY=VALUE",
+        help="override one parameter, e.g. balancer.output_cutoff_hz=30 (repeatable)",
+    )
+    p.set_defaults(func=cmd_delay_margin)
 
     p = sub.add_parser("analyze", help="recompute a run's summary and figures from its bag")
     p.add_argument("bag", help="rosbag2 directory written by hydro")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -44,6 +45,15 @@ BALANCER_SPECS: tuple[ParamSpec, ...] = (
         "output_cutoff_hz", "float", "Hz", "F^d low-pass cutoff (0: none)", 0.0, 1e3, default=0.0
     ),
     TR_SPEC,
+    ParamSpec(
+        "reference_delay_samples",
+        "int",
+        "samples",
+        "publish F^d this many samples late (experiments: the loop's delay margin)",
+        0,
+        100,
+        default=0,
+    ),
 )
 
 
@@ -81,6 +91,7 @@ class BalancerNode(Node):
         self._rod = float("nan")
         self._reported = False
         self.dropped = 0
+        self._delay: deque[tuple[int, float]] = deque()
 
     def setup(self, ctx: Context) -> None:
         self._pub = ctx.publisher(T.FORCE_REF)
@@ -103,7 +114,9 @@ class BalancerNode(Node):
             self.dropped += 1  # no estimate from a broken sample; the servo holds its inputs
             return
         f = self.balancer.update(phi, theta, force if math.isfinite(force) else 0.0)
-        self._pub.publish(m.wrench_x(m.stamp_ns(msg), f))
+        self._delay.append((m.stamp_ns(msg), f))
+        if len(self._delay) > self.params["reference_delay_samples"]:
+            self._pub.publish(m.wrench_x(*self._delay.popleft()))
 
     def tick(self) -> None:
         assert self.ctx is not None

@@ -16,7 +16,7 @@ import numpy as np
 
 from .runs import run_pendulum, run_step
 
-__all__ = ["PAPER", "ResultsReport", "k_theta_sweep", "run_results"]
+__all__ = ["PAPER", "ResultsReport", "delay_margin", "k_theta_sweep", "run_results"]
 
 # what the paper reports (experiment, Sec. IV-B; NOTES.md sec. 7)
 PAPER: dict[str, dict[str, Any]] = {
@@ -76,6 +76,62 @@ def k_theta_sweep(
             )
             shutil.rmtree(d / "bag")  # keep summaries and figures, not 20 bags
     return rows
+
+
+def delay_margin(
+    out: Path,
+    delays: tuple[int, ...] = (0, 1, 2, 3, 4, 5),
+    servos: tuple[str, ...] = ("proposed", "conventional"),
+    overrides: dict[str, dict[str, Any]] | None = None,
+    duration_s: float = 10.0,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Pendulum runs with ``F^d`` reaching the servo ``d`` samples later than in lockstep.
+
+    Over DDS the servo pairs sample ``k`` with the newest reference, the one from ``k - 1``
+    or older when the balancer is late: this says how many samples of such lateness the loop
+    takes before it stops balancing.
+    """
+    rows = []
+    for servo in servos:
+        for d in delays:
+            if progress:
+                progress(f"delay margin: {servo}, F^d {d} samples late")
+            ov = {k: dict(v) for k, v in (overrides or {}).items()}
+            ov.setdefault("balancer", {})["reference_delay_samples"] = d
+            # the servo must accept a reference d samples old
+            ov.setdefault("force_servo", {})["input_timeout_s"] = max(0.005, (d + 2) * 1e-3)
+            run_dir = out / f"{servo}_d{d}"
+            s = run_pendulum(run_dir, servo, duration_s=duration_s, overrides=ov).summary
+            rows.append(
+                {
+                    "servo": servo,
+                    "delay_samples": d,
+                    "balanced": s["balanced"],
+                    "settle_time_s": s["settle_time_s"],
+                    "max_abs_theta_deg_last_1s": s["max_abs_theta_deg_last_1s"],
+                    "spool_command_std_m_second_half": s["spool_command_std_m_second_half"],
+                }
+            )
+            shutil.rmtree(run_dir / "bag")
+    return rows
+
+
+def delay_markdown(rows: list[dict[str, Any]]) -> str:
+    """The delay-margin table."""
+    lines = [
+        "| servo | F^d late [samples] | balanced | settle [s] | max abs theta last 1 s [deg] "
+        "| spool command std, 2nd half [um] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        std = r["spool_command_std_m_second_half"]
+        lines.append(
+            f"| {r['servo']} | {r['delay_samples']} | {_cell(r['balanced'])} | "
+            f"{_cell(r['settle_time_s'])} | {_cell(r['max_abs_theta_deg_last_1s'])} | "
+            f"{_cell(None if std is None else std * 1e6)} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def _cell(v: Any) -> str:
@@ -152,9 +208,10 @@ def run_results(
         ).summary
     gains = sweep_gains if sweep_gains is not None else list(np.geomspace(0.5, 64, 8))
     sweep = k_theta_sweep(out / "sweep", [float(round(g, 3)) for g in gains], progress=progress)
-    md = _markdown(summaries, sweep)
+    delays = delay_margin(out / "delay", progress=progress)
+    md = _markdown(summaries, sweep) + "\n" + delay_markdown(delays)
     (out / "results.md").write_text(md)
     (out / "results.json").write_text(
-        json.dumps({"runs": summaries, "sweep": sweep}, indent=2) + "\n"
+        json.dumps({"runs": summaries, "sweep": sweep, "delay_margin": delays}, indent=2) + "\n"
     )
     return ResultsReport(summaries, sweep, md)

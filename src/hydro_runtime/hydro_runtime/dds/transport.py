@@ -240,11 +240,18 @@ class DdsTransport:
     # --- running ------------------------------------------------------------------------
     def matched(self) -> dict[str, int]:
         """Matched peers per endpoint: ``w:/topic`` (readers seen), ``r:/topic`` (writers)."""
+        # the matched-status counts, not get_matched_*(): those size a buffer, then fill it
+        # in a second call, and raise IndexError when a peer matches in between
         out = {
-            f"w:{t}": len(w.get_matched_subscriptions())
+            f"w:{t}": int(w.get_publication_matched_status().current_count)
             for t, w in zip(self._writer_topics, self.writers, strict=True)
         }
-        out.update({f"r:{t.name}": len(r.get_matched_publications()) for r, t, *_ in self._readers})
+        out.update(
+            {
+                f"r:{t.name}": int(r.get_subscription_matched_status().current_count)
+                for r, t, *_ in self._readers
+            }
+        )
         return out
 
     def wait_for_peers(self, wanted: dict[str, int], timeout_s: float) -> bool:
