@@ -416,6 +416,9 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
         "can_driver": args.rt_priority,
         "force_servo": args.rt_priority,
         "rig_emulator": args.rt_priority,
+        # below the sensor-to-valve chain, above the recorder: with three SCHED_FIFO
+        # processes on two cores a normal balancer starves and F^d goes stale
+        "balancer": max(0, args.rt_priority - 10),
     }
     duration = args.duration
     res = launch(
