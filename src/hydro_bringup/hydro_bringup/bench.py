@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import time
@@ -119,8 +120,6 @@ def _steal_s() -> float | None:
     """CPU time the hypervisor took from this VM so far (``/proc/stat``), all CPUs [s]."""
     try:
         fields = Path("/proc/stat").read_text().splitlines()[0].split()
-        import os
-
         return int(fields[8]) / os.sysconf("SC_CLK_TCK")
     except (OSError, IndexError, ValueError):
         return None

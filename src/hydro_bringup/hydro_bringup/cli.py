@@ -277,6 +277,7 @@ def cmd_delay_margin(args: argparse.Namespace) -> int:
             tuple(args.servo),
             _overrides(args.set),
             args.duration,
+            args.params,
             progress=lambda text: status.update(text),
         )
     md = delay_markdown(rows)
@@ -583,13 +584,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="servos to run",
     )
     p.add_argument("--duration", type=float, default=10.0, help="run length [s]")
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="NODE.KEY=VALUE",
-        help="override one parameter, e.g. balancer.output_cutoff_hz=30 (repeatable)",
-    )
+    _add_setup_args(p)
     p.set_defaults(func=cmd_delay_margin)
 
     p = sub.add_parser("analyze", help="recompute a run's summary and figures from its bag")

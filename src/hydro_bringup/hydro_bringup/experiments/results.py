@@ -84,6 +84,7 @@ def delay_margin(
     servos: tuple[str, ...] = ("proposed", "conventional"),
     overrides: dict[str, dict[str, Any]] | None = None,
     duration_s: float = 10.0,
+    params: Path | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Pendulum runs with ``F^d`` reaching the servo ``d`` samples later than in lockstep.
@@ -102,7 +103,9 @@ def delay_margin(
             # the servo must accept a reference d samples old
             ov.setdefault("force_servo", {})["input_timeout_s"] = max(0.005, (d + 2) * 1e-3)
             run_dir = out / f"{servo}_d{d}"
-            s = run_pendulum(run_dir, servo, duration_s=duration_s, overrides=ov).summary
+            s = run_pendulum(
+                run_dir, servo, duration_s=duration_s, overrides=ov, params=params
+            ).summary
             rows.append(
                 {
                     "servo": servo,
