@@ -85,6 +85,8 @@ plant_sim:
     substeps: 10                        # [assumed] 100 us RK4 steps: same results as 50 us (README)
     initial_cap_pressure_pa: 2.9e+6      # [paper] p+(0) of the pendulum experiment
     initial_rod_pressure_pa: 3.7e+6      # [paper] p-(0)
+    rt_priority: 30                     # [assumed] SCHED_FIFO on real-time transports: the
+                                        #   sensor-to-valve chain (plant, servo) first
 
 force_servo:
   ros__parameters:
@@ -96,6 +98,7 @@ force_servo:
     gf_guard_pa: 1.0e+5            # [assumed] g_f uses pressure drops of at least 0.1 MPa
     input_timeout_s: 0.005         # [assumed] 5 ms without a complete sample set -> stop
     enable_after_s: 0.0            # experiments set 0.1 s (the paper: control from t = 0.1 s)
+    rt_priority: 30                # [assumed] in the sensor-to-valve chain (see plant_sim)
 
 balancer:
   ros__parameters:
@@ -113,6 +116,9 @@ balancer:
                                    #   +-0.5 mm spool chatter; 30 Hz leaves a delay margin of
                                    #   1 sample, 60 Hz of 3 (`hydro delay-margin`, README)
     reference_delay_samples: 0     # experiments only: F^d published this many samples late
+    rt_priority: 20                # [assumed] below the sensor-to-valve chain, above the
+                                   #   recorder: with three SCHED_FIFO processes on two cores a
+                                   #   normal-priority balancer starves and F^d goes stale
 
 force_step:
   ros__parameters:
@@ -133,10 +139,14 @@ can_driver:
     can_bitrate: 1000000
     sensor_timeout_s: 0.003        # [assumed] 3 missed frames at 1 kHz -> device lost, valve safe
     reconnect_period_s: 0.5
-    stamp_source: frame            # message stamps from the frames' (kernel) timestamps
+    stamp_source: receive          # [assumed] stamps from the driver's clock on receipt: one
+                                   #   clock with the servo's freshness checks
+    rx_thread: true                # [assumed] a sample is published as its last frame arrives
+    rt_priority: 30                # [assumed] in the sensor-to-valve chain
 
 rig_emulator:
   ros__parameters:
     can_interface: virtual         # overridden per run: virtual (lockstep) or socketcand (hub)
     can_channel: vcan0
     jitter_us: 0.0                 # [assumed] real-time runs set 50 us of send jitter
+    rt_priority: 30                # [assumed] it stands in for the rig's hardware

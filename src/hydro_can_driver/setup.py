@@ -1,13 +1,13 @@
 """Packaging for hydro_can_driver: an ament_python package that also installs with pip."""
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = "hydro_can_driver"
 
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name],
+    packages=find_packages(include=[package_name, package_name + ".*"]),
     package_data={package_name: ["py.typed"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
@@ -20,6 +20,10 @@ setup(
     description="CAN driver for valve and sensors (DBC via cantools, python-can), and a device emulator.",
     license="Apache-2.0",
     entry_points={
+        "hydro.nodes": [
+            "rig_emulator = hydro_can_driver.emulator_node:RigEmulatorNode",
+            "can_driver = hydro_can_driver.node:CanDriverNode",
+        ],
         "console_scripts": [
             "can_driver = hydro_can_driver.node:main",
             "rig_emulator = hydro_can_driver.emulator_node:main",

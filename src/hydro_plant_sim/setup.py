@@ -1,13 +1,13 @@
 """Packaging for hydro_plant_sim: an ament_python package that also installs with pip."""
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = "hydro_plant_sim"
 
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name],
+    packages=find_packages(include=[package_name, package_name + ".*"]),
     package_data={package_name: ["py.typed"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
@@ -20,6 +20,9 @@ setup(
     description="High-fidelity SIL plant: valve, hoses, cylinder, two-link chain with pendulum, sensors; its node.",
     license="Apache-2.0",
     entry_points={
+        "hydro.nodes": [
+            "plant_sim = hydro_plant_sim.node:PlantNode",
+        ],
         "console_scripts": ["plant_sim = hydro_plant_sim.node:main"],
     },
 )

@@ -1,13 +1,13 @@
 """Packaging for hydro_runtime: an ament_python package that also installs with pip."""
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = "hydro_runtime"
 
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name],
+    packages=find_packages(include=[package_name, package_name + ".*"]),
     package_data={package_name: ["py.typed"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
@@ -20,6 +20,9 @@ setup(
     description="Node contract, transports (lockstep, Cyclone DDS, rclpy), messages, topics, parameters and rosbag2 MCAP recorder.",
     license="Apache-2.0",
     entry_points={
+        "hydro.nodes": [
+            "recorder = hydro_runtime.recorder_node:RecorderNode",
+        ],
         "console_scripts": ["recorder = hydro_runtime.recorder_node:main"],
     },
 )

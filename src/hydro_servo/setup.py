@@ -1,13 +1,13 @@
 """Packaging for hydro_servo: an ament_python package that also installs with pip."""
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = "hydro_servo"
 
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name],
+    packages=find_packages(include=[package_name, package_name + ".*"]),
     package_data={package_name: ["py.typed"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
@@ -20,6 +20,10 @@ setup(
     description="Conventional and proposed 2DOF force servos (paper eqs. 8-15) and the servo node.",
     license="Apache-2.0",
     entry_points={
+        "hydro.nodes": [
+            "force_servo = hydro_servo.node:ServoNode",
+            "force_step = hydro_servo.reference:ForceStepNode",
+        ],
         "console_scripts": ["force_servo = hydro_servo.node:main"],
     },
 )

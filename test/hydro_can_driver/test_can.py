@@ -28,7 +28,7 @@ def _nodes(channel, lock=True):
         PARAMS,
         {
             "rig_emulator": {**bus, "lock_piston": lock},
-            "can_driver": {**bus, "stamp_source": "receive"},
+            "can_driver": {**bus, "stamp_source": "receive", "rx_thread": False},
         },
     )
     return (

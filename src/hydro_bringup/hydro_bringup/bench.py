@@ -68,6 +68,7 @@ def bench_can(out: Path, ticks: int = 10_000) -> dict[str, Any]:
                 "can_interface": "virtual",
                 "can_channel": channel,
                 "stamp_source": "receive",
+                "rx_thread": False,
             }
         },
     )

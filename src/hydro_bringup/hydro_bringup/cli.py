@@ -51,7 +51,13 @@ def _progress() -> Progress:
 
 def _add_setup_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--params", type=Path, default=None, help="ROS 2 params file (default: config/rig.yaml)"
+        "--params",
+        type=Path,
+        action="append",
+        default=None,
+        metavar="FILE",
+        help="ROS 2 params file; repeat to layer overlays, later files win "
+        "(default: config/rig.yaml)",
     )
     p.add_argument(
         "--set",
@@ -300,9 +306,11 @@ def cmd_launch(args: argparse.Namespace) -> int:
     if args.overwrite and out.exists():
         shutil.rmtree(out)
     ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
+    ov = _merge(ov, _no_rt(args, SIM_GRAPH))
     setup = load_setup(args.params, ov)
-    custom = run_metadata(setup, "pendulum", {"theta0_deg": repr(args.theta0), "transport": "dds"})
-    prio = {"plant_sim": args.rt_priority, "force_servo": args.rt_priority}
+    custom = run_metadata(
+        setup, "pendulum", {"theta0_deg": repr(args.theta0), "transport": args.transport}
+    )
     res = launch(
         out,
         SIM_GRAPH,
@@ -310,10 +318,15 @@ def cmd_launch(args: argparse.Namespace) -> int:
         ov,
         custom,
         args.params,
-        rt_priority=prio,
         say=lambda text: console.print(text),
+        transport=args.transport,
     )
     return _report_launch(res, summarize, args, expected_nodes=[n for n, *_ in SIM_GRAPH])
+
+
+def _no_rt(args: argparse.Namespace, graph: Sequence[tuple[str, str, str]]) -> dict[str, Any]:
+    """``--no-rt``: every node of the graph at rt_priority 0."""
+    return {name: {"rt_priority": 0} for name, *_ in graph} if args.no_rt else {}
 
 
 def _report_launch(
@@ -379,7 +392,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
     if args.overwrite and out.exists():
         shutil.rmtree(out)
     ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
-    driver = {"rx_thread": True, "stamp_source": "receive"}
+    driver: dict[str, Any] = {}
     graph = list(RIG_GRAPH)
     clock = None
     if args.emulate:
@@ -398,14 +411,14 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
         clock = EMULATOR[0]
     else:
         driver.update({"can_interface": args.can_interface, "can_channel": args.can_channel})
-    ov = _merge(ov, {"can_driver": driver})
+    ov = _merge(_merge(ov, {"can_driver": driver}), _no_rt(args, graph))
     setup = load_setup(args.params, ov)
     custom = run_metadata(
         setup,
         "pendulum",
         {
             "theta0_deg": repr(args.theta0),
-            "transport": "dds, CAN "
+            "transport": f"{args.transport}, CAN "
             + (
                 "emulated rig (socketcand over loopback TCP)"
                 if args.emulate
@@ -413,14 +426,6 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
             ),
         },
     )
-    prio = {
-        "can_driver": args.rt_priority,
-        "force_servo": args.rt_priority,
-        "rig_emulator": args.rt_priority,
-        # below the sensor-to-valve chain, above the recorder: with three SCHED_FIFO
-        # processes on two cores a normal balancer starves and F^d goes stale
-        "balancer": max(0, args.rt_priority - 10),
-    }
     duration = args.duration
     res = launch(
         out,
@@ -429,8 +434,8 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
         ov,
         custom,
         args.params,
-        rt_priority=prio,
         say=lambda text: console.print(text),
+        transport=args.transport,
         clock=clock,
         await_line={EMULATOR[0]: "serving the CAN bus"},
     )
@@ -531,10 +536,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--theta0", type=float, default=-16.0, help="initial pendulum angle [deg]")
     p.add_argument("--law", choices=BALANCER_LAWS, default=None, help="balancer law")
     p.add_argument(
-        "--rt-priority",
-        type=int,
-        default=30,
-        help="SCHED_FIFO priority of plant and servo (0: none)",
+        "--no-rt",
+        action="store_true",
+        help="normal scheduling for every node (default: each node's rt_priority parameter)",
+    )
+    p.add_argument(
+        "--transport",
+        choices=("dds", "rclpy"),
+        default="dds",
+        help="node transport: hydro's Cyclone DDS transport, or rclpy (ROS 2 sourced)",
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")

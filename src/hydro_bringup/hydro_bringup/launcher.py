@@ -76,16 +76,18 @@ def launch(
     params: Path | None = None,
     on_start: Callable[[list[NodeProc]], None] | None = None,
     say: Callable[[str], None] = print,
-    rt_priority: Mapping[str, int] | None = None,
+    transport: str = "dds",
     cpus: Mapping[str, str] | None = None,
     clock: str | None = None,
     await_line: Mapping[str, str] | None = None,
 ) -> LaunchResult:
     """Run ``nodes`` (name, executable, peers to wait for) in the order given.
 
-    ``clock`` (default: the last node) drives time: it runs ``duration_s`` and its exit ends
-    the run. ``await_line`` names nodes whose log line must appear before the next node
-    starts (e.g. the emulated rig serving its CAN bus before the driver connects).
+    ``transport``: ``dds`` (hydro's Cyclone DDS transport) or ``rclpy`` (ROS 2; the
+    environment must have ROS 2 sourced). ``clock`` (default: the last node) drives time:
+    it runs ``duration_s`` and its exit ends the run. ``await_line`` names nodes whose log
+    line must appear before the next node starts (e.g. the emulated rig serving its CAN bus
+    before the driver connects).
 
     Stops after ``duration_s`` (or on SIGINT/SIGTERM); returns the exit code and figures.
     """
@@ -103,7 +105,6 @@ def launch(
     run_params = out / "params.yaml"
     _write_params(run_params, setup.values)
     procs: list[NodeProc] = []
-    rt_priority = dict(rt_priority or {})
     cpus = dict(cpus or {})
     stop = {"flag": False}
 
@@ -119,10 +120,9 @@ def launch(
         for name, exe, wait in nodes:
             env = dict(
                 os.environ,
-                HYDRO_TRANSPORT="dds",
+                HYDRO_TRANSPORT=transport,
                 HYDRO_WAIT=wait,
                 HYDRO_DURATION_S=str(duration_s) if name == clock and duration_s else "",
-                HYDRO_RT_PRIORITY=str(rt_priority.get(name, 0)),
                 HYDRO_CPUS=cpus.get(name, ""),
                 # the recorder may lag (deep reader queues); the control loop may not
                 HYDRO_NICE="10" if name == "recorder" else "0",

@@ -3,38 +3,30 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hydro_can_driver.emulator_node import RigEmulatorNode
-from hydro_can_driver.node import CanDriverNode
 from hydro_model import ChainParams, NominalParams, ParamSpec
-from hydro_pendulum.node import BalancerNode
-from hydro_plant_sim.node import PlantNode
+from hydro_model.paramspec import ParamError
 from hydro_plant_sim.params import PlantParams
 from hydro_runtime.config_paths import find_config
 from hydro_runtime.node import Node
-from hydro_runtime.params_file import ParamsFile, load_params_file
-from hydro_runtime.recorder_node import RecorderNode
-from hydro_servo.node import ServoNode
-from hydro_servo.reference import ForceStepNode
+from hydro_runtime.params_file import ParamStack
+from hydro_runtime.registry import node_classes
 
-__all__ = ["NODE_CLASSES", "NODE_SPECS", "Setup", "default_params_file", "load_setup"]
+__all__ = [
+    "NODE_CLASSES",
+    "NODE_SPECS",
+    "Setup",
+    "default_params_file",
+    "load_setup",
+    "params_paths",
+]
 
-NODE_CLASSES: dict[str, type[Node]] = {
-    cls.NAME: cls
-    for cls in (
-        PlantNode,
-        ServoNode,
-        BalancerNode,
-        ForceStepNode,
-        RecorderNode,
-        CanDriverNode,
-        RigEmulatorNode,
-    )
-}
+#: every node class of the installed packages (their ``hydro.nodes`` entry points)
+NODE_CLASSES: dict[str, type[Node]] = node_classes()
 NODE_SPECS: dict[str, tuple[ParamSpec, ...]] = {n: c.SPECS for n, c in NODE_CLASSES.items()}
 
 
@@ -44,12 +36,29 @@ def default_params_file() -> Path:
     return Path(env) if env else find_config("rig.yaml")
 
 
+ParamsArg = str | Path | Sequence[str | Path] | None
+
+
+def params_paths(params: ParamsArg) -> list[Path]:
+    """``--params`` as given (one file or several, later ones win), else the default file."""
+    if params is None or (not isinstance(params, str | Path) and not params):
+        return [default_params_file()]
+    if isinstance(params, str | Path):
+        return [Path(params)]
+    return [Path(p) for p in params]
+
+
 @dataclass(frozen=True)
 class Setup:
     """Validated parameters of one run, per node, with typed views."""
 
-    path: Path
+    paths: tuple[Path, ...]
     values: dict[str, dict[str, Any]]
+
+    @property
+    def path(self) -> Path:
+        """The first parameter file (the base; later files are overlays)."""
+        return self.paths[0]
 
     @property
     def nominal(self) -> NominalParams:
@@ -73,14 +82,27 @@ class Setup:
 
 
 def load_setup(
-    path: str | Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None
+    params: ParamsArg = None, overrides: Mapping[str, Mapping[str, Any]] | None = None
 ) -> Setup:
-    """Load and validate the whole file; ``overrides[node][key]`` replace values."""
-    pf: ParamsFile = load_params_file(path or default_params_file())
-    extra = {n: c.PARAM_SECTIONS for n, c in NODE_CLASSES.items()}
-    pf.validate_all(NODE_SPECS, extra)
+    """Load and validate every node's parameters (:class:`ParamStack` rules): the files in
+    order, then ``overrides[node][key]`` (``--set node.key=value``)."""
+    paths = params_paths(params)
+    stack = ParamStack.load(paths)
+    stack.check_sections(NODE_SPECS)
+    overrides = overrides or {}
+    unknown = sorted(set(overrides) - set(NODE_CLASSES))
+    if unknown:
+        raise ParamError(
+            f"--set: unknown node(s) {', '.join(unknown)}; known: {', '.join(NODE_CLASSES)}"
+        )
     values = {
-        node: pf.for_node(node, list(specs), (overrides or {}).get(node), extra[node])
-        for node, specs in NODE_SPECS.items()
+        name: stack.for_node(
+            "/" + name,
+            cls.SPECS,
+            cls.PARAM_SECTIONS,
+            overrides.get(name),
+            override_origin=f"--set {name}.KEY",
+        )
+        for name, cls in NODE_CLASSES.items()
     }
-    return Setup(pf.path, values)
+    return Setup(tuple(paths), values)

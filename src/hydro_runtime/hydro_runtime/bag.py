@@ -291,6 +291,72 @@ class BackgroundBagWriter:
             raise RuntimeError(f"bag writer for {self.directory} failed: {error}")
 
 
+class ThreadedBagWriter:
+    """A :class:`BagWriter` fed through a queue and written by its own thread.
+
+    For a recorder inside a middleware's executor (rclpy): the callback only queues the
+    bytes; MCAP framing, compression and disk writes happen off the executor thread. Same
+    arguments and ``write``/``close`` as :class:`BagWriter`.
+    """
+
+    def __init__(
+        self,
+        directory: str | Path,
+        topics: Sequence[Topic],
+        chunk_size: int = 64 * 1024,
+        split_period_s: float = 1.0,
+        compression: bool = True,
+        custom_data: dict[str, str] | None = None,
+    ) -> None:
+        import queue
+        import threading
+
+        self._writer = BagWriter(
+            directory, topics, chunk_size, split_period_s, compression, custom_data
+        )
+        self.directory = self._writer.directory
+        self.custom_data = self._writer.custom_data
+        self._queue: queue.SimpleQueue[tuple[str, int, bytes] | None] = queue.SimpleQueue()
+        self._counts: dict[str, int] = {t.name: 0 for t in topics}
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="bag-writer", daemon=True)
+        self._thread.start()
+        self.closed = False
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            try:
+                self._writer.write(*item)
+            except BaseException as exc:  # reported by close()
+                self._error = exc
+                return
+
+    def write(self, topic: str, t_ns: int, data: bytes) -> None:
+        """Queue one serialized message."""
+        if topic in self._counts:
+            self._counts[topic] += 1
+        self._queue.put((topic, t_ns, data))
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages queued per topic."""
+        return dict(self._counts)
+
+    def close(self) -> None:
+        """Write what is queued and finish the bag."""
+        if self.closed:
+            return
+        self.closed = True
+        self._queue.put(None)
+        self._thread.join()
+        self._writer.close()
+        if self._error is not None:
+            raise RuntimeError(f"bag writer for {self.directory} failed: {self._error}")
+
+
 def read_custom_data(directory: str | Path) -> dict[str, str]:
     """The ``custom_data`` map of a bag's ``metadata.yaml`` (run settings live there)."""
     meta = yaml.safe_load((Path(directory) / "metadata.yaml").read_text())

@@ -1,4 +1,4 @@
-"""Parameters every node shares (declared once, set under ``/**`` in the params file)."""
+"""Parameters every node shares (declared once, set under ``/**`` or per node)."""
 
 from __future__ import annotations
 
@@ -8,4 +8,14 @@ __all__ = ["COMMON_SPECS"]
 
 COMMON_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("rate_hz", "float", "Hz", "node rate: sample, control and command period", 10.0, 1e5),
+    ParamSpec(
+        "rt_priority",
+        "int",
+        "",
+        "SCHED_FIFO priority of the node's process on real-time transports, where permitted "
+        "(0: normal scheduling)",
+        0,
+        99,
+        default=0,
+    ),
 )

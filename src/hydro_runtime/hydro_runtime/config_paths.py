@@ -1,20 +1,55 @@
-"""Where the rig's configuration files are: the repo's ``config/`` or the installed share."""
+"""Where the rig's configuration files are: the repo's ``config/`` or ``hydro_bringup``'s share.
+
+Looked up in this order: ``config/NAME`` beside the sources (a checkout, an editable or a
+``--symlink-install`` build), the ``hydro_bringup`` share found through ament_index (every
+colcon layout: isolated, ``--merge-install``), and ``share/hydro_bringup/config`` under an
+ancestor of this file (a pip install into a venv).
+"""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 __all__ = ["find_config"]
 
+_SHARE = Path("share") / "hydro_bringup" / "config"
+
+
+def _ament_share() -> list[Path]:
+    try:
+        from ament_index_python.packages import (
+            PackageNotFoundError,
+            get_package_share_directory,
+        )
+    except ImportError:
+        # no ament_index_python: read AMENT_PREFIX_PATH as it would
+        return [Path(p) / _SHARE for p in os.environ.get("AMENT_PREFIX_PATH", "").split(":") if p]
+    try:
+        return [Path(get_package_share_directory("hydro_bringup")) / "config"]
+    except PackageNotFoundError:
+        return []
+
 
 def find_config(name: str) -> Path:
-    """``config/NAME`` next to the sources, else ``share/hydro_bringup/config/NAME``."""
+    """The path of ``config/NAME``; FileNotFoundError lists where it was looked for."""
     here = Path(__file__).resolve()
+    tried: list[Path] = []
     for parent in here.parents:
-        for cand in (
-            parent / "config" / name,
-            parent / "share" / "hydro_bringup" / "config" / name,
-        ):
-            if cand.is_file():
-                return cand
-    raise FileNotFoundError(f"config/{name} not found next to the sources or in the share")
+        cand = parent / "config" / name
+        tried.append(cand)
+        if cand.is_file():
+            return cand
+    for share in _ament_share():
+        tried.append(share / name)
+        if (share / name).is_file():
+            return share / name
+    for parent in here.parents:
+        cand = parent / _SHARE / name
+        if cand.is_file():
+            return cand
+    raise FileNotFoundError(
+        f"config/{name} not found: not beside the sources, not in the hydro_bringup share "
+        f"(ament_index, AMENT_PREFIX_PATH) nor under {here.parents[-1]}; looked at "
+        f"{', '.join(str(t) for t in tried[:3])}, ..."
+    )

@@ -1,9 +1,14 @@
 """Console-script entry of every node: ROS 2 arguments, parameters, transport choice.
 
 ``plant_sim --ros-args --params-file config/rig.yaml -r __node:=plant_sim -p seed:=3``
-behaves the same with and without ROS: under ROS 2 (``import rclpy`` works and
-``HYDRO_TRANSPORT`` is not ``dds``) the node runs on rclpy; otherwise on the Cyclone DDS
-transport with ROS 2's DDS mapping.
+behaves the same on both transports: the parameters are resolved by one loader
+(:class:`~hydro_runtime.params_file.ParamStack`) from the same arguments. Under ROS 2
+(``import rclpy`` works and ``HYDRO_TRANSPORT`` is not ``dds``) the node runs on rclpy;
+otherwise on the Cyclone DDS transport with ROS 2's DDS mapping.
+
+Environment: ``HYDRO_TRANSPORT`` (``auto``, ``dds``, ``rclpy``), ``HYDRO_PARAMS`` (the params
+file when none is given), ``HYDRO_WAIT`` (peers to match before spinning),
+``HYDRO_DURATION_S`` (stop after this long), ``HYDRO_STATS_FILE`` (write timing figures).
 """
 
 from __future__ import annotations
@@ -19,9 +24,17 @@ from typing import Any
 from hydro_model.paramspec import ParamError
 
 from .node import Node
-from .params_file import load_params_file, parse_value
+from .params_file import ParamStack, node_fqn, parse_value
 
-__all__ = ["RosArgs", "parse_ros_args", "parse_wait_spec", "run_node"]
+__all__ = [
+    "RosArgs",
+    "parse_ros_args",
+    "parse_wait_spec",
+    "resolve_params",
+    "run_node",
+    "transport_choice",
+    "write_stats",
+]
 
 
 @dataclass
@@ -48,22 +61,26 @@ def parse_ros_args(argv: Sequence[str]) -> RosArgs:
             in_ros = True
         elif a == "--" and in_ros:
             in_ros = False
-        elif in_ros and a == "--params-file":
+        elif in_ros and a in ("--params-file", "-r", "--remap", "-p", "--param"):
+            if i + 1 >= len(args):
+                raise ParamError(f"--ros-args: {a} needs a value")
             i += 1
-            out.params_files.append(Path(args[i]))
-        elif in_ros and a in ("-r", "--remap"):
-            i += 1
-            src, _, dst = args[i].partition(":=")
-            if src == "__node":
-                out.node_name = dst
-            elif src == "__ns":
-                out.namespace = dst
+            value = args[i]
+            if a == "--params-file":
+                out.params_files.append(Path(value))
+            elif a in ("-r", "--remap"):
+                src, _, dst = value.partition(":=")
+                if src == "__node":
+                    out.node_name = dst
+                elif src == "__ns":
+                    out.namespace = dst
+                else:
+                    out.remaps[src] = dst
             else:
-                out.remaps[src] = dst
-        elif in_ros and a in ("-p", "--param"):
-            i += 1
-            key, _, value = args[i].partition(":=")
-            out.params[key] = parse_value(value)
+                key, sep, text = value.partition(":=")
+                if not sep or not key:
+                    raise ParamError(f"--ros-args -p {value!r}: expected KEY:=VALUE")
+                out.params[key] = parse_value(text)
         elif in_ros:
             pass  # other ROS arguments (--log-level, -e ...) do not concern hydro
         else:
@@ -72,42 +89,34 @@ def parse_ros_args(argv: Sequence[str]) -> RosArgs:
     return out
 
 
-def _load_params(cls: type[Node], ros: RosArgs) -> dict[str, Any]:
-    files = ros.params_files
-    if not files:
-        from_env = os.environ.get("HYDRO_PARAMS")
-        if from_env:
-            files = [Path(from_env)]
-        else:
-            here = Path(__file__).resolve()
-            for parent in here.parents:
-                for cand in (
-                    parent / "config" / "rig.yaml",
-                    parent / "share" / "hydro_bringup" / "config" / "rig.yaml",
-                ):
-                    if cand.is_file() and not files:
-                        files = [cand]
-    if not files:
-        raise ParamError("no parameter file: pass --ros-args --params-file FILE")
-    name = ros.node_name or cls.NAME
-    merged: dict[str, Any] = {}
-    for path in files:
-        pf = load_params_file(path)
-        values = {
-            **pf.sections.get("/**", {}),
-            **pf.sections.get(name, {}),
-            **pf.sections.get(cls.NAME, {}),
-        }
-        merged.update(values)
-    merged.update(ros.params)
-    from hydro_model.paramspec import validate_values
+def _default_params_files() -> list[Path]:
+    from_env = os.environ.get("HYDRO_PARAMS")
+    if from_env:
+        return [Path(from_env)]
+    from .config_paths import find_config
 
-    names = {s.name for s in cls.SPECS}
-    return validate_values(
-        {k: v for k, v in merged.items() if k in names},
-        cls.SPECS,
-        f"{', '.join(map(str, files))} [{name}]",
-    )
+    return [find_config("rig.yaml")]
+
+
+def resolve_params(cls: type[Node], ros: RosArgs, fqn: str | None = None) -> dict[str, Any]:
+    """The node's validated parameters from the ROS arguments (the one loader's rules).
+
+    ``fqn``: the node's fully qualified name as the middleware resolved it (default: from
+    ``-r __node:=`` / ``-r __ns:=``). The whole file is checked against every installed
+    node, so a misspelt key in ``/**`` is an error on every path.
+    """
+    files = ros.params_files or _default_params_files()
+    stack = ParamStack.load(files)
+    fqn = fqn or node_fqn(ros.node_name or cls.NAME, ros.namespace)
+    try:
+        from .registry import node_specs
+
+        known = node_specs()
+    except Exception:  # a broken sibling package must not hide this node's own errors
+        known = {}
+    stack.check_sections({**known, cls.NAME: cls.SPECS}, own=fqn)
+    extra = (*cls.PARAM_SECTIONS, cls.NAME)
+    return stack.for_node(fqn, cls.SPECS, extra, ros.params)
 
 
 def parse_wait_spec(text: str) -> dict[str, int]:
@@ -119,49 +128,91 @@ def parse_wait_spec(text: str) -> dict[str, int]:
     return out
 
 
+def transport_choice() -> str:
+    """``rclpy`` or ``dds``, from ``HYDRO_TRANSPORT`` and whether rclpy imports."""
+    want = os.environ.get("HYDRO_TRANSPORT", "auto")
+    if want not in ("auto", "dds", "rclpy"):
+        raise ParamError(f"HYDRO_TRANSPORT={want!r}: expected auto, dds or rclpy")
+    if want == "dds":
+        return "dds"
+    try:
+        import rclpy  # noqa: F401
+    except ImportError as exc:
+        if want == "rclpy":
+            raise ParamError(
+                f"HYDRO_TRANSPORT=rclpy but rclpy does not import ({exc}); "
+                "source /opt/ros/jazzy/setup.bash"
+            ) from exc
+        return "dds"
+    return "rclpy"
+
+
+def write_stats(name: str, stats: dict[str, Any], node: Node) -> None:
+    """Write the loop's and the node's figures to ``HYDRO_STATS_FILE`` (if set)."""
+    stats_file = os.environ.get("HYDRO_STATS_FILE")
+    if stats_file:
+        Path(stats_file).write_text(json.dumps({"node": name, **stats, **node.summary()}, indent=2))
+
+
+def _print_help(cls: type[Node]) -> None:
+    print(
+        f"usage: {cls.NAME} [--ros-args --params-file FILE ... -r __node:=NAME "
+        f"-p KEY:=VALUE ...]\n\n{(cls.__doc__ or '').strip()}\n\n"
+        "Parameters (files in order, later files win; -p last):"
+    )
+    for s in cls.SPECS:
+        default = "" if s.default is None else f" (default {s.default!r})"
+        print(f"  {s.name:32s} {s.allowed():40s} {s.doc}{default}")
+
+
 def run_node(cls: type[Node], argv: Sequence[str] | None = None) -> int:
-    """Run ``cls`` as a process; returns the exit code."""
+    """Run ``cls`` as a process; returns the exit code (2: bad parameters)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv if a != "--ros-args"):
-        print(
-            f"usage: {cls.NAME} [--ros-args --params-file FILE -r __node:=NAME "
-            f"-p KEY:=VALUE]\n\n{(cls.__doc__ or '').strip()}\n\nparameters:"
-        )
-        for s in cls.SPECS:
-            print(f"  {s.name:32s} {s.allowed():40s} {s.doc}")
+        _print_help(cls)
         return 0
-    ros = parse_ros_args(argv)
-    if os.environ.get("HYDRO_TRANSPORT", "auto") != "dds":
-        try:
-            import rclpy  # noqa: F401
-        except ImportError:
-            pass
-        else:
-            from .rclpy_transport import run_rclpy
-
-            return run_rclpy(cls, argv)
     try:
-        params = _load_params(cls, ros)
-        node = cls(params)
-    except (ParamError, ValueError) as exc:
-        print(f"{ros.node_name or cls.NAME}: {exc}", file=sys.stderr)
+        ros = parse_ros_args(argv)
+        transport = transport_choice()
+    except ParamError as exc:
+        print(f"{cls.NAME}: {exc}", file=sys.stderr)
+        return 2
+    if transport == "rclpy":
+        from .rclpy_transport import run_rclpy
+
+        return run_rclpy(cls, ros, argv)
+    return _run_dds(cls, ros)
+
+
+def _run_dds(cls: type[Node], ros: RosArgs) -> int:
+    name = ros.node_name or cls.NAME
+    try:
+        node = cls(resolve_params(cls, ros))
+    except (ParamError, ValueError, FileNotFoundError) as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
         return 2
     from .dds.transport import DdsTransport
 
-    transport = DdsTransport(
-        node, int(os.environ.get("ROS_DOMAIN_ID", "0")), ros.remaps, ros.node_name
-    )
+    try:
+        transport = DdsTransport(
+            node, int(os.environ.get("ROS_DOMAIN_ID", "0")), ros.remaps, name, ros.namespace
+        )
+    except (OSError, ValueError, RuntimeError) as exc:
+        print(f"{name}: cannot start: {exc}", file=sys.stderr)
+        node.shutdown()
+        return 1
     wanted = parse_wait_spec(os.environ.get("HYDRO_WAIT", ""))
     if wanted:
         timeout = float(os.environ.get("HYDRO_PEER_TIMEOUT_S", "20"))
         if not transport.wait_for_peers(wanted, timeout):
             print(
-                f"{cls.NAME}: peers not matched within {timeout:g} s: wanted {wanted}, "
+                f"{name}: peers not matched within {timeout:g} s: wanted {wanted}, "
                 f"have {transport.matched()}",
                 file=sys.stderr,
             )
+            node.shutdown()
             return 3
-    print(f"{cls.NAME}: ready", flush=True)
+    print(f"{name}: ready", flush=True)
     run_for = os.environ.get("HYDRO_DURATION_S")
     profile_dir = os.environ.get("HYDRO_PROFILE_DIR")
     if profile_dir:  # developer aid: cProfile of the node's loop
@@ -172,9 +223,5 @@ def run_node(cls: type[Node], argv: Sequence[str] | None = None) -> int:
         prof.dump_stats(str(Path(profile_dir) / f"{cls.NAME}.prof"))
     else:
         transport.spin(float(run_for) if run_for else None)
-    stats_file = os.environ.get("HYDRO_STATS_FILE")
-    if stats_file:
-        Path(stats_file).write_text(
-            json.dumps({"node": cls.NAME, **transport.stats.summary(), **node.summary()}, indent=2)
-        )
+    write_stats(cls.NAME, transport.stats.summary(), node)
     return 0

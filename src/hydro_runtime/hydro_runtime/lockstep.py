@@ -73,6 +73,8 @@ class LockstepGraph:
         self._types: dict[str, str] = {}
         for node in self.nodes:
             node.attach(_Ctx(self, node))
+        for node in self.nodes:
+            node.announce()
         self.wall_s = 0.0
 
     def run(

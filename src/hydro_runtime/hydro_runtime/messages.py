@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from functools import cache
 from typing import Any
 
@@ -18,6 +18,8 @@ __all__ = [
     "fluid_pressure",
     "joint_state",
     "msgdef",
+    "parameter_event",
+    "parameters_of_event",
     "serialize",
     "stamp_ns",
     "typestore",
@@ -45,6 +47,11 @@ DiagnosticArray = _T["diagnostic_msgs/msg/DiagnosticArray"]
 DiagnosticStatus = _T["diagnostic_msgs/msg/DiagnosticStatus"]
 KeyValue = _T["diagnostic_msgs/msg/KeyValue"]
 Bool = _T["std_msgs/msg/Bool"]
+ParameterEvent = _T["rcl_interfaces/msg/ParameterEvent"]
+Parameter = _T["rcl_interfaces/msg/Parameter"]
+ParameterValue = _T["rcl_interfaces/msg/ParameterValue"]
+#: rcl_interfaces/msg/ParameterType
+_NOT_SET, _BOOL, _INT, _DOUBLE, _STRING, _DOUBLE_ARRAY = 0, 1, 2, 3, 4, 8
 _EMPTY = np.zeros(0)
 _ZERO3 = Vector3(x=0.0, y=0.0, z=0.0)
 
@@ -108,6 +115,67 @@ def diagnostic_array(t_ns: int, statuses: Sequence[tuple[int, str, str, dict[str
             for level, name, msg, values in statuses
         ],
     )
+
+
+def _parameter_value(value: Any) -> Any:
+    fields: dict[str, Any] = {
+        "type": _NOT_SET,
+        "bool_value": False,
+        "integer_value": 0,
+        "double_value": 0.0,
+        "string_value": "",
+        "byte_array_value": np.zeros(0, dtype=np.uint8),
+        "bool_array_value": np.zeros(0, dtype=np.bool_),
+        "integer_array_value": np.zeros(0, dtype=np.int64),
+        "double_array_value": np.zeros(0, dtype=np.float64),
+        "string_array_value": [],
+    }
+    if isinstance(value, bool):
+        fields.update(type=_BOOL, bool_value=value)
+    elif isinstance(value, int):
+        fields.update(type=_INT, integer_value=value)
+    elif isinstance(value, float):
+        fields.update(type=_DOUBLE, double_value=value)
+    elif isinstance(value, str):
+        fields.update(type=_STRING, string_value=value)
+    elif isinstance(value, list | tuple):
+        fields.update(type=_DOUBLE_ARRAY, double_array_value=np.asarray(value, dtype=np.float64))
+    else:
+        raise TypeError(f"parameter value {value!r} has no ROS 2 parameter type here")
+    return ParameterValue(**fields)
+
+
+def parameter_event(t_ns: int, node: str, params: Mapping[str, Any]) -> Any:
+    """``rcl_interfaces/ParameterEvent`` listing every parameter ``node`` runs with."""
+    return ParameterEvent(
+        stamp=Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000),
+        node=node,
+        new_parameters=[
+            Parameter(name=k, value=_parameter_value(v)) for k, v in sorted(params.items())
+        ],
+        changed_parameters=[],
+        deleted_parameters=[],
+    )
+
+
+def _value_of(v: Any) -> Any:
+    kind = int(v.type)
+    if kind == _BOOL:
+        return bool(v.bool_value)
+    if kind == _INT:
+        return int(v.integer_value)
+    if kind == _DOUBLE:
+        return float(v.double_value)
+    if kind == _STRING:
+        return str(v.string_value)
+    if kind == _DOUBLE_ARRAY:
+        return [float(x) for x in v.double_array_value]
+    return None
+
+
+def parameters_of_event(msg: Any) -> dict[str, Any]:
+    """Inverse of :func:`parameter_event`: ``{name: value}``."""
+    return {p.name: _value_of(p.value) for p in msg.new_parameters}
 
 
 def serialize(msg: Any, msgtype: str) -> bytes:

@@ -74,6 +74,17 @@ class Node(ABC):
         self.ctx = ctx
         self.setup(ctx)
 
+    def announce(self, node_name: str | None = None) -> None:
+        """Publish the parameters this node runs with on ``/hydro/parameters`` (latched), so
+        that every bag records them. Transports call it once every node is attached."""
+        from .messages import parameter_event
+        from .topics import PARAMETERS
+
+        assert self.ctx is not None, "announce() after attach()"
+        name = node_name or self.NAME
+        fqn = name if name.startswith("/") else "/" + name
+        self.ctx.publisher(PARAMETERS).publish(parameter_event(self.ctx.now_ns(), fqn, self.params))
+
     @abstractmethod
     def setup(self, ctx: Context) -> None:
         """Declare publishers and subscriptions."""

@@ -1,28 +1,35 @@
-"""Thin rclpy adapter: the same node classes on a ROS 2 node (used when rclpy imports).
+"""rclpy transport: the same node classes on a ROS 2 node, a peer of the DDS transport.
 
 Messages cross as serialized CDR (rclpy publishes ``bytes`` and delivers ``raw=True``), so
-the node classes keep using the rosbags message objects they use everywhere else. Parameters
-come from ``--ros-args --params-file`` through ROS and are validated by the node's specs.
-This module cannot run on the development machines (no ROS 2 there); the packaging tests
-check that it compiles and that everything it names exists.
+the node classes keep using the message objects they use everywhere else and the fast
+codecs of :mod:`hydro_runtime.cdr`. Parameters are resolved from the command line by the
+same loader as on the DDS transport (:func:`~hydro_runtime.entry.resolve_params`) and
+declared read-only on the ROS node, so ``ros2 param get /force_servo servo`` shows what the
+node runs with. SIGINT and SIGTERM (``ros2 launch`` sends both, the terminal a second
+SIGINT) stop the loop once; the node then shuts down with further signals ignored.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from hydro_model.paramspec import ParamError, validate_values
+from hydro_model.paramspec import ParamError, ParamSpec
 
-from .cdr import encoder_for
-from .messages import deserialize
+from .cdr import decoder_for, encoder_for
+from .entry import RosArgs, parse_wait_spec, resolve_params, write_stats
+from .loop_stats import LoopStats
 from .node import Node
+from .params_file import node_fqn
+from .process_policy import apply_process_policy
 from .topics import Topic
 
-__all__ = ["run_rclpy"]
+__all__ = ["RclpyContext", "run_rclpy"]
 
 
 def _ros_type(msgtype: str) -> Any:
@@ -30,13 +37,13 @@ def _ros_type(msgtype: str) -> Any:
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
-def _ros_qos(topic: Topic) -> Any:
+def _ros_qos(topic: Topic, depth: int | None = None) -> Any:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     q = topic.qos
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=q.depth,
+        depth=q.depth if depth is None else depth,
         reliability=ReliabilityPolicy.RELIABLE if q.reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL
         if q.transient_local
@@ -47,34 +54,45 @@ def _ros_qos(topic: Topic) -> Any:
 class _Pub:
     def __init__(self, pub: Any, topic: Topic) -> None:
         self.topic = topic
-        self._pub = pub
+        self.pub = pub
         self._encode = encoder_for(topic.msgtype)
 
     def publish(self, msg: Any) -> None:
-        self._pub.publish(self._encode(msg))
+        self.pub.publish(self._encode(msg))
 
 
-class _RclpyContext:
+class RclpyContext:
+    """The node :class:`~hydro_runtime.node.Context` on an rclpy node."""
+
+    #: the recorder writes its bag from a thread, off the executor
+    wants_writer_thread = True
+
     def __init__(self, ros_node: Any) -> None:
         self.ros = ros_node
+        self.publishers: dict[str, _Pub] = {}
+        self.subscriptions: dict[str, Any] = {}
 
     def now_ns(self) -> int:
-        return int(self.ros.get_clock().now().nanoseconds)
+        return time.time_ns()
 
     def monotonic_ns(self) -> int:
         return time.monotonic_ns()
 
     def publisher(self, topic: Topic) -> _Pub:
-        pub = self.ros.create_publisher(_ros_type(topic.msgtype), topic.name, _ros_qos(topic))
-        return _Pub(pub, topic)
+        pub = _Pub(
+            self.ros.create_publisher(_ros_type(topic.msgtype), topic.name, _ros_qos(topic)),
+            topic,
+        )
+        self.publishers[topic.name] = pub
+        return pub
 
     def subscribe(self, topic: Topic, callback: Callable[[Any], None], wake: bool = True) -> None:
         del wake
-        msgtype = topic.msgtype
-        self.ros.create_subscription(
-            _ros_type(msgtype),
+        decode = decoder_for(topic.msgtype)
+        self.subscriptions[topic.name] = self.ros.create_subscription(
+            _ros_type(topic.msgtype),
             topic.name,
-            lambda data: callback(deserialize(data, msgtype)),
+            lambda data: callback(decode(data)),
             _ros_qos(topic),
             raw=True,
         )
@@ -86,47 +104,154 @@ class _RclpyContext:
         wake: bool = True,
         depth: int | None = None,
     ) -> None:
-        del wake, depth
-        self.ros.create_subscription(
+        """Deliver ``(cdr_bytes, receive_time_ns)``; ``depth`` overrides the history depth."""
+        del wake
+        self.subscriptions[topic.name] = self.ros.create_subscription(
             _ros_type(topic.msgtype),
             topic.name,
-            lambda data: callback(bytes(data), self.now_ns()),
-            _ros_qos(topic),
+            lambda data: callback(bytes(data), time.time_ns()),
+            _ros_qos(topic, depth),
             raw=True,
         )
 
     def log(self, level: str, text: str) -> None:
         getattr(self.ros.get_logger(), {"warn": "warning"}.get(level, level))(text)
 
+    def matched(self) -> dict[str, int]:
+        """Matched peers per endpoint, as the DDS transport reports them."""
+        out = {f"w:{t}": int(p.pub.get_subscription_count()) for t, p in self.publishers.items()}
+        out.update({f"r:{t}": int(self.ros.count_publishers(t)) for t in self.subscriptions})
+        return out
 
-def run_rclpy(cls: type[Node], argv: Sequence[str]) -> int:
-    """Run ``cls`` as a ROS 2 node named ``cls.NAME`` (remappable with ``-r __node:=``)."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
 
-    rclpy.init(args=["hydro", *argv])
-    ros = rclpy.create_node(cls.NAME, automatically_declare_parameters_from_overrides=True)
+def _descriptor(spec: ParamSpec) -> Any:
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    unit = f" [{spec.unit}]" if spec.unit else ""
+    return ParameterDescriptor(
+        description=f"{spec.doc}{unit}", additional_constraints=spec.allowed(), read_only=True
+    )
+
+
+def _declare(ros: Any, specs: Sequence[ParamSpec], params: dict[str, Any]) -> None:
+    for spec in specs:
+        value = params[spec.name]
+        if spec.kind == "float_list":
+            value = [float(v) for v in value]
+        ros.declare_parameter(spec.name, value, _descriptor(spec), ignore_override=True)
+
+
+def run_rclpy(cls: type[Node], ros_args: RosArgs, argv: Sequence[str]) -> int:
+    """Run ``cls`` as a ROS 2 node named ``cls.NAME`` (remappable with ``-r __node:=``);
+    returns the exit code (2: bad parameters, 1: failed at start, 3: peers missing)."""
+    name = ros_args.node_name or cls.NAME
     try:
-        values = {
-            p.name: p.value
-            for p in ros._parameters.values()
-            if p.name in {s.name for s in cls.SPECS}
-        }
-        params = validate_values(values, cls.SPECS, f"node {ros.get_fully_qualified_name()}")
+        params = resolve_params(cls, ros_args)
         node = cls(params)
-    except (ParamError, ValueError) as exc:
-        print(f"{cls.NAME}: {exc}", file=sys.stderr)
-        ros.destroy_node()
-        rclpy.try_shutdown()
+    except (ParamError, ValueError, FileNotFoundError) as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
         return 2
-    node.attach(_RclpyContext(ros))
-    ros.create_timer(node.period_ns * node.TICK_DIVIDER / 1e9, node.tick)
+    # before the middleware starts, so that its threads inherit the policy
+    apply_process_policy(name, int(params.get("rt_priority", 0)))
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = {"flag": False}
+
+    def on_signal(*_: Any) -> None:
+        stop["flag"] = True
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+    rclpy.init(args=["hydro", *argv], signal_handler_options=SignalHandlerOptions.NO)
+    ros = rclpy.create_node(cls.NAME)
+    code = 0
+    ctx = RclpyContext(ros)
+    stats = LoopStats()
     try:
-        rclpy.spin(ros)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        fqn = ros.get_fully_qualified_name()
+        if fqn != node_fqn(name, ros_args.namespace):  # rcl resolved it differently
+            params = resolve_params(cls, ros_args, fqn)
+            node = cls(params)
+        _declare(ros, cls.SPECS, params)
+        node.attach(ctx)
+        node.announce(fqn)
+    except Exception as exc:
+        print(f"{name}: cannot start: {type(exc).__name__}: {exc}", file=sys.stderr)
+        _finish(ros, node, rclpy)
+        return 1
+    executor = SingleThreadedExecutor()
+    executor.add_node(ros)
+    wanted = parse_wait_spec(os.environ.get("HYDRO_WAIT", ""))
+    timeout = float(os.environ.get("HYDRO_PEER_TIMEOUT_S", "20"))
+    waited = time.monotonic()
+    while wanted and not stop["flag"]:
+        have = ctx.matched()
+        if all(have.get(k, 0) >= n for k, n in wanted.items()):
+            break
+        if time.monotonic() - waited > timeout:
+            print(
+                f"{name}: peers not matched within {timeout:g} s: wanted {wanted}, have {have}",
+                file=sys.stderr,
+            )
+            _finish(ros, node, rclpy)
+            return 3
+        executor.spin_once(timeout_sec=0.005)
+    print(f"{name}: ready", flush=True)
+    period_ns = node.period_ns * node.TICK_DIVIDER
+    run_for = os.environ.get("HYDRO_DURATION_S")
+    try:
+        _spin(executor, node, period_ns, float(run_for) if run_for else None, stats, stop)
+    except Exception as exc:
+        print(f"{name}: stopped by {type(exc).__name__}: {exc}", file=sys.stderr)
+        code = 1
     finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+        executor.shutdown(timeout_sec=0.5)
+        _finish(ros, node, rclpy)
+        write_stats(cls.NAME, stats.summary(), node)
+    return code
+
+
+def _spin(
+    executor: Any,
+    node: Node,
+    period_ns: int,
+    duration_s: float | None,
+    stats: LoopStats,
+    stop: dict[str, bool],
+) -> None:
+    """Ticks on absolute deadlines of the monotonic clock, callbacks in between (as the DDS
+    transport: a late tick still runs, so a time-driven node keeps rate x duration
+    samples; more than 100 periods behind, it skips ahead and counts the loss)."""
+    start = time.monotonic_ns()
+    end = start + round(duration_s * 1e9) if duration_s else None
+    deadline = start
+    while not stop["flag"]:
+        now = time.monotonic_ns()
+        if now >= deadline:
+            late = now - deadline
+            if late > 100 * period_ns:
+                skipped = late // period_ns
+                stats.skipped += int(skipped)
+                deadline += skipped * period_ns
+            stats.jitter_ns.append(now - deadline)
+            node.tick()
+            stats.ticks += 1
+            deadline += period_ns
+            if end is not None and now >= end:
+                break
+            executor.spin_once(timeout_sec=0.0)
+            continue
+        executor.spin_once(timeout_sec=(deadline - now) / 1e9)
+
+
+def _finish(ros: Any, node: Node, rclpy: Any) -> None:
+    try:
         node.shutdown()
+    finally:
         ros.destroy_node()
         rclpy.try_shutdown()
-    return 0

@@ -8,7 +8,7 @@ from typing import Any
 
 from hydro_model.paramspec import ParamSpec
 
-from .bag import BackgroundBagWriter, BagWriter
+from .bag import BackgroundBagWriter, BagWriter, ThreadedBagWriter
 from .cdr import encoder_for
 from .common import COMMON_SPECS
 from .node import Context, Node
@@ -53,13 +53,18 @@ class RecorderNode(Node):
         if not self.params["bag_path"]:
             raise ValueError("recorder: parameter 'bag_path' must name the bag directory")
         self.topics = list(topics)
-        self.writer: BagWriter | BackgroundBagWriter | None = None
+        self.writer: BagWriter | BackgroundBagWriter | ThreadedBagWriter | None = None
 
     def setup(self, ctx: Context) -> None:
         raw = getattr(ctx, "subscribe_raw", None)
-        # a child process is forked only where no middleware threads exist (lockstep)
+        # a child process is forked only where no middleware threads exist (lockstep); a
+        # transport whose callbacks run in an executor (rclpy) gets a writer thread
         use_child = self.params["writer_process"] and raw is None
-        cls = BackgroundBagWriter if use_child else BagWriter
+        cls: type[BagWriter | BackgroundBagWriter | ThreadedBagWriter] = BagWriter
+        if use_child:
+            cls = BackgroundBagWriter
+        elif getattr(ctx, "wants_writer_thread", False):
+            cls = ThreadedBagWriter
         self.writer = cls(
             self.params["bag_path"],
             self.topics,

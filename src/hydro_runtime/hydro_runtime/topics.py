@@ -12,6 +12,7 @@ __all__ = [
     "FORCE_REF",
     "JOINT_NAMES",
     "JOINT_STATES",
+    "PARAMETERS",
     "ROD_PRESSURE",
     "TOPICS",
     "VALVE_COMMAND",
@@ -70,7 +71,14 @@ DIAGNOSTICS = Topic(
 )
 ESTOP = Topic("/rig/estop", "std_msgs/msg/Bool", Qos(True, 1, True), "emergency stop (latched)")
 
+PARAMETERS = Topic(
+    "/hydro/parameters",
+    "rcl_interfaces/msg/ParameterEvent",
+    Qos(True, 1, True),
+    "every parameter each node runs with (one latched message per node, node = its name)",
+)
+
 JOINT_NAMES = ("piston", "joint", "pendulum", "valve_spool")
 
 CONTROL_TOPICS = (CAP_PRESSURE, ROD_PRESSURE, JOINT_STATES, FORCE_REF, VALVE_COMMAND)
-TOPICS = (*CONTROL_TOPICS, DIAGNOSTICS, ESTOP)
+TOPICS = (*CONTROL_TOPICS, DIAGNOSTICS, ESTOP, PARAMETERS)

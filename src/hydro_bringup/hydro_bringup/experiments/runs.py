@@ -192,7 +192,7 @@ def run_pendulum(
             ov,
             {
                 "rig_emulator": {**bus, **ov.get("plant_sim", {})},
-                "can_driver": {**bus, "stamp_source": "receive"},
+                "can_driver": {**bus, "stamp_source": "receive", "rx_thread": False},
             },
         )
         valve_side = ("rig_emulator", "can_driver")

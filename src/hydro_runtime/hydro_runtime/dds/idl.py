@@ -16,7 +16,7 @@ from rosbags.interfaces import Nodetype
 
 from ..messages import typestore
 
-__all__ = ["dds_topic_name", "dds_type_name", "idl_type"]
+__all__ = ["dds_topic_name", "dds_type_name", "idl_type", "type_hash"]
 
 _BASE: dict[str, Any] = {
     "bool": bool,
@@ -74,3 +74,9 @@ def idl_type(msgtype: str) -> type[IdlStruct]:
         spec = {"structure_needs_at_least_one_member": t.uint8}
     cls = make_idl_struct(msgtype.split("/")[-1] + "_", dds_type_name(msgtype), spec)
     return final(cls)
+
+
+@cache
+def type_hash(msgtype: str) -> str:
+    """ROS 2's type hash ``RIHS01_<sha256>`` of a message type (REP 2011, as rosidl makes it)."""
+    return str(typestore().hash_rihs01(msgtype))

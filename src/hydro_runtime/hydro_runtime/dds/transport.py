@@ -10,12 +10,9 @@ more than 100 periods behind skips ahead and counts the ticks it lost.
 
 from __future__ import annotations
 
-import math
-import os
 import signal
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 from cyclonedds._clayer import ddspy_take, ddspy_write
@@ -35,11 +32,13 @@ from cyclonedds.topic import Topic as DdsTopic
 from cyclonedds.util import duration
 
 from ..cdr import decoder_for, encoder_for
+from ..loop_stats import LoopStats
 from ..node import Node
+from ..process_policy import apply_process_policy
 from ..topics import Qos as RosQos
 from ..topics import Topic
 from .config import apply_default_config
-from .idl import dds_topic_name, idl_type
+from .idl import dds_topic_name, idl_type, type_hash
 
 __all__ = ["DdsTransport", "LoopStats", "dds_qos"]
 
@@ -47,38 +46,21 @@ _MASK = SampleState.Any | ViewState.Any | InstanceState.Any
 _MAX_CATCH_UP = 100  # periods
 
 
-def dds_qos(q: RosQos) -> Qos:
-    """ROS QoS mapped one to one (plus XCDR1 data representation, as rmw_cyclonedds)."""
-    return Qos(
+def dds_qos(q: RosQos, msgtype: str | None = None) -> Qos:
+    """ROS QoS mapped one to one (plus XCDR1 data representation, as rmw_cyclonedds);
+    with ``msgtype``, USER_DATA carries ``typehash=RIHS01_...;`` as rmw_cyclonedds puts it
+    on every reader and writer since Iron (ros2cli reads it: ``ros2 topic info -v``)."""
+    policies = [
         Policy.Reliability.Reliable(duration(milliseconds=100))
         if q.reliable
         else Policy.Reliability.BestEffort,
         Policy.History.KeepLast(q.depth),
         Policy.Durability.TransientLocal if q.transient_local else Policy.Durability.Volatile,
         Policy.DataRepresentation(use_cdrv0_representation=True),
-    )
-
-
-@dataclass
-class LoopStats:
-    """Timing of the tick loop (monotonic clock)."""
-
-    ticks: int = 0
-    skipped: int = 0
-    jitter_ns: list[int] = field(default_factory=list)
-
-    def summary(self) -> dict[str, Any]:
-        """Percentiles in microseconds."""
-        import numpy as np
-
-        j = np.asarray(self.jitter_ns, dtype=float) / 1e3
-        return {
-            "ticks": self.ticks,
-            "skipped_ticks": self.skipped,
-            "period_jitter_p50_us": float(np.percentile(j, 50)) if j.size else math.nan,
-            "period_jitter_p99_us": float(np.percentile(j, 99)) if j.size else math.nan,
-            "period_jitter_max_us": float(j.max()) if j.size else math.nan,
-        }
+    ]
+    if msgtype is not None:
+        policies.append(Policy.Userdata(f"typehash={type_hash(msgtype)};".encode()))
+    return Qos(*policies)
 
 
 class _Pub:
@@ -96,27 +78,6 @@ class _Pub:
             raise RuntimeError(f"DDS write on {self.topic.name} failed ({ret})")
 
 
-def _realtime_priority(name: str) -> None:
-    """CPU affinity ``HYDRO_CPUS``, niceness ``HYDRO_NICE`` and SCHED_FIFO at
-    ``HYDRO_RT_PRIORITY``, where set."""
-    cpus = os.environ.get("HYDRO_CPUS")
-    if cpus:
-        try:
-            os.sched_setaffinity(0, {int(c) for c in cpus.split(",")})
-        except (OSError, ValueError) as exc:
-            print(f"[warn] [{name}] CPU affinity {cpus} not set: {exc}", flush=True)
-    nice = int(os.environ.get("HYDRO_NICE", "0"))
-    if nice:
-        os.nice(nice)
-    prio = int(os.environ.get("HYDRO_RT_PRIORITY", "0"))
-    if prio <= 0:
-        return
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-    except (PermissionError, OSError) as exc:
-        print(f"[warn] [{name}] real-time priority {prio} not granted: {exc}", flush=True)
-
-
 class DdsTransport:
     """One participant, the node's readers and writers, and its real-time loop."""
 
@@ -126,10 +87,11 @@ class DdsTransport:
         domain_id: int = 0,
         remaps: dict[str, str] | None = None,
         node_name: str | None = None,
+        namespace: str = "",
     ) -> None:
         apply_default_config()
         # before the participant exists, so that Cyclone's receive threads inherit it
-        _realtime_priority(node.NAME)
+        apply_process_policy(node_name or node.NAME, int(node.params.get("rt_priority", 0)))
         self.node = node
         self.remaps = dict(remaps or {})
         self.dp = DomainParticipant(domain_id)
@@ -142,10 +104,12 @@ class DdsTransport:
         self._decoders: dict[str, Callable[[bytes], Any]] = {}
         self.stats = LoopStats()
         self.node_name = node_name or node.NAME
+        self.namespace = "/" + namespace.strip("/")
         self._stop = False
         self._in_tick = False
         self._tick_time_ns = 0
         node.attach(self)
+        node.announce(f"{self.namespace.rstrip('/')}/{self.node_name}")
         self._announce()
 
     def _announce(self) -> None:
@@ -159,13 +123,14 @@ class DdsTransport:
             return gid_t(data=list(entity.guid.bytes))
 
         topic = DdsTopic(self.dp, "ros_discovery_info", info_t)
-        self._discovery = DataWriter(self.dp, topic, dds_qos(RosQos(True, 1, True)))
+        qos = dds_qos(RosQos(True, 1, True), "rmw_dds_common/msg/ParticipantEntitiesInfo")
+        self._discovery = DataWriter(self.dp, topic, qos)
         self._discovery.write(
             info_t(
                 gid=gid(self.dp),
                 node_entities_info_seq=[
                     node_t(
-                        node_namespace="/",
+                        node_namespace=self.namespace,
                         node_name=self.node_name,
                         reader_gid_seq=[gid(r) for r, *_ in self._readers],
                         writer_gid_seq=[gid(w) for w in self.writers],
@@ -195,7 +160,7 @@ class DdsTransport:
         return self._topics[name]
 
     def publisher(self, topic: Topic) -> _Pub:
-        w = DataWriter(self.dp, self._topic(topic), dds_qos(topic.qos))
+        w = DataWriter(self.dp, self._topic(topic), dds_qos(topic.qos, topic.msgtype))
         self.writers.append(w)
         self._writer_topics.append(topic.name)
         return _Pub(w, topic)
@@ -230,7 +195,7 @@ class DdsTransport:
             if depth is None
             else RosQos(topic.qos.reliable, depth, topic.qos.transient_local)
         )
-        r = DataReader(self.dp, self._topic(topic), dds_qos(qos))
+        r = DataReader(self.dp, self._topic(topic), dds_qos(qos, topic.msgtype))
         self._decoders[topic.msgtype] = decoder_for(topic.msgtype)
         if wake:
             self._conditions.append(ReadCondition(r, _MASK))

@@ -1,0 +1,1 @@
+"""hydro_pendulum: the inverted-pendulum balancer laws and the balancer node."""

@@ -1,0 +1,1 @@
+"""hydro_runtime: node contract, topics, messages, parameters, transports and bags."""
