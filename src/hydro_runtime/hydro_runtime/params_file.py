@@ -23,6 +23,7 @@ resolve their parameters with this loader on every transport and declare the res
 
 from __future__ import annotations
 
+import difflib
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -230,7 +231,11 @@ class ParamStack:
 def _reject_unknown(values: Mapping[str, Any], declared: set[str], where: str, node: str) -> None:
     unknown = sorted(set(values) - declared)
     if unknown:
+        hints = []
+        for key in unknown:
+            close = difflib.get_close_matches(key, declared, n=1)
+            hints.append(f"'{key}'" + (f" (did you mean '{close[0]}'?)" if close else ""))
         raise ParamError(
-            f"{where}: unknown parameter(s) {', '.join(unknown)} of node '{node}'; "
-            f"known: {', '.join(sorted(declared))}"
+            f"{where}: unknown parameter(s) {', '.join(hints)} of node '{node}' "
+            f"(`{node} --help` lists its {len(declared)} parameters)"
         )

@@ -71,6 +71,15 @@ class RclpyContext:
         self.ros = ros_node
         self.publishers: dict[str, _Pub] = {}
         self.subscriptions: dict[str, Any] = {}
+        #: (subscription, raw-bytes callback, wakes the loop)
+        self.entries: list[tuple[Any, Callable[[bytes], None], bool]] = []
+
+    def _add(self, topic: Topic, on_bytes: Callable[[bytes], None], wake: bool, qos: Any) -> None:
+        sub = self.ros.create_subscription(
+            _ros_type(topic.msgtype), topic.name, on_bytes, qos, raw=True
+        )
+        self.subscriptions[topic.name] = sub
+        self.entries.append((sub, on_bytes, wake))
 
     def now_ns(self) -> int:
         return time.time_ns()
@@ -87,15 +96,8 @@ class RclpyContext:
         return pub
 
     def subscribe(self, topic: Topic, callback: Callable[[Any], None], wake: bool = True) -> None:
-        del wake
         decode = decoder_for(topic.msgtype)
-        self.subscriptions[topic.name] = self.ros.create_subscription(
-            _ros_type(topic.msgtype),
-            topic.name,
-            lambda data: callback(decode(data)),
-            _ros_qos(topic),
-            raw=True,
-        )
+        self._add(topic, lambda data: callback(decode(data)), wake, _ros_qos(topic))
 
     def subscribe_raw(
         self,
@@ -105,13 +107,11 @@ class RclpyContext:
         depth: int | None = None,
     ) -> None:
         """Deliver ``(cdr_bytes, receive_time_ns)``; ``depth`` overrides the history depth."""
-        del wake
-        self.subscriptions[topic.name] = self.ros.create_subscription(
-            _ros_type(topic.msgtype),
-            topic.name,
+        self._add(
+            topic,
             lambda data: callback(bytes(data), time.time_ns()),
+            wake,
             _ros_qos(topic, depth),
-            raw=True,
         )
 
     def log(self, level: str, text: str) -> None:
@@ -203,7 +203,7 @@ def run_rclpy(cls: type[Node], ros_args: RosArgs, argv: Sequence[str]) -> int:
     period_ns = node.period_ns * node.TICK_DIVIDER
     run_for = os.environ.get("HYDRO_DURATION_S")
     try:
-        _spin(executor, node, period_ns, float(run_for) if run_for else None, stats, stop)
+        _spin(executor, ctx, node, period_ns, float(run_for) if run_for else None, stats, stop)
     except Exception as exc:
         print(f"{name}: stopped by {type(exc).__name__}: {exc}", file=sys.stderr)
         code = 1
@@ -218,35 +218,75 @@ def run_rclpy(cls: type[Node], ros_args: RosArgs, argv: Sequence[str]) -> int:
 
 def _spin(
     executor: Any,
+    ctx: RclpyContext,
     node: Node,
     period_ns: int,
     duration_s: float | None,
     stats: LoopStats,
     stop: dict[str, bool],
 ) -> None:
-    """Ticks on absolute deadlines of the monotonic clock, callbacks in between (as the DDS
-    transport: a late tick still runs, so a time-driven node keeps rate x duration
-    samples; more than 100 periods behind, it skips ahead and counts the loss)."""
+    """Ticks on absolute deadlines of the monotonic clock, messages in between (as on the
+    DDS transport: a late tick still runs, so a time-driven node keeps rate x duration
+    samples; more than 100 periods behind, it skips ahead and counts the loss).
+
+    The loop waits on one rcl wait set of the waking subscriptions and drains every
+    subscription's queue after a wake; the executor only serves the node's services
+    (parameters) every 20 ms. A per-callback executor costs ~100 us a message in Python,
+    more than a 1 kHz node with four inputs can spend.
+    """
+    from contextlib import ExitStack
+
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    subs = [(sub.handle, sub.msg_type, cb) for sub, cb, _ in ctx.entries]
+    waking = [sub.handle for sub, _, wake in ctx.entries if wake]
     start = time.monotonic_ns()
     end = start + round(duration_s * 1e9) if duration_s else None
     deadline = start
-    while not stop["flag"]:
-        now = time.monotonic_ns()
-        if now >= deadline:
-            late = now - deadline
-            if late > 100 * period_ns:
-                skipped = late // period_ns
-                stats.skipped += int(skipped)
-                deadline += skipped * period_ns
-            stats.jitter_ns.append(now - deadline)
-            node.tick()
-            stats.ticks += 1
-            deadline += period_ns
-            if end is not None and now >= end:
-                break
-            executor.spin_once(timeout_sec=0.0)
-            continue
-        executor.spin_once(timeout_sec=(deadline - now) / 1e9)
+    services_due = start
+    with ExitStack() as held:  # keep the handles alive while the loop uses them
+        held.enter_context(ctx.ros.context.handle)
+        for handle, _, _ in subs:
+            held.enter_context(handle)
+        ws = _rclpy.WaitSet(len(waking), 0, 0, 0, 0, 0, ctx.ros.context.handle)
+
+        def drain() -> None:
+            for handle, msg_type, cb in subs:
+                for _ in range(64):
+                    taken = handle.take_message(msg_type, True)
+                    if taken is None:
+                        break
+                    cb(taken[0])
+
+        while not stop["flag"]:
+            now = time.monotonic_ns()
+            if now >= deadline:
+                late = now - deadline
+                if late > 100 * period_ns:
+                    skipped = late // period_ns
+                    stats.skipped += int(skipped)
+                    deadline += skipped * period_ns
+                stats.jitter_ns.append(now - deadline)
+                node.tick()
+                stats.ticks += 1
+                deadline += period_ns
+                if end is not None and now >= end:
+                    break
+                drain()
+                continue
+            if now >= services_due:
+                executor.spin_once(timeout_sec=0.0)
+                services_due = now + 20_000_000
+            wait = deadline - now
+            if wait > 50_000:
+                if waking:
+                    ws.clear_entities()
+                    for handle in waking:
+                        ws.add_subscription(handle)
+                    ws.wait(wait - 30_000)
+                else:  # nothing wakes this node: sleep to the tick
+                    time.sleep((wait - 30_000) / 1e9)
+            drain()
 
 
 def _finish(ros: Any, node: Node, rclpy: Any) -> None:
