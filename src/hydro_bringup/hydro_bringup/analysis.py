@@ -15,7 +15,7 @@ import numpy as np
 
 from hydro_runtime import topics as T
 from hydro_runtime.bag import read_bag, read_custom_data
-from hydro_runtime.messages import stamp_ns
+from hydro_runtime.messages import parameters_of_event, stamp_ns
 
 __all__ = ["RunSeries", "load_series", "pendulum_metrics", "step_metrics", "summarize"]
 
@@ -53,9 +53,43 @@ class RunSeries:
         return filtfilt(b, a, d)
 
 
+def node_parameters(bag: str | Path) -> dict[str, dict[str, Any]]:
+    """The parameters each node ran with, from the bag's ``/hydro/parameters``
+    (``{node name: {key: value}}``; a node that announced twice: its last message)."""
+    out: dict[str, dict[str, Any]] = {}
+    for rec in read_bag(bag, [T.PARAMETERS.name]):
+        out[rec.msg.node.lstrip("/")] = parameters_of_event(rec.msg)
+    return out
+
+
+def _custom_from_parameters(params: dict[str, dict[str, Any]]) -> dict[str, str]:
+    """The run settings ``hydro analyze`` needs, from the recorded parameters (bags written
+    by ``ros2 launch`` carry no ``custom_data``)."""
+    out: dict[str, str] = {}
+    servo = params.get("force_servo", {})
+    valve_side = params.get("plant_sim") or params.get("rig_emulator") or {}
+    nominal = servo or valve_side
+    if "balancer" in params:
+        out["experiment"] = "pendulum"
+        out["balancer_law"] = str(params["balancer"].get("law"))
+        out["angle_limit_deg"] = repr(params["balancer"].get("angle_limit_deg"))
+    elif "force_step" in params:
+        out["experiment"] = "step"
+        out["step_time_s"] = repr(params["force_step"].get("step_time_s"))
+        out["force_ref_n"] = repr(params["force_step"].get("force_step_n"))
+    if servo:
+        out["servo"] = str(servo.get("servo"))
+        out["control_start_s"] = repr(servo.get("enable_after_s"))
+    for key in ("rate_hz", "cap_area_m2", "rod_area_m2"):
+        if key in nominal:
+            out[key] = repr(nominal[key])
+    return out
+
+
 def load_series(bag: str | Path) -> RunSeries:
-    """Read the control topics of a bag into arrays."""
-    custom = read_custom_data(bag)
+    """Read the control topics of a bag into arrays; run settings from ``custom_data``,
+    else from the parameters the nodes recorded."""
+    custom = {**_custom_from_parameters(node_parameters(bag)), **read_custom_data(bag)}
     cap: dict[int, float] = {}
     rod: dict[int, float] = {}
     js: dict[int, np.ndarray] = {}

@@ -23,9 +23,10 @@ from typing import Any
 import psutil
 import yaml
 
+from .graph import EMULATOR, RIG_GRAPH, SIM_GRAPH
 from .setups import load_setup
 
-__all__ = ["LaunchResult", "NodeProc", "launch"]
+__all__ = ["EMULATOR", "RIG_GRAPH", "SIM_GRAPH", "LaunchResult", "NodeProc", "launch"]
 
 
 @dataclass
@@ -238,19 +239,3 @@ def _cpu(p: NodeProc) -> float:
 
 def _sample_cpu(p: NodeProc) -> None:
     p.cpu_s = max(p.cpu_s, _cpu(p))
-
-
-#: the nodes on the sensor/valve side's topics; each waits for the peers named (see
-#: ``HYDRO_WAIT``), so the clock node starts only when every subscriber is matched
-CONTROLLERS: tuple[tuple[str, str, str], ...] = (
-    ("recorder", "recorder", ""),
-    ("balancer", "balancer", "w:/servo/force_ref=2;r:/rig/joint_states=1"),
-    ("force_servo", "force_servo", "w:/valve/command=2;r:/rig/pressure/cap=1;r:/servo/force_ref=1"),
-)
-_VALVE_SIDE_WAIT = (
-    "w:/rig/pressure/cap=3;w:/rig/pressure/rod=3;w:/rig/joint_states=3;r:/valve/command=1"
-)
-SIM_GRAPH = (*CONTROLLERS, ("plant_sim", "plant_sim", _VALVE_SIDE_WAIT))
-RIG_GRAPH = (*CONTROLLERS, ("can_driver", "can_driver", _VALVE_SIDE_WAIT))
-#: the emulated rig starts first (it serves the CAN bus) and is the clock of the run
-EMULATOR = ("rig_emulator", "rig_emulator", "")

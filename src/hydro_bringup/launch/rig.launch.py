@@ -1,85 +1,68 @@
-"""The rig: CAN driver on the real valve and sensors, force servo, balancer, recorder.
+"""The rig on ROS 2: CAN driver on the valve and sensors, force servo, balancer, recorder.
 
-    ros2 launch hydro_bringup rig.launch.py servo:=proposed can_interface:=socketcan \
-        can_channel:=can0
+    ros2 launch hydro_bringup rig.launch.py can_interface:=socketcan can_channel:=can0
+    ros2 launch hydro_bringup rig.launch.py emulate:=true      # the emulated rig, no hardware
+
+Arguments (`--show-args`): servo, params_file, overlay, record, bag, theta0, can_interface,
+can_channel, emulate, can_port, jitter_us. They win over the params files. With
+emulate:=true the emulated rig serves its CAN bus over loopback TCP (socketcand protocol)
+and the driver connects with python-can's socketcand client, as under `hydro launch rig
+--emulate`.
 """
 
-from pathlib import Path
-
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+
+from hydro_bringup.graph import EMULATOR, VALVE_SIDE_WAIT
+from hydro_bringup.ros_launch import common_arguments, controller_nodes, node_action, value
+
+
+def _nodes(context):
+    nodes, plant, record = controller_nodes(context)
+    if value(context, "emulate").lower() in ("true", "1", "yes", "on"):
+        bus = {"can_channel": "vcan0", "can_port": int(value(context, "can_port"))}
+        driver = {**bus, "can_interface": "socketcand"}
+        emulator = {
+            **bus,
+            **plant,
+            "can_interface": "socketcand_server",
+            "jitter_us": float(value(context, "jitter_us")),
+            "wait_for_driver_s": 60.0,
+        }
+        nodes.insert(0, node_action(context, EMULATOR[0], EMULATOR[2], emulator, record))
+    else:
+        driver = {
+            "can_interface": value(context, "can_interface"),
+            "can_channel": value(context, "can_channel"),
+        }
+    return [*nodes, node_action(context, "can_driver", VALVE_SIDE_WAIT, driver, record)]
 
 
 def generate_launch_description():
-    share = Path(get_package_share_directory("hydro_bringup"))
-    params = LaunchConfiguration("params_file")
     return LaunchDescription(
         [
-            DeclareLaunchArgument(
-                "servo",
-                default_value="proposed",
-                description="force servo: proposed or conventional",
-            ),
-            DeclareLaunchArgument(
-                "params_file",
-                default_value=str(share / "config" / "rig.yaml"),
-                description="ROS 2 parameter file for every node",
-            ),
-            DeclareLaunchArgument(
-                "record",
-                default_value="true",
-                description="record the control topics to an MCAP bag",
-            ),
-            DeclareLaunchArgument(
-                "bag_path",
-                default_value="hydro_rig_bag",
-                description="bag directory (must not exist)",
-            ),
+            *common_arguments("rig"),
             DeclareLaunchArgument(
                 "can_interface",
                 default_value="socketcan",
-                description="python-can interface (socketcan, virtual, ...)",
+                description="python-can interface of the rig's bus (socketcan, socketcand, ...)",
             ),
             DeclareLaunchArgument(
                 "can_channel", default_value="can0", description="python-can channel"
             ),
-            Node(
-                package="hydro_can_driver",
-                executable="can_driver",
-                name="can_driver",
-                parameters=[
-                    params,
-                    {
-                        "can_interface": LaunchConfiguration("can_interface"),
-                        "can_channel": LaunchConfiguration("can_channel"),
-                    },
-                ],
+            DeclareLaunchArgument(
+                "emulate",
+                default_value="false",
+                description="true: run against the emulated rig (CAN over loopback TCP)",
             ),
-            Node(
-                package="hydro_pendulum",
-                executable="balancer",
-                name="balancer",
-                parameters=[params],
+            DeclareLaunchArgument(
+                "can_port", default_value="29536", description="emulate: the bus's TCP port"
             ),
-            Node(
-                package="hydro_servo",
-                executable="force_servo",
-                name="force_servo",
-                parameters=[params, {"servo": LaunchConfiguration("servo")}],
+            DeclareLaunchArgument(
+                "jitter_us",
+                default_value="50.0",
+                description="emulate: random delay of each cycle's sensor frames [us]",
             ),
-            Node(
-                package="hydro_runtime",
-                executable="recorder",
-                name="recorder",
-                parameters=[
-                    params,
-                    {"bag_path": LaunchConfiguration("bag_path"), "writer_process": False},
-                ],
-                condition=IfCondition(LaunchConfiguration("record")),
-            ),
+            OpaqueFunction(function=_nodes),
         ]
     )

@@ -1,71 +1,22 @@
-"""SIL graph: simulated plant, force servo, balancer and (optionally) the bag recorder.
+"""SIL graph on ROS 2: simulated plant, force servo, balancer and the bag recorder.
 
-ros2 launch hydro_bringup sim.launch.py servo:=proposed record:=true
+    ros2 launch hydro_bringup sim.launch.py servo:=conventional record:=true bag:=runs/sim1
+
+Arguments (`ros2 launch hydro_bringup sim.launch.py --show-args`): servo, params_file,
+overlay, record, bag, theta0. They win over the params files.
 """
 
-from pathlib import Path
-
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from launch.actions import OpaqueFunction
+
+from hydro_bringup.graph import VALVE_SIDE_WAIT
+from hydro_bringup.ros_launch import common_arguments, controller_nodes, node_action
+
+
+def _nodes(context):
+    nodes, plant, record = controller_nodes(context)
+    return [*nodes, node_action(context, "plant_sim", VALVE_SIDE_WAIT, plant, record)]
 
 
 def generate_launch_description():
-    share = Path(get_package_share_directory("hydro_bringup"))
-    params = LaunchConfiguration("params_file")
-    servo = LaunchConfiguration("servo")
-    return LaunchDescription(
-        [
-            DeclareLaunchArgument(
-                "servo",
-                default_value="proposed",
-                description="force servo: proposed or conventional",
-            ),
-            DeclareLaunchArgument(
-                "params_file",
-                default_value=str(share / "config" / "rig.yaml"),
-                description="ROS 2 parameter file for every node",
-            ),
-            DeclareLaunchArgument(
-                "record",
-                default_value="true",
-                description="record the control topics to an MCAP bag",
-            ),
-            DeclareLaunchArgument(
-                "bag_path",
-                default_value="hydro_sim_bag",
-                description="bag directory (must not exist)",
-            ),
-            Node(
-                package="hydro_plant_sim",
-                executable="plant_sim",
-                name="plant_sim",
-                parameters=[params],
-            ),
-            Node(
-                package="hydro_pendulum",
-                executable="balancer",
-                name="balancer",
-                parameters=[params],
-            ),
-            Node(
-                package="hydro_servo",
-                executable="force_servo",
-                name="force_servo",
-                parameters=[params, {"servo": servo}],
-            ),
-            Node(
-                package="hydro_runtime",
-                executable="recorder",
-                name="recorder",
-                parameters=[
-                    params,
-                    {"bag_path": LaunchConfiguration("bag_path"), "writer_process": False},
-                ],
-                condition=IfCondition(LaunchConfiguration("record")),
-            ),
-        ]
-    )
+    return LaunchDescription([*common_arguments("sim"), OpaqueFunction(function=_nodes)])

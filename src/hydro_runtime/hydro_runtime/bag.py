@@ -378,6 +378,8 @@ def read_bag(directory: str | Path, topics: Sequence[str] | None = None) -> Iter
     """Every message of a rosbag2 bag in time order, via the ``rosbags`` reader."""
     with Reader(Path(directory)) as reader:
         conns = [c for c in reader.connections if topics is None or c.topic in topics]
+        if not conns:  # rosbags reads every connection when given none
+            return
         for conn, t_ns, data in reader.messages(connections=conns):
             raw = bytes(data)
             yield BagMessage(conn.topic, conn.msgtype, t_ns, raw, deserialize(raw, conn.msgtype))

@@ -1,0 +1,123 @@
+"""The ROS 2 launch files' common part: arguments and the node actions of both graphs.
+
+The launch arguments become parameter dicts that launch_ros passes as a params file after
+``params_file`` and ``overlay``; hydro's loader applies files in order, so the arguments
+win (``servo:=conventional`` is the servo that runs). The nodes run on rclpy with the same
+start-up waits (:mod:`hydro_bringup.graph`) and real-time policy (each node's
+``rt_priority`` in the params file) as under ``hydro launch``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from ament_index_python.packages import get_package_share_directory
+from launch.actions import DeclareLaunchArgument
+from launch.launch_context import LaunchContext
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from .graph import CONTROLLERS, waits
+
+__all__ = ["common_arguments", "controller_nodes", "node_action", "value"]
+
+#: the paper: control starts at t = 0.1 s
+CONTROL_START_S = 0.1
+
+PACKAGES = {
+    "plant_sim": "hydro_plant_sim",
+    "force_servo": "hydro_servo",
+    "balancer": "hydro_pendulum",
+    "recorder": "hydro_runtime",
+    "can_driver": "hydro_can_driver",
+    "rig_emulator": "hydro_can_driver",
+}
+
+
+def common_arguments(graph: str) -> list[DeclareLaunchArgument]:
+    """Arguments of both launch files."""
+    share = Path(get_package_share_directory("hydro_bringup"))
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return [
+        DeclareLaunchArgument(
+            "servo", default_value="proposed", description="force servo: proposed or conventional"
+        ),
+        DeclareLaunchArgument(
+            "params_file",
+            default_value=str(share / "config" / "rig.yaml"),
+            description="ROS 2 parameter file for every node",
+        ),
+        DeclareLaunchArgument(
+            "overlay",
+            default_value="",
+            description="a second params file applied on top (e.g. identified parameters)",
+        ),
+        DeclareLaunchArgument(
+            "record", default_value="true", description="record every topic to an MCAP bag"
+        ),
+        DeclareLaunchArgument(
+            "bag",
+            default_value=f"hydro_{graph}_{stamp}",
+            description="bag directory the recorder creates (must not exist)",
+        ),
+        DeclareLaunchArgument(
+            "theta0",
+            default_value="-16.0",
+            description="initial pendulum angle [deg] of the simulated or emulated plant",
+        ),
+    ]
+
+
+def value(context: LaunchContext, name: str) -> str:
+    """A launch argument's value."""
+    return LaunchConfiguration(name).perform(context)
+
+
+def _truth(text: str) -> bool:
+    if text.lower() in ("true", "1", "yes", "on"):
+        return True
+    if text.lower() in ("false", "0", "no", "off"):
+        return False
+    raise ValueError(f"expected true or false, got {text!r}")
+
+
+def node_action(
+    context: LaunchContext, name: str, wait: str, params: dict[str, Any], record: bool
+) -> Node:
+    """One hydro node on rclpy: the params file(s), then ``params`` (which win)."""
+    files: list[Any] = [value(context, "params_file")]
+    if value(context, "overlay"):
+        files.append(value(context, "overlay"))
+    env = {"HYDRO_TRANSPORT": "rclpy", "HYDRO_WAIT": waits(wait, record)}
+    if name == "recorder":
+        env["HYDRO_NICE"] = "10"  # the recorder may lag (deep queues); the control loop may not
+    return Node(
+        package=PACKAGES[name],
+        executable=name,
+        name=name,
+        parameters=[*files, params] if params else files,
+        additional_env=env,
+        output="screen",
+    )
+
+
+def controller_nodes(context: LaunchContext) -> tuple[list[Node], dict[str, Any], bool]:
+    """Recorder (if ``record``), balancer and servo; also the plant-side parameters of the
+    pendulum run and whether the graph records."""
+    record = _truth(value(context, "record"))
+    servo = value(context, "servo")
+    per_node: dict[str, dict[str, Any]] = {
+        "recorder": {"bag_path": str(Path(value(context, "bag")).absolute())},
+        "balancer": {},
+        "force_servo": {"servo": servo, "enable_after_s": CONTROL_START_S},
+    }
+    nodes = [
+        node_action(context, name, wait, per_node[name], record)
+        for name, _, wait in CONTROLLERS
+        if record or name != "recorder"
+    ]
+    plant = {"initial_pendulum_rad": math.radians(float(value(context, "theta0")))}
+    return nodes, plant, record
