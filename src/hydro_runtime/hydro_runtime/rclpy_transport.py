@@ -199,7 +199,12 @@ def run_rclpy(cls: type[Node], ros_args: RosArgs, argv: Sequence[str]) -> int:
             _finish(ros, node, rclpy)
             return 3
         executor.spin_once(timeout_sec=0.005)
-    print(f"{name}: ready", flush=True)
+    if wanted:
+        have = ctx.matched()
+        print(f"{name}: ready; matched {', '.join(f'{k}={have.get(k, 0)}' for k in wanted)}")
+    else:
+        print(f"{name}: ready", flush=True)
+    sys.stdout.flush()
     period_ns = node.period_ns * node.TICK_DIVIDER
     run_for = os.environ.get("HYDRO_DURATION_S")
     try:
