@@ -116,9 +116,10 @@ balancer:
                                    #   +-0.5 mm spool chatter; 30 Hz leaves a delay margin of
                                    #   1 sample, 60 Hz of 3 (`hydro delay-margin`, README)
     reference_delay_samples: 0     # experiments only: F^d published this many samples late
-    rt_priority: 20                # [assumed] below the sensor-to-valve chain, above the
-                                   #   recorder: with three SCHED_FIFO processes on two cores a
-                                   #   normal-priority balancer starves and F^d goes stale
+    rt_priority: 30                # [assumed] as the sensor-to-valve chain: at 20 (or normal
+                                   #   priority) beside three SCHED_FIFO 30 processes on two
+                                   #   cores it starves and F^d goes stale (emulated rig under
+                                   #   rclpy: 1013 of 10 000 samples, not balanced)
 
 force_step:
   ros__parameters:

@@ -319,9 +319,16 @@ def cmd_launch(args: argparse.Namespace) -> int:
         custom,
         args.params,
         say=lambda text: console.print(text),
-        transport=args.transport,
+        transport=_transports(args.transport),
     )
     return _report_launch(res, summarize, args, expected_nodes=[n for n, *_ in SIM_GRAPH])
+
+
+def _transports(choice: str) -> str | dict[str, str]:
+    """``--transport``: one for every node, or ``mixed``."""
+    if choice != "mixed":
+        return choice
+    return {"force_servo": "rclpy", "balancer": "rclpy"}
 
 
 def _no_rt(args: argparse.Namespace, graph: Sequence[tuple[str, str, str]]) -> dict[str, Any]:
@@ -435,7 +442,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
         custom,
         args.params,
         say=lambda text: console.print(text),
-        transport=args.transport,
+        transport=_transports(args.transport),
         clock=clock,
         await_line={EMULATOR[0]: "serving the CAN bus"},
     )
@@ -542,9 +549,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--transport",
-        choices=("dds", "rclpy"),
+        choices=("dds", "rclpy", "mixed"),
         default="dds",
-        help="node transport: hydro's Cyclone DDS transport, or rclpy (ROS 2 sourced)",
+        help="node transport: hydro's Cyclone DDS transport, rclpy (ROS 2 sourced), or mixed "
+        "(valve side and recorder on DDS, servo and balancer on rclpy)",
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")

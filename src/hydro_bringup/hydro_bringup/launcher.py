@@ -77,7 +77,7 @@ def launch(
     params: Path | None = None,
     on_start: Callable[[list[NodeProc]], None] | None = None,
     say: Callable[[str], None] = print,
-    transport: str = "dds",
+    transport: str | Mapping[str, str] = "dds",
     cpus: Mapping[str, str] | None = None,
     clock: str | None = None,
     await_line: Mapping[str, str] | None = None,
@@ -85,7 +85,7 @@ def launch(
     """Run ``nodes`` (name, executable, peers to wait for) in the order given.
 
     ``transport``: ``dds`` (hydro's Cyclone DDS transport) or ``rclpy`` (ROS 2; the
-    environment must have ROS 2 sourced). ``clock`` (default: the last node) drives time:
+    environment must have ROS 2 sourced), for every node or per node name. ``clock`` (default: the last node) drives time:
     it runs ``duration_s`` and its exit ends the run. ``await_line`` names nodes whose log
     line must appear before the next node starts (e.g. the emulated rig serving its CAN bus
     before the driver connects).
@@ -121,7 +121,9 @@ def launch(
         for name, exe, wait in nodes:
             env = dict(
                 os.environ,
-                HYDRO_TRANSPORT=transport,
+                HYDRO_TRANSPORT=transport
+                if isinstance(transport, str)
+                else transport.get(name, "dds"),
                 HYDRO_WAIT=wait,
                 HYDRO_DURATION_S=str(duration_s) if name == clock and duration_s else "",
                 HYDRO_CPUS=cpus.get(name, ""),

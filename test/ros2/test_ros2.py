@@ -1,0 +1,373 @@
+"""Against real ROS 2 Jazzy (/opt/ros/jazzy): colcon, ros2 run, ros2 launch, rclpy, ros2cli.
+
+Skipped where ROS 2 is not installed; `.ci/run` installs ../shared/ros2 first, so CI runs
+them. The workspace is built once per module with plain `colcon build` (no flags) and the
+project's .venv first on PATH, as the README's ROS 2 section says.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ..conftest import PARAMS, REPO
+
+ROS_SETUP = Path("/opt/ros/jazzy/setup.bash")
+VENV_BIN = Path(sys.executable).parent
+
+pytestmark = pytest.mark.skipif(
+    not ROS_SETUP.is_file(), reason="ROS 2 Jazzy not installed at /opt/ros/jazzy"
+)
+
+
+def _sourced(*scripts: Path) -> dict[str, str]:
+    """The environment after sourcing ``scripts`` on top of the venv (as a rig PC shell)."""
+    base = dict(
+        os.environ,
+        PATH=f"{VENV_BIN}:{os.environ.get('PATH', '')}",
+        VIRTUAL_ENV=str(VENV_BIN.parent),
+    )
+    for k in ("HYDRO_TRANSPORT", "HYDRO_PARAMS", "HYDRO_WAIT", "HYDRO_DURATION_S"):
+        base.pop(k, None)
+    cmd = " && ".join(f"source {s}" for s in scripts) + " && env -0"
+    out = subprocess.run(
+        ["bash", "-c", cmd], env=base, capture_output=True, check=True, timeout=60
+    ).stdout
+    env = dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
+    env.update(
+        RMW_IMPLEMENTATION="rmw_cyclonedds_cpp",
+        CYCLONEDDS_URI=(REPO / "config" / "cyclonedds.xml").as_uri(),
+        ROS_DOMAIN_ID="23",
+        PYTHONUNBUFFERED="1",
+    )
+    return env
+
+
+@pytest.fixture(scope="module")
+def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A colcon workspace holding the repo, built with plain `colcon build`."""
+    root = tmp_path_factory.mktemp("ws")
+    (root / "src").mkdir()
+    (root / "src" / "hydro").symlink_to(REPO)
+    env = _sourced(ROS_SETUP)
+    res = subprocess.run(
+        ["colcon", "build"], cwd=root, env=env, capture_output=True, text=True, timeout=600
+    )
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    return root
+
+
+@pytest.fixture(scope="module")
+def env(ws: Path) -> dict[str, str]:
+    return _sourced(ROS_SETUP, ws / "install" / "setup.bash")
+
+
+def _clean(text: str) -> None:
+    """No traceback, no interrupted shutdown, no rmw warning in a process's output."""
+    for bad in ("Traceback", "KeyboardInterrupt", "Exception ignored", "[rmw_cyclonedds_cpp]"):
+        assert bad not in text, f"{bad!r} in output:\n{text[-4000:]}"
+
+
+class Proc:
+    """A process whose output goes to a file, so it can be read while it runs."""
+
+    def __init__(self, args: list[str], env: dict[str, str], log: Path) -> None:
+        self.log = log
+        self._fh = log.open("w")
+        self.proc = subprocess.Popen(args, env=env, stdout=self._fh, stderr=subprocess.STDOUT)
+
+    @property
+    def output(self) -> str:
+        return self.log.read_text()
+
+    def wait_for(self, pattern: str, timeout: float) -> None:
+        """Until a line matches ``pattern`` (fails on timeout or exit)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if re.search(pattern, self.output):
+                return
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.1)
+        pytest.fail(f"no line matching {pattern!r} within {timeout} s:\n{self.output[-3000:]}")
+
+    def wait(self, timeout: float) -> str:
+        """Until it exits by itself; its output."""
+        try:
+            self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            pytest.fail(f"did not finish within {timeout} s:\n{self.output[-3000:]}")
+        self._fh.close()
+        return self.output
+
+    def stop(self, timeout: float = 30.0) -> str:
+        """SIGINT (as Ctrl-C), then its whole output."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        return self.wait(timeout)
+
+
+def _analyze(bag: Path, out: Path, env: dict[str, str]) -> dict:
+    res = subprocess.run(
+        [str(VENV_BIN / "hydro"), "analyze", str(bag), "--out", str(out), "--json"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 0, res.stderr[-3000:]
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def test_plain_colcon_build_installs_subpackages_scripts_and_config(ws: Path):
+    inst = ws / "install"
+    site = "lib/python3.11/site-packages"
+    for mod in ("hydro_runtime/dds/transport.py", "hydro_bringup/experiments/runs.py"):
+        pkg = mod.split("/")[0]
+        f = inst / pkg / site / mod
+        assert f.is_file() and not f.is_symlink(), f
+    script = inst / "hydro_servo" / "lib" / "hydro_servo" / "force_servo"
+    assert script.read_text().splitlines()[0] == f"#!{VENV_BIN / 'python3'}"
+    assert (inst / "hydro_bringup" / "share" / "hydro_bringup" / "config" / "rig.dbc").is_file()
+
+
+def test_config_found_through_ament_index_in_the_isolated_layout(env: dict[str, str]):
+    """The installed copy (not the sources) finds the DBC through ament_index."""
+    code = (
+        "import hydro_runtime.config_paths as c; print(c.__file__); print(c.find_config('rig.dbc'))"
+    )
+    res = subprocess.run(
+        ["python3", "-c", code], env=env, capture_output=True, text=True, timeout=60
+    )
+    mod, dbc = res.stdout.split()
+    assert "/install/hydro_runtime/" in mod
+    assert dbc.endswith("install/hydro_bringup/share/hydro_bringup/config/rig.dbc")
+
+
+RUNS = {
+    ("hydro_plant_sim", "plant_sim"): [],
+    ("hydro_servo", "force_servo"): [],
+    ("hydro_servo", "force_step"): [],
+    ("hydro_pendulum", "balancer"): [],
+    ("hydro_runtime", "recorder"): ["-p", "bag_path:={tmp}/bag"],
+    ("hydro_can_driver", "can_driver"): ["-p", "can_interface:=virtual"],
+    ("hydro_can_driver", "rig_emulator"): ["-p", "can_interface:=virtual"],
+}
+
+
+@pytest.mark.parametrize(("pkg", "exe"), sorted(RUNS))
+def test_ros2_run_every_console_script(env, tmp_path, pkg, exe):
+    extra = [a.format(tmp=tmp_path) for a in RUNS[(pkg, exe)]]
+    res = subprocess.run(
+        ["ros2", "run", pkg, exe, "--ros-args", "--params-file", str(PARAMS), *extra],
+        env={**env, "HYDRO_DURATION_S": "1.5"},
+        capture_output=True,
+        text=True,
+        timeout=90,
+    )
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    assert f"{exe}: ready" in res.stdout
+    _clean(res.stdout + res.stderr)
+
+
+def test_ros2_run_takes_p_and_shows_parameters(env, tmp_path):
+    proc = Proc(
+        [
+            "ros2",
+            "run",
+            "hydro_plant_sim",
+            "plant_sim",
+            "--ros-args",
+            "--params-file",
+            str(PARAMS),
+            "-p",
+            "seed:=3",
+        ],
+        {**env, "HYDRO_DURATION_S": "30"},
+        tmp_path / "plant.log",
+    )
+    try:
+        proc.wait_for("plant_sim: ready", 60)
+        get = subprocess.run(
+            ["ros2", "param", "get", "/plant_sim", "seed"],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert get.stdout.strip() == "Integer value is: 3", get.stdout + get.stderr
+        desc = subprocess.run(
+            ["ros2", "param", "describe", "/plant_sim", "supply_pressure_pa"],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        ).stdout
+        assert "Read only: True" in desc and "[Pa]" in desc
+    finally:
+        out = proc.stop()
+    _clean(out)
+
+
+@pytest.mark.parametrize("transport", ["rclpy", "dds"])
+def test_unknown_p_key_is_a_clear_error_on_both_transports(env, transport):
+    res = subprocess.run(
+        [
+            "ros2",
+            "run",
+            "hydro_plant_sim",
+            "plant_sim",
+            "--ros-args",
+            "--params-file",
+            str(PARAMS),
+            "-p",
+            "sead:=3",
+        ],
+        env={**env, "HYDRO_TRANSPORT": transport},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert res.returncode == 2
+    assert "unknown parameter(s) 'sead' (did you mean 'seed'?) of node 'plant_sim'" in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
+    bag = tmp_path / "sim_bag"
+    proc = Proc(
+        [
+            "ros2",
+            "launch",
+            "hydro_bringup",
+            "sim.launch.py",
+            "servo:=conventional",
+            "record:=true",
+            f"bag:={bag}",
+        ],
+        env,
+        tmp_path / "launch.log",
+    )
+    proc.wait_for("plant_sim: ready", 90)
+    time.sleep(15.0)
+    out = proc.stop()
+    _clean(out)
+    assert out.count("process has finished cleanly") == 4, out[-3000:]
+    summary = _analyze(bag, tmp_path / "analysis", env)
+    assert summary["servo"] == "conventional"
+    assert summary["balanced"] is True, summary
+
+    from hydro_bringup.analysis import node_parameters
+
+    params = node_parameters(bag)
+    assert set(params) == {"plant_sim", "force_servo", "balancer", "recorder"}
+    assert params["force_servo"]["servo"] == "conventional"
+    assert params["recorder"]["bag_path"] == str(bag)
+    assert params["plant_sim"]["initial_pendulum_rad"] == pytest.approx(-0.2792526803190927)
+
+
+def test_rig_launch_emulated_runs_the_can_path(env, tmp_path):
+    bag = tmp_path / "rig_bag"
+    proc = Proc(
+        ["ros2", "launch", "hydro_bringup", "rig.launch.py", "emulate:=true", f"bag:={bag}"],
+        env,
+        tmp_path / "launch.log",
+    )
+    proc.wait_for("can_driver: ready", 90)
+    time.sleep(15.0)
+    out = proc.stop()
+    assert out.count("process has finished cleanly") == 5, out[-3000:]
+    summary = _analyze(bag, tmp_path / "analysis", env)
+
+    from hydro_bringup.analysis import node_parameters
+
+    params = node_parameters(bag)
+    assert params["can_driver"]["can_interface"] == "socketcand"
+    assert params["rig_emulator"]["can_interface"] == "socketcand_server"
+    assert summary["samples"] > 0.9 * 1000 * summary["duration_s"]
+    assert summary["balanced"] is True, summary
+
+
+def _launch_hydro(env, out: Path, transport: str, duration: float) -> Proc:
+    out.mkdir()
+    return Proc(
+        [
+            str(VENV_BIN / "hydro"),
+            "launch",
+            "sim",
+            "--transport",
+            transport,
+            "--duration",
+            str(duration),
+            "--out",
+            str(out),
+            "--json",
+        ],
+        env,
+        out / "console.log",
+    )
+
+
+def _ros2(env, *args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(["ros2", *args], env=env, capture_output=True, text=True, timeout=60)
+
+
+def _type_hashes(info: str) -> list[str]:
+    return re.findall(r"Topic type hash: (\S+)", info)
+
+
+def test_mixed_graph_plant_on_dds_controllers_on_rclpy(env, tmp_path):
+    proc = _launch_hydro(env, tmp_path / "mixed", "mixed", 12.0)
+    try:
+        proc.wait_for("all 4 nodes running", 120)
+        time.sleep(2.0)
+        info = _ros2(env, "topic", "info", "-v", "/rig/pressure/cap")
+    finally:
+        out = proc.wait(120)
+    assert proc.proc.returncode == 0, out[-3000:]
+    # one DDS publisher (plant), rclpy and DDS subscribers (servo, recorder): one valid hash
+    hashes = _type_hashes(info.stdout)
+    assert len(hashes) >= 3 and len(set(hashes)) == 1 and hashes[0].startswith("RIHS01_")
+    _clean(info.stderr)
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["balanced"] is True, summary
+    expected = summary["expected_samples"]
+    counts = summary["message_counts"]
+    for topic in ("/rig/pressure/cap", "/rig/pressure/rod", "/rig/joint_states"):
+        assert counts[topic] == summary["plant_ticks"] >= expected, counts
+    for topic in ("/servo/force_ref", "/valve/command"):
+        assert counts[topic] >= 0.99 * expected, counts
+
+
+def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
+    from hydro_runtime.topics import ESTOP, TOPICS
+
+    proc = _launch_hydro(env, tmp_path / "dds", "dds", 40.0)
+    try:
+        proc.wait_for("all 4 nodes running", 120)
+        nodes = _ros2(env, "node", "list")
+        assert set(nodes.stdout.split()) >= {"/plant_sim", "/force_servo", "/balancer", "/recorder"}
+        _clean(nodes.stderr)
+        for topic in TOPICS:
+            info = _ros2(env, "topic", "info", "-v", topic.name)
+            _clean(info.stdout + info.stderr)
+            hashes = _type_hashes(info.stdout)
+            assert hashes and all(h.startswith("RIHS01_") for h in hashes), info.stdout
+            assert len(set(hashes)) == 1
+            if topic is ESTOP:
+                continue  # nothing publishes the e-stop in this graph
+            echo = _ros2(env, "topic", "echo", "--once", topic.name)
+            assert echo.returncode == 0 and echo.stdout.strip(), (topic.name, echo.stderr)
+            _clean(echo.stderr)
+    finally:
+        proc.stop(120)
