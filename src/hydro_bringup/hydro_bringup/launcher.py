@@ -85,8 +85,8 @@ def launch(
     """Run ``nodes`` (name, executable, peers to wait for) in the order given.
 
     ``transport``: ``dds`` (hydro's Cyclone DDS transport) or ``rclpy`` (ROS 2; the
-    environment must have ROS 2 sourced), for every node or per node name. ``clock`` (default: the last node) drives time:
-    it runs ``duration_s`` and its exit ends the run. ``await_line`` names nodes whose log
+    environment must have ROS 2 sourced), for every node or per node name. ``clock``
+    (default: the last node) drives time: it runs ``duration_s`` and its exit ends the run. ``await_line`` names nodes whose log
     line must appear before the next node starts (e.g. the emulated rig serving its CAN bus
     before the driver connects).
 
