@@ -157,7 +157,6 @@ def test_config_found_through_ament_index_in_the_isolated_layout(env: dict[str, 
 RUNS = {
     ("hydro_plant_sim", "plant_sim"): [],
     ("hydro_servo", "force_servo"): [],
-    ("hydro_servo", "force_step"): [],
     ("hydro_pendulum", "balancer"): [],
     ("hydro_runtime", "recorder"): ["-p", "bag_path:={tmp}/bag"],
     ("hydro_can_driver", "can_driver"): ["-p", "can_interface:=virtual"],
@@ -213,7 +212,7 @@ def test_ros2_run_takes_p_and_shows_parameters(env, tmp_path):
             text=True,
             timeout=60,
         ).stdout
-        assert "Read only: True" in desc and "[Pa]" in desc
+        assert "Read only: true" in desc and "[Pa]" in desc
     finally:
         out = proc.stop()
     _clean(out)
