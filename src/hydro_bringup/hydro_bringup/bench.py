@@ -4,6 +4,8 @@
 * can: the CAN driver's frames per second on one core, and its CPU share at the rig's rate
 * dds: ``hydro launch sim --duration 10`` three times (latency, late fraction, counts)
 * rig: ``hydro launch rig --emulate --duration 10`` five times (the CAN path in real time)
+* transports: ``hydro launch sim --transport dds|rclpy`` alternately, three runs each, in one
+  bench run (needs ROS 2 at /opt/ros/jazzy; it is sourced for the runs)
 
 Each launched run records the hypervisor's steal time during it: on a shared VM it is the
 best single predictor of a bad run.
@@ -24,7 +26,7 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-__all__ = ["bench_dds", "bench_lockstep", "bench_rig", "main"]
+__all__ = ["bench_dds", "bench_lockstep", "bench_rig", "bench_transports", "main"]
 
 
 def bench_lockstep(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dict[str, Any]:
@@ -127,7 +129,12 @@ def _steal_s() -> float | None:
 
 
 def _bench_launch(
-    out: Path, target: Sequence[str], name: str, repeats: int, duration_s: float
+    out: Path,
+    target: Sequence[str],
+    name: str,
+    repeats: int,
+    duration_s: float,
+    env: dict[str, str] | None = None,
 ) -> dict[str, Any]:
     """``hydro launch TARGET`` for ``duration_s``, ``repeats`` times, with the steal time."""
     import subprocess
@@ -151,6 +158,7 @@ def _bench_launch(
             capture_output=True,
             text=True,
             timeout=600,
+            env=env,
         )
         steal1 = _steal_s()
         s = json.loads(proc.stdout)
@@ -183,16 +191,65 @@ def bench_rig(out: Path, repeats: int = 5, duration_s: float = 10.0) -> dict[str
     return _bench_launch(out, ["rig", "--emulate"], "rig", repeats, duration_s)
 
 
+ROS_SETUP = Path("/opt/ros/jazzy/setup.bash")
+
+
+def _ros_env() -> dict[str, str] | None:
+    """This environment with ROS 2 sourced (``None`` where it is not installed)."""
+    import subprocess
+
+    if not ROS_SETUP.is_file():
+        return None
+    out = subprocess.run(
+        ["bash", "-c", f"source {ROS_SETUP} && env -0"], capture_output=True, check=True
+    ).stdout
+    env = dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")
+    return env
+
+
+def bench_transports(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dict[str, Any]:
+    """The sim graph on hydro's DDS transport and on rclpy, alternating in one bench run
+    (so both see the same machine phase)."""
+    env = _ros_env()
+    if env is None:
+        return {"skipped": f"ROS 2 not installed ({ROS_SETUP} missing)"}
+    res: dict[str, Any] = {"dds": {"runs": []}, "rclpy": {"runs": []}}
+    for i in range(repeats):
+        for transport in ("dds", "rclpy"):
+            one = _bench_launch(
+                out,
+                ["sim", "--transport", transport],
+                f"transport_{transport}_{i}",
+                1,
+                duration_s,
+                env,
+            )
+            res[transport]["runs"].extend(one["runs"])
+    for transport in ("dds", "rclpy"):
+        runs = res[transport]["runs"]
+        res[transport]["balanced"] = sum(bool(r["balanced"]) for r in runs)
+    return res
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmarks and print a table; JSON goes to OUT/bench.json."""
     parser = argparse.ArgumentParser(prog="python -m hydro_bringup.bench", description=__doc__)
     parser.add_argument("--out", default="runs/bench")
-    parser.add_argument("--only", choices=("lockstep", "dds", "can", "rig"), default=None)
+    parser.add_argument(
+        "--only", choices=("lockstep", "dds", "can", "rig", "transports"), default=None
+    )
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {"started": time.strftime("%Y-%m-%dT%H:%M:%S")}
-    benches = {"lockstep": bench_lockstep, "can": bench_can, "dds": bench_dds, "rig": bench_rig}
+    benches = {
+        "lockstep": bench_lockstep,
+        "can": bench_can,
+        "dds": bench_dds,
+        "rig": bench_rig,
+        "transports": bench_transports,
+    }
     for name, fn in benches.items():
         if args.only and args.only != name:
             continue

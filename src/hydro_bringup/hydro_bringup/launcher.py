@@ -86,9 +86,9 @@ def launch(
 
     ``transport``: ``dds`` (hydro's Cyclone DDS transport) or ``rclpy`` (ROS 2; the
     environment must have ROS 2 sourced), for every node or per node name. ``clock``
-    (default: the last node) drives time: it runs ``duration_s`` and its exit ends the run. ``await_line`` names nodes whose log
-    line must appear before the next node starts (e.g. the emulated rig serving its CAN bus
-    before the driver connects).
+    (default: the last node) drives time: it runs ``duration_s`` and its exit ends the
+    run. ``await_line`` names nodes whose log line must appear before the next node starts
+    (e.g. the emulated rig serving its CAN bus before the driver connects).
 
     Stops after ``duration_s`` (or on SIGINT/SIGTERM); returns the exit code and figures.
     """
