@@ -94,30 +94,31 @@ def test_entry_points_resolve(pkg):
         assert callable(getattr(importlib.import_module(module), attr)), name
 
 
-def _launch_nodes(path: Path) -> list[tuple[str, str]]:
-    tree = ast.parse(path.read_text())
-    out = []
-    for n in ast.walk(tree):
-        if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "Node":
-            kw = {k.arg: k.value for k in n.keywords}
-            out.append((ast.literal_eval(kw["package"]), ast.literal_eval(kw["executable"])))
-    return out
-
-
 @pytest.mark.parametrize("name", ["sim.launch.py", "rig.launch.py"])
 def test_launch_files_compile_and_name_real_executables(name):
+    """Static check (the ROS 2 tests run them): the node table of ``ros_launch`` names
+    console scripts that exist, and the launch arguments are declared."""
     path = REPO / "src" / "hydro_bringup" / "launch" / name
+    common = REPO / "src" / "hydro_bringup" / "hydro_bringup" / "ros_launch.py"
     compile(path.read_text(), str(path), "exec")
-    nodes = _launch_nodes(path)
-    assert len(nodes) >= 4
-    for package, executable in nodes:
+    tree = ast.parse(common.read_text())
+    table = next(
+        n.value
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "PACKAGES"
+    )
+    packages = ast.literal_eval(table)
+    for executable, package in packages.items():
         assert executable in _console_scripts(package), (package, executable)
     declared = {
         ast.literal_eval(n.args[0])
-        for n in ast.walk(ast.parse(path.read_text()))
+        for src in (path, common)
+        for n in ast.walk(ast.parse(src.read_text()))
         if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "DeclareLaunchArgument"
     }
-    assert {"servo", "params_file", "record"} <= declared
+    assert {"servo", "params_file", "overlay", "record", "bag"} <= declared
+    if name == "rig.launch.py":
+        assert {"can_interface", "can_channel", "emulate"} <= declared
     data_files = ast.unparse(_setup_kwargs("hydro_bringup")["data_files"])
     assert "launch/*.launch.py" in data_files and "config/*" in data_files
 
