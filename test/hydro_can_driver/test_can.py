@@ -180,11 +180,26 @@ def test_bus_error_safe_state_retry_no_crash(monkeypatch):
     assert calls["n"] >= 1 and drv.stats["bus_errors"] >= 1
     assert any("bus error" in text for _, text in probe.diag)
     del real_send
-    g.run(0.6)  # reconnect_period_s = 0.5: the driver reopens the bus and carries on
+    g.run(0.6)  # reconnect_period_s = 0.5: the driver reopens the bus ...
     assert drv.stats["reconnects"] >= 1
     setpoint_id = drv.codec.frame_id("ValveSetpoint")
-    recent = [
-        f for t, f in probe.frames if t > g.t_ns - 50_000_000 and f.arbitration_id == setpoint_id
-    ]
-    assert recent and drv.codec.decode(setpoint_id, recent[-1].data).values["Setpoint"] > 20
+
+    def last_setpoint():
+        recent = [
+            f
+            for t, f in probe.frames
+            if t > g.t_ns - 20_000_000 and f.arbitration_id == setpoint_id
+        ]
+        assert recent
+        return drv.codec.decode(setpoint_id, recent[-1].data).values
+
+    # ... but the reopened bus stays safe (valve disabled) until a deliberate reset
+    sp = last_setpoint()
+    assert sp["Enable"] == 0.0 and sp["Setpoint"] == 0.0
+    assert "reset needed" in drv.guard.latched
+    assert any("reset needed" in text for _, text in probe.diag)
+    drv._on_reset(m.empty_msg())
+    g.run(0.05)
+    sp = last_setpoint()
+    assert sp["Enable"] == 1.0 and sp["Setpoint"] > 20
     g.shutdown()

@@ -231,8 +231,8 @@ def test_ros_discovery_info_names_the_node():
         plant.wait(timeout=10)
     line = next(x for x in out.splitlines() if x.startswith("plant_two"))
     _, readers, writers = line.split()
-    # readers: command, estop; writers: 3 sensors, diagnostics, parameters
-    assert int(readers) == 2 and int(writers) == 5
+    # readers: command, estop, estop reset; writers: 3 sensors, diagnostics, parameters
+    assert int(readers) == 3 and int(writers) == 5
 
 
 def test_launch_sigterm_stops_all_and_finalises_the_bag(tmp_path):

@@ -61,11 +61,15 @@ class FrameCodec:
         """Data bytes of message ``name`` (cantools checks the ranges)."""
         return bytes(self.db.encode_message(name, values))
 
-    def encode_setpoint(self, spool_m: float, limit_m: float, counter: int) -> bytes:
-        """CiA 408 setpoint for a spool position [m] (+-limit = +-100 %)."""
+    def encode_setpoint(
+        self, spool_m: float, limit_m: float, counter: int, enable: bool = True
+    ) -> bytes:
+        """CiA 408 setpoint for a spool position [m] (+-limit = +-100 %); ``enable`` false
+        disables the valve's control (the valve electronics hold it at their safe spool)."""
         pct = max(-100.0, min(100.0, 100.0 * spool_m / limit_m))
         return self.encode(
-            "ValveSetpoint", {"Setpoint": pct, "Enable": 1, "Counter": counter % 256}
+            "ValveSetpoint",
+            {"Setpoint": pct, "Enable": int(enable), "Counter": counter % 256},
         )
 
     def decode(self, frame_id: int, data: bytes | bytearray) -> Decoded | None:

@@ -82,8 +82,9 @@ class RigEmulatorNode(Node):
             locked=pp.lock_piston,
         )
         self.plant.reset(joint_rad=pp.initial_joint_rad, pendulum_rad=pp.initial_pendulum_rad)
+        # the valve electronics' setpoint watchdog: arrival only
         self.guard = ValveGuard(
-            pp.spool_limit_m, pp.safe_spool_m, round(pp.command_timeout_s * 1e9)
+            pp.spool_limit_m, pp.safe_spool_m, round(pp.command_timeout_s * 1e9), False
         )
         self.codec = FrameCodec(p["dbc_path"] or None)
         self.bus = bus
@@ -123,7 +124,7 @@ class RigEmulatorNode(Node):
         dec = self.codec.decode(frame.arbitration_id, frame.data)
         if dec is not None:
             u = dec.values["Setpoint"] / 100.0 * self.guard.limit_m
-            self.guard.command(u if dec.values["Enable"] else 0.0, 0, now_ns)
+            self.guard.command(u if dec.values["Enable"] else 0.0, 0, now_ns, 0)
 
     def _send(self, name: str, values: dict[str, Any], t_ns: int) -> None:
         assert self.bus is not None
@@ -145,7 +146,7 @@ class RigEmulatorNode(Node):
         while (frame := self.bus.recv(timeout=0.0)) is not None:
             self._apply(frame, now)
         if self._started:
-            self.plant.step(self.guard.output(now))
+            self.plant.step(self.guard.output(now, 0))
         self._started = True
         meas = self.plant.measure()
         t = self.ctx.now_ns()

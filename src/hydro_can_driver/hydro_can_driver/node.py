@@ -7,12 +7,23 @@ frames as they arrive and at least once a cycle; the :class:`ValveGuard` decides
 be sent. A silent device, an error frame or a bus error (``CanOperationError``) puts the valve
 in its safe state and is reported on ``/diagnostics`` naming the device; after a bus error
 the driver reopens the bus every ``reconnect_period_s``.
+
+Latched until an e-stop reset (``/rig/estop_reset``): a valve fault (ValveActual status
+"fault" or a non-zero error code, a ValveEmcy with a non-zero code), bus-off, and a bus that
+failed after it had been open (the reopened bus stays safe). While latched the setpoint frame
+carries Enable = 0 and the safe setpoint.
+
+With ``rx_thread`` frames are handled on python-can's Notifier thread as they arrive; one
+lock serialises that thread with the node's (commands, ticks, reports), and the Notifier
+path stamps with the system clocks, not the node's tick clock.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import threading
+import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -35,6 +46,11 @@ __all__ = ["DEVICES", "CanDriverNode", "main"]
 
 # python-can's socketcand client warns on every TCP read that ends mid-frame (normal at 1 kHz)
 logging.getLogger("can.interfaces.socketcand").setLevel(logging.ERROR)
+
+VALVE_FAULT = 2  # ValveActual Status "fault" (config/rig.dbc)
+#: SocketCAN error-frame classes (linux/can/error.h)
+CAN_ERR_CRTL, CAN_ERR_BUSOFF = 0x04, 0x40
+CAN_ERR_CRTL_RX_PASSIVE, CAN_ERR_CRTL_TX_PASSIVE = 0x10, 0x20
 
 #: device -> the frame that proves it alive
 DEVICES = {"valve": "ValveActual", "pressure sensors": "Pressures", "position sensors": "Positions"}
@@ -119,13 +135,17 @@ class CanDriverNode(Node):
         self._latency_ns: list[int] = []  # sample stamp -> command arrival
         self._awaiting: int | None = None  # stamp of the sample whose command is due
         self.late = 0
+        self._lock = threading.RLock()  # Notifier thread vs node thread
+        self._was_open = False
+        self.valve_faults = 0
 
     # --- setup --------------------------------------------------------------------------
     def setup(self, ctx: Context) -> None:
         self._sensors = SensorPublisher(ctx)
         self._pub_diag = ctx.publisher(T.DIAGNOSTICS)
         ctx.subscribe(T.VALVE_COMMAND, self._on_command)
-        ctx.subscribe(T.ESTOP, lambda msg: self.guard.estop(bool(msg.data)))
+        ctx.subscribe(T.ESTOP, self._on_estop)
+        ctx.subscribe(T.ESTOP_RESET, self._on_reset)
         if self.bus is None:
             self._open()
 
@@ -137,16 +157,31 @@ class CanDriverNode(Node):
             self.bus = None
             self._fail(f"cannot open bus: {exc}")
             return
+        self._was_open = True
         if self.params["rx_thread"]:
             self._notifier = can.Notifier(self.bus, [self._on_frame], timeout=0.1)
 
     def _on_frame(self, frame: can.Message) -> None:
-        """Notifier thread: handle a frame as it arrives."""
-        assert self.ctx is not None
-        self._handle(frame, self.ctx.monotonic_ns())
+        """Notifier thread: handle a frame as it arrives (system clocks: the node's clock
+        is its tick's scheduled time while a tick runs)."""
+        with self._lock:
+            self._handle(frame, time.monotonic_ns(), time.time_ns())
+
+    def _on_estop(self, msg: Any) -> None:
+        with self._lock:
+            self.guard.estop(bool(msg.data))
+
+    def _on_reset(self, msg: Any) -> None:
+        del msg
+        with self._lock:
+            refused = self.guard.reset()
+        if refused and self.ctx is not None:
+            self.ctx.log("warn", refused)
 
     def _fail(self, why: str) -> None:
         assert self.ctx is not None
+        if self._was_open:  # a bus that comes back resumes only after a reset
+            self.guard.fault(f"bus failed ({why}): reset needed")
         self.stats["bus_errors"] += 1
         self._bus_error = why
         self._next_reconnect = self.ctx.monotonic_ns() + round(
@@ -167,20 +202,23 @@ class CanDriverNode(Node):
         assert self.ctx is not None
         u = float(msg.position[0]) if len(msg.position) else math.nan
         stamp = m.stamp_ns(msg)
-        self.guard.command(u, stamp, self.ctx.monotonic_ns())
-        self._latency_ns.append(self.ctx.now_ns() - stamp)
-        if stamp == self._awaiting:
-            self._awaiting = None
-        self._send_setpoint()
+        with self._lock:
+            now = self.ctx.now_ns()
+            self.guard.command(u, stamp, self.ctx.monotonic_ns(), now)
+            self._latency_ns.append(now - stamp)
+            if stamp == self._awaiting:
+                self._awaiting = None
+            self._send_setpoint()
 
     def _send_setpoint(self) -> None:
         assert self.ctx is not None
         if self.bus is None:
             return
-        u = self.guard.output(self.ctx.monotonic_ns())
-        if self._silent or self._bus_error:
+        u = self.guard.output(self.ctx.monotonic_ns(), self.ctx.now_ns())
+        enable = not (self._silent or self._bus_error or self.guard.latched)
+        if not enable:
             u = self.params["safe_spool_m"]
-        data = self.codec.encode_setpoint(u, self.limit, self._counter)
+        data = self.codec.encode_setpoint(u, self.limit, self._counter, enable)
         try:
             self.bus.send(
                 can.Message(arbitration_id=self._setpoint_id, data=data, is_extended_id=False)
@@ -192,11 +230,12 @@ class CanDriverNode(Node):
             self._fail(f"send failed: {exc}")
 
     # --- sensor side ----------------------------------------------------------------------
-    def _handle(self, frame: can.Message, now_mono: int) -> None:
+    def _handle(self, frame: can.Message, now_mono: int, now_ns: int) -> None:
         self.stats["frames_rx"] += 1
         if frame.is_error_frame:
             self.stats["error_frames"] += 1
             self._last_error_frame = now_mono
+            self._error_state(frame)
             return
         dec = self.codec.decode(frame.arbitration_id, frame.data)
         if dec is None:
@@ -206,17 +245,37 @@ class CanDriverNode(Node):
                 self._last_rx[device] = now_mono
         if dec.name == "ValveActual":
             self._spool_m = dec.values["SpoolActual"] / 100.0 * self.limit
+            status, code = int(dec.values["Status"]), int(dec.values["ErrorCode"])
+            if status == VALVE_FAULT or code:
+                self._valve_fault(f"valve fault: status {status}, error code 0x{code:02x}")
+        elif dec.name == "ValveEmcy":
+            code, register = int(dec.values["ErrorCode"]), int(dec.values["ErrorRegister"])
+            if code:
+                self._valve_fault(f"valve EMCY 0x{code:04x} (error register 0x{register:02x})")
         elif dec.name in ("Pressures", "Positions"):
-            assert self.ctx is not None
             stamp = (
-                round(frame.timestamp * 1e9)
-                if self.params["stamp_source"] == "frame"
-                else self.ctx.now_ns()
+                round(frame.timestamp * 1e9) if self.params["stamp_source"] == "frame" else now_ns
             )
             part = self._pending.setdefault(int(dec.values["Counter"]), {"stamp": stamp})
             part[dec.name] = dec.values
             if "Pressures" in part and "Positions" in part:
                 self._publish(part)
+
+    def _valve_fault(self, why: str) -> None:
+        if not self.guard.latched:
+            self.valve_faults += 1
+        self.guard.fault(f"{why}: reset needed")
+
+    def _error_state(self, frame: can.Message) -> None:
+        """SocketCAN error-frame classes: bus-off latches the safe state, error-passive is
+        counted and reported."""
+        cls = frame.arbitration_id
+        if cls & CAN_ERR_BUSOFF:
+            self.stats["bus_off"] = self.stats.get("bus_off", 0) + 1
+            self.guard.fault("bus-off: reset needed")
+        ctrl = frame.data[1] if cls & CAN_ERR_CRTL and len(frame.data) > 1 else 0
+        if ctrl & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE):
+            self.stats["error_passive"] = self.stats.get("error_passive", 0) + 1
 
     def _publish(self, part: dict[str, Any]) -> None:
         counter = int(part["Pressures"]["Counter"])
@@ -242,24 +301,26 @@ class CanDriverNode(Node):
         if self._started_ns is None:
             self._started_ns = now
         if self.bus is None:
-            if self._bus_error and now >= self._next_reconnect:
-                self.stats["reconnects"] += 1
-                self._open()
-            self._check(now)
+            with self._lock:
+                if self._bus_error and now >= self._next_reconnect:
+                    self.stats["reconnects"] += 1
+                    self._open()
+                self._check(now)
             return
-        if self._notifier is None:
-            try:
-                while (frame := self.bus.recv(timeout=0.0)) is not None:
-                    self._handle(frame, now)
-            except (can.CanError, OSError) as exc:
-                self._fail(f"receive failed: {exc}")
-        elif self._notifier.exception is not None:
-            self._fail(f"receive failed: {self._notifier.exception}")
-        self._check(now)
-        if not self._sent_this_cycle:
-            self._send_setpoint()  # keep-alive, or the safe setpoint
-        self._sent_this_cycle = False
-        self._counter += 1
+        with self._lock:
+            if self._notifier is None:
+                try:
+                    while (frame := self.bus.recv(timeout=0.0)) is not None:
+                        self._handle(frame, now, self.ctx.now_ns())
+                except (can.CanError, OSError) as exc:
+                    self._fail(f"receive failed: {exc}")
+            elif self._notifier.exception is not None:
+                self._fail(f"receive failed: {self._notifier.exception}")
+            self._check(now)
+            if not self._sent_this_cycle:
+                self._send_setpoint()  # keep-alive, or the safe setpoint
+            self._sent_this_cycle = False
+            self._counter += 1
 
     def _check(self, now: int) -> None:
         grace = self._started_ns is not None and now - self._started_ns < 2 * self.timeout_ns
@@ -275,6 +336,8 @@ class CanDriverNode(Node):
             why = f"bus error: {self._bus_error}"
         elif self._silent:
             why = "silent: " + ", ".join(sorted(self._silent)) + " -> valve safe"
+        elif self.guard.latched:
+            why = self.guard.latched
         else:
             why = "ok"
         self._report(m.OK if why == "ok" else m.ERROR, why)
@@ -302,6 +365,7 @@ class CanDriverNode(Node):
     def shutdown(self) -> None:
         if self._notifier is not None:
             self._notifier.stop()
+            self._notifier = None
         if self.bus is not None and not self._bus_given:
             self.bus.shutdown()
 
@@ -314,6 +378,8 @@ class CanDriverNode(Node):
         return {
             **self.stats,
             "rejected_frames": dict(self.codec.rejected),
+            "dropped_commands": dict(self.guard.dropped),
+            "valve_faults": self.valve_faults,
             "safe_cycles": self.guard.safe_cycles,
             "latency_p50_us": pct(50),
             "latency_p99_us": pct(99),

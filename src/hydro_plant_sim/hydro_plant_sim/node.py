@@ -61,17 +61,24 @@ class PlantNode(Node):
         self._pub_diag = ctx.publisher(T.DIAGNOSTICS)
         ctx.subscribe(T.VALVE_COMMAND, self._on_command)
         ctx.subscribe(T.ESTOP, self._on_estop)
+        ctx.subscribe(T.ESTOP_RESET, self._on_reset)
 
     def _on_command(self, msg: Any) -> None:
         assert self.ctx is not None
         u = float(msg.position[0]) if len(msg.position) else float("nan")
         stamp = m.stamp_ns(msg)
-        self.guard.command(u, stamp, self.ctx.monotonic_ns())
+        self.guard.command(u, stamp, self.ctx.monotonic_ns(), self.ctx.now_ns())
         self._latency_ns.append(self.ctx.now_ns() - stamp)
         self._cmd_this_tick = True
 
     def _on_estop(self, msg: Any) -> None:
         self.guard.estop(bool(msg.data))
+
+    def _on_reset(self, msg: Any) -> None:
+        del msg
+        refused = self.guard.reset()
+        if refused and self.ctx is not None:
+            self.ctx.log("warn", refused)
 
     def tick(self) -> None:
         assert self.ctx is not None
@@ -79,7 +86,7 @@ class PlantNode(Node):
         if self._started:
             if not self._cmd_this_tick:
                 self.late_ticks += 1
-            self.plant.step(self.guard.output(now))
+            self.plant.step(self.guard.output(now, self.ctx.now_ns()))
         self._started = True
         self._cmd_this_tick = False
         self.ticks += 1
@@ -110,6 +117,7 @@ class PlantNode(Node):
                         self.guard.reason,
                         {
                             "rejected_commands": str(self.guard.rejected),
+                            **{f"dropped {k}": str(v) for k, v in self.guard.dropped.items()},
                             "safe_cycles": str(self.guard.safe_cycles),
                         },
                     )
@@ -127,6 +135,7 @@ class PlantNode(Node):
             "plant_ticks": self.ticks,
             "late_ticks": self.late_ticks,
             "rejected_commands": self.guard.rejected,
+            "dropped_commands": dict(self.guard.dropped),
             "safe_cycles": self.guard.safe_cycles,
         }
 

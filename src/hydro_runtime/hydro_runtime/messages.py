@@ -15,6 +15,7 @@ __all__ = [
     "bool_msg",
     "deserialize",
     "diagnostic_array",
+    "empty_msg",
     "fluid_pressure",
     "joint_state",
     "msgdef",
@@ -47,6 +48,7 @@ DiagnosticArray = _T["diagnostic_msgs/msg/DiagnosticArray"]
 DiagnosticStatus = _T["diagnostic_msgs/msg/DiagnosticStatus"]
 KeyValue = _T["diagnostic_msgs/msg/KeyValue"]
 Bool = _T["std_msgs/msg/Bool"]
+Empty = _T["std_msgs/msg/Empty"]
 ParameterEvent = _T["rcl_interfaces/msg/ParameterEvent"]
 Parameter = _T["rcl_interfaces/msg/Parameter"]
 ParameterValue = _T["rcl_interfaces/msg/ParameterValue"]
@@ -98,6 +100,11 @@ def wrench_x(t_ns: int, force_x_n: float, frame_id: str = "cylinder") -> Any:
 def bool_msg(value: bool) -> Any:
     """``std_msgs/Bool``."""
     return Bool(data=bool(value))
+
+
+def empty_msg() -> Any:
+    """``std_msgs/Empty``."""
+    return Empty(structure_needs_at_least_one_member=0)
 
 
 def diagnostic_array(t_ns: int, statuses: Sequence[tuple[int, str, str, dict[str, str]]]) -> Any:

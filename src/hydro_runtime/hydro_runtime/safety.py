@@ -1,8 +1,18 @@
-"""The valve side owns the safe state: fresh, finite, in-range commands only (DESIGN.md)."""
+"""The valve side owns the safe state: fresh, finite, in-range commands only.
+
+Whichever node drives the valve (the SIL plant or the CAN driver) runs a :class:`ValveGuard`
+every cycle. A command is applied only while the measurement it was computed from (its
+stamp) is at most ``command_timeout_s`` old on the node's own clock and it arrived within
+that time; a late, backlogged, non-finite or out-of-range command is dropped and counted by
+reason. The e-stop (``/rig/estop`` true) and faults (a valve fault, a reopened bus) latch
+the safe state; only a deliberate reset (``/rig/estop_reset`` while the newest e-stop is
+false) releases it.
+"""
 
 from __future__ import annotations
 
 import math
+from collections import Counter
 
 from hydro_model.paramspec import ParamSpec
 
@@ -14,7 +24,13 @@ SAFETY_SPECS: tuple[ParamSpec, ...] = (
         "safe_spool_m", "float", "m", "spool position commanded in the safe state", -1e-1, 1e-1
     ),
     ParamSpec(
-        "command_timeout_s", "float", "s", "a valve command older than this is stale", 1e-4, 10.0
+        "command_timeout_s",
+        "float",
+        "s",
+        "a valve command computed from a measurement older than this (or received longer "
+        "ago) is stale",
+        1e-4,
+        10.0,
     ),
 )
 
@@ -22,52 +38,112 @@ SAFETY_SPECS: tuple[ParamSpec, ...] = (
 class ValveGuard:
     """Decides, every cycle, which spool position the valve may be driven to.
 
-    The last command is applied only while it is fresh (received within ``timeout_ns`` on
-    the monotonic clock), finite and within ``+-limit_m``; otherwise, and under e-stop, the
-    output is ``safe_m`` and :attr:`reason` says why.
+    Two clocks: ``mono_ns`` (monotonic: when a command arrived) and ``stamp_now_ns`` (the
+    clock the measurement stamps come from: the node's ROS time). :attr:`reason` says why
+    the output is safe, ``"ok"`` when it is not; :attr:`dropped` counts rejected commands by
+    reason. ``check_stamps=False``: arrival only (a valve's own setpoint watchdog, whose
+    frames carry no measurement stamp).
     """
 
-    def __init__(self, limit_m: float, safe_m: float, timeout_ns: int) -> None:
+    def __init__(
+        self, limit_m: float, safe_m: float, timeout_ns: int, check_stamps: bool = True
+    ) -> None:
         self.limit_m = limit_m
+        self.check_stamps = check_stamps
         self.safe_m = safe_m
         self.timeout_ns = timeout_ns
         self._u: float | None = None
         self._rx_ns = 0
-        self._estop = False
+        self._stamp_ns = 0
+        self._estop_active = False
+        self._latched = ""  # e-stop or fault, until reset()
         self.reason = "no command yet"
-        self.rejected = 0
+        self.dropped: Counter[str] = Counter()
         self.safe_cycles = 0
-        self.last_stamp_ns = 0
+        self.resets = 0
+        self.last_stamp_ns = -(2**62)
 
-    def command(self, u_m: float, stamp_ns: int, now_ns: int) -> bool:
-        """Take a new command; returns False (and goes safe) when it is invalid."""
-        if not math.isfinite(u_m) or abs(u_m) > self.limit_m * (1 + 1e-9):
-            self.rejected += 1
-            self._u = None
-            self.reason = (
-                "rejected non-finite command"
-                if not math.isfinite(u_m)
-                else f"rejected command {u_m:.3g} m outside +-{self.limit_m:g} m"
-            )
+    @property
+    def rejected(self) -> int:
+        """Commands dropped, all reasons."""
+        return sum(self.dropped.values())
+
+    def command(self, u_m: float, stamp_ns: int, mono_ns: int, stamp_now_ns: int) -> bool:
+        """Take a new command; returns False (and drops it, counted) when it may not be
+        applied: non-finite, out of range, computed from a stale measurement, or not newer
+        than the last one (a backlog or a reordered command)."""
+        why = ""
+        if not math.isfinite(u_m):
+            why = "non-finite"
+        elif abs(u_m) > self.limit_m * (1 + 1e-9):
+            why = "out of range"
+        elif self.check_stamps and stamp_now_ns - stamp_ns > self.timeout_ns:
+            why = "stale stamp"
+        elif self.check_stamps and stamp_ns <= self.last_stamp_ns:
+            why = "not newer"
+        if why:
+            self.dropped[why] += 1
+            if why in ("non-finite", "out of range"):
+                self._u = None  # a broken controller: go safe now
+                self.reason = (
+                    "rejected non-finite command"
+                    if why == "non-finite"
+                    else f"rejected command {u_m:.3g} m outside +-{self.limit_m:g} m"
+                )
             return False
         self._u = u_m
-        self._rx_ns = now_ns
+        self._rx_ns = mono_ns
+        self._stamp_ns = stamp_ns
         self.last_stamp_ns = stamp_ns
         return True
 
     def estop(self, active: bool) -> None:
-        """Latch or release the emergency stop."""
-        self._estop = active
+        """The newest ``/rig/estop``: true latches the safe state; false alone releases
+        nothing (a reset does)."""
+        self._estop_active = active
+        if active:
+            self._latch("e-stop latched")
 
-    def output(self, now_ns: int) -> float:
+    def fault(self, why: str) -> None:
+        """Latch the safe state for a fault (valve fault, bus reopened ...) until reset."""
+        self._latch(why)
+
+    def _latch(self, why: str) -> None:
+        if not self._latched:
+            self._latched = why
+        self._u = None
+
+    def reset(self) -> str:
+        """``/rig/estop_reset``: release the latch if the newest e-stop is false. Returns
+        ``""`` when released (or nothing was latched), else why not."""
+        if self._estop_active:
+            return "e-stop still active: reset refused"
+        if self._latched:
+            self.resets += 1
+        self._latched = ""
+        self._u = None  # a fresh command is needed after a reset
+        self.reason = "no command since the reset"
+        self.last_stamp_ns = -(2**62)
+        return ""
+
+    @property
+    def latched(self) -> str:
+        """The latched e-stop or fault (``""`` when none)."""
+        return self._latched
+
+    def output(self, mono_ns: int, stamp_now_ns: int) -> float:
         """The spool position to apply now [m]."""
-        if self._estop:
-            self.reason = "e-stop"
+        if self._latched:
+            self.reason = self._latched
         elif self._u is None:
             if self.reason == "ok":
                 self.reason = "no command"
-        elif now_ns - self._rx_ns > self.timeout_ns:
-            self.reason = f"stale command ({(now_ns - self._rx_ns) / 1e6:.1f} ms old)"
+        elif mono_ns - self._rx_ns > self.timeout_ns:
+            self.reason = f"stale command (received {(mono_ns - self._rx_ns) / 1e6:.1f} ms ago)"
+            self._u = None
+        elif self.check_stamps and stamp_now_ns - self._stamp_ns > self.timeout_ns:
+            age = (stamp_now_ns - self._stamp_ns) / 1e6
+            self.reason = f"stale command (from a measurement {age:.1f} ms old)"
             self._u = None
         else:
             self.reason = "ok"

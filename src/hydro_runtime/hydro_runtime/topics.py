@@ -9,6 +9,7 @@ __all__ = [
     "CONTROL_TOPICS",
     "DIAGNOSTICS",
     "ESTOP",
+    "ESTOP_RESET",
     "FORCE_REF",
     "JOINT_NAMES",
     "JOINT_STATES",
@@ -69,7 +70,18 @@ FORCE_REF = Topic(
 DIAGNOSTICS = Topic(
     "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", Qos(True, 20), "node health"
 )
-ESTOP = Topic("/rig/estop", "std_msgs/msg/Bool", Qos(True, 1, True), "emergency stop (latched)")
+ESTOP = Topic(
+    "/rig/estop",
+    "std_msgs/msg/Bool",
+    Qos(True, 1, True),
+    "emergency stop: true latches the safe state in every node that drives the valve",
+)
+ESTOP_RESET = Topic(
+    "/rig/estop_reset",
+    "std_msgs/msg/Empty",
+    Qos(True, 10),
+    "releases a latched e-stop or fault, only while the newest /rig/estop is false",
+)
 
 PARAMETERS = Topic(
     "/hydro/parameters",
@@ -81,4 +93,4 @@ PARAMETERS = Topic(
 JOINT_NAMES = ("piston", "joint", "pendulum", "valve_spool")
 
 CONTROL_TOPICS = (CAP_PRESSURE, ROD_PRESSURE, JOINT_STATES, FORCE_REF, VALVE_COMMAND)
-TOPICS = (*CONTROL_TOPICS, DIAGNOSTICS, ESTOP, PARAMETERS)
+TOPICS = (*CONTROL_TOPICS, DIAGNOSTICS, ESTOP, ESTOP_RESET, PARAMETERS)
