@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from hydro_model import NOMINAL_SPECS, NominalParams, ParamSpec
+from hydro_model.cylinder import driving_force
 from hydro_model.nominal import SPOOL_LIMIT_SPEC, TR_SPEC
 from hydro_runtime import messages as m
 from hydro_runtime import topics as T
@@ -45,6 +46,16 @@ SERVO_SPECS: tuple[ParamSpec, ...] = (
         0.0,
         1e6,
         default=0.0,
+    ),
+    ParamSpec(
+        "restart_blend_s",
+        "float",
+        "s",
+        "after an e-stop reset: the reference moves from the measured force to F^d with "
+        "this time constant (bumpless restart)",
+        1e-3,
+        10.0,
+        default=0.05,
     ),
     SPOOL_LIMIT_SPEC,
 )
@@ -90,6 +101,11 @@ class ServoNode(Node):
         self.saturated = 0
         self.dropped = 0
         self._age_ns: list[int] = []  # sample stamp -> command sent, system clock
+        self._estop = False
+        self._halted = ""  # "e-stop latched" until a reset
+        self._restart = False  # the next start is a restart: begin at the measured force
+        self._blend: tuple[float, int] | None = None  # (measured force at restart, stamp)
+        self.restarts = 0
 
     def setup(self, ctx: Context) -> None:
         self._pub = ctx.publisher(T.VALVE_COMMAND)
@@ -99,7 +115,22 @@ class ServoNode(Node):
         ctx.subscribe(T.ROD_PRESSURE, self._on_rod, wake=False)
         ctx.subscribe(T.FORCE_REF, self._on_ref, wake=False)
         ctx.subscribe(T.JOINT_STATES, self._on_js)
+        ctx.subscribe(T.ESTOP, self._on_estop)
+        ctx.subscribe(T.ESTOP_RESET, self._on_reset)
         self._last_cmd_mono = ctx.monotonic_ns()
+
+    # --- e-stop: stop commanding; after a reset restart bumplessly ---------------------
+    def _on_estop(self, msg: Any) -> None:
+        self._estop = bool(msg.data)
+        if self._estop:
+            self._halted = "e-stop latched: not commanding"
+            self._enabled = False
+
+    def _on_reset(self, msg: Any) -> None:
+        del msg
+        if self._halted and not self._estop:
+            self._halted = ""
+            self._restart = True
 
     # --- inputs: gather each sample's three parts by stamp, compute when complete -----
     def _part(self, stamp: int, index: int, value: float) -> None:
@@ -138,6 +169,10 @@ class ServoNode(Node):
         if not math.isfinite(parts[2]):
             self.dropped += 1
             return
+        if self._halted:
+            self._done_stamp = stamp
+            self.state = self._halted
+            return
         if self._first_stamp is None:
             self._first_stamp = stamp  # the control-start delay counts from the first sample
         disabled = stamp - self._first_stamp < self.enable_ns
@@ -152,11 +187,26 @@ class ServoNode(Node):
         if ref_ok:
             assert self._ref is not None
             f_ref = self._ref[1]
-            if not self._enabled:
+            if not self._enabled and self._restart:
+                # after a reset: filters in steady state for the measured force, and a
+                # reference that moves from it to F^d (no jump in the spool command)
+                f0 = driving_force(self.nominal, p_cap, p_rod)
+                self.servo.reset(f0, s_m)
+                self._blend = (f0, stamp)
+                self._restart = False
+                self._enabled = True
+                self.restarts += 1
+            elif not self._enabled:
                 # the filters run from the first sample on, so a reference step that
                 # coincides with the start of control reaches the feedforward as a step
                 self.servo.reset(f_ref, s_m)
                 self._enabled = True
+            if self._blend is not None:
+                f0, t0 = self._blend
+                w = math.exp(-(stamp - t0) / (self.params["restart_blend_s"] * 1e9))
+                f_ref = f_ref + (f0 - f_ref) * w
+                if w < 1e-3:
+                    self._blend = None
             out = self.servo.update(f_ref, s_m, p_cap, p_rod)
         if disabled or out is None:
             u = 0.0
@@ -172,7 +222,9 @@ class ServoNode(Node):
 
     def tick(self) -> None:
         assert self.ctx is not None
-        if self.ctx.monotonic_ns() - self._last_cmd_mono > self.timeout_ns:
+        if self._halted:
+            self.state = self._halted
+        elif self.ctx.monotonic_ns() - self._last_cmd_mono > self.timeout_ns:
             self.state = "inputs stale: not commanding"
         if self.state != self._last_state:
             self._last_state = self.state
@@ -198,6 +250,7 @@ class ServoNode(Node):
         age = np.asarray(self._age_ns, dtype=float) / 1e3
         return {
             "servo_commands": self.commands,
+            "servo_restarts": self.restarts,
             "servo_saturated": self.saturated,
             "servo_dropped_non_finite": self.dropped,
             "servo_skipped_incomplete": self.skipped_incomplete,

@@ -47,12 +47,12 @@ def replay(
         for c in conns:
             topic = known.get(c.topic, Topic(c.topic, c.msgtype, Qos()))
             dt = DdsTopic(dp, dds_topic_name(c.topic), idl_type(c.msgtype))
-            writers[c.id] = DataWriter(dp, dt, dds_qos(topic.qos))
+            writers[c.id] = DataWriter(dp, dt, dds_qos(topic.qos, c.msgtype))
         end = time.monotonic() + wait_for_readers_s
         while (
             wait_for_readers_s
             and time.monotonic() < end
-            and not all(w.get_matched_subscriptions() for w in writers.values())
+            and not all(w.get_publication_matched_status().current_count for w in writers.values())
         ):
             time.sleep(0.01)
         total = sum(c.msgcount for c in conns) or 1
