@@ -66,28 +66,59 @@ def test_background_writer_writes_the_same_messages(tmp_path):
     assert ra == rb and len(ra) == 600
 
 
-def test_killed_recorder_keeps_all_but_the_last_split(tmp_path):
-    bag = tmp_path / "killed"
+def test_killed_recorder_loses_at_most_one_split_period(tmp_path):
+    """kill -9 of a writer at 1 kHz in real time: what survives is in order, ungarbled, and
+    short of what was written by at most rate x (split_period_s + 0.1 s)."""
+    bag, sent = tmp_path / "killed", tmp_path / "sent"
+    split_s, rate = 0.2, 1000.0
     script = textwrap.dedent(f"""
-        import time
+        import os, time
         from hydro_runtime import messages as m, topics as T
         from hydro_runtime.bag import BagWriter
-        w = BagWriter({str(bag)!r}, T.TOPICS, split_period_s=0.2)
+        w = BagWriter({str(bag)!r}, T.TOPICS, split_period_s={split_s})
+        fd = os.open({str(sent)!r}, os.O_WRONLY | os.O_CREAT)
+        t0 = time.monotonic_ns()
         k = 0
         while True:
-            t = k * 1_000_000
-            w.write(T.CAP_PRESSURE.name, t,
-                    m.serialize(m.fluid_pressure(t, "cap", float(k)), T.CAP_PRESSURE.msgtype))
+            due = t0 + k * 1_000_000
+            while time.monotonic_ns() < due:
+                pass
+            w.write(T.CAP_PRESSURE.name, due,
+                    m.serialize(m.fluid_pressure(due, "cap", float(k)), T.CAP_PRESSURE.msgtype))
             k += 1
-            if k % 100 == 0:
-                time.sleep(0.01)
+            os.pwrite(fd, str(k).ljust(12).encode(), 0)  # written so far
     """)
     proc = subprocess.Popen([sys.executable, "-c", script])
     try:
-        time.sleep(2.5)
+        time.sleep(3.0)
     finally:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
+    written = int(sent.read_text().split()[0])
     values = [x.msg.fluid_pressure for x in read_bag(bag)]
-    assert len(values) > 1000  # more than a second's worth survived the kill
     assert values == [float(k) for k in range(len(values))]  # in order, nothing garbled
+    assert written > 1500  # the writer really ran (not a count of nothing)
+    assert written - len(values) <= rate * (split_s + 0.1), (written, len(values))
+
+
+def test_files_split_on_message_time_whatever_the_rate(tmp_path):
+    """Lockstep writes 10 s of messages in well under a second of wall time: still one
+    file per split period of message time."""
+    bag = tmp_path / "fast"
+    w = BagWriter(bag, T.TOPICS, split_period_s=1.0)
+    _fill(w, 10_000)  # 10 s at 1 kHz, written as fast as it goes
+    w.close()
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert len(meta["files"]) == 10
+    assert all(f["duration"]["nanoseconds"] < 1_000_000_000 for f in meta["files"])
+
+
+def test_wall_clock_guard_splits_a_slow_topic(tmp_path):
+    bag = tmp_path / "slow"
+    w = BagWriter(bag, T.TOPICS, split_period_s=0.1)
+    _fill(w, 3)
+    time.sleep(0.15)
+    w.poll()  # no message since: the guard finishes the file anyway
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["message_count"] == 6 and len(meta["relative_file_paths"]) == 1
+    w.close()

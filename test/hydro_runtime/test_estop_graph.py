@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 from hydro_bringup.experiments.runs import pendulum_overrides
@@ -73,7 +74,7 @@ def test_estop_latches_until_reset_and_the_servo_restarts_bumplessly():
     # bumpless: the first commands start at the centred spool, and no step larger than a
     # tenth of the travel between samples while the reference blends back to F^d
     assert abs(after[0]) < 1e-4
-    steps = [abs(b - a) for a, b in zip(after[:50], after[1:51], strict=True)]
+    steps = [abs(b - a) for a, b in itertools.pairwise(after[:51])]
     assert max(steps) < 1e-4
     g.run(3.0)
     theta = plant.plant.truth().pendulum_rad
@@ -81,7 +82,7 @@ def test_estop_latches_until_reset_and_the_servo_restarts_bumplessly():
 
 
 def test_reset_while_the_estop_is_held_is_refused():
-    g, plant, servo, op = _graph({1000 * MS: "estop", 1010 * MS: "reset"})
+    g, plant, servo, _ = _graph({1000 * MS: "estop", 1010 * MS: "reset"})
     g.run(1.1)
     assert plant.guard.reason == "e-stop latched" and plant.guard.resets == 0
     assert servo.restarts == 0 and servo.state.startswith("e-stop latched")

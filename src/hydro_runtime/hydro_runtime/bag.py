@@ -66,10 +66,13 @@ class _File:
 class BagWriter:
     """Write CDR messages of known topics into ``directory`` (created, must not exist).
 
-    The bag is split into MCAP files of ``split_period_s`` wall-clock seconds, as
-    ``ros2 bag record --max-bag-duration`` does. Each file is finished (summary, footer)
-    before the next one starts and only finished files are listed in ``metadata.yaml``,
-    so a killed recorder leaves a valid bag holding all but the last split period.
+    The bag is split into MCAP files of ``split_period_s``, as ``ros2 bag record
+    --max-bag-duration`` does: on the messages' time (a lockstep run at 15x real time still
+    gets one file per simulated second), with a wall-clock guard checked on every message and
+    by :meth:`poll` (a stalled or slow topic does not keep a file open). Each file is
+    finished (summary, footer) before the next one starts and only finished files are listed
+    in ``metadata.yaml`` (written atomically), so a killed recorder leaves a valid bag holding
+    all but the last split period.
     """
 
     def __init__(
@@ -88,6 +91,7 @@ class BagWriter:
         self._chunk_size = chunk_size
         self._compression = CompressionType.ZSTD if compression else CompressionType.NONE
         self._split_s = split_period_s
+        self._split_ns = round(split_period_s * 1e9)
         self._topics: dict[str, Topic] = {t.name: t for t in topics}
         self._counts: dict[str, int] = dict.fromkeys(self._topics, 0)
         self._done: list[_File] = []
@@ -116,6 +120,7 @@ class BagWriter:
                 topic.name, "cdr", sid, {"offered_qos_profiles": qos_text}
             )
         self._opened = time.monotonic()
+        self._t_first: int | None = None  # message time of the file's first message
 
     def _finish_file(self) -> None:
         # flushed to the OS: a killed process loses nothing of it (no fsync, which would
@@ -125,7 +130,12 @@ class BagWriter:
         self._done.append(self._cur)
 
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
-        """Append one serialized message received at ``t_ns``."""
+        """Append one serialized message received at ``t_ns`` (a message a split period
+        after the file's first one, or the wall-clock guard, starts the next file)."""
+        if self._t_first is not None and (
+            t_ns - self._t_first >= self._split_ns or self._wall_due()
+        ):
+            self.split()
         self._writer.add_message(self._channels[topic], t_ns, data, t_ns)
         self._counts[topic] += 1
         cur = self._cur
@@ -134,7 +144,16 @@ class BagWriter:
             cur.t_min = t_ns
         if t_ns > cur.t_max:
             cur.t_max = t_ns
-        if cur.count % 256 == 0 and time.monotonic() - self._opened >= self._split_s:
+        if self._t_first is None:
+            self._t_first = t_ns
+
+    def _wall_due(self) -> bool:
+        return time.monotonic() - self._opened >= self._split_s
+
+    def poll(self) -> None:
+        """Split now if the current file holds messages and has been open ``split_period_s``
+        of wall-clock time (call it periodically when messages may stop)."""
+        if self._cur.count and self._wall_due():
             self.split()
 
     @property
@@ -204,13 +223,29 @@ class BagWriter:
 
 
 def _writer_main(conn: Any, args: tuple[Any, ...]) -> None:
-    """Child process of :class:`BackgroundBagWriter`: owns the :class:`BagWriter`."""
+    """Child process of :class:`BackgroundBagWriter`: owns the :class:`BagWriter`.
+
+    Ctrl-C reaches the whole process group: the child ignores SIGINT and finishes the bag
+    when the parent closes it; SIGTERM (or the parent gone) finishes the bag with what has
+    arrived, between two batches.
+    """
+    import signal
+
+    stop = {"flag": False}
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, lambda *_: stop.update(flag=True))
     error = ""
-    writer = None
+    writer: BagWriter | None = None
     try:
         writer = BagWriter(*args)
-        while True:
-            item = conn.recv()
+        while not stop["flag"]:
+            try:
+                if not conn.poll(0.1):
+                    writer.poll()
+                    continue
+                item = conn.recv()
+            except (EOFError, OSError):  # the parent died: keep what was written
+                break
             if isinstance(item, list):
                 for topic, t_ns, data in item:
                     writer.write(topic, t_ns, data)
@@ -222,8 +257,11 @@ def _writer_main(conn: Any, args: tuple[Any, ...]) -> None:
     finally:
         if writer is not None:
             writer.close()
-        conn.send(error)
-        conn.close()
+        try:
+            conn.send(error)
+            conn.close()
+        except OSError:
+            pass
 
 
 class BackgroundBagWriter:
@@ -324,8 +362,14 @@ class ThreadedBagWriter:
         self.closed = False
 
     def _run(self) -> None:
+        import queue
+
         while True:
-            item = self._queue.get()
+            try:
+                item = self._queue.get(timeout=0.1)
+            except queue.Empty:
+                self._writer.poll()  # the wall-clock split guard while nothing arrives
+                continue
             if item is None:
                 return
             try:
@@ -344,6 +388,9 @@ class ThreadedBagWriter:
     def counts(self) -> dict[str, int]:
         """Messages queued per topic."""
         return dict(self._counts)
+
+    def poll(self) -> None:
+        """Nothing to do: the writer thread checks the wall-clock split guard itself."""
 
     def close(self) -> None:
         """Write what is queued and finish the bag."""

@@ -104,7 +104,10 @@ class RecorderNode(Node):
         self.writer.write(topic, t_ns, data)
 
     def tick(self) -> None:
-        """Nothing periodic: the writer splits files on its own schedule."""
+        """The wall-clock split guard (files split on message time as messages arrive)."""
+        poll = getattr(self.writer, "poll", None)
+        if poll is not None:
+            poll()
 
     def shutdown(self) -> None:
         if self.writer is not None:

@@ -85,7 +85,9 @@ def _set_custom(bag: Path, values: Mapping[str, str]) -> None:
     meta = yaml.safe_load(meta_path.read_text())
     info = meta["rosbag2_bagfile_information"]
     info["custom_data"] = {**(info.get("custom_data") or {}), **values}
-    meta_path.write_text(yaml.safe_dump(meta, sort_keys=False))
+    tmp = meta_path.with_suffix(".yaml.tmp")
+    tmp.write_text(yaml.safe_dump(meta, sort_keys=False))
+    tmp.replace(meta_path)  # atomic: a reader sees the old or the new file, never half
 
 
 def _run(
