@@ -4,6 +4,8 @@
 * can: the CAN driver's frames per second on one core, and its CPU share at the rig's rate
 * dds: ``hydro launch sim --duration 10`` three times (latency, late fraction, counts)
 * rig: ``hydro launch rig --emulate --duration 10`` five times (the CAN path in real time)
+* soak: the DDS sim graph and the emulated rig for 30 min each, resident memory of every
+  process at start and end
 * transports: ``hydro launch sim --transport dds|rclpy`` alternately, three runs each, in one
   bench run (needs ROS 2 at /opt/ros/jazzy; it is sourced for the runs)
 
@@ -26,7 +28,14 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-__all__ = ["bench_dds", "bench_lockstep", "bench_rig", "bench_transports", "main"]
+__all__ = [
+    "bench_dds",
+    "bench_lockstep",
+    "bench_rig",
+    "bench_soak",
+    "bench_transports",
+    "main",
+]
 
 
 def bench_lockstep(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dict[str, Any]:
@@ -157,7 +166,7 @@ def _bench_launch(
             ],
             capture_output=True,
             text=True,
-            timeout=600,
+            timeout=duration_s + 600,
             env=env,
         )
         steal1 = _steal_s()
@@ -174,6 +183,7 @@ def _bench_launch(
                 "min_control_topic_count": min(counts.values()) if counts else 0,
                 "expected_samples": s.get("expected_samples"),
                 "cpu_percent": s.get("cpu_percent"),
+                "rss_mb": s.get("rss_mb"),
                 "period_jitter_p99_us": s.get("period_jitter_p99_us"),
                 "steal_s": None if steal0 is None or steal1 is None else steal1 - steal0,
             }
@@ -232,12 +242,35 @@ def bench_transports(out: Path, repeats: int = 3, duration_s: float = 10.0) -> d
     return res
 
 
+def bench_soak(out: Path, duration_s: float = 1800.0) -> dict[str, Any]:
+    """Long runs: the DDS sim graph and the emulated rig for ``duration_s`` each; each
+    process's resident memory once the graph runs and at the end (bounded memory)."""
+    res: dict[str, Any] = {"duration_s": duration_s}
+    for name, target in (("sim", ["sim"]), ("rig", ["rig", "--emulate"])):
+        run = _bench_launch(out, target, f"soak_{name}", 1, duration_s)["runs"][0]
+        rss = run.get("rss_mb") or {}
+        res[name] = {
+            "balanced": run["balanced"],
+            "late_fraction": run["late_fraction"],
+            "steal_s": run["steal_s"],
+            "rss_mb": rss,
+            "rss_growth_mb": {
+                n: (v["end"] - v["start"]) if v.get("end") and v.get("start") else None
+                for n, v in rss.items()
+            },
+        }
+    return res
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmarks and print a table; JSON goes to OUT/bench.json."""
     parser = argparse.ArgumentParser(prog="python -m hydro_bringup.bench", description=__doc__)
     parser.add_argument("--out", default="runs/bench")
     parser.add_argument(
-        "--only", choices=("lockstep", "dds", "can", "rig", "transports"), default=None
+        "--only", choices=("lockstep", "dds", "can", "rig", "transports", "soak"), default=None
+    )
+    parser.add_argument(
+        "--soak-s", type=float, default=1800.0, help="soak: duration of each long run [s]"
     )
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -249,6 +282,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "dds": bench_dds,
         "rig": bench_rig,
         "transports": bench_transports,
+        "soak": lambda o: bench_soak(o, args.soak_s),
     }
     for name, fn in benches.items():
         if args.only and args.only != name:

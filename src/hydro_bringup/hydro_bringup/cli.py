@@ -357,6 +357,7 @@ def _report_launch(
         n: s.get("period_jitter_p99_us") for n, s in res.stats.items()
     }
     summary["cpu_percent"] = {n: round(v, 1) for n, v in res.cpu_percent.items()}
+    summary["rss_mb"] = res.rss_mb
     summary["plant_ticks"] = plant.get("plant_ticks", plant.get("ticks"))
     summary["expected_samples"] = (
         round(args.duration * load_setup(args.params).rate_hz) if args.duration else None

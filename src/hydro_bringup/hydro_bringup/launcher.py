@@ -43,6 +43,8 @@ class NodeProc:
     started: float = 0.0
     ended: float = 0.0
     log: Path | None = None
+    rss_start_mb: float | None = None
+    rss_end_mb: float | None = None
 
 
 @dataclass
@@ -55,6 +57,8 @@ class LaunchResult:
     bag: Path
     stats: dict[str, dict[str, Any]] = field(default_factory=dict)
     cpu_percent: dict[str, float] = field(default_factory=dict)
+    #: resident memory of each node process when the graph was running and at the end
+    rss_mb: dict[str, dict[str, float | None]] = field(default_factory=dict)
     wall_s: float = 0.0
 
 
@@ -165,7 +169,9 @@ def launch(
         say(f"all {len(procs)} nodes running")
         for p in procs:
             p.cpu_at_start = _cpu(p)
+            p.rss_start_mb = _rss_mb(p)
             p.started = time.monotonic()
+        next_rss = time.monotonic() + 1.0
         while not stop["flag"]:
             dead = _first_dead(procs)
             if dead is not None:
@@ -175,8 +181,13 @@ def launch(
                 code = 1
                 message = f"node '{dead.name}' exited with code {rc}; stopping the others"
                 break
+            rss_due = time.monotonic() >= next_rss
             for p in procs:
                 _sample_cpu(p)
+                if rss_due:  # the last reading before a process ends is its end figure
+                    p.rss_end_mb = _rss_mb(p) or p.rss_end_mb
+            if rss_due:
+                next_rss = time.monotonic() + 1.0
             time.sleep(0.01)
         if stop["flag"]:
             message = "interrupted: stopping all nodes"
@@ -185,6 +196,7 @@ def launch(
         for p in sorted(procs[::-1], key=lambda q: q.name != clock):
             _sample_cpu(p)
             p.ended = time.monotonic()
+            p.rss_end_mb = _rss_mb(p) or p.rss_end_mb
             if p.proc and p.proc.poll() is None:
                 p.proc.send_signal(signal.SIGTERM)
                 try:
@@ -203,7 +215,8 @@ def launch(
     cpu = {
         p.name: 100.0 * (p.cpu_s - p.cpu_at_start) / max(1e-9, p.ended - p.started) for p in procs
     }
-    return LaunchResult(code, message, out, bag, stats, cpu, wall)
+    rss = {p.name: {"start": p.rss_start_mb, "end": p.rss_end_mb} for p in procs}
+    return LaunchResult(code, message, out, bag, stats, cpu, rss_mb=rss, wall_s=wall)
 
 
 def _wait_line(
@@ -237,6 +250,13 @@ def _cpu(p: NodeProc) -> float:
     except psutil.Error:
         pass
     return p.cpu_s
+
+
+def _rss_mb(p: NodeProc) -> float | None:
+    try:
+        return float(p.ps.memory_info().rss) / 2**20 if p.ps is not None else None
+    except psutil.Error:
+        return None
 
 
 def _sample_cpu(p: NodeProc) -> None:

@@ -28,7 +28,6 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import can
-import numpy as np
 
 from hydro_model import ParamSpec
 from hydro_model.nominal import SPOOL_LIMIT_SPEC
@@ -38,6 +37,7 @@ from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
 from hydro_runtime.safety import SAFETY_SPECS, ValveGuard
 from hydro_runtime.sensor_topics import SensorPublisher
+from hydro_runtime.stats import Histogram
 
 from .bus import BUS_SPECS, open_bus
 from .codec import FrameCodec
@@ -132,7 +132,7 @@ class CanDriverNode(Node):
         }
         self._last_diag = ""
         self._notifier: can.Notifier | None = None
-        self._latency_ns: list[int] = []  # sample stamp -> command arrival
+        self._latency = Histogram()  # sample stamp -> command arrival [ns]
         self._awaiting: int | None = None  # stamp of the sample whose command is due
         self.late = 0
         self._lock = threading.RLock()  # Notifier thread vs node thread
@@ -205,7 +205,7 @@ class CanDriverNode(Node):
         with self._lock:
             now = self.ctx.now_ns()
             self.guard.command(u, stamp, self.ctx.monotonic_ns(), now)
-            self._latency_ns.append(now - stamp)
+            self._latency.add(now - stamp)
             if stamp == self._awaiting:
                 self._awaiting = None
             self._send_setpoint()
@@ -370,20 +370,13 @@ class CanDriverNode(Node):
             self.bus.shutdown()
 
     def summary(self) -> dict[str, Any]:
-        lat = np.asarray(self._latency_ns, dtype=float) / 1e3
-
-        def pct(q: float) -> float | None:
-            return float(np.percentile(lat, q)) if lat.size else None
-
         return {
             **self.stats,
             "rejected_frames": dict(self.codec.rejected),
             "dropped_commands": dict(self.guard.dropped),
             "valve_faults": self.valve_faults,
             "safe_cycles": self.guard.safe_cycles,
-            "latency_p50_us": pct(50),
-            "latency_p99_us": pct(99),
-            "latency_max_us": pct(100),
+            **self._latency.summary_us("latency"),
             "late_fraction": self.late / max(1, self.stats["samples"] - 1),
             "plant_ticks": self.stats["samples"],
         }

@@ -30,6 +30,8 @@ __all__ = ["STALL_S", "SocketcandServerBus", "frame_text"]
 
 #: a client whose socket stays full this long is disconnected
 STALL_S = 1.0
+#: frames a server-side bus keeps unread, as a controller's receive buffer (oldest dropped)
+RX_QUEUE = 4096
 #: a new raw-mode client gets frames this long after its ``< ok >`` (python-can's client
 #: expects the ``< ok >`` alone in one read)
 _JOIN_DELAY_S = 0.02
@@ -77,7 +79,7 @@ class SocketcandServerBus(can.BusABC):
         self._listen.setblocking(False)
         self.address: tuple[str, int] = self._listen.getsockname()
         self._clients: list[_Client] = []
-        self._rx: deque[can.Message] = deque()
+        self._rx: deque[can.Message] = deque(maxlen=RX_QUEUE)  # a bounded receive buffer
         self._batch: list[bytes] | None = None
         self._own = receive_own_messages
         self.dropped_clients = 0

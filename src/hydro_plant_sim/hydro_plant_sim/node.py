@@ -10,8 +10,6 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import numpy as np
-
 from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, ChainParams, NominalParams
 from hydro_runtime import messages as m
 from hydro_runtime import topics as T
@@ -19,6 +17,7 @@ from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
 from hydro_runtime.safety import ValveGuard
 from hydro_runtime.sensor_topics import SensorPublisher
+from hydro_runtime.stats import Histogram
 
 from .params import PLANT_SPECS, PlantParams
 from .plant import HydraulicPlant, Measurement
@@ -54,7 +53,7 @@ class PlantNode(Node):
         self.late_ticks = 0
         self.ticks = 0
         self._cmd_this_tick = False
-        self._latency_ns: list[int] = []  # sample stamp -> command arrival, system clock
+        self._latency = Histogram()  # sample stamp -> command arrival, system clock [ns]
 
     def setup(self, ctx: Context) -> None:
         self._sensors = SensorPublisher(ctx)
@@ -68,7 +67,7 @@ class PlantNode(Node):
         u = float(msg.position[0]) if len(msg.position) else float("nan")
         stamp = m.stamp_ns(msg)
         self.guard.command(u, stamp, self.ctx.monotonic_ns(), self.ctx.now_ns())
-        self._latency_ns.append(self.ctx.now_ns() - stamp)
+        self._latency.add(self.ctx.now_ns() - stamp)
         self._cmd_this_tick = True
 
     def _on_estop(self, msg: Any) -> None:
@@ -126,11 +125,8 @@ class PlantNode(Node):
         )
 
     def summary(self) -> dict[str, Any]:
-        lat = np.asarray(self._latency_ns, dtype=float) / 1e3
         return {
-            "latency_p50_us": float(np.percentile(lat, 50)) if lat.size else None,
-            "latency_p99_us": float(np.percentile(lat, 99)) if lat.size else None,
-            "latency_max_us": float(lat.max()) if lat.size else None,
+            **self._latency.summary_us("latency"),
             "late_fraction": self.late_ticks / max(1, self.ticks - 1),
             "plant_ticks": self.ticks,
             "late_ticks": self.late_ticks,

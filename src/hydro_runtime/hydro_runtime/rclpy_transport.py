@@ -271,7 +271,7 @@ def _spin(
                     skipped = late // period_ns
                     stats.skipped += int(skipped)
                     deadline += skipped * period_ns
-                stats.jitter_ns.append(now - deadline)
+                stats.jitter.add(now - deadline)
                 node.tick()
                 stats.ticks += 1
                 deadline += period_ns

@@ -16,8 +16,6 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import numpy as np
-
 from hydro_model import NOMINAL_SPECS, NominalParams, ParamSpec
 from hydro_model.cylinder import driving_force
 from hydro_model.nominal import SPOOL_LIMIT_SPEC, TR_SPEC
@@ -25,6 +23,7 @@ from hydro_runtime import messages as m
 from hydro_runtime import topics as T
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
+from hydro_runtime.stats import Histogram
 
 from .servo import SERVO_KINDS, ForceServo, ServoSettings
 
@@ -100,7 +99,7 @@ class ServoNode(Node):
         self.commands = 0
         self.saturated = 0
         self.dropped = 0
-        self._age_ns: list[int] = []  # sample stamp -> command sent, system clock
+        self._age = Histogram()  # sample stamp -> command sent, system clock [ns]
         self._estop = False
         self._halted = ""  # "e-stop latched" until a reset
         self._restart = False  # the next start is a restart: begin at the measured force
@@ -216,7 +215,7 @@ class ServoNode(Node):
             self.saturated += out.saturated
             self.state = "ok"
         self._pub.publish(m.joint_state(stamp, ("valve_spool",), (u,)))
-        self._age_ns.append(self.ctx.now_ns() - stamp)
+        self._age.add(self.ctx.now_ns() - stamp)
         self.commands += 1
         self._last_cmd_mono = self.ctx.monotonic_ns()
 
@@ -247,7 +246,7 @@ class ServoNode(Node):
             )
 
     def summary(self) -> dict[str, Any]:
-        age = np.asarray(self._age_ns, dtype=float) / 1e3
+        age = self._age.summary_us("servo_compute_age")
         return {
             "servo_commands": self.commands,
             "servo_restarts": self.restarts,
@@ -255,8 +254,8 @@ class ServoNode(Node):
             "servo_dropped_non_finite": self.dropped,
             "servo_skipped_incomplete": self.skipped_incomplete,
             "servo_skipped_stale_ref": self.skipped_stale_ref,
-            "servo_compute_age_p50_us": float(np.percentile(age, 50)) if age.size else None,
-            "servo_compute_age_p99_us": float(np.percentile(age, 99)) if age.size else None,
+            "servo_compute_age_p50_us": age["servo_compute_age_p50_us"],
+            "servo_compute_age_p99_us": age["servo_compute_age_p99_us"],
         }
 
 

@@ -278,7 +278,7 @@ class DdsTransport:
                         deadline += skipped * period
                     # a tick less than _MAX_CATCH_UP periods late still runs: time-driven
                     # nodes (the plant) keep exactly rate x duration samples
-                    stats.jitter_ns.append(now - deadline)
+                    stats.jitter.add(now - deadline)
                     self._tick_time_ns = epoch + deadline
                     self._in_tick = True
                     try:
