@@ -21,7 +21,6 @@ path stamps with the system clocks, not the node's tick clock.
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -200,11 +199,13 @@ class CanDriverNode(Node):
     # --- valve side -----------------------------------------------------------------------
     def _on_command(self, msg: Any) -> None:
         assert self.ctx is not None
-        u = float(msg.position[0]) if len(msg.position) else math.nan
         stamp = m.stamp_ns(msg)
         with self._lock:
             now = self.ctx.now_ns()
-            self.guard.command(u, stamp, self.ctx.monotonic_ns(), now)
+            if not len(msg.position):  # an explicit stop from the servo
+                self.guard.stop(msg.header.frame_id or "no position")
+            else:
+                self.guard.command(float(msg.position[0]), stamp, self.ctx.monotonic_ns(), now)
             self._latency.add(now - stamp)
             if stamp == self._awaiting:
                 self._awaiting = None

@@ -64,10 +64,14 @@ class PlantNode(Node):
 
     def _on_command(self, msg: Any) -> None:
         assert self.ctx is not None
-        u = float(msg.position[0]) if len(msg.position) else float("nan")
         stamp = m.stamp_ns(msg)
-        self.guard.command(u, stamp, self.ctx.monotonic_ns(), self.ctx.now_ns())
-        self._latency.add(self.ctx.now_ns() - stamp)
+        if not len(msg.position):  # an explicit stop from the servo
+            self.guard.stop(msg.header.frame_id or "no position")
+            return
+        self.guard.command(
+            float(msg.position[0]), stamp, self.ctx.monotonic_ns(), self.ctx.now_ns()
+        )
+        self._latency.add(now - stamp)
         self._cmd_this_tick = True
 
     def _on_estop(self, msg: Any) -> None:

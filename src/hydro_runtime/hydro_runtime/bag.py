@@ -300,13 +300,27 @@ class BackgroundBagWriter:
         self._batch = batch
         self._counts: dict[str, int] = {t.name: 0 for t in topics}
         self.closed = False
+        self.failed = ""  # why the child stopped taking messages
+        self.lost = 0  # messages given to write() after that
+
+    @property
+    def pid(self) -> int | None:
+        """The writer process."""
+        return self._proc.pid
 
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
-        """Queue one serialized message."""
+        """Queue one serialized message (dropped, and counted, once the child is gone)."""
+        if self.failed:
+            self.lost += 1
+            return
         self._buf.append((topic, t_ns, data))
         self._counts[topic] += 1
         if len(self._buf) >= self._batch:
-            self._conn.send(self._buf)
+            try:
+                self._conn.send(self._buf)
+            except OSError as exc:  # the writer process died: the bag keeps its files
+                self.failed = f"bag writer process gone ({exc})"
+                self.lost += len(self._buf)
             self._buf = []
 
     @property
@@ -319,6 +333,9 @@ class BackgroundBagWriter:
         if self.closed:
             return
         self.closed = True
+        if self.failed:
+            self._proc.join(timeout=5)
+            return  # nothing to finish: the files written before the failure stand
         if self._buf:
             self._conn.send(self._buf)
             self._buf = []

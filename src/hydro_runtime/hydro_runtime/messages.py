@@ -78,10 +78,12 @@ def fluid_pressure(t_ns: int, frame_id: str, pressure_pa: float, variance: float
     )
 
 
-def joint_state(t_ns: int, names: Sequence[str], positions: Sequence[float]) -> Any:
+def joint_state(
+    t_ns: int, names: Sequence[str], positions: Sequence[float], frame_id: str = ""
+) -> Any:
     """``sensor_msgs/JointState`` with positions only."""
     return JointState(
-        header=header(t_ns),
+        header=header(t_ns, frame_id),
         name=list(names),
         position=np.asarray(positions, dtype=np.float64),
         velocity=_EMPTY,

@@ -97,6 +97,13 @@ class ValveGuard:
         self.last_stamp_ns = stamp_ns
         return True
 
+    def stop(self, why: str) -> None:
+        """The controller says it cannot command (an explicit stop: a command without a
+        position): safe now, until its next valid command."""
+        self.dropped["controller stop"] += 1
+        self._u = None
+        self.reason = f"controller stopped: {why}"
+
     def estop(self, active: bool) -> None:
         """The newest ``/rig/estop``: true latches the safe state; false alone releases
         nothing (a reset does)."""

@@ -105,6 +105,7 @@ class ServoNode(Node):
         self._restart = False  # the next start is a restart: begin at the measured force
         self._blend: tuple[float, int] | None = None  # (measured force at restart, stamp)
         self.restarts = 0
+        self.stops = 0
 
     def setup(self, ctx: Context) -> None:
         self._pub = ctx.publisher(T.VALVE_COMMAND)
@@ -132,9 +133,18 @@ class ServoNode(Node):
             self._restart = True
 
     # --- inputs: gather each sample's three parts by stamp, compute when complete -----
+    def _stop(self, stamp: int, why: str) -> None:
+        """Tell the valve side at once that no command comes for this sample (a command
+        without a position; the reason in its frame id): it goes safe now, not after its
+        command timeout."""
+        assert self.ctx is not None
+        self._pub.publish(m.joint_state(stamp, (), (), frame_id=why))
+        self.stops += 1
+
     def _part(self, stamp: int, index: int, value: float) -> None:
         if not math.isfinite(value):
             self.dropped += 1
+            self._stop(stamp, "non-finite input")
             return
         if stamp <= self._done_stamp:
             return  # older than what was already computed
@@ -167,6 +177,7 @@ class ServoNode(Node):
             del self._pending[old]
         if not math.isfinite(parts[2]):
             self.dropped += 1
+            self._stop(stamp, "non-finite input")
             return
         if self._halted:
             self._done_stamp = stamp
@@ -178,6 +189,7 @@ class ServoNode(Node):
         ref_ok = self._ref is not None and stamp - self._ref[0] <= self.timeout_ns
         if not ref_ok and not disabled:
             self.skipped_stale_ref += 1
+            self._stop(stamp, "stale force reference")
             return  # no fresh reference: stop commanding, the watchdog reports it
         self._done_stamp = stamp
         assert self.ctx is not None
@@ -250,6 +262,7 @@ class ServoNode(Node):
         return {
             "servo_commands": self.commands,
             "servo_restarts": self.restarts,
+            "servo_stops": self.stops,
             "servo_saturated": self.saturated,
             "servo_dropped_non_finite": self.dropped,
             "servo_skipped_incomplete": self.skipped_incomplete,
