@@ -68,9 +68,8 @@ class PlantNode(Node):
         if not len(msg.position):  # an explicit stop from the servo
             self.guard.stop(msg.header.frame_id or "no position")
             return
-        self.guard.command(
-            float(msg.position[0]), stamp, self.ctx.monotonic_ns(), self.ctx.now_ns()
-        )
+        mono, now = self.ctx.monotonic_ns(), self.ctx.now_ns()
+        self.guard.command(float(msg.position[0]), stamp, mono, now)
         self._latency.add(now - stamp)
         self._cmd_this_tick = True
 
