@@ -12,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from hydro_model import ParamError
@@ -20,12 +19,13 @@ from hydro_pendulum.balancer import BALANCER_LAWS
 from hydro_runtime.params_file import parse_value
 from hydro_servo.servo import SERVO_KINDS
 
+from .commands import faults
 from .experiments.identify import IdentSettings
 from .setups import load_setup
+from .ui import console
+from .ui import progress as _progress
 
 __all__ = ["main"]
-
-console = Console(stderr=True)
 
 
 def _overrides(items: Sequence[str]) -> dict[str, dict[str, Any]]:
@@ -37,17 +37,6 @@ def _overrides(items: Sequence[str]) -> dict[str, dict[str, Any]]:
             raise ParamError(f"--set expects NODE.KEY=VALUE, got {item!r}")
         out.setdefault(node, {})[name] = parse_value(raw)
     return out
-
-
-def _progress() -> Progress:
-    return Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.percentage:>3.0f}%"),
-        TimeRemainingColumn(),
-        console=console,
-        transient=True,
-    )
 
 
 def _add_setup_args(p: argparse.ArgumentParser) -> None:
@@ -612,6 +601,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--reset", action="store_true", help="release and reset: control resumes")
     p.add_argument("--wait", type=float, default=3.0, help="wait this long for the nodes [s]")
     p.set_defaults(func=cmd_estop)
+
+    faults.register(sub, _add_setup_args)
 
     p = sub.add_parser("replay", help="republish a bag over DDS with its recorded timing")
     p.add_argument("bag", help="rosbag2 directory")

@@ -125,8 +125,9 @@ class ValveGuard:
         ``""`` when released (or nothing was latched), else why not."""
         if self._estop_active:
             return "e-stop still active: reset refused"
-        if self._latched:
-            self.resets += 1
+        if not self._latched:
+            return ""  # nothing latched: commands flow on undisturbed
+        self.resets += 1
         self._latched = ""
         self._u = None  # a fresh command is needed after a reset
         self.reason = "no command since the reset"

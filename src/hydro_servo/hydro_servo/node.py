@@ -167,6 +167,7 @@ class ServoNode(Node):
         f = float(msg.wrench.force.x)
         if not math.isfinite(f):
             self.dropped += 1
+            self._ref = None  # a broken balancer: stop at the next sample, not on timeout
             return
         self._ref = (m.stamp_ns(msg), f)
 
@@ -186,7 +187,9 @@ class ServoNode(Node):
         if self._first_stamp is None:
             self._first_stamp = stamp  # the control-start delay counts from the first sample
         disabled = stamp - self._first_stamp < self.enable_ns
-        ref_ok = self._ref is not None and stamp - self._ref[0] <= self.timeout_ns
+        # fresh: younger than input_timeout_s (the valve side's command timeout counts from
+        # the same sample, so the chain balancer -> servo -> valve stays within it)
+        ref_ok = self._ref is not None and stamp - self._ref[0] < self.timeout_ns
         if not ref_ok and not disabled:
             self.skipped_stale_ref += 1
             self._stop(stamp, "stale force reference")

@@ -1,0 +1,107 @@
+"""``hydro faults``: the fault campaign in lockstep (:mod:`hydro_bringup.experiments.faults`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from rich.table import Table
+
+from ..ui import console, progress
+
+__all__ = ["register"]
+
+
+def _fmt(x: Any) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "NO"
+    if isinstance(x, float):
+        return f"{x:.3g}"
+    return str(x)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..experiments.faults import run_campaign
+
+    out = Path(args.out)
+    if out.exists():
+        if not args.overwrite:
+            console.print(f"[red]{out} exists; choose another --out or pass --overwrite[/red]")
+            return 2
+        shutil.rmtree(out)
+    with progress(count=True) as prog:
+        task = prog.add_task("faults", total=None)
+
+        def tick(i: int, n: int, name: str) -> None:
+            prog.update(task, total=n, completed=i, description=name)
+
+        rows = run_campaign(out, args.only, args.params, tick)
+    if args.json:
+        print(json.dumps([asdict(r) for r in rows], indent=2))
+    else:
+        table = Table(title="fault campaign (lockstep, proposed servo, pendulum balancing)")
+        for col in (
+            "fault",
+            "detected",
+            "to safe [ms]",
+            "limit [ms]",
+            "max spool after [m]",
+            "lost",
+            "bag ok",
+            "recovered",
+            "pass",
+        ):
+            table.add_column(col, justify="left" if col == "fault" else "right")
+        for r in rows:
+            table.add_row(
+                r.fault,
+                _fmt(r.detected),
+                _fmt(r.time_to_safe_ms),
+                _fmt(r.limit_ms),
+                _fmt(r.max_spool_after_fault_m),
+                _fmt(r.messages_lost),
+                _fmt(r.bag_readable),
+                _fmt(r.recovered_after_reset),
+                _fmt(r.passed),
+            )
+        print_table(table)
+    failed = [r.fault for r in rows if not r.passed]
+    console.print(f"written: {out / 'faults.json'}")
+    if failed:
+        console.print(f"[red]{len(failed)} of {len(rows)} faults failed: {', '.join(failed)}[/red]")
+        return 1
+    console.print(f"all {len(rows)} faults handled")
+    return 0
+
+
+def print_table(table: Table) -> None:
+    """Tables are results: stdout (wide enough to read when redirected to a file)."""
+    import sys
+
+    from rich.console import Console
+
+    Console(width=None if sys.stdout.isatty() else 140).print(table)
+
+
+def register(sub: Any, add_setup_args: Any) -> None:
+    """Add ``hydro faults`` to the CLI's subparsers."""
+    p = sub.add_parser(
+        "faults",
+        help="fault campaign: every fault against the full graph in lockstep",
+        description="Balances the pendulum, injects each fault for 50 ms at t = 2 s, clears "
+        "it, resets the e-stop and checks the valve side: detected, time to the safe spool, "
+        "spool held safe, messages lost, bag readable, recovered after the reset. Writes "
+        "OUT/faults.json and one bag per fault; exit code 1 if any fault fails.",
+    )
+    p.add_argument("--out", required=True, help="output directory (one bag per fault)")
+    p.add_argument("--only", default=None, help="only faults whose name contains this text")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    add_setup_args(p)
+    p.set_defaults(func=run)

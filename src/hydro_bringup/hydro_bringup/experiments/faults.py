@@ -1,0 +1,553 @@
+"""The fault campaign (``hydro faults``): each fault against the full graph in lockstep.
+
+Every run balances the pendulum (proposed servo, LQR) for ``FAULT_AT_S``, injects one fault
+for ``HOLD_S``, clears it, releases and resets the e-stop (``/rig/estop`` false, then
+``/rig/estop_reset``) and runs on for ``AFTER_S``. From what the valve side applied (the SIL
+plant's guard output, or the setpoint frames the CAN driver sent) and from the bag it
+reports, per fault:
+
+* ``detected``: the fault changed what the valve side did (or, where no safe state is due,
+  the counter that proves it was seen),
+* ``time_to_safe_ms``: from the fault to the first safe spool (SIL) or safe CAN setpoint frame
+  (Enable = 0 or the safe spool),
+* ``max_spool_after_fault_m``: the largest spool command applied from then until the reset,
+* ``messages_lost``: messages published in the graph that the bag lacks,
+* ``bag_readable``: every message of the bag reads back (rosbags),
+* ``recovered_after_reset``: the valve side is back on fresh commands after the reset.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import uuid
+from collections import Counter
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import can
+
+from hydro_runtime import messages as m
+from hydro_runtime import topics as T
+from hydro_runtime.bag import read_bag
+from hydro_runtime.lockstep import LockstepGraph
+from hydro_runtime.node import Node
+from hydro_runtime.recorder_node import RecorderNode
+
+from ..setups import NODE_CLASSES, load_setup
+from .runs import _merge, pendulum_overrides
+
+__all__ = ["FAULTS", "FaultRow", "run_campaign", "run_fault"]
+
+MS = 1_000_000
+FAULT_AT_S = 2.0
+HOLD_S = 0.05
+RESET_AFTER_S = 0.01
+AFTER_S = 0.3
+
+
+@dataclass
+class FaultRow:
+    """One fault's outcome (``passed`` against the limits in :func:`_judge`)."""
+
+    fault: str
+    graph: str
+    detected: bool
+    time_to_safe_ms: float | None
+    max_spool_after_fault_m: float | None
+    messages_lost: int
+    bag_readable: bool
+    recovered_after_reset: bool | None
+    limit_ms: float | None
+    passed: bool
+    note: str = ""
+
+
+@dataclass
+class _Run:
+    """The graph of one fault run and what was applied to the valve."""
+
+    nodes: dict[str, Node]
+    recorder: RecorderNode
+    graph: Any = None  # the LockstepGraph, once built
+    applied: list[tuple[int, float, bool]] = field(default_factory=list)  # t, spool, safe
+    published: Counter[str] = field(default_factory=Counter)
+    bus: can.BusABC | None = None
+    published_at_kill: Counter[str] | None = None  # the recorder-kill fault
+    t_end: int = 0  # when the fault was cleared
+    safe_spool_m: float = 0.0
+    limit_m: float = 1e-3
+
+
+class _Operator(Node):
+    """Counts every message of the graph and runs the fault's actions at their times."""
+
+    NAME = "operator"
+    SPECS = ()
+
+    def __init__(self, run: _Run, actions: Mapping[int, Callable[[_Operator], None]]) -> None:
+        super().__init__({"rate_hz": 1000.0})
+        self.run = run
+        self.actions = dict(actions)
+        self.each_tick: Callable[[_Run], None] | None = None  # while a fault is active
+
+    def setup(self, ctx: Any) -> None:
+        self.estop = ctx.publisher(T.ESTOP)
+        self.reset = ctx.publisher(T.ESTOP_RESET)
+        self.command = ctx.publisher(T.VALVE_COMMAND)
+        for topic in T.TOPICS:
+            ctx.subscribe(topic, self._counter(topic.name))
+
+    def _counter(self, name: str) -> Callable[[Any], None]:
+        def count(msg: Any) -> None:
+            del msg
+            self.run.published[name] += 1
+
+        return count
+
+    def tick(self) -> None:
+        assert self.ctx is not None
+        action = self.actions.get(self.ctx.now_ns())
+        if action is not None:
+            action(self)
+        if self.each_tick is not None:
+            self.each_tick(self.run)
+
+
+# --- faults: each a (graph, inject, clear, expectation) ------------------------------
+Patch = Callable[[_Run], Callable[[], None]]  # applies a fault, returns its undo
+
+
+def _wrap(obj: Any, attr: str, make: Callable[[Callable[..., Any]], Callable[..., Any]]) -> Any:
+    orig = getattr(obj, attr)
+    setattr(obj, attr, make(orig))
+    return lambda: setattr(obj, attr, orig)
+
+
+def _silent_topic(which: str) -> Patch:
+    def patch(run: _Run) -> Callable[[], None]:
+        pub = getattr(run.nodes["plant_sim"]._sensors, which)
+        return _wrap(pub, "publish", lambda orig: lambda msg: None)
+
+    return patch
+
+
+def _bad_sensor(field_name: str, value: float) -> Patch:
+    """NaN or inf in one field of the sensor sample."""
+
+    def patch(run: _Run) -> Callable[[], None]:
+        sensors = run.nodes["plant_sim"]._sensors
+
+        def make(orig: Callable[..., None]) -> Callable[..., None]:
+            def publish(t_ns: int, cap: float, rod: float, positions: Any) -> None:
+                pos = list(positions)
+                if field_name == "cap":
+                    cap = value
+                elif field_name == "rod":
+                    rod = value
+                else:
+                    pos[0] = value  # the piston position: every consumer needs it
+                orig(t_ns, cap, rod, pos)
+
+            return publish
+
+        return _wrap(sensors, "publish", make)
+
+    return patch
+
+
+def _servo_output(transform: Callable[[Any], Any | None]) -> Patch:
+    """Replace (or drop, ``None``) each valve command the servo publishes."""
+
+    def patch(run: _Run) -> Callable[[], None]:
+        pub = run.nodes["force_servo"]._pub
+
+        def make(orig: Callable[[Any], None]) -> Callable[[Any], None]:
+            def publish(msg: Any) -> None:
+                out = transform(msg)
+                if out is not None:
+                    orig(out)
+
+            return publish
+
+        return _wrap(pub, "publish", make)
+
+    return patch
+
+
+def _command(u: float, age_ns: int = 0) -> Callable[[Any], Any]:
+    def make(msg: Any) -> Any:
+        if not len(msg.position):
+            return msg
+        return m.joint_state(m.stamp_ns(msg) - age_ns, ("valve_spool",), (u,))
+
+    return make
+
+
+def _restamp(age_ns: int) -> Callable[[Any], Any]:
+    def make(msg: Any) -> Any:
+        u = tuple(float(x) for x in msg.position)
+        return m.joint_state(m.stamp_ns(msg) - age_ns, ("valve_spool",) if u else (), u)
+
+    return make
+
+
+def _bad_reference(value: float) -> Patch:
+    def patch(run: _Run) -> Callable[[], None]:
+        pub = run.nodes["balancer"]._pub
+        return _wrap(
+            pub, "publish", lambda orig: lambda msg: orig(m.wrench_x(m.stamp_ns(msg), value))
+        )
+
+    return patch
+
+
+def _balancer_stops(run: _Run) -> Callable[[], None]:
+    return _wrap(run.nodes["balancer"]._pub, "publish", lambda orig: lambda msg: None)
+
+
+def _no_patch(run: _Run) -> Callable[[], None]:
+    return lambda: None
+
+
+def _silent_device(frame: str) -> Patch:
+    def patch(run: _Run) -> Callable[[], None]:
+        emu = run.nodes["rig_emulator"]
+        emu.silence.add(frame)
+        return lambda: emu.silence.discard(frame)
+
+    return patch
+
+
+def _garbled_pressures(run: _Run) -> Callable[[], None]:
+    emu = run.nodes["rig_emulator"]
+
+    def make(orig: Callable[..., None]) -> Callable[..., None]:
+        def send(name: str, values: dict[str, Any], t_ns: int) -> None:
+            if name != "Pressures":
+                orig(name, values, t_ns)
+                return
+            data = emu.codec.encode(name, values)
+            assert emu.bus is not None
+            emu.bus.send(
+                can.Message(
+                    arbitration_id=emu.codec.frame_id(name), data=data[:5], is_extended_id=False
+                )
+            )
+
+        return send
+
+    return _wrap(emu, "_send", make)
+
+
+def _error_frame(busoff: bool) -> Callable[[_Run], None]:
+    """One SocketCAN error frame a cycle: controller error-passive, or bus-off."""
+
+    def send(run: _Run) -> None:
+        assert run.bus is not None
+        run.bus.send(
+            can.Message(
+                arbitration_id=0x40 if busoff else 0x04,
+                is_error_frame=True,
+                data=bytes([0, 0x20, 0, 0, 0, 0, 0, 0]),
+            )
+        )
+
+    return send
+
+
+def _emcy(run: _Run) -> Callable[[], None]:
+    emu = run.nodes["rig_emulator"]
+    data = emu.codec.encode("ValveEmcy", {"ErrorCode": 0x5530, "ErrorRegister": 0x01})
+    assert run.bus is not None
+    run.bus.send(
+        can.Message(arbitration_id=emu.codec.frame_id("ValveEmcy"), data=data, is_extended_id=False)
+    )
+    return lambda: None
+
+
+def _kill_recorder(run: _Run) -> Callable[[], None]:
+    pid = getattr(run.recorder.writer, "pid", None)
+    run.published_at_kill = Counter(run.published)
+    if pid:
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+    return lambda: None
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A fault: which graph, how to inject it, what the valve side must do."""
+
+    name: str
+    graph: str  # "sim" or "can"
+    patch: Patch
+    safe_within_ms: float | None = 5.0  # None: no safe state is due
+    operator: Callable[[_Operator, int], None] | None = None  # publishes at the fault
+    seen: Callable[[_Run], bool] | None = None  # where no safe state is due
+    each_tick: Callable[[_Run], None] | None = None  # repeated while the fault lasts
+    latches: bool = False  # the valve side stays safe until the reset
+
+
+def _backlog(op: _Operator, t_ns: int) -> None:
+    """50 commands computed from samples 60 to 11 ms old arrive at once (a backlog)."""
+    for k in range(50):
+        stamp = t_ns - (60 - k) * MS
+        op.command.publish(m.joint_state(stamp, ("valve_spool",), (0.9e-3,)))
+
+
+def _press(op: _Operator, t_ns: int) -> None:
+    del t_ns
+    op.estop.publish(m.bool_msg(True))
+
+
+def _faults() -> list[Fault]:
+    nan, inf = math.nan, math.inf
+    sim = [
+        Fault("cap pressure topic silent", "sim", _silent_topic("_cap")),
+        Fault("rod pressure topic silent", "sim", _silent_topic("_rod")),
+        Fault("joint states topic silent", "sim", _silent_topic("_js")),
+        Fault("stale command (20 ms old sample)", "sim", _servo_output(_restamp(20 * MS))),
+        Fault(
+            "backlog of 50 old commands",
+            "sim",
+            _no_patch,
+            None,
+            _backlog,
+            lambda r: r.nodes["plant_sim"].guard.dropped["stale stamp"] >= 50,
+        ),
+        *(
+            Fault(f"{name} on the cap pressure", "sim", _bad_sensor("cap", v))
+            for name, v in (("NaN", nan), ("inf", inf))
+        ),
+        *(
+            Fault(f"{name} on the rod pressure", "sim", _bad_sensor("rod", v))
+            for name, v in (("NaN", nan), ("inf", inf))
+        ),
+        *(
+            Fault(f"{name} on the joint states", "sim", _bad_sensor("piston", v))
+            for name, v in (("NaN", nan), ("inf", inf))
+        ),
+        *(
+            Fault(f"{name} on the force reference", "sim", _bad_reference(v))
+            for name, v in (("NaN", nan), ("inf", inf))
+        ),
+        *(
+            Fault(f"{name} on the valve command", "sim", _servo_output(_command(v)))
+            for name, v in (("NaN", nan), ("inf", inf))
+        ),
+        Fault("out-of-range valve command", "sim", _servo_output(_command(5e-3))),
+        Fault("servo stops", "sim", _servo_output(lambda msg: None)),
+        Fault("balancer stops", "sim", _balancer_stops),
+        Fault("e-stop, then reset", "sim", _no_patch, 5.0, _press, latches=True),
+        Fault(
+            "recorder killed",
+            "sim",
+            _kill_recorder,
+            None,
+            None,
+            lambda r: bool(getattr(r.recorder.writer, "failed", "")),
+        ),
+    ]
+    can_faults = [
+        Fault("valve silent (CAN)", "can", _silent_device("ValveActual"), 4.0),
+        Fault("pressure sensors silent (CAN)", "can", _silent_device("Pressures"), 4.0),
+        Fault("position sensors silent (CAN)", "can", _silent_device("Positions"), 4.0),
+        Fault("valve EMCY (CAN)", "can", _emcy, latches=True),
+        Fault("error frames (CAN)", "can", _no_patch, each_tick=_error_frame(False)),
+        Fault("bus-off (CAN)", "can", _no_patch, each_tick=_error_frame(True), latches=True),
+        Fault("garbled pressure frames (CAN)", "can", _garbled_pressures, 4.0),
+    ]
+    return sim + can_faults
+
+
+FAULTS = _faults()
+
+
+def _build(kind: str, out: Path, params: Any) -> _Run:
+    ov = pendulum_overrides("proposed", -16.0, None)
+    bag = out / "bag"
+    rec = {"bag_path": str(bag), "split_period_s": 0.5}
+    valve_side: tuple[str, ...] = ("plant_sim",)
+    if kind == "can":
+        bus = {"can_interface": "virtual", "can_channel": f"faults-{uuid.uuid4().hex[:8]}"}
+        ov = _merge(
+            ov,
+            {
+                "rig_emulator": {**bus, **ov["plant_sim"]},
+                "can_driver": {**bus, "stamp_source": "receive", "rx_thread": False},
+            },
+        )
+        valve_side = ("rig_emulator", "can_driver")
+    v = load_setup(params, _merge(ov, {"recorder": rec})).values
+    nodes = {n: NODE_CLASSES[n](v[n]) for n in (*valve_side, "balancer", "force_servo")}
+    recorder = RecorderNode(v["recorder"])
+    run = _Run(
+        nodes,
+        recorder,
+        safe_spool_m=float(v["plant_sim"]["safe_spool_m"]),
+        limit_m=float(v["plant_sim"]["spool_limit_m"]),
+    )
+    if kind == "can":
+        run.bus = can.Bus(interface="virtual", channel=bus["can_channel"])
+    return run
+
+
+def _record_applied(run: _Run, kind: str) -> None:
+    """Log what the valve side applies each cycle."""
+    if kind == "sim":
+        guard = run.nodes["plant_sim"].guard
+
+        def make(orig: Callable[[int, int], float]) -> Callable[[int, int], float]:
+            def output(mono: int, stamp_now: int) -> float:
+                u = orig(mono, stamp_now)
+                run.applied.append((run.graph.t_ns, u, guard.safe))
+                return u
+
+            return output
+
+        _wrap(guard, "output", make)
+    else:
+        codec = run.nodes["can_driver"].codec
+
+        def make_enc(orig: Callable[..., bytes]) -> Callable[..., bytes]:
+            def encode(spool_m: float, limit_m: float, counter: int, enable: bool = True) -> bytes:
+                safe = (not enable) or spool_m == run.safe_spool_m
+                run.applied.append((run.graph.t_ns, spool_m, safe))
+                return orig(spool_m, limit_m, counter, enable)
+
+            return encode
+
+        _wrap(codec, "encode_setpoint", make_enc)
+
+
+def run_fault(fault: Fault, out: Path, params: Any = None) -> FaultRow:
+    """Inject ``fault`` into a balancing graph; see the module docstring."""
+    out.mkdir(parents=True, exist_ok=True)
+    run = _build(fault.graph, out, params)
+    t_f = round(FAULT_AT_S * 1e3) * MS
+    t_end = t_f + round(HOLD_S * 1e3) * MS
+    t_reset = t_end + round(RESET_AFTER_S * 1e3) * MS
+    undo: list[Callable[[], None]] = []
+
+    def inject(op: _Operator) -> None:
+        undo.append(fault.patch(run))
+        if fault.operator is not None:
+            fault.operator(op, t_f)
+        op.each_tick = fault.each_tick
+
+    def clear(op: _Operator) -> None:
+        op.each_tick = None
+        for u in undo:
+            u()
+
+    def reset(op: _Operator) -> None:
+        op.estop.publish(m.bool_msg(False))
+        op.reset.publish(m.empty_msg())
+
+    # the operator ticks last: what it does at t takes effect from the valve side's t + 1 ms
+    op = _Operator(run, {t_f - MS: inject, t_end - MS: clear, t_reset - MS: reset})
+    run.t_end = t_end
+    run.graph = LockstepGraph([*run.nodes.values(), op, run.recorder])
+    _record_applied(run, fault.graph)
+    try:
+        run.graph.run(FAULT_AT_S + HOLD_S + RESET_AFTER_S + AFTER_S)
+    finally:
+        run.graph.shutdown()
+        if run.bus is not None:
+            run.bus.shutdown()
+    return _judge(fault, run, t_f, t_reset, out / "bag")
+
+
+def _judge(fault: Fault, run: _Run, t_f: int, t_reset: int, bag: Path) -> FaultRow:
+    before = [safe for t, _, safe in run.applied if t_f - 500 * MS <= t < t_f]
+    notes = []
+    if any(before):
+        notes.append("valve side was not on fresh commands before the fault")
+    limit = fault.safe_within_ms
+    safe_at = next((t for t, _, safe in run.applied if t >= t_f and safe), None)
+    if limit is None:  # no safe state due: report none
+        safe_at = None
+    tts = None if safe_at is None else (safe_at - t_f) / MS
+    # while the fault lasts (a latched fault: until the reset) the valve must stay safe
+    until = t_reset if fault.latches else run.t_end
+    held = [abs(u) for t, u, _ in run.applied if safe_at is not None and safe_at <= t < until]
+    max_spool = max(held, default=None)
+    recovered = None
+    if fault.safe_within_ms is not None:
+        recovered = any(not safe for t, _, safe in run.applied if t_reset <= t < t_reset + 200 * MS)
+    readable, counts = True, Counter[str]()
+    try:
+        for rec in read_bag(bag):
+            counts[rec.topic] += 1
+    except Exception as exc:  # a bag that does not read back is the finding
+        readable = False
+        notes.append(f"bag: {type(exc).__name__}: {exc}")
+    reference = run.published_at_kill if run.published_at_kill is not None else run.published
+    lost_by_topic = {t: n - counts.get(t, 0) for t, n in reference.items()}
+    lost = sum(max(0, x) for x in lost_by_topic.values())
+    if fault.seen is not None:
+        detected = fault.seen(run)
+    else:
+        detected = safe_at is not None
+    passed = detected and readable
+    if limit is not None:
+        passed = (
+            passed
+            and tts is not None
+            and tts <= limit
+            and (max_spool is None or max_spool <= abs(run.safe_spool_m) + 1e-12)
+            and bool(recovered)
+        )
+    if fault.name == "recorder killed":
+        split = float(run.recorder.params["split_period_s"])
+        bound = 1000.0 * (split + 0.1)
+        worst = max(lost_by_topic.values(), default=0)
+        notes.append(f"lost at most {worst} messages of a topic (bound {bound:.0f})")
+        passed = passed and worst <= bound
+    elif lost:
+        passed = False
+    if fault.name.startswith("backlog"):
+        applied = [u for t, u, _ in run.applied if t_f <= t < t_f + 50 * MS]
+        stale_applied = any(abs(u - 0.9e-3) < 1e-12 for u in applied)
+        notes.append("a backlog command was applied" if stale_applied else "backlog dropped")
+        passed = passed and not stale_applied
+    return FaultRow(
+        fault.name,
+        fault.graph,
+        detected,
+        tts,
+        max_spool,
+        lost,
+        readable,
+        recovered,
+        limit,
+        passed,
+        "; ".join(notes),
+    )
+
+
+def run_campaign(
+    out: Path,
+    only: str | None = None,
+    params: Any = None,
+    progress: Callable[[int, int, str], None] | None = None,
+) -> list[FaultRow]:
+    """Every fault (or those whose name contains ``only``); writes ``OUT/faults.json``."""
+    faults = [f for f in FAULTS if only is None or only.lower() in f.name.lower()]
+    if not faults:
+        raise ValueError(f"no fault matches {only!r}; faults: {', '.join(f.name for f in FAULTS)}")
+    rows = []
+    for i, fault in enumerate(faults):
+        if progress is not None:
+            progress(i, len(faults), fault.name)
+        slug = "".join(c if c.isalnum() else "_" for c in fault.name.lower()).strip("_")
+        rows.append(run_fault(fault, out / slug, params))
+    if progress is not None:
+        progress(len(faults), len(faults), "done")
+    (out / "faults.json").write_text(json.dumps([asdict(r) for r in rows], indent=2) + "\n")
+    return rows
