@@ -85,6 +85,8 @@ def launch(
     cpus: Mapping[str, str] | None = None,
     clock: str | None = None,
     await_line: Mapping[str, str] | None = None,
+    expendable: Sequence[str] = (),
+    domain_id: int | None = None,
 ) -> LaunchResult:
     """Run ``nodes`` (name, executable, peers to wait for) in the order given.
 
@@ -135,6 +137,8 @@ def launch(
                 HYDRO_NICE="10" if name == "recorder" else "0",
                 HYDRO_STATS_FILE=str(out / "stats" / f"{name}.json"),
             )
+            if domain_id is not None:
+                env["ROS_DOMAIN_ID"] = str(domain_id)
             np_ = NodeProc(name, _exe(exe), env, log=out / "logs" / f"{name}.log")
             fh = np_.log.open("wb")
             np_.proc = subprocess.Popen(
@@ -172,8 +176,14 @@ def launch(
             p.rss_start_mb = _rss_mb(p)
             p.started = time.monotonic()
         next_rss = time.monotonic() + 1.0
+        alive = list(procs)
         while not stop["flag"]:
-            dead = _first_dead(procs)
+            dead = _first_dead(alive)
+            if dead is not None and dead.name in expendable and dead is not last:
+                alive.remove(dead)
+                rc = dead.proc.returncode if dead.proc else -1
+                say(f"node '{dead.name}' exited with code {rc}; the run goes on")
+                continue
             if dead is not None:
                 rc = dead.proc.returncode if dead.proc else -1
                 if dead is last and rc == 0 and duration_s is not None:

@@ -106,6 +106,7 @@ class ServoNode(Node):
         self._blend: tuple[float, int] | None = None  # (measured force at restart, stamp)
         self.restarts = 0
         self.stops = 0
+        self.skipped_old = 0
 
     def setup(self, ctx: Context) -> None:
         self._pub = ctx.publisher(T.VALVE_COMMAND)
@@ -183,6 +184,12 @@ class ServoNode(Node):
         if self._halted:
             self._done_stamp = stamp
             self.state = self._halted
+            return
+        if self.ctx is not None and self.ctx.now_ns() - stamp > self.timeout_ns:
+            # a backlog (the process was stalled): its commands would be dropped as stale;
+            # skip to the newest sample instead of computing them
+            self._done_stamp = stamp
+            self.skipped_old += 1
             return
         if self._first_stamp is None:
             self._first_stamp = stamp  # the control-start delay counts from the first sample
@@ -266,6 +273,7 @@ class ServoNode(Node):
             "servo_commands": self.commands,
             "servo_restarts": self.restarts,
             "servo_stops": self.stops,
+            "servo_skipped_old": self.skipped_old,
             "servo_saturated": self.saturated,
             "servo_dropped_non_finite": self.dropped,
             "servo_skipped_incomplete": self.skipped_incomplete,

@@ -35,6 +35,8 @@ def run(args: argparse.Namespace) -> int:
             console.print(f"[red]{out} exists; choose another --out or pass --overwrite[/red]")
             return 2
         shutil.rmtree(out)
+    if args.realtime:
+        return _realtime(args, out)
     with progress(count=True) as prog:
         task = prog.add_task("faults", total=None)
 
@@ -49,9 +51,9 @@ def run(args: argparse.Namespace) -> int:
         for col in (
             "fault",
             "detected",
-            "to safe [ms]",
-            "limit [ms]",
-            "max spool after [m]",
+            "to safe \\[ms]",
+            "limit \\[ms]",
+            "max spool after \\[m]",
             "lost",
             "bag ok",
             "recovered",
@@ -80,6 +82,48 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _realtime(args: argparse.Namespace, out: Path) -> int:
+    from ..experiments.faults_realtime import BACK_WITHIN_MS, SAFE_WITHIN_MS, run_realtime_faults
+
+    with progress(count=True) as prog:
+        task = prog.add_task("real-time faults", total=None)
+
+        def tick(i: int, n: int, name: str) -> None:
+            prog.update(task, total=n, completed=i, description=name)
+
+        rows = run_realtime_faults(out, args.runs, args.freeze_ms, args.params, tick)
+    if args.json:
+        print(json.dumps([asdict(r) for r in rows], indent=2))
+    else:
+        table = Table(title="real-time faults (DDS graph, one process per node)")
+        for col in (
+            "fault",
+            "run",
+            f"safe after last command \\[ms] (<= {SAFE_WITHIN_MS:g})",
+            f"back after resume \\[ms] (<= {BACK_WITHIN_MS:g})",
+            "safe in all \\[ms]",
+            "pass",
+        ):
+            table.add_column(col, justify="left" if col == "fault" else "right")
+        for r in rows:
+            table.add_row(
+                r.fault,
+                str(r.run + 1),
+                _fmt(r.safe_after_last_command_ms),
+                _fmt(r.back_after_resume_ms),
+                _fmt(r.safe_total_ms),
+                _fmt(r.passed),
+            )
+        print_table(table)
+    console.print(f"written: {out / 'faults_realtime.json'}")
+    failed = [r for r in rows if not r.passed]
+    if failed:
+        console.print(f"[red]{len(failed)} of {len(rows)} runs failed[/red]")
+        return 1
+    console.print(f"all {len(rows)} runs within the limits")
+    return 0
+
+
 def print_table(table: Table) -> None:
     """Tables are results: stdout (wide enough to read when redirected to a file)."""
     import sys
@@ -103,5 +147,14 @@ def register(sub: Any, add_setup_args: Any) -> None:
     p.add_argument("--only", default=None, help="only faults whose name contains this text")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="instead: the DDS graph in real time, the servo SIGKILLed and frozen",
+    )
+    p.add_argument("--runs", type=int, default=5, help="--realtime: runs of each fault")
+    p.add_argument(
+        "--freeze-ms", type=float, default=50.0, help="--realtime: how long the servo is frozen"
+    )
     add_setup_args(p)
     p.set_defaults(func=run)
