@@ -6,7 +6,6 @@ import json
 import math
 
 import pytest
-import yaml
 from rosbags.rosbag2 import Reader
 
 from hydro_bringup.analysis import summarize
@@ -41,15 +40,19 @@ def test_step_proposed_steady_state_error(runs):
 
 
 @pytest.mark.parametrize("exp", ["pendulum", "step"])
-def test_conventional_reported_with_identical_gains(runs, exp):
+def test_conventional_runs_with_the_same_parameters_but_the_servo(runs, exp):
+    """What every node ran with, read back from each bag (/hydro/parameters): the two runs
+    of a pair differ in the servo and the bag path only."""
+    from hydro_bringup.analysis import node_parameters
+
     a, b = runs[(exp, "proposed")], runs[(exp, "conventional")]
+    pa, pb = node_parameters(a.bag), node_parameters(b.bag)
+    assert set(pa) == set(pb) >= {"force_servo", "plant_sim"}
+    assert pa["force_servo"]["servo"] == "proposed" and pb["force_servo"]["servo"] == "conventional"
+    differ = {(node, key) for node in pa for key in pa[node] if pa[node][key] != pb[node].get(key)}
+    assert differ == {("force_servo", "servo"), ("recorder", "bag_path")}
+    assert pa["force_servo"]["kp_1_s"] == pb["force_servo"]["kp_1_s"] == 30.0
     assert b.summary["servo"] == "conventional"
-    meta = {}
-    for r in (a, b):
-        info = yaml.safe_load((r.bag / "metadata.yaml").read_text())
-        meta[r.summary["servo"]] = info["rosbag2_bagfile_information"]["custom_data"]
-    same = {k for k in meta["proposed"] if meta["proposed"][k] == meta["conventional"][k]}
-    assert set(meta["proposed"]) - same <= {"servo", "realtime_factor"}
 
 
 def test_summary_keys(runs):

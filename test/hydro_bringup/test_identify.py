@@ -23,7 +23,9 @@ def test_identify_sim_json(ident, capsys, nominal):
     assert result["sample_rate_hz"] == 1000.0
     assert result["u1"] == pytest.approx(nominal.u1_s, rel=0.30)
     assert result["u3"] == pytest.approx(nominal.u3, rel=0.15)
-    assert 0.0 < result["u2"] < 1.0
+    # u2's zero lies at 2 kHz, above the 500 Hz Nyquist frequency: the fit ends on its
+    # lower bound (README, "Plant model"); a plant change that resolves it must say so there
+    assert result["u2"] == pytest.approx(1e-4, rel=1e-3)
     assert (ident / "identify_bode.png").stat().st_size > 10_000
 
 
@@ -47,3 +49,20 @@ def test_uncalibrated_hose_misses_table2(ident, capsys, nominal):
     assert main(args) == 0
     result = json.loads(capsys.readouterr().out)
     assert abs(result["u1"] / nominal.u1_s - 1.0) > 0.3
+
+
+@pytest.mark.parametrize("u2", [0.029, 0.3])
+def test_fitter_recovers_a_known_factor_where_it_is_resolvable(u2):
+    """Noise-free data of eq. (8) with a leak pole, sampled at 10 kHz (the zero at
+    1/(u1 u2) inside the band): every parameter comes back."""
+    import numpy as np
+
+    from hydro_model.identification import factor_response, fit_uncertainty_factor
+
+    rate = 10_000.0
+    f = np.linspace(1.0, 2000.0, 400)
+    h = factor_response(f, 2.7e-3, u2, 1.3, 6.0, rate)
+    fit = fit_uncertainty_factor(f, h, np.ones_like(f), rate, band_hz=(1.0, 2000.0))
+    assert fit.u1 == pytest.approx(2.7e-3, rel=1e-3)
+    assert fit.u2 == pytest.approx(u2, rel=1e-2)
+    assert fit.u3 == pytest.approx(1.3, rel=1e-3)

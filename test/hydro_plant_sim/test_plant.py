@@ -126,20 +126,35 @@ def test_pressures_stay_in_supply_range(nominal, plant_params, chain):
 
 def test_spool_saturates_and_follows_second_order(nominal, plant_params, chain):
     plant = HydraulicPlant(plant_params, nominal, chain, locked=True)
-    plant.step(10.0)  # far beyond the limit
-    for _ in range(20):
-        plant.step(10.0)
+    for _ in range(21):
+        plant.step(10.0)  # far beyond the limit
     assert plant.truth().spool_m == pytest.approx(plant_params.spool_limit_m, rel=1e-6)
+    # a small step follows the analytic second-order response (150 Hz, damping 0.7)
+    w = 2 * math.pi * plant_params.valve_natural_frequency_hz
+    z = plant_params.valve_damping_ratio
+    wd = w * math.sqrt(1 - z * z)
     fresh = HydraulicPlant(plant_params, nominal, chain, locked=True)
-    fresh.step(1e-4)
-    assert 0 < fresh.truth().spool_m < 1e-4  # the spool lags its command
+    u = 1e-5
+    for k in range(1, 11):
+        fresh.step(u)
+        t = k * 1e-3
+        exact = u * (
+            1 - math.exp(-z * w * t) * (math.cos(wd * t) + z / (wd / w) * math.sin(wd * t))
+        )
+        assert fresh.truth().spool_m == pytest.approx(exact, rel=1e-4, abs=1e-12), k
 
 
 def test_end_stop_limits_travel(nominal, plant_params, chain):
+    """Full flow into the cap side: the piston reaches the stop and stays within the
+    compliance the end-stop stiffness gives at full supply force (A+ P / k)."""
     plant = HydraulicPlant(plant_params, nominal, chain)
     for _ in range(1500):
         plant.step(plant_params.spool_limit_m)
-    assert plant.truth().piston_m < nominal.cap_stroke_m + 2e-3
+    tr = plant.truth()
+    squeeze = nominal.cap_area_m2 * nominal.supply_pressure_pa / plant_params.end_stop_stiffness_n_m
+    assert nominal.cap_stroke_m < tr.piston_m <= nominal.cap_stroke_m + 1.2 * squeeze
+    assert abs(tr.piston_rate_m_s) < 5e-3  # at rest against the stop
+    assert tr.cap_pressure_pa == pytest.approx(nominal.supply_pressure_pa, rel=1e-3)
 
 
 def test_sensors_are_seeded_noisy_and_quantised(nominal, plant_params, chain):

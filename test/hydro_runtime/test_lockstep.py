@@ -66,7 +66,7 @@ def test_nan_command_is_rejected_and_reported():
     plant = _plant(lock_piston=True)
     probe = Probe(lambda t: float("nan"))
     LockstepGraph([plant, probe]).run(0.01)
-    assert plant.guard.rejected >= 9
+    assert plant.guard.dropped == {"non-finite": 10}  # one command a tick, each rejected
     assert abs(plant.plant.truth().spool_m) < 1e-9
     assert any("non-finite" in d for d in probe.diag)
 

@@ -1,0 +1,111 @@
+"""The servo node on its topics: NaN inputs, a stale reference, the watchdog, enable_after_s."""
+
+from __future__ import annotations
+
+import math
+
+from hydro_bringup.setups import NODE_CLASSES, load_setup
+from hydro_runtime import messages as m
+from hydro_runtime import topics as T
+from hydro_runtime.lockstep import LockstepGraph
+from hydro_runtime.node import Node
+
+from ..conftest import PARAMS
+
+MS = 1_000_000
+
+
+class Rig(Node):
+    """Publishes a steady sample and F^d every tick (ticks before the servo), with faults
+    chosen per tick; records the servo's commands and diagnostics."""
+
+    NAME = "rig"
+    SPECS = ()
+
+    def __init__(self, fault=lambda t: None):
+        super().__init__({"rate_hz": 1000.0})
+        self.fault = fault
+        self.commands: list[tuple[int, tuple[float, ...], str]] = []
+        self.diag: list[tuple[int, str]] = []
+
+    def setup(self, ctx):
+        self._cap = ctx.publisher(T.CAP_PRESSURE)
+        self._rod = ctx.publisher(T.ROD_PRESSURE)
+        self._js = ctx.publisher(T.JOINT_STATES)
+        self._ref = ctx.publisher(T.FORCE_REF)
+        ctx.subscribe(
+            T.VALVE_COMMAND,
+            lambda msg: self.commands.append(
+                (ctx.now_ns(), tuple(msg.position), msg.header.frame_id)
+            ),
+        )
+        ctx.subscribe(
+            T.DIAGNOSTICS,
+            lambda msg: self.diag.extend((ctx.now_ns(), s.message) for s in msg.status),
+        )
+
+    def tick(self):
+        t = self.ctx.now_ns()
+        f = self.fault(t) or {}
+        if "ref" not in f.get("silent", ()):
+            self._ref.publish(m.wrench_x(t, f.get("ref", 100.0)))
+        if "samples" in f.get("silent", ()):
+            return
+        self._cap.publish(m.fluid_pressure(t, "cap", f.get("cap", 3.6e6)))
+        self._rod.publish(m.fluid_pressure(t, "rod", 3.4e6))
+        self._js.publish(m.joint_state(t, T.JOINT_NAMES, (f.get("s", 0.0), 0.0, 0.0, 0.0)))
+
+
+def _servo(**over):
+    values = load_setup(PARAMS, {"force_servo": over}).values["force_servo"]
+    return NODE_CLASSES["force_servo"](values)
+
+
+def _run(fault, seconds=0.05, **over):
+    rig, servo = Rig(fault), _servo(**over)
+    LockstepGraph([rig, servo]).run(seconds)
+    return rig, servo
+
+
+def test_steady_inputs_give_one_command_per_sample():
+    rig, servo = _run(lambda t: None)
+    assert len(rig.commands) == 50 and all(len(u) == 1 for _, u, _ in rig.commands)
+    assert servo.commands == 50 and servo.dropped == 0
+
+
+def test_nan_sample_is_dropped_with_an_explicit_stop():
+    rig, servo = _run(lambda t: {"cap": math.nan} if 20 * MS <= t < 23 * MS else None)
+    stops = [(t, why) for t, u, why in rig.commands if not u]
+    assert [t for t, _ in stops] == [20 * MS, 21 * MS, 22 * MS]
+    assert {why for _, why in stops} == {"non-finite input"}
+    assert servo.dropped == 3
+    assert len([1 for t, u, _ in rig.commands if u and t >= 23 * MS]) == 27  # resumes
+
+
+def test_stale_reference_stops_the_servo_within_the_timeout():
+    rig, servo = _run(lambda t: {"silent": ("ref",)} if t >= 20 * MS else None)
+    first_stop = next(t for t, u, _ in rig.commands if not u)
+    # the last F^d is stamped 19 ms: stale once the sample is input_timeout_s (5 ms) newer
+    assert first_stop == 24 * MS
+    assert servo.skipped_stale_ref == 50 - 24
+
+
+def test_non_finite_reference_stops_at_the_next_sample():
+    rig, _ = _run(lambda t: {"ref": math.inf} if t >= 20 * MS else None)
+    assert next(t for t, u, _ in rig.commands if not u) == 20 * MS
+
+
+def test_watchdog_reports_missing_inputs():
+    rig, servo = _run(lambda t: {"silent": ("samples",)} if t >= 20 * MS else None, 0.06)
+    assert servo.state == "inputs stale: not commanding"
+    stale = [t for t, text in rig.diag if text == "inputs stale: not commanding"]
+    # the watchdog ticks at 250 Hz: reported within the 5 ms timeout plus one watchdog period
+    assert stale and 25 * MS <= stale[0] <= 29 * MS
+
+
+def test_enable_after_s_holds_the_centred_spool():
+    rig, _ = _run(lambda t: None, 0.05, enable_after_s=0.02)
+    early = [u for t, u, _ in rig.commands if t < 20 * MS]
+    late = [u for t, u, _ in rig.commands if t >= 20 * MS]
+    assert early and all(u == (0.0,) for u in early)
+    assert late and all(u[0] != 0.0 for u in late)
