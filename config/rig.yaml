@@ -143,6 +143,9 @@ can_driver:
     stamp_source: receive          # [assumed] stamps from the driver's clock on receipt: one
                                    #   clock with the servo's freshness checks
     rx_thread: true                # [assumed] a sample is published as its last frame arrives
+    arm_on_start: false            # the valve stays disabled until `hydro arm` (/rig/arm)
+    arm_pressure_window_pa: [1.0e+5, 7.5e+6]  # [assumed] arming needs both port pressures in
+                                   #   here: pressure on the lines, no sensor at full scale
     rt_priority: 30                # [assumed] in the sensor-to-valve chain
 
 rig_emulator:

@@ -28,7 +28,12 @@ def _nodes(channel, lock=True):
         PARAMS,
         {
             "rig_emulator": {**bus, "lock_piston": lock},
-            "can_driver": {**bus, "stamp_source": "receive", "rx_thread": False},
+            "can_driver": {
+                **bus,
+                "stamp_source": "receive",
+                "rx_thread": False,
+                "arm_on_start": True,
+            },
         },
     )
     return (

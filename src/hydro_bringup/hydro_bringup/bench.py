@@ -80,6 +80,7 @@ def bench_can(out: Path, ticks: int = 10_000) -> dict[str, Any]:
                 "can_channel": channel,
                 "stamp_source": "receive",
                 "rx_thread": False,
+                "arm_on_start": True,
             }
         },
     )
@@ -202,6 +203,7 @@ def bench_rig(out: Path, repeats: int = 5, duration_s: float = 10.0) -> dict[str
 
 
 ROS_SETUP = Path("/opt/ros/jazzy/setup.bash")
+SOAK_DOMAIN_ID = 42
 
 
 def _ros_env() -> dict[str, str] | None:
@@ -246,8 +248,10 @@ def bench_soak(out: Path, duration_s: float = 1800.0) -> dict[str, Any]:
     """Long runs: the DDS sim graph and the emulated rig for ``duration_s`` each; each
     process's resident memory once the graph runs and at the end (bounded memory)."""
     res: dict[str, Any] = {"duration_s": duration_s}
+    # a DDS domain of its own: a long run must not meet other graphs on the machine
+    env = dict(os.environ, ROS_DOMAIN_ID=str(SOAK_DOMAIN_ID))
     for name, target in (("sim", ["sim"]), ("rig", ["rig", "--emulate"])):
-        run = _bench_launch(out, target, f"soak_{name}", 1, duration_s)["runs"][0]
+        run = _bench_launch(out, target, f"soak_{name}", 1, duration_s, env)["runs"][0]
         rss = run.get("rss_mb") or {}
         res[name] = {
             "balanced": run["balanced"],

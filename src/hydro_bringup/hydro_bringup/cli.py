@@ -396,7 +396,8 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
     if args.emulate:
         port = _free_port()
         bus = {"can_channel": "vcan0", "can_port": port}
-        driver.update({**bus, "can_interface": "socketcand"})
+        # the emulated rig arms itself; hardware waits for `hydro arm` unless --arm
+        driver.update({**bus, "can_interface": "socketcand", "arm_on_start": True})
         emulator = {
             **bus,
             **ov.get("plant_sim", {}),
@@ -408,7 +409,13 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
         graph.insert(0, EMULATOR)  # it serves the bus; its clock starts with the driver
         clock = EMULATOR[0]
     else:
-        driver.update({"can_interface": args.can_interface, "can_channel": args.can_channel})
+        driver.update(
+            {
+                "can_interface": args.can_interface,
+                "can_channel": args.can_channel,
+                "arm_on_start": bool(args.arm),
+            }
+        )
     ov = _merge(_merge(ov, {"can_driver": driver}), _no_rt(args, graph))
     setup = load_setup(args.params, ov)
     custom = run_metadata(
@@ -451,12 +458,15 @@ def _free_port() -> int:
 
 
 def cmd_estop(args: argparse.Namespace) -> int:
-    """Press (or release, or reset) the e-stop of a running graph over DDS."""
+    """Press (or release, or reset) the e-stop of a running graph over DDS; ``hydro arm``."""
     from hydro_runtime import messages as m
     from hydro_runtime import topics as T
     from hydro_runtime.dds.oneshot import publish_once
 
-    if args.reset:
+    if args.command == "arm":
+        items = [(T.ARM, m.empty_msg())]
+        what = "arm requested: the driver enables the valve once its checks pass (/diagnostics)"
+    elif args.reset:
         items = [(T.ESTOP, m.bool_msg(False)), (T.ESTOP_RESET, m.empty_msg())]
         what = "e-stop released and reset"
     elif args.release:
@@ -578,6 +588,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="rig: run against the emulated rig (a CAN bus over loopback TCP)",
     )
+    p.add_argument(
+        "--arm",
+        action="store_true",
+        help="rig: enable the valve as soon as every device is alive and the pressures are in "
+        "their window (default: wait for `hydro arm`)",
+    )
     p.add_argument("--can-interface", default="socketcan", help="rig: python-can interface")
     p.add_argument("--can-channel", default="can0", help="rig: python-can channel")
     p.add_argument(
@@ -601,6 +617,14 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--reset", action="store_true", help="release and reset: control resumes")
     p.add_argument("--wait", type=float, default=3.0, help="wait this long for the nodes [s]")
     p.set_defaults(func=cmd_estop)
+
+    p = sub.add_parser(
+        "arm",
+        help="arm the rig: the CAN driver enables the valve once every device is alive and "
+        "the pressures are in their window",
+    )
+    p.add_argument("--wait", type=float, default=3.0, help="wait this long for the driver [s]")
+    p.set_defaults(func=cmd_estop, reset=False, release=False)
 
     faults.register(sub, _add_setup_args)
 

@@ -4,7 +4,9 @@
     ros2 launch hydro_bringup rig.launch.py emulate:=true      # the emulated rig, no hardware
 
 Arguments (`--show-args`): servo, params_file, overlay, record, bag, theta0, can_interface,
-can_channel, emulate, can_port, jitter_us. They win over the params files. With
+can_channel, emulate, arm, can_port, jitter_us. The valve starts disabled; it is enabled
+once every device is alive, the pressures are in their window and the operator arms it
+(`hydro arm`, or arm:=true; the emulated rig arms itself). They win over the params files. With
 emulate:=true the emulated rig serves its CAN bus over loopback TCP (socketcand protocol)
 and the driver connects with python-can's socketcand client, as under `hydro launch rig
 --emulate`.
@@ -21,7 +23,7 @@ def _nodes(context):
     nodes, plant, record = controller_nodes(context)
     if value(context, "emulate").lower() in ("true", "1", "yes", "on"):
         bus = {"can_channel": "vcan0", "can_port": int(value(context, "can_port"))}
-        driver = {**bus, "can_interface": "socketcand"}
+        driver = {**bus, "can_interface": "socketcand", "arm_on_start": True}
         emulator = {
             **bus,
             **plant,
@@ -34,6 +36,7 @@ def _nodes(context):
         driver = {
             "can_interface": value(context, "can_interface"),
             "can_channel": value(context, "can_channel"),
+            "arm_on_start": value(context, "arm").lower() in ("true", "1", "yes", "on"),
         }
     return [*nodes, node_action(context, "can_driver", VALVE_SIDE_WAIT, driver, record)]
 
@@ -54,6 +57,11 @@ def generate_launch_description():
                 "emulate",
                 default_value="false",
                 description="true: run against the emulated rig (CAN over loopback TCP)",
+            ),
+            DeclareLaunchArgument(
+                "arm",
+                default_value="false",
+                description="enable the valve once the arming checks pass (else `hydro arm`)",
             ),
             DeclareLaunchArgument(
                 "can_port", default_value="29536", description="emulate: the bus's TCP port"

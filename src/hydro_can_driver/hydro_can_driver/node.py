@@ -92,6 +92,23 @@ class CanDriverNode(Node):
             default="frame",
         ),
         ParamSpec(
+            "arm_on_start",
+            "bool",
+            "",
+            "enable the valve as soon as the arming checks pass (the emulated rig); else wait "
+            "for the operator's /rig/arm (`hydro arm`)",
+            default=False,
+        ),
+        ParamSpec(
+            "arm_pressure_window_pa",
+            "float_list",
+            "Pa",
+            "arming: both port pressures must lie in [low, high]",
+            0.0,
+            1e8,
+            default=[1.0e5, 7.5e6],
+        ),
+        ParamSpec(
             "rx_thread",
             "bool",
             "",
@@ -135,6 +152,10 @@ class CanDriverNode(Node):
         self._awaiting: int | None = None  # stamp of the sample whose command is due
         self.late = 0
         self._lock = threading.RLock()  # Notifier thread vs node thread
+        self._arm_wanted = bool(p["arm_on_start"])
+        self.armed = False
+        self.arm_refused = ""
+        self._pressures: tuple[float, float] | None = None
         self._was_open = False
         self.valve_faults = 0
 
@@ -145,6 +166,7 @@ class CanDriverNode(Node):
         ctx.subscribe(T.VALVE_COMMAND, self._on_command)
         ctx.subscribe(T.ESTOP, self._on_estop)
         ctx.subscribe(T.ESTOP_RESET, self._on_reset)
+        ctx.subscribe(T.ARM, self._on_arm)
         if self.bus is None:
             self._open()
 
@@ -165,6 +187,37 @@ class CanDriverNode(Node):
         is its tick's scheduled time while a tick runs)."""
         with self._lock:
             self._handle(frame, time.monotonic_ns(), time.time_ns())
+
+    def _on_arm(self, msg: Any) -> None:
+        del msg
+        with self._lock:
+            self._arm_wanted = True
+            self._try_arm()
+
+    def _arm_blocker(self) -> str:
+        """Why the valve may not be enabled yet (``""``: it may)."""
+        lo, hi = self.params["arm_pressure_window_pa"]
+        if self.bus is None or self._bus_error:
+            return "no bus"
+        missing = [d for d in DEVICES if d not in self._last_rx] + sorted(self._silent)
+        if missing:
+            return "devices not alive: " + ", ".join(missing)
+        if self._pressures is None:
+            return "no pressure sample yet"
+        bad = [v for v in self._pressures if not lo <= v <= hi]
+        if bad:
+            cap, rod = self._pressures
+            return f"pressures {cap:.3g} / {rod:.3g} Pa outside [{lo:g}, {hi:g}] Pa"
+        return ""
+
+    def _try_arm(self) -> None:
+        if self.armed or not self._arm_wanted:
+            return
+        self.arm_refused = self._arm_blocker()
+        if not self.arm_refused:
+            self.armed = True
+            assert self.ctx is not None
+            self.ctx.log("info", "armed: the valve follows the servo")
 
     def _on_estop(self, msg: Any) -> None:
         with self._lock:
@@ -216,7 +269,7 @@ class CanDriverNode(Node):
         if self.bus is None:
             return
         u = self.guard.output(self.ctx.monotonic_ns(), self.ctx.now_ns())
-        enable = not (self._silent or self._bus_error or self.guard.latched)
+        enable = self.armed and not (self._silent or self._bus_error or self.guard.latched)
         if not enable:
             u = self.params["safe_spool_m"]
         data = self.codec.encode_setpoint(u, self.limit, self._counter, enable)
@@ -260,6 +313,10 @@ class CanDriverNode(Node):
             part = self._pending.setdefault(int(dec.values["Counter"]), {"stamp": stamp})
             part[dec.name] = dec.values
             if "Pressures" in part and "Positions" in part:
+                self._pressures = (
+                    part["Pressures"]["CapPressure"],
+                    part["Pressures"]["RodPressure"],
+                )
                 self._publish(part)
 
     def _valve_fault(self, why: str) -> None:
@@ -339,6 +396,15 @@ class CanDriverNode(Node):
             why = "silent: " + ", ".join(sorted(self._silent)) + " -> valve safe"
         elif self.guard.latched:
             why = self.guard.latched
+        elif not self.armed:
+            self._try_arm()
+            why = (
+                "disarmed: waiting for `hydro arm`"
+                if not self._arm_wanted
+                else f"arming: {self.arm_refused or 'checks pending'}"
+            )
+            if self.armed:
+                why = "ok"
         else:
             why = "ok"
         self._report(m.OK if why == "ok" else m.ERROR, why)
@@ -364,6 +430,15 @@ class CanDriverNode(Node):
         )
 
     def shutdown(self) -> None:
+        """Every exit path: a last setpoint frame with the valve disabled, said on the
+        console and in /diagnostics."""
+        with self._lock:
+            self.armed = False
+            self._arm_wanted = False
+            if self.bus is not None and self.ctx is not None:
+                self._send_setpoint()
+                self._report(m.WARN, "stopped: valve disabled at its safe setpoint")
+                self.ctx.log("info", "stopped: valve disabled at its safe setpoint")
         if self._notifier is not None:
             self._notifier.stop()
             self._notifier = None
@@ -376,6 +451,7 @@ class CanDriverNode(Node):
             "rejected_frames": dict(self.codec.rejected),
             "dropped_commands": dict(self.guard.dropped),
             "valve_faults": self.valve_faults,
+            "armed": self.armed,
             "safe_cycles": self.guard.safe_cycles,
             **self._latency.summary_us("latency"),
             "late_fraction": self.late / max(1, self.stats["samples"] - 1),

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = [
+    "ARM",
     "CAP_PRESSURE",
     "CONTROL_TOPICS",
     "DIAGNOSTICS",
@@ -83,6 +84,13 @@ ESTOP_RESET = Topic(
     "releases a latched e-stop or fault, only while the newest /rig/estop is false",
 )
 
+ARM = Topic(
+    "/rig/arm",
+    "std_msgs/msg/Empty",
+    Qos(True, 10),
+    "the operator arms the rig: the CAN driver enables the valve once every device is alive "
+    "and the pressures are in their window",
+)
 PARAMETERS = Topic(
     "/hydro/parameters",
     "rcl_interfaces/msg/ParameterEvent",
@@ -93,4 +101,4 @@ PARAMETERS = Topic(
 JOINT_NAMES = ("piston", "joint", "pendulum", "valve_spool")
 
 CONTROL_TOPICS = (CAP_PRESSURE, ROD_PRESSURE, JOINT_STATES, FORCE_REF, VALVE_COMMAND)
-TOPICS = (*CONTROL_TOPICS, DIAGNOSTICS, ESTOP, ESTOP_RESET, PARAMETERS)
+TOPICS = (*CONTROL_TOPICS, DIAGNOSTICS, ESTOP, ESTOP_RESET, ARM, PARAMETERS)

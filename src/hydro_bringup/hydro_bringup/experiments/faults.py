@@ -379,7 +379,12 @@ def _build(kind: str, out: Path, params: Any) -> _Run:
             ov,
             {
                 "rig_emulator": {**bus, **ov["plant_sim"]},
-                "can_driver": {**bus, "stamp_source": "receive", "rx_thread": False},
+                "can_driver": {
+                    **bus,
+                    "stamp_source": "receive",
+                    "rx_thread": False,
+                    "arm_on_start": True,
+                },
             },
         )
         valve_side = ("rig_emulator", "can_driver")

@@ -194,7 +194,12 @@ def run_pendulum(
             ov,
             {
                 "rig_emulator": {**bus, **ov.get("plant_sim", {})},
-                "can_driver": {**bus, "stamp_source": "receive", "rx_thread": False},
+                "can_driver": {
+                    **bus,
+                    "stamp_source": "receive",
+                    "rx_thread": False,
+                    "arm_on_start": True,  # the emulated rig arms itself
+                },
             },
         )
         valve_side = ("rig_emulator", "can_driver")
