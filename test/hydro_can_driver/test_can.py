@@ -22,7 +22,7 @@ def _channel():
     return f"test-{uuid.uuid4().hex[:8]}"
 
 
-def _nodes(channel, lock=True):
+def _nodes(channel, lock=True, **driver):
     bus = {"can_interface": "virtual", "can_channel": channel}
     s = load_setup(
         PARAMS,
@@ -33,6 +33,7 @@ def _nodes(channel, lock=True):
                 "stamp_source": "receive",
                 "rx_thread": False,
                 "arm_on_start": True,
+                **driver,
             },
         },
     )
@@ -207,4 +208,63 @@ def test_bus_error_safe_state_retry_no_crash(monkeypatch):
     g.run(0.05)
     sp = last_setpoint()
     assert sp["Enable"] == 1.0 and sp["Setpoint"] > 20
+    g.shutdown()
+
+
+class Arm(Node):
+    """Publishes /rig/arm at the given times."""
+
+    NAME = "arm"
+    SPECS = ()
+
+    def __init__(self, times):
+        super().__init__({"rate_hz": 1000.0})
+        self.times = set(times)
+
+    def setup(self, ctx):
+        self._pub = ctx.publisher(T.ARM)
+
+    def tick(self):
+        if self.ctx.now_ns() in self.times:
+            self._pub.publish(m.empty_msg())
+
+
+def _setpoints(probe, drv, since_ns=0):
+    sid = drv.codec.frame_id("ValveSetpoint")
+    return [
+        drv.codec.decode(sid, f.data).values
+        for t, f in probe.frames
+        if f.arbitration_id == sid and t >= since_ns
+    ]
+
+
+def test_valve_disabled_until_armed_with_pressures_in_the_window():
+    ch = _channel()
+    emu, drv = _nodes(ch, arm_on_start=False)
+    probe = Probe(ch)
+    g = LockstepGraph([emu, drv, probe, Arm([100_000_000])])
+    g.run(0.1)
+    before = _setpoints(probe, drv)
+    assert before and all(sp["Enable"] == 0 and sp["Setpoint"] == 0 for sp in before)
+    assert any("waiting for `hydro arm`" in text for _, text in probe.diag)
+    g.run(0.05)
+    after = _setpoints(probe, drv, 102_000_000)
+    assert drv.armed and all(sp["Enable"] == 1 for sp in after)
+    assert after[-1]["Setpoint"] > 20  # the probe's 3e-4 m command = 30 %
+    drv.shutdown()  # every exit path: a last, disabled setpoint
+    g.run(0.001)
+    assert _setpoints(probe, drv)[-1]["Enable"] == 0
+    assert any("valve disabled at its safe setpoint" in text for _, text in probe.diag)
+    g.shutdown()
+
+
+def test_arming_refused_with_pressures_outside_the_window():
+    ch = _channel()
+    emu, drv = _nodes(ch, arm_on_start=False, arm_pressure_window_pa=[8.0e6, 9.0e6])
+    probe = Probe(ch)
+    g = LockstepGraph([emu, drv, probe, Arm([50_000_000])])
+    g.run(0.1)
+    assert not drv.armed and "outside [8e+06, 9e+06] Pa" in drv.arm_refused
+    assert all(sp["Enable"] == 0 for sp in _setpoints(probe, drv))
+    assert any("arming: pressures" in text for _, text in probe.diag)
     g.shutdown()
