@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from hydro_model import ParamError
@@ -58,10 +59,35 @@ def _add_setup_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _positive(text: str) -> float:
+    """argparse type: a duration or rate > 0."""
+    try:
+        x = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from exc
+    if not x > 0 or x != x or x == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return x
+
+
+def _fresh_out(out: Path, overwrite: bool) -> None:
+    """``--out`` must be new or empty; ``--overwrite`` replaces it (nothing else ever is)."""
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        if not overwrite:
+            raise FileExistsError(
+                f"{out} exists and is not empty: choose another --out, or pass --overwrite "
+                "to replace it"
+            )
+        shutil.rmtree(out) if out.is_dir() else out.unlink()
+
+
 # --- hydro params check ----------------------------------------------------------------
 def cmd_params_check(args: argparse.Namespace) -> int:
-    setup = load_setup(args.file or args.params)
-    console.print(f"[green]ok[/green] {setup.path}: {len(setup.values)} node sections valid")
+    files = [args.file] if args.file else args.params
+    setup = load_setup(files, _overrides(args.set))
+    names = ", ".join(str(p) for p in setup.paths)
+    extra = f" with {len(args.set)} --set override(s)" if args.set else ""
+    console.print(f"[green]ok[/green] {names}{extra}: {len(setup.values)} nodes valid")
     return 0
 
 
@@ -191,8 +217,8 @@ def _run_experiment(args: argparse.Namespace, kind: str) -> int:
 
     overrides = _overrides(args.set)
     out = Path(args.out)
-    if args.overwrite and out.exists():
-        shutil.rmtree(out)
+    load_setup(args.params, overrides)  # a bad parameter stops here, before anything is written
+    _fresh_out(out, args.overwrite)
     with _progress() as prog:
         task = prog.add_task(
             f"{kind}, {args.servo} servo (lockstep, {args.duration:g} s)", total=1.0
@@ -233,9 +259,10 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     if not (bag / "metadata.yaml").is_file():
         console.print(f"[red]{bag} is not a rosbag2 directory (no metadata.yaml)[/red]")
         return 2
+    out = Path(args.out)
+    _fresh_out(out, args.overwrite)
     series = load_series(bag)
     summary = summarize(bag, series=series)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     figures = run_figures(series, out)
@@ -252,6 +279,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 def cmd_results(args: argparse.Namespace) -> int:
     from .experiments.results import run_results
 
+    _fresh_out(Path(args.out), args.overwrite)
     with console.status("running") as status:
         rep = run_results(Path(args.out), progress=lambda text: status.update(text))
     print(rep.markdown)
@@ -263,8 +291,7 @@ def cmd_delay_margin(args: argparse.Namespace) -> int:
     from .experiments.results import delay_margin, delay_markdown
 
     out = Path(args.out)
-    if out.exists():
-        shutil.rmtree(out)
+    _fresh_out(out, args.overwrite)
     delays = tuple(range(args.max_delay + 1))
     with console.status("running") as status:
         rows = delay_margin(
@@ -353,6 +380,8 @@ def _report_launch(
     )
     summary["exit_message"] = res.message
     summary["realtime_factor"] = 1.0
+    problems = _launch_problems(res, summary)
+    summary["problems"] = problems
     (res.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if args.json:
         print(json.dumps(summary))
@@ -374,9 +403,52 @@ def _report_launch(
         console.print(
             f"bag: {res.bag}\nlogs: {res.out / 'logs'}\nsummary: {res.out / 'summary.json'}"
         )
+    for line in problems:
+        console.print(f"[red]{escape(line)}[/red]")
     if res.exit_code:
-        console.print(f"[red]{res.message}[/red]")
-    return res.exit_code
+        return int(res.exit_code)
+    return 1 if problems else 0
+
+
+def _launch_problems(res: Any, summary: dict[str, Any]) -> list[str]:
+    """One plain line per way the run did not do what was asked (empty: it did)."""
+    out = [res.message] if res.exit_code else []
+    stats = res.stats
+    if summary.get("experiment") == "pendulum" and summary.get("balanced") is False:
+        out.append("the pendulum was not balanced")
+    if stats.get("balancer", {}).get("balancer_gave_up"):
+        out.append("the balancer gave up: the pendulum passed the angle limit")
+    late = summary.get("late_fraction")
+    if isinstance(late, float) and late > 0.05:
+        out.append(f"{100 * late:.1f} % of the valve side's cycles came without a fresh command")
+    stale = stats.get("force_servo", {}).get("servo_skipped_stale_ref", 0)
+    if stale > 0.001 * max(1, summary.get("samples") or 0):
+        out.append(f"the servo found F^d stale for {stale} samples and stopped commanding")
+    drv = stats.get("can_driver")
+    if drv is not None:
+        if not drv.get("samples"):
+            out.append(f"no samples from the CAN bus: {_last_diag(res.bag, 'can_driver')}")
+        elif not drv.get("armed"):
+            out.append("the valve was never armed (`hydro arm`, or --arm)")
+    if not summary.get("samples") and not out:
+        out.append("no sensor samples were recorded")
+    return out
+
+
+def _last_diag(bag: Path, name: str) -> str:
+    """The last /diagnostics message of node ``name`` in ``bag``."""
+    from hydro_runtime import topics as T
+    from hydro_runtime.bag import read_bag
+
+    last = "no diagnostics recorded"
+    try:
+        for rec in read_bag(bag, [T.DIAGNOSTICS.name]):
+            for st in rec.msg.status:
+                if st.name.startswith(name):
+                    last = st.message
+    except Exception as exc:
+        last = f"bag unreadable ({exc})"
+    return last
 
 
 def cmd_launch_rig(args: argparse.Namespace) -> int:
@@ -502,9 +574,17 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """Every (sub)command's ``--help`` shows the defaults (subparsers share the class)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``hydro`` (all subcommands)."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hydro", description="hydro rig: SIL experiments, identification, analysis."
     )
     sub = parser.add_subparsers(dest="command", required=True)
@@ -521,7 +601,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object only")
     p.add_argument("--out", default="runs/identify", help="directory for figure and JSON")
     p.add_argument("--rate-hz", type=float, default=None, help="sample rate (default rate_hz)")
-    p.add_argument("--duration", type=float, default=40.0, help="chirp length [s]")
+    p.add_argument("--duration", type=_positive, default=40.0, help="chirp length [s]")
     p.add_argument(
         "--band-hz",
         type=float,
@@ -546,11 +626,11 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
         if name == "step":
             q.add_argument("--force", type=float, default=500.0, help="F^d after the step [N]")
-            q.add_argument("--duration", type=float, default=1.0, help="simulated time [s]")
+            q.add_argument("--duration", type=_positive, default=1.0, help="simulated time [s]")
             q.set_defaults(func=cmd_sim_step)
         else:
             q.add_argument("--theta0", type=float, default=-16.0, help="initial angle [deg]")
-            q.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
+            q.add_argument("--duration", type=_positive, default=10.0, help="simulated time [s]")
             q.add_argument(
                 "--law",
                 choices=BALANCER_LAWS,
@@ -563,7 +643,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("launch", help="the node graph as separate processes over DDS")
     p.add_argument("target", choices=("sim", "rig"), help="sim: SIL plant; rig: CAN driver")
     p.add_argument(
-        "--duration", type=float, default=None, help="run this long [s] (default: until Ctrl-C)"
+        "--duration", type=_positive, default=None, help="run this long [s] (default: until Ctrl-C)"
     )
     p.add_argument("--out", required=True, help="output directory (bag, logs, summary)")
     p.add_argument("--servo", choices=SERVO_KINDS, default="proposed")
@@ -630,7 +710,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("replay", help="republish a bag over DDS with its recorded timing")
     p.add_argument("bag", help="rosbag2 directory")
-    p.add_argument("--rate", type=float, default=1.0, help="time scale (2 = twice as fast)")
+    p.add_argument("--rate", type=_positive, default=1.0, help="time scale (2 = twice as fast)")
     p.add_argument("--topics", nargs="*", default=None, help="only these topics")
     p.add_argument(
         "--wait",
@@ -641,14 +721,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("results", help="paper vs SIL: both servos, both experiments, sweep")
-    p.add_argument("--out", default="runs/results", help="output directory (replaced)")
+    p.add_argument("--out", default="runs/results", help="output directory (new or empty)")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     p.set_defaults(func=cmd_results)
 
     p = sub.add_parser(
         "delay-margin",
         help="pendulum runs with F^d reaching the servo 0..N samples late (lockstep)",
     )
-    p.add_argument("--out", default="runs/delay_margin", help="output directory (replaced)")
+    p.add_argument("--out", default="runs/delay_margin", help="output directory (new or empty)")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     p.add_argument("--max-delay", type=int, default=5, help="largest delay [samples]")
     p.add_argument(
         "--servo",
@@ -657,13 +739,16 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["proposed", "conventional"],
         help="servos to run",
     )
-    p.add_argument("--duration", type=float, default=10.0, help="run length [s]")
+    p.add_argument("--duration", type=_positive, default=10.0, help="run length [s]")
     _add_setup_args(p)
     p.set_defaults(func=cmd_delay_margin)
 
     p = sub.add_parser("analyze", help="recompute a run's summary and figures from its bag")
     p.add_argument("bag", help="rosbag2 directory written by hydro")
-    p.add_argument("--out", required=True, help="directory for summary.json and figures")
+    p.add_argument(
+        "--out", required=True, help="new (or empty) directory for summary.json and figures"
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=cmd_analyze)
     return parser
@@ -675,10 +760,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except ParamError as exc:
-        console.print(f"[red]parameter error:[/red] {exc}")
+        console.print(f"[red]parameter error:[/red] {escape(str(exc))}")
         return 2
     except FileExistsError as exc:
-        console.print(f"[red]{exc}[/red]")
+        console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
     except KeyboardInterrupt:
         console.print("[yellow]interrupted[/yellow]")

@@ -113,7 +113,7 @@ def launch(
     _write_params(run_params, setup.values)
     procs: list[NodeProc] = []
     cpus = dict(cpus or {})
-    stop = {"flag": False}
+    stop = {"flag": False, "failed": False}
 
     def on_signal(*_: Any) -> None:
         stop["flag"] = True
@@ -165,19 +165,29 @@ def launch(
         # wait until the clock node (the plant) says it is ready: then the clock runs
         ready_by = time.monotonic() + 60.0
         last = next(p for p in procs if p.name == clock)
+        dead = None
         while not _ready(last) and time.monotonic() < ready_by and not stop["flag"]:
             dead = _first_dead(procs)
             if dead:
                 break
             time.sleep(0.02)
-        say(f"all {len(procs)} nodes running")
+        if dead is not None:
+            rc = dead.proc.returncode if dead.proc else -1
+            code, message = 1, f"node '{dead.name}' exited with code {rc} during start-up"
+            stop["failed"] = True
+        elif not _ready(last) and not stop["flag"]:
+            code = 1
+            message = f"the graph did not start: '{clock}' not ready within 60 s (see its log)"
+            stop["failed"] = True
+        elif not stop["flag"]:
+            say(f"all {len(procs)} nodes running")
         for p in procs:
             p.cpu_at_start = _cpu(p)
             p.rss_start_mb = _rss_mb(p)
             p.started = time.monotonic()
         next_rss = time.monotonic() + 1.0
         alive = list(procs)
-        while not stop["flag"]:
+        while not stop["flag"] and not stop["failed"]:
             dead = _first_dead(alive)
             if dead is not None and dead.name in expendable and dead is not last:
                 alive.remove(dead)
@@ -200,7 +210,7 @@ def launch(
                 next_rss = time.monotonic() + 1.0
             time.sleep(0.01)
         if stop["flag"]:
-            message = "interrupted: stopping all nodes"
+            code, message = 130, "interrupted: all nodes stopped, the bag is finalised"
     finally:
         # the clock first, then the rest in reverse start order: the recorder last
         for p in sorted(procs[::-1], key=lambda q: q.name != clock):

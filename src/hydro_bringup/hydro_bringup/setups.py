@@ -101,7 +101,7 @@ def load_setup(
             cls.SPECS,
             cls.PARAM_SECTIONS,
             overrides.get(name),
-            override_origin=f"--set {name}.KEY",
+            override_origin=f"--set {name}.KEY=VALUE",
         )
         for name, cls in NODE_CLASSES.items()
     }

@@ -203,6 +203,9 @@ class ParamStack:
                     merged.update(values)
         if overrides:
             _reject_unknown(overrides, declared, override_origin, name)
+            by_name = {s.name: s for s in specs}
+            for key, value in overrides.items():  # errors name where the value came from
+                by_name[key].check(value, override_origin)
             merged.update(overrides)
         return validate_values(merged, specs, f"{self.where} [{fqn}]")
 
