@@ -452,6 +452,7 @@ class CanDriverNode(Node):
             "dropped_commands": dict(self.guard.dropped),
             "valve_faults": self.valve_faults,
             "armed": self.armed,
+            "last_diagnostic": self._last_diag,
             "safe_cycles": self.guard.safe_cycles,
             **self._latency.summary_us("latency"),
             "late_fraction": self.late / max(1, self.stats["samples"] - 1),

@@ -236,7 +236,9 @@ def _reject_unknown(values: Mapping[str, Any], declared: set[str], where: str, n
     if unknown:
         hints = []
         for key in unknown:
-            close = difflib.get_close_matches(key, declared, n=1)
+            close = sorted(d for d in declared if d.startswith(key)) or difflib.get_close_matches(
+                key, declared, n=1
+            )
             hints.append(f"'{key}'" + (f" (did you mean '{close[0]}'?)" if close else ""))
         raise ParamError(
             f"{where}: unknown parameter(s) {', '.join(hints)} of node '{node}' "

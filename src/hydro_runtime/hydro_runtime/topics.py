@@ -69,7 +69,11 @@ FORCE_REF = Topic(
     "desired driving force F^d [N] in force.x; stamp = the measurement it came from",
 )
 DIAGNOSTICS = Topic(
-    "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", Qos(True, 20), "node health"
+    "/diagnostics",
+    "diagnostic_msgs/msg/DiagnosticArray",
+    Qos(True, 20, True),
+    "node health; transient local, so a recorder that matches late still gets the reasons "
+    "a node gave at start-up",
 )
 ESTOP = Topic(
     "/rig/estop",
