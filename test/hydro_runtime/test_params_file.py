@@ -85,3 +85,76 @@ def test_overrides_are_validated():
     with pytest.raises(ParamError, match="out of range"):
         load_setup(PARAMS, {"plant_sim": {"hose_segments": 0}})
     assert load_setup(PARAMS, {"plant_sim": {"seed": 9}}).plant.seed == 9
+
+
+# --- the one loader's rules (ParamStack) ---------------------------------------------
+def _specs():
+    from hydro_model.paramspec import ParamSpec
+
+    return [
+        ParamSpec("a", "float", "", "a", default=0.0),
+        ParamSpec("b", "float", "", "b", default=0.0),
+        ParamSpec("mode", "str", "", "mode", choices=("x", "y"), default="x"),
+    ]
+
+
+def _file(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_stack_rules_files_in_order_patterns_then_sections_then_p(tmp_path):
+    from hydro_runtime.params_file import ParamStack
+
+    base = _file(
+        tmp_path,
+        "base.yaml",
+        "/**:\n  ros__parameters: {a: 1.0, b: 1.0, other_nodes_key: 3}\n"
+        "servo:\n  ros__parameters: {a: 2.0, mode: y}\n"
+        "servo_b:\n  ros__parameters: {b: 5.0}\n",
+    )
+    overlay = _file(tmp_path, "overlay.yaml", "/**:\n  ros__parameters: {a: 9.0}\n")
+    stack = ParamStack.load([base, overlay])
+    # a later file's /** beats an earlier file's node section (rcl would not)
+    assert stack.for_node("/servo", _specs()) == {"a": 9.0, "b": 1.0, "mode": "y"}
+    # a remapped node reads its class's section (extra) and then its own
+    got = stack.for_node("/servo_b", _specs(), extra_sections=("servo",))
+    assert got == {"a": 9.0, "b": 5.0, "mode": "y"}
+    # -p last
+    assert stack.for_node("/servo", _specs(), overrides={"a": 4.0})["a"] == 4.0
+
+
+def test_stack_names_file_node_and_key_of_unknown_keys(tmp_path):
+    from hydro_model.paramspec import ParamError
+    from hydro_runtime.params_file import ParamStack
+
+    f = _file(tmp_path, "p.yaml", "servo:\n  ros__parameters: {aa: 1.0}\n")
+    with pytest.raises(ParamError, match=r"p.yaml \[servo\]: unknown parameter\(s\) 'aa'"):
+        ParamStack.load([f]).for_node("/servo", _specs())
+    with pytest.raises(ParamError, match=r"-p: unknown parameter\(s\) 'c' of node 'servo'"):
+        ParamStack.load([]).for_node("/servo", _specs(), overrides={"c": 1.0})
+    g = _file(tmp_path, "w.yaml", "/**:\n  ros__parameters: {typo_key: 1.0}\n")
+    with pytest.raises(ParamError, match=r"w.yaml \[/\*\*\]: unknown parameter\(s\) typo_key"):
+        ParamStack.load([g]).check_sections({"servo": _specs()})
+    h = _file(tmp_path, "s.yaml", "srvo:\n  ros__parameters: {a: 1.0}\n")
+    with pytest.raises(ParamError, match="unknown node section 'srvo'"):
+        ParamStack.load([h]).check_sections({"servo": _specs()})
+
+
+@pytest.mark.parametrize(
+    ("section", "fqn", "match"),
+    [
+        ("/**", "/servo", True),
+        ("/**", "/rig/servo", True),
+        ("/**/servo", "/rig/servo", True),
+        ("/rig/*", "/rig/servo", True),
+        ("/rig/*", "/servo", False),
+        ("servo", "/servo", True),
+        ("/**/plant", "/rig/servo", False),
+    ],
+)
+def test_section_matching_like_rcl(section, fqn, match):
+    from hydro_runtime.params_file import section_matches
+
+    assert section_matches(section, fqn) is match
