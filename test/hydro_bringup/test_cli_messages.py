@@ -80,3 +80,19 @@ def test_launch_rig_without_a_can_device_fails_and_says_why(tmp_path):
     assert proc.returncode == 1
     text = " ".join(proc.stderr.split())
     assert "no samples from the CAN bus: bus error: cannot open bus" in text
+
+
+def test_analyze_names_a_truncated_file_and_uses_the_rest(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["sim", "pendulum", "--duration", "3", "--out", str(run)]) == 0
+    capsys.readouterr()
+    files = sorted((run / "bag").glob("*.mcap"), key=lambda p: int(p.stem.split("_")[-1]))
+    assert len(files) == 3
+    data = files[1].read_bytes()
+    files[1].write_bytes(data[: len(data) // 3])
+    assert main(["analyze", str(run / "bag"), "--out", str(tmp_path / "a"), "--json"]) == 0
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out.splitlines()[-1])
+    assert [d["file"] for d in summary["damaged_files"]] == [files[1].name]
+    assert 2000 < summary["samples"] < 3000
+    assert f"damaged bag file {files[1]}" in " ".join(captured.err.split())

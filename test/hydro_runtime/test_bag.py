@@ -8,7 +8,9 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
+import pytest
 import yaml
 from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
@@ -122,3 +124,22 @@ def test_wall_clock_guard_splits_a_slow_topic(tmp_path):
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["message_count"] == 6 and len(meta["relative_file_paths"]) == 1
     w.close()
+
+
+def test_truncated_file_is_named_and_the_rest_is_read(tmp_path):
+    bag = tmp_path / "cut"
+    w = BagWriter(bag, T.TOPICS, split_period_s=1.0)
+    _fill(w, 3000)  # 3 files of 1000 samples (2 topics each)
+    w.close()
+    files = sorted(bag.glob("*.mcap"), key=lambda p: int(p.stem.split("_")[-1]))
+    assert len(files) == 3
+    data = files[1].read_bytes()
+    files[1].write_bytes(data[: len(data) // 2])  # the middle file cut in half
+    with pytest.raises(Exception):  # noqa: B017 - without `damaged`, any read error raises
+        list(read_bag(bag))
+    damaged = []
+    got = [x.msg.fluid_pressure for x in read_bag(bag, [T.CAP_PRESSURE.name], damaged)]
+    assert [Path(d.path).name for d in damaged] == [files[1].name]
+    assert got[:1000] == [1e6 + k for k in range(1000)]
+    assert got[-1000:] == [1e6 + k for k in range(2000, 3000)]
+    assert 1000 + damaged[0].messages_read == len(got) - 1000  # the readable part of file 1

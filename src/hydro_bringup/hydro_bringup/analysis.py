@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from hydro_runtime import topics as T
-from hydro_runtime.bag import read_bag, read_custom_data
+from hydro_runtime.bag import DamagedFile, read_bag, read_custom_data
 from hydro_runtime.messages import parameters_of_event, stamp_ns
 
 __all__ = ["RunSeries", "load_series", "pendulum_metrics", "step_metrics", "summarize"]
@@ -40,6 +40,7 @@ class RunSeries:
     cmd_m: np.ndarray
     custom: dict[str, str]
     counts: dict[str, int]
+    damaged: list[DamagedFile]
 
     def rate(self, x: np.ndarray, cutoff_hz: float = 20.0) -> np.ndarray:
         """Time derivative, smoothed by a zero-phase first-order filter pair."""
@@ -53,11 +54,13 @@ class RunSeries:
         return filtfilt(b, a, d)
 
 
-def node_parameters(bag: str | Path) -> dict[str, dict[str, Any]]:
+def node_parameters(
+    bag: str | Path, damaged: list[DamagedFile] | None = None
+) -> dict[str, dict[str, Any]]:
     """The parameters each node ran with, from the bag's ``/hydro/parameters``
     (``{node name: {key: value}}``; a node that announced twice: its last message)."""
     out: dict[str, dict[str, Any]] = {}
-    for rec in read_bag(bag, [T.PARAMETERS.name]):
+    for rec in read_bag(bag, [T.PARAMETERS.name], damaged):
         out[rec.msg.node.lstrip("/")] = parameters_of_event(rec.msg)
     return out
 
@@ -89,14 +92,17 @@ def _custom_from_parameters(params: dict[str, dict[str, Any]]) -> dict[str, str]
 def load_series(bag: str | Path) -> RunSeries:
     """Read the control topics of a bag into arrays; run settings from ``custom_data``,
     else from the parameters the nodes recorded."""
-    custom = {**_custom_from_parameters(node_parameters(bag)), **read_custom_data(bag)}
+    damaged: list[DamagedFile] = []
+    params = node_parameters(bag, damaged)
+    custom = {**_custom_from_parameters(params), **read_custom_data(bag)}
+    damaged.clear()  # reported once, from the pass over the control topics
     cap: dict[int, float] = {}
     rod: dict[int, float] = {}
     js: dict[int, np.ndarray] = {}
     ref: list[tuple[int, float]] = []
     cmd: list[tuple[int, float]] = []
     counts: dict[str, int] = {}
-    for rec in read_bag(bag, [t.name for t in T.CONTROL_TOPICS]):
+    for rec in read_bag(bag, [t.name for t in T.CONTROL_TOPICS], damaged):
         counts[rec.topic] = counts.get(rec.topic, 0) + 1
         st = stamp_ns(rec.msg)
         if rec.topic == T.CAP_PRESSURE.name:
@@ -136,6 +142,7 @@ def load_series(bag: str | Path) -> RunSeries:
         cmd_a[:, 1],
         custom,
         counts,
+        damaged,
     )
 
 
@@ -220,6 +227,11 @@ def summarize(
         "samples": int(r.t_s.size),
         "message_counts": dict(sorted(r.counts.items())),
     }
+    if r.damaged:
+        out["damaged_files"] = [
+            {"file": Path(d.path).name, "messages_read": d.messages_read, "reason": d.reason}
+            for d in r.damaged
+        ]
     if "balancer_law" in c:
         out["balancer_law"] = c["balancer_law"]
     if out["experiment"] == "step":

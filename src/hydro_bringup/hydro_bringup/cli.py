@@ -263,6 +263,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     _fresh_out(out, args.overwrite)
     series = load_series(bag)
     summary = summarize(bag, series=series)
+    _say_damaged(series.damaged)
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     figures = run_figures(series, out)
@@ -566,13 +567,30 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if not (bag / "metadata.yaml").is_file():
         console.print(f"[red]{bag} is not a rosbag2 directory (no metadata.yaml)[/red]")
         return 2
+    damaged: list[Any] = []
     with _progress() as prog:
         task = prog.add_task(f"replaying {bag} at x{args.rate:g}", total=1.0)
         n = replay(
-            bag, args.rate, args.topics or None, args.wait, lambda x: prog.update(task, completed=x)
+            bag,
+            args.rate,
+            args.topics or None,
+            args.wait,
+            lambda x: prog.update(task, completed=x),
+            int(os.environ.get("ROS_DOMAIN_ID", "0")),
+            damaged,
         )
     console.print(f"published {n} messages")
-    return 0
+    _say_damaged(damaged)
+    return 1 if damaged else 0
+
+
+def _say_damaged(damaged: Sequence[Any]) -> None:
+    """One line per bag file that did not read to its end."""
+    for d in damaged:
+        console.print(
+            f"[yellow]damaged bag file {escape(d.path)}: {escape(d.reason)}; "
+            f"{d.messages_read} of its messages used, the other files read on[/yellow]"
+        )
 
 
 class _Parser(argparse.ArgumentParser):

@@ -27,13 +27,21 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.metadata import dump_qos_v9
 
 from .messages import deserialize, msgdef, typestore
 from .topics import Qos, Topic
 
-__all__ = ["BackgroundBagWriter", "BagMessage", "BagWriter", "read_bag", "read_custom_data"]
+__all__ = [
+    "BackgroundBagWriter",
+    "BagMessage",
+    "BagWriter",
+    "DamagedFile",
+    "ThreadedBagWriter",
+    "bag_files",
+    "read_bag",
+    "read_custom_data",
+]
 
 _INF = QosTime(sec=2147483647, nsec=4294967295)
 
@@ -438,12 +446,67 @@ class BagMessage:
     msg: Any
 
 
-def read_bag(directory: str | Path, topics: Sequence[str] | None = None) -> Iterator[BagMessage]:
-    """Every message of a rosbag2 bag in time order, via the ``rosbags`` reader."""
-    with Reader(Path(directory)) as reader:
-        conns = [c for c in reader.connections if topics is None or c.topic in topics]
-        if not conns:  # rosbags reads every connection when given none
-            return
-        for conn, t_ns, data in reader.messages(connections=conns):
-            raw = bytes(data)
-            yield BagMessage(conn.topic, conn.msgtype, t_ns, raw, deserialize(raw, conn.msgtype))
+@dataclass(frozen=True)
+class DamagedFile:
+    """A bag file that did not read to its end: what was read of it, and why it stopped."""
+
+    path: str
+    messages_read: int
+    reason: str
+
+
+def bag_files(directory: str | Path) -> list[Path]:
+    """The MCAP files ``metadata.yaml`` lists, in order."""
+    directory = Path(directory)
+    meta = yaml.safe_load((directory / "metadata.yaml").read_text())
+    info = meta["rosbag2_bagfile_information"]
+    return [directory / name for name in info["relative_file_paths"]]
+
+
+def _read_file(
+    path: Path, topics: Sequence[str] | None, damaged: list[DamagedFile] | None
+) -> Iterator[BagMessage]:
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    types: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    n = 0
+    try:
+        with path.open("rb") as f:
+            for rec in StreamReader(f).records:
+                if isinstance(rec, Schema):
+                    types[rec.id] = rec.name
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = (rec.topic, types.get(rec.schema_id, ""))
+                elif isinstance(rec, Message):
+                    topic, msgtype = channels[rec.channel_id]
+                    if topics is not None and topic not in topics:
+                        continue
+                    n += 1
+                    raw = bytes(rec.data)
+                    msg = deserialize(raw, msgtype)
+                    yield BagMessage(topic, msgtype, rec.log_time, raw, msg)
+    except Exception as exc:  # truncated, garbled: keep what came before, name the file
+        if damaged is None:
+            raise
+        damaged.append(DamagedFile(str(path), n, f"{type(exc).__name__}: {exc}"))
+
+
+def read_bag(
+    directory: str | Path,
+    topics: Sequence[str] | None = None,
+    damaged: list[DamagedFile] | None = None,
+) -> Iterator[BagMessage]:
+    """Every message of a rosbag2 bag (file after file, each in recorded order).
+
+    A file that does not read to its end (truncated, garbled) raises, or with ``damaged``
+    given is recorded there, its readable part kept and the other files read on.
+    """
+    for path in bag_files(directory):
+        if not path.is_file():
+            if damaged is None:
+                raise FileNotFoundError(f"{path}: listed in metadata.yaml but missing")
+            damaged.append(DamagedFile(str(path), 0, "missing"))
+            continue
+        yield from _read_file(path, topics, damaged)

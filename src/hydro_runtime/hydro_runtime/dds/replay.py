@@ -6,12 +6,13 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import yaml
 from cyclonedds._clayer import ddspy_write
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.topic import Topic as DdsTopic
-from rosbags.rosbag2 import Reader
 
+from ..bag import DamagedFile, read_bag
 from ..topics import TOPICS, Qos, Topic
 from .config import apply_default_config
 from .idl import dds_topic_name, idl_type
@@ -27,48 +28,55 @@ def replay(
     wait_for_readers_s: float = 0.0,
     progress: Callable[[float], None] | None = None,
     domain_id: int = 0,
+    damaged: list[DamagedFile] | None = None,
 ) -> int:
     """Publish every message of ``bag`` (or of ``topics``); returns how many were sent.
 
     ``rate`` scales time (2.0 plays twice as fast). With ``wait_for_readers_s``, each
-    writer first waits up to that long for a matching reader.
+    writer first waits up to that long for a matching reader. With ``damaged``, a file of
+    the bag that does not read to its end is recorded there and the others are played.
     """
     if rate <= 0:
         raise ValueError(f"rate must be positive, got {rate}")
     apply_default_config()
     known = {t.name: t for t in TOPICS}
+    meta = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())
+    listed = meta["rosbag2_bagfile_information"]["topics_with_message_count"]
+    conns = {
+        e["topic_metadata"]["name"]: (e["topic_metadata"]["type"], int(e["message_count"]))
+        for e in listed
+        if topics is None or e["topic_metadata"]["name"] in topics
+    }
+    if not conns:
+        raise ValueError(f"{bag}: none of the topics {topics} is in the bag")
     dp = DomainParticipant(domain_id)
+    writers = {}
+    for name, (msgtype, _) in conns.items():
+        topic = known.get(name, Topic(name, msgtype, Qos()))
+        dt = DdsTopic(dp, dds_topic_name(name), idl_type(msgtype))
+        writers[name] = DataWriter(dp, dt, dds_qos(topic.qos, msgtype))
+    end = time.monotonic() + wait_for_readers_s
+    while (
+        wait_for_readers_s
+        and time.monotonic() < end
+        and not all(w.get_publication_matched_status().current_count for w in writers.values())
+    ):
+        time.sleep(0.01)
+    total = sum(n for _, n in conns.values()) or 1
     sent = 0
-    with Reader(Path(bag)) as reader:
-        conns = [c for c in reader.connections if topics is None or c.topic in topics]
-        if not conns:
-            raise ValueError(f"{bag}: none of the topics {topics} is in the bag")
-        writers = {}
-        for c in conns:
-            topic = known.get(c.topic, Topic(c.topic, c.msgtype, Qos()))
-            dt = DdsTopic(dp, dds_topic_name(c.topic), idl_type(c.msgtype))
-            writers[c.id] = DataWriter(dp, dt, dds_qos(topic.qos, c.msgtype))
-        end = time.monotonic() + wait_for_readers_s
-        while (
-            wait_for_readers_s
-            and time.monotonic() < end
-            and not all(w.get_publication_matched_status().current_count for w in writers.values())
-        ):
-            time.sleep(0.01)
-        total = sum(c.msgcount for c in conns) or 1
-        t_bag0: int | None = None
-        t_wall0 = time.monotonic_ns()
-        for conn, t_ns, data in reader.messages(connections=conns):
-            if t_bag0 is None:
-                t_bag0 = t_ns
-            due = t_wall0 + (t_ns - t_bag0) / rate
-            wait = due - time.monotonic_ns()
-            if wait > 0:
-                time.sleep(wait / 1e9)
-            raw = bytes(data)
-            pad = -len(raw) % 4
-            ddspy_write(writers[conn.id]._ref, raw + b"\0" * pad if pad else raw)
-            sent += 1
-            if progress is not None and sent % 500 == 0:
-                progress(sent / total)
+    t_bag0: int | None = None
+    t_wall0 = time.monotonic_ns()
+    for rec in read_bag(bag, list(conns), damaged):
+        if t_bag0 is None:
+            t_bag0 = rec.t_ns
+        due = t_wall0 + (rec.t_ns - t_bag0) / rate
+        wait = due - time.monotonic_ns()
+        if wait > 0:
+            time.sleep(wait / 1e9)
+        raw = rec.data
+        pad = -len(raw) % 4
+        ddspy_write(writers[rec.topic]._ref, raw + b"\0" * pad if pad else raw)
+        sent += 1
+        if progress is not None and sent % 500 == 0:
+            progress(sent / total)
     return sent
