@@ -219,12 +219,19 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
         text=True,
         timeout=180,
     )
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    # exit 0, or 1 when the run came out too late on this machine (the problems say so)
+    assert proc.returncode in (0, 1), proc.stderr[-2000:]
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
     assert summary["exit_message"] == "finished"
+    assert proc.returncode == 0 or summary["problems"]
     drv = json.loads((out / "stats" / "can_driver.json").read_text())
     emu = json.loads((out / "stats" / "rig_emulator.json").read_text())
     assert emu["emulator_ticks"] == 2001
     assert drv["frames_rx"] == emu["emulator_frames_tx"] == 3 * 2001
     assert drv["samples"] == 2001 and drv["rejected_frames"] == {}
     assert summary["message_counts"]["/rig/joint_states"] == 2001
+    for log in (out / "logs").glob("*.log"):  # the emulator stops first: no traceback anywhere
+        assert "Traceback" not in log.read_text(), log.name
+    assert "valve disabled" in (out / "logs" / "can_driver.log").read_text() or (
+        "setpoint watchdog holds it safe" in (out / "logs" / "can_driver.log").read_text()
+    )

@@ -41,6 +41,7 @@ class RunSeries:
     custom: dict[str, str]
     counts: dict[str, int]
     damaged: list[DamagedFile]
+    stop_commands: int = 0  # the servo's explicit stops (commands without a position)
 
     def rate(self, x: np.ndarray, cutoff_hz: float = 20.0) -> np.ndarray:
         """Time derivative, smoothed by a zero-phase first-order filter pair."""
@@ -102,6 +103,7 @@ def load_series(bag: str | Path) -> RunSeries:
     ref: list[tuple[int, float]] = []
     cmd: list[tuple[int, float]] = []
     counts: dict[str, int] = {}
+    stops = 0
     for rec in read_bag(bag, [t.name for t in T.CONTROL_TOPICS], damaged):
         counts[rec.topic] = counts.get(rec.topic, 0) + 1
         st = stamp_ns(rec.msg)
@@ -114,7 +116,10 @@ def load_series(bag: str | Path) -> RunSeries:
         elif rec.topic == T.FORCE_REF.name:
             ref.append((st, rec.msg.wrench.force.x))
         elif rec.topic == T.VALVE_COMMAND.name:
-            cmd.append((st, float(rec.msg.position[0])))
+            if len(rec.msg.position):
+                cmd.append((st, float(rec.msg.position[0])))
+            else:  # the servo's explicit stop: no command for this sample
+                stops += 1
     stamps = sorted(set(cap) & set(rod) & set(js))
     if not stamps:
         raise ValueError(f"{bag}: no complete sensor samples on the control topics")
@@ -143,6 +148,7 @@ def load_series(bag: str | Path) -> RunSeries:
         custom,
         counts,
         damaged,
+        stops,
     )
 
 
@@ -227,6 +233,7 @@ def summarize(
         "samples": int(r.t_s.size),
         "message_counts": dict(sorted(r.counts.items())),
     }
+    out["stop_commands"] = r.stop_commands
     if r.damaged:
         out["damaged_files"] = [
             {"file": Path(d.path).name, "messages_read": d.messages_read, "reason": d.reason}

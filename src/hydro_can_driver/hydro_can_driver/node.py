@@ -44,7 +44,9 @@ from .codec import FrameCodec
 __all__ = ["DEVICES", "CanDriverNode", "main"]
 
 # python-can's socketcand client warns on every TCP read that ends mid-frame (normal at 1 kHz)
-logging.getLogger("can.interfaces.socketcand").setLevel(logging.ERROR)
+# and logs a traceback when its peer goes away; that error also reaches the driver as an
+# exception, which it reports on /diagnostics (safe state, reconnect)
+logging.getLogger("can.interfaces.socketcand").setLevel(logging.CRITICAL)
 
 VALVE_FAULT = 2  # ValveActual Status "fault" (config/rig.dbc)
 #: SocketCAN error-frame classes (linux/can/error.h)
@@ -53,6 +55,24 @@ CAN_ERR_CRTL_RX_PASSIVE, CAN_ERR_CRTL_TX_PASSIVE = 0x10, 0x20
 
 #: device -> the frame that proves it alive
 DEVICES = {"valve": "ValveActual", "pressure sensors": "Pressures", "position sensors": "Positions"}
+
+
+class _RxListener(can.Listener):
+    """The driver on python-can's Notifier thread. A receive error (the peer gone, the bus
+    down) ends the thread quietly: the node thread sees ``Notifier.exception`` at its next
+    tick, goes safe and reopens the bus, and nothing prints a traceback."""
+
+    def __init__(self, driver: CanDriverNode) -> None:
+        self.driver = driver
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.driver._on_frame(msg)
+
+    def on_error(self, exc: Exception) -> bool:
+        notifier = self.driver._notifier
+        if notifier is not None:
+            notifier._stopped = True  # no retry loop on a dead socket: the node reopens it
+        return True
 
 
 class CanDriverNode(Node):
@@ -154,6 +174,7 @@ class CanDriverNode(Node):
         self._lock = threading.RLock()  # Notifier thread vs node thread
         self._arm_wanted = bool(p["arm_on_start"])
         self.armed = False
+        self.was_armed = False
         self.arm_refused = ""
         self._pressures: tuple[float, float] | None = None
         self._was_open = False
@@ -180,7 +201,7 @@ class CanDriverNode(Node):
             return
         self._was_open = True
         if self.params["rx_thread"]:
-            self._notifier = can.Notifier(self.bus, [self._on_frame], timeout=0.1)
+            self._notifier = can.Notifier(self.bus, [_RxListener(self)], timeout=0.1)
 
     def _on_frame(self, frame: can.Message) -> None:
         """Notifier thread: handle a frame as it arrives (system clocks: the node's clock
@@ -215,7 +236,7 @@ class CanDriverNode(Node):
             return
         self.arm_refused = self._arm_blocker()
         if not self.arm_refused:
-            self.armed = True
+            self.armed = self.was_armed = True
             assert self.ctx is not None
             self.ctx.log("info", "armed: the valve follows the servo")
 
@@ -435,10 +456,14 @@ class CanDriverNode(Node):
         with self._lock:
             self.armed = False
             self._arm_wanted = False
-            if self.bus is not None and self.ctx is not None:
-                self._send_setpoint()
-                self._report(m.WARN, "stopped: valve disabled at its safe setpoint")
-                self.ctx.log("info", "stopped: valve disabled at its safe setpoint")
+            if self.ctx is not None:
+                if self.bus is not None:
+                    self._send_setpoint()
+                    why = "stopped: valve disabled at its safe setpoint"
+                else:
+                    why = "stopped without a bus: the valve's own setpoint watchdog holds it safe"
+                self._report(m.WARN, why)
+                self.ctx.log("info", why)
         if self._notifier is not None:
             self._notifier.stop()
             self._notifier = None
@@ -451,7 +476,7 @@ class CanDriverNode(Node):
             "rejected_frames": dict(self.codec.rejected),
             "dropped_commands": dict(self.guard.dropped),
             "valve_faults": self.valve_faults,
-            "armed": self.armed,
+            "armed": self.was_armed,
             "last_diagnostic": self._last_diag,
             "safe_cycles": self.guard.safe_cycles,
             **self._latency.summary_us("latency"),
