@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- Cyclone DDS for hydro rig: loopback only, unicast discovery, no multicast (DESIGN.md).
+<!-- Cyclone DDS for hydro rig: loopback only, unicast discovery, no multicast.
      Applied by hydro's DDS transport unless CYCLONEDDS_URI is already set. On the rig PC
      with ROS 2, point CYCLONEDDS_URI at a copy that names the rig's interface instead. -->
 <CycloneDDS xmlns="https://cdds.io/config">

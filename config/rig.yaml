@@ -16,7 +16,7 @@
     rod_pipe_volume_m3: 5.9e-5     # [T2] V-min
     cap_bulk_modulus_pa: 1.4e+8     # [T2] b+ (effective, rubber hose)
     rod_bulk_modulus_pa: 1.2e+8     # [T2] b-
-    cap_flow_gain: 2.8e-4          # [T2] Cc+, used as m^2/(s sqrt(Pa)) (NOTES.md sec. 1)
+    cap_flow_gain: 2.8e-4          # [T2] Cc+, used as m^2/(s sqrt(Pa)) (docs/theory.md sec. 1)
     rod_flow_gain: 2.7e-4          # [T2] Cc-
     supply_pressure_pa: 7.0e+6      # [T2] P
     flow_gain_reading: eq3         # [assumed] Cc+ on the supply edges, Cc- on the tank edges,
@@ -131,7 +131,7 @@ recorder:
   ros__parameters:
     bag_path: ""                   # set per run (hydro sets it to OUT/bag)
     split_period_s: 1.0            # [assumed] one MCAP file a second: a kill loses at most 1 s
-    chunk_size_bytes: 65536        # [assumed] small chunks (DESIGN.md, "Bags")
+    chunk_size_bytes: 65536        # [assumed] small chunks
 
 can_driver:
   ros__parameters:

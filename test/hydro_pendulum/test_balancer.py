@@ -61,7 +61,7 @@ def test_lqr_closed_loop_is_stable(setup):
 
 
 def test_paper_law_alone_cannot_stabilise_the_chain(setup):
-    """NOTES.md sec. 9: F^d = K theta (+ K' theta_dot) leaves an unstable mode."""
+    """docs/theory.md sec. 8: F^d = K theta (+ K' theta_dot) leaves an unstable mode."""
     v = setup.values["balancer"]
     a, b = linearized_chain(ChainParams.from_values(v), setup.nominal)
     worst = []

@@ -1,6 +1,6 @@
 """The nominal cylinder model, eqs. (1)-(7), as plain functions of typed parameters.
 
-Conventions (NOTES.md sec. 1-2): piston displacement ``s_m`` from mid-stroke, cap pressure
+Conventions (docs/theory.md sec. 1-2): piston displacement ``s_m`` from mid-stroke, cap pressure
 ``p_cap_pa`` (p+), rod pressure ``p_rod_pa`` (p-), spool displacement ``u_m`` (the input),
 driving force ``F = A+ p+ - A- p-`` [N].
 """
@@ -49,7 +49,7 @@ def orifice_gains(
 
     ``direction > 0`` connects supply to cap and rod to tank, ``< 0`` the reverse, ``0``
     gives zero. Pressure drops below ``guard_pa`` are raised to it, so the gains stay
-    positive when a pressure reaches ``P`` or 0 (the guard of NOTES.md sec. 2).
+    positive when a pressure reaches ``P`` or 0 (the guard of docs/theory.md sec. 2).
     """
     if direction == 0.0:
         return 0.0, 0.0
@@ -87,7 +87,7 @@ def stiffness(p: NominalParams, s_m: float) -> float:
 
 
 def casimir_potential(p: NominalParams, s_m: float) -> float:
-    """``K(s)`` with ``K' = k`` and ``K(0) = 0`` [N], closed form of NOTES.md sec. 2."""
+    """``K(s)`` with ``K' = k`` and ``K(0) = 0`` [N], closed form of docs/theory.md sec. 2."""
     vc, vr = volumes(p, s_m)
     vc0, vr0 = volumes(p, 0.0)
     return p.cap_bulk_modulus_pa * p.cap_area_m2 * math.log(

@@ -33,7 +33,7 @@ NOMINAL_SPECS: tuple[ParamSpec, ...] = (
         "str",
         "",
         "which edges Cc+/Cc- belong to: 'eq3' = supply/tank edges as eq. (3) is printed, "
-        "'table2' = cap/rod side as Table II labels them (NOTES.md sec. 1)",
+        "'table2' = cap/rod side as Table II labels them (docs/theory.md sec. 1)",
         choices=("eq3", "table2"),
     ),
     ParamSpec("u1_s", "float", "s", f"uncertainty factor time constant u1 ({_T2})", 1e-6, 10.0),

@@ -1,7 +1,7 @@
 """Declared parameters: name, type, unit, allowed range and meaning, and their validation.
 
 Every node declares the parameters it reads as :class:`ParamSpec` objects; a parameter file
-is checked against those declarations before anything starts (DESIGN.md, "Configuration").
+is checked against those declarations before anything starts.
 """
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
-"""Balancer laws for the inverted pendulum (Sec. IV and NOTES.md sec. 9).
+"""Balancer laws for the inverted pendulum (Sec. IV and docs/theory.md sec. 8).
 
 * ``paper``:    ``F^d = K_theta * theta`` with theta in degrees (the paper's law)
 * ``paper_pd``: ``F^d = K_theta * theta + K_theta_dot * theta_dot`` (degrees, deg/s): the
   smallest extension, a damping term on the pendulum
 * ``lqr``:      state feedback on ``(phi, theta, phi_dot, theta_dot, F)`` from LQR on the
-  chain linearised at upright with the force servo as the inner loop (NOTES.md sec. 9). The
+  chain linearised at upright with the force servo as the inner loop (docs/theory.md sec. 8). The
   inner loop is the proposed servo's design intent, ``C_f -> C_f^d`` through
   ``1/(Tr s + 1)``, which in force terms reads ``dF/dt = (F^d - F)/Tr - k(0) ds/dt``: the
   servo lags the ``K(s)`` part of its reference, so a moving piston costs force.

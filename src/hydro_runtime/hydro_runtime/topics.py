@@ -25,7 +25,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Qos:
-    """ROS 2 QoS, mapped one to one onto DDS (DESIGN.md)."""
+    """ROS 2 QoS, mapped one to one onto DDS (docs/ros2.md)."""
 
     reliable: bool = True
     depth: int = 50

@@ -1,7 +1,7 @@
 """The 2DOF force-servo design of Sec. III: coprime factors, Bezout, free parameters Q, R.
 
 Transfer functions are :class:`Tf` objects (numerator/denominator polynomials in ``s``,
-descending powers). Everything follows NOTES.md sec. 3-5:
+descending powers). Everything follows docs/theory.md sec. 3-5:
 
 * eq. (9):  ``Np = (u1 u2 u3 s + u3)/(s+alpha)^2``, ``Dp = (u1 s^2 + s)/(s+alpha)^2``
 * eq. (11): ``Ns = alpha^2/u3``, ``Ds = 1/u1`` solve ``Np Ns + Dp Ds = 1`` (eq. 12)

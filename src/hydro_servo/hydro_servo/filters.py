@@ -1,6 +1,6 @@
 """Discretisation at the node rate and a direct-form-II-transposed filter to run it.
 
-Method (NOTES.md sec. 6): the bilinear map with frequency prewarping. Of the maps tried
+Method (docs/theory.md sec. 6): the bilinear map with frequency prewarping. Of the maps tried
 (ZOH, FOH, Tustin, prewarped Tustin, step-invariant model matching), prewarped Tustin is
 the one that keeps both the frequency response of ``F_F`` within 2 % of the continuous one
 up to 100 Hz and the sampled closed loop on the nominal plant within 1 % of

@@ -1,4 +1,4 @@
-"""The two force servos in Casimir coordinates (NOTES.md sec. 5), ending in ``u = v/g_f``.
+"""The two force servos in Casimir coordinates (docs/theory.md sec. 5), ending in ``u = v/g_f``.
 
 Both act on ``r = F^d + K(s)`` and ``y = C_f = K(s) + F`` (eq. 5):
 

@@ -18,7 +18,7 @@ from .runs import run_pendulum, run_step
 
 __all__ = ["PAPER", "ResultsReport", "delay_margin", "k_theta_sweep", "run_results"]
 
-# what the paper reports (experiment, Sec. IV-B; NOTES.md sec. 7)
+# what the paper reports (experiment, Sec. IV-B)
 PAPER: dict[str, dict[str, Any]] = {
     "step/proposed": {"steady_state_error_n": 28.0, "steady_state_error_rel": 0.056},
     "step/conventional": {"steady_state_error_n": 230.0, "steady_state_error_rel": 0.46},
