@@ -1,4 +1,4 @@
-"""The 2DOF design of Sec. III: coprime factors, Bezout, the paper's Q and R (docs/theory.md sec. 3-5)."""
+"""The 2DOF design of Sec. III: coprime factors, Bezout, Q and R (docs/theory.md sec. 3-5)."""
 
 from __future__ import annotations
 

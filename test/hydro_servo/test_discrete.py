@@ -1,4 +1,4 @@
-"""Discretisation at 1 kHz: frequency response and the sampled closed loop (docs/theory.md sec. 6)."""
+"""Discretisation at 1 kHz: frequency response, sampled closed loop (docs/theory.md sec. 6)."""
 
 from __future__ import annotations
 
