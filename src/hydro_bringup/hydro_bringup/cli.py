@@ -480,6 +480,10 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
             "wait_for_driver_s": 60.0,
         }
         ov = _merge(ov, {"rig_emulator": emulator})
+        console.print(
+            f"CAN bus: socketcand on 127.0.0.1:{port}; watch it with\n  cantools monitor "
+            f"config/rig.dbc -i socketcand -c vcan0 --bus-kwargs host=127.0.0.1 port={port}"
+        )
         graph.insert(0, EMULATOR)  # it serves the bus; its clock starts with the driver
         clock = EMULATOR[0]
     else:
