@@ -17,12 +17,11 @@ from rich.table import Table
 
 from hydro_model import ParamError
 from hydro_pendulum.balancer import BALANCER_LAWS
-from hydro_runtime.params_file import parse_value
 from hydro_servo.servo import SERVO_KINDS
 
 from .commands import faults
 from .experiments.identify import IdentSettings
-from .setups import load_setup
+from .setups import load_setup, parse_set_args
 from .ui import console
 from .ui import progress as _progress
 
@@ -30,14 +29,7 @@ __all__ = ["main"]
 
 
 def _overrides(items: Sequence[str]) -> dict[str, dict[str, Any]]:
-    out: dict[str, dict[str, Any]] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        node, dot, name = key.partition(".")
-        if not sep or not dot:
-            raise ParamError(f"--set expects NODE.KEY=VALUE, got {item!r}")
-        out.setdefault(node, {})[name] = parse_value(raw)
-    return out
+    return parse_set_args(items)
 
 
 def _add_setup_args(p: argparse.ArgumentParser) -> None:

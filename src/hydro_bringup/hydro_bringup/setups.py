@@ -23,6 +23,7 @@ __all__ = [
     "default_params_file",
     "load_setup",
     "params_paths",
+    "parse_set_args",
 ]
 
 #: every node class of the installed packages (their ``hydro.nodes`` entry points)
@@ -106,3 +107,17 @@ def load_setup(
         for name, cls in NODE_CLASSES.items()
     }
     return Setup(tuple(paths), values)
+
+
+def parse_set_args(items: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """``--set NODE.KEY=VALUE`` arguments -> ``{node: {key: value}}`` (YAML values)."""
+    from hydro_runtime.params_file import parse_value
+
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        node, dot, name = key.partition(".")
+        if not sep or not dot:
+            raise ParamError(f"--set expects NODE.KEY=VALUE, got {item!r}")
+        out.setdefault(node, {})[name] = parse_value(raw)
+    return out

@@ -28,6 +28,7 @@ def _fmt(x: Any) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ..experiments.faults import run_campaign
+    from ..setups import parse_set_args
 
     out = Path(args.out)
     if out.exists():
@@ -43,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
         def tick(i: int, n: int, name: str) -> None:
             prog.update(task, total=n, completed=i, description=name)
 
-        rows = run_campaign(out, args.only, args.params, tick)
+        rows = run_campaign(out, args.only, args.params, tick, parse_set_args(args.set))
     if args.json:
         print(json.dumps([asdict(r) for r in rows], indent=2))
     else:

@@ -368,8 +368,10 @@ def _faults() -> list[Fault]:
 FAULTS = _faults()
 
 
-def _build(kind: str, out: Path, params: Any) -> _Run:
-    ov = pendulum_overrides("proposed", -16.0, None)
+def _build(
+    kind: str, out: Path, params: Any, overrides: Mapping[str, Mapping[str, Any]] | None
+) -> _Run:
+    ov = _merge(pendulum_overrides("proposed", -16.0, None), overrides or {})
     bag = out / "bag"
     rec = {"bag_path": str(bag), "split_period_s": 0.5}
     valve_side: tuple[str, ...] = ("plant_sim",)
@@ -378,7 +380,7 @@ def _build(kind: str, out: Path, params: Any) -> _Run:
         ov = _merge(
             ov,
             {
-                "rig_emulator": {**bus, **ov["plant_sim"]},
+                "rig_emulator": {**bus, **ov.get("plant_sim", {})},
                 "can_driver": {
                     **bus,
                     "stamp_source": "receive",
@@ -430,10 +432,15 @@ def _record_applied(run: _Run, kind: str) -> None:
         _wrap(codec, "encode_setpoint", make_enc)
 
 
-def run_fault(fault: Fault, out: Path, params: Any = None) -> FaultRow:
+def run_fault(
+    fault: Fault,
+    out: Path,
+    params: Any = None,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+) -> FaultRow:
     """Inject ``fault`` into a balancing graph; see the module docstring."""
     out.mkdir(parents=True, exist_ok=True)
-    run = _build(fault.graph, out, params)
+    run = _build(fault.graph, out, params, overrides)
     t_f = round(FAULT_AT_S * 1e3) * MS
     t_end = t_f + round(HOLD_S * 1e3) * MS
     t_reset = t_end + round(RESET_AFTER_S * 1e3) * MS
@@ -541,6 +548,7 @@ def run_campaign(
     only: str | None = None,
     params: Any = None,
     progress: Callable[[int, int, str], None] | None = None,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> list[FaultRow]:
     """Every fault (or those whose name contains ``only``); writes ``OUT/faults.json``."""
     faults = [f for f in FAULTS if only is None or only.lower() in f.name.lower()]
@@ -551,7 +559,7 @@ def run_campaign(
         if progress is not None:
             progress(i, len(faults), fault.name)
         slug = "".join(c if c.isalnum() else "_" for c in fault.name.lower()).strip("_")
-        rows.append(run_fault(fault, out / slug, params))
+        rows.append(run_fault(fault, out / slug, params, overrides))
     if progress is not None:
         progress(len(faults), len(faults), "done")
     (out / "faults.json").write_text(json.dumps([asdict(r) for r in rows], indent=2) + "\n")
