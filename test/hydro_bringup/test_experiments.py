@@ -8,7 +8,6 @@ import math
 import pytest
 from rosbags.rosbag2 import Reader
 
-from hydro_bringup.analysis import summarize
 from hydro_bringup.cli import main
 from hydro_bringup.experiments.runs import run_pendulum, run_step
 from hydro_runtime import topics as T
@@ -90,14 +89,14 @@ def test_bag_holds_every_control_sample(runs):
 
 @pytest.mark.parametrize("key", [("pendulum", "proposed"), ("step", "conventional")])
 def test_analyze_reproduces_the_run_summary(runs, key, tmp_path, capsys):
+    """From the bag alone, every key of the run's summary.json, the nodes' own counters
+    (latency, safe cycles, servo skips ...) included: they reach the bag as statistics."""
     r = runs[key]
     assert main(["analyze", str(r.bag), "--out", str(tmp_path), "--json"]) == 0
     again = json.loads(capsys.readouterr().out)
-    node_keys = set(r.summary) - set(summarize(r.bag))
-    for k, v in r.summary.items():
-        if k in WALL_CLOCK_KEYS or k in node_keys:
-            continue
-        assert again[k] == v, k
+    run = json.loads((r.out / "summary.json").read_text())
+    assert {"safe_cycles", "servo_commands", "latency_p50_us", "plant_ticks"} <= set(run)
+    assert {k: again.get(k) for k in run} == run
     assert math.isclose(again["realtime_factor"], r.summary["realtime_factor"])
 
 

@@ -249,8 +249,9 @@ def test_launch_sigterm_stops_all_and_finalises_the_bag(tmp_path):
         time.sleep(0.1)
     time.sleep(2.0)
     proc.send_signal(signal.SIGTERM)
-    stdout, _ = proc.communicate(timeout=60)
-    assert proc.returncode == 0
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130  # interrupted, and it says so
+    assert "interrupted" in " ".join(stderr.split())
     summary = json.loads(stdout)
     assert "interrupted" in summary["exit_message"]
     children = [
@@ -260,3 +261,16 @@ def test_launch_sigterm_stops_all_and_finalises_the_bag(tmp_path):
     from hydro_runtime.bag import read_bag
 
     assert sum(1 for _ in read_bag(out / "bag", ["/rig/joint_states"])) > 1000
+    # the bag alone gives back every key of the run's summary: the nodes' statistics are in
+    # it, the live run's figures (CPU, timing) in its metadata
+    again = subprocess.run(
+        [str(BIN / "hydro"), "analyze", str(out / "bag"), "--out", str(tmp_path / "a"), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert again.returncode == 0, again.stderr
+    re_summary = json.loads(again.stdout.strip().splitlines()[-1])
+    run = json.loads((out / "summary.json").read_text())
+    assert {"safe_cycles", "servo_commands", "cpu_percent", "latency_p99_us"} <= set(run)
+    assert {k: re_summary.get(k) for k in run} == run

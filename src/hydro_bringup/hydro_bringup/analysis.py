@@ -66,6 +66,24 @@ def node_parameters(
     return out
 
 
+STATS_SUFFIX = ": statistics"
+
+
+def node_stats(bag: str | Path) -> dict[str, dict[str, Any]]:
+    """What each node counted, from its "NAME: statistics" status on ``/diagnostics``
+    (published once, at the end of the run)."""
+    import json
+
+    out: dict[str, dict[str, Any]] = {}
+    for rec in read_bag(bag, [T.DIAGNOSTICS.name], []):
+        for st in rec.msg.status:
+            if st.name.endswith(STATS_SUFFIX):
+                out[st.name[: -len(STATS_SUFFIX)]] = {
+                    kv.key: json.loads(kv.value) for kv in st.values
+                }
+    return out
+
+
 def _custom_from_parameters(params: dict[str, dict[str, Any]]) -> dict[str, str]:
     """The run settings ``hydro analyze`` needs, from the recorded parameters (bags written
     by ``ros2 launch`` carry no ``custom_data``)."""
@@ -215,9 +233,14 @@ def pendulum_metrics(r: RunSeries) -> dict[str, Any]:
 
 
 def summarize(
-    bag: str | Path, realtime_factor: float | None = None, series: RunSeries | None = None
+    bag: str | Path,
+    realtime_factor: float | None = None,
+    series: RunSeries | None = None,
+    with_stats: bool = True,
 ) -> dict[str, Any]:
-    """The run summary from the bag alone (``realtime_factor`` from the run, if given)."""
+    """The run summary from the bag alone (``realtime_factor`` from the run, if given): the
+    figures computed from the messages, then what the nodes counted (their statistics in the
+    bag) and the live run's figures kept in its metadata."""
     r = series if series is not None else load_series(bag)
     c = r.custom
     duration = float(r.t_s[-1] - r.t_s[0])
@@ -245,4 +268,12 @@ def summarize(
         out.update(step_metrics(r))
     elif out["experiment"] == "pendulum":
         out.update(pendulum_metrics(r))
+    if with_stats:
+        import json
+
+        for node, stats in node_stats(bag).items():
+            if node != "recorder":
+                out.update({k: v for k, v in stats.items() if k != "loop"})
+        if "launch_summary" in c:  # figures of the live run (CPU, timing), kept at its end
+            out.update(json.loads(c["launch_summary"]))
     return out

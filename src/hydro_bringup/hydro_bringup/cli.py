@@ -376,6 +376,11 @@ def _report_launch(
     problems = _launch_problems(res, summary)
     summary["problems"] = problems
     (res.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if (res.bag / "metadata.yaml").is_file():  # the live run's figures, for `hydro analyze`
+        from .experiments.runs import set_custom
+
+        live = {k: summary[k] for k in _LAUNCH_KEYS if k in summary}
+        set_custom(res.bag, {"launch_summary": json.dumps(live)})
     if args.json:
         print(json.dumps(summary))
     else:
@@ -401,6 +406,23 @@ def _report_launch(
     if res.exit_code:
         return int(res.exit_code)
     return 1 if problems else 0
+
+
+#: what only the live run knows (timing, CPU, memory, how it ended), kept in the bag's metadata
+_LAUNCH_KEYS = (
+    "latency_p50_us",
+    "latency_p99_us",
+    "latency_max_us",
+    "late_fraction",
+    "period_jitter_p99_us",
+    "cpu_percent",
+    "rss_mb",
+    "plant_ticks",
+    "expected_samples",
+    "exit_message",
+    "realtime_factor",
+    "problems",
+)
 
 
 def _launch_problems(res: Any, summary: dict[str, Any]) -> list[str]:

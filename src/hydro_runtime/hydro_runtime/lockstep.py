@@ -107,6 +107,9 @@ class LockstepGraph:
         return sim_s / self.wall_s if self.wall_s > 0 else float("inf")
 
     def shutdown(self) -> None:
-        """Shut every node down (recorder closes its bag)."""
+        """Every node publishes its statistics, then shuts down (the recorder, last, closes
+        its bag with them)."""
+        for node in self.nodes:
+            node.publish_stats()
         for node in self.nodes:
             node.shutdown()

@@ -93,6 +93,23 @@ class Node(ABC):
     def tick(self) -> None:
         """The periodic update, every ``period_ns``."""
 
+    def publish_stats(self, extra: Mapping[str, Any] | None = None) -> None:
+        """Publish :meth:`summary` (and the transport's ``extra`` figures) once, as a
+        ``/diagnostics`` status "NAME: statistics" with JSON values, so the bag holds what
+        each node counted. Transports call it before :meth:`shutdown`."""
+        import json
+
+        from .messages import diagnostic_array
+        from .topics import DIAGNOSTICS
+
+        if self.ctx is None:
+            return
+        values = {k: json.dumps(v) for k, v in self.summary().items()}
+        if extra:
+            values["loop"] = json.dumps(dict(extra))  # the transport's tick-loop figures
+        msg = diagnostic_array(self.ctx.now_ns(), [(0, f"{self.NAME}: statistics", "", values)])
+        self.ctx.publisher(DIAGNOSTICS).publish(msg)
+
     def shutdown(self) -> None:  # noqa: B027 - an optional hook
         """Release resources (files, buses); called once when the transport stops."""
 

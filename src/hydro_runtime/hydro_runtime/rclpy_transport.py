@@ -215,6 +215,11 @@ def run_rclpy(cls: type[Node], ros_args: RosArgs, argv: Sequence[str]) -> int:
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
+        try:
+            node.publish_stats(stats.summary())
+            executor.spin_once(timeout_sec=0.05)  # reliable delivery to the recorder
+        except Exception as exc:
+            print(f"{name}: statistics not published: {exc}", file=sys.stderr)
         executor.shutdown(timeout_sec=0.5)
         _finish(ros, node, rclpy)
         write_stats(cls.NAME, stats.summary(), node)

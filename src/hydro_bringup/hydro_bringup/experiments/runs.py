@@ -25,7 +25,14 @@ from ..analysis import load_series, summarize
 from ..plots import run_figures
 from ..setups import NODE_CLASSES, Setup, load_setup
 
-__all__ = ["ExperimentResult", "pendulum_overrides", "run_metadata", "run_pendulum", "run_step"]
+__all__ = [
+    "ExperimentResult",
+    "pendulum_overrides",
+    "run_metadata",
+    "run_pendulum",
+    "run_step",
+    "set_custom",
+]
 
 CONTROL_START_S = 0.1  # the paper: control starts at t = 0.1 s
 
@@ -77,7 +84,7 @@ def pendulum_overrides(servo: str, theta0_deg: float, law: str | None) -> dict[s
     return base
 
 
-def _set_custom(bag: Path, values: Mapping[str, str]) -> None:
+def set_custom(bag: Path, values: Mapping[str, str]) -> None:
     """Add entries to a finished bag's ``custom_data`` (run figures known only at the end)."""
     import yaml
 
@@ -124,11 +131,9 @@ def _run(
         graph.shutdown()
         rtf = graph.ticks * graph.tick_ns / 1e9 / (time.perf_counter() - t0)
         if recorder.writer is not None:
-            _set_custom(bag, {"realtime_factor": repr(rtf)})
+            set_custom(bag, {"realtime_factor": repr(rtf)})
     series = load_series(bag)
-    summary = summarize(bag, rtf, series)
-    for node in nodes:
-        summary.update(node.summary())
+    summary = summarize(bag, rtf, series)  # the nodes' own figures come from the bag too
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     figures = run_figures(series, out)
     return ExperimentResult(out, bag, summary, figures)

@@ -299,4 +299,9 @@ class DdsTransport:
                         time.sleep((wait - 30_000) / 1e9)
                 self._drain()
         finally:
-            self.node.shutdown()
+            try:
+                self.node.publish_stats(self.stats.summary())
+                self._drain()
+                time.sleep(0.05)  # reliable delivery to the recorder before the writer goes
+            finally:
+                self.node.shutdown()
