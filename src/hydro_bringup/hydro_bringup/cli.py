@@ -442,7 +442,7 @@ def _launch_problems(res: Any, summary: dict[str, Any]) -> list[str]:
     drv = stats.get("can_driver")
     if drv is not None:
         if not drv.get("samples"):
-            why = drv.get("last_diagnostic") or _last_diag(res.bag, "can_driver")
+            why = drv.get("last_problem") or _last_diag(res.bag, "can_driver")
             out.append(f"no samples from the CAN bus: {why}")
         elif not drv.get("armed"):
             out.append("the valve was never armed (`hydro arm`, or --arm)")

@@ -167,6 +167,7 @@ class CanDriverNode(Node):
             "reconnects": 0,
         }
         self._last_diag = ""
+        self._last_problem = ""  # the last error reported on /diagnostics
         self._notifier: can.Notifier | None = None
         self._latency = Histogram()  # sample stamp -> command arrival [ns]
         self._awaiting: int | None = None  # stamp of the sample whose command is due
@@ -435,6 +436,8 @@ class CanDriverNode(Node):
         if why == self._last_diag:
             return
         self._last_diag = why
+        if level == m.ERROR:
+            self._last_problem = why
         rejected = {k: str(v) for k, v in self.codec.rejected.items()}
         self._pub_diag.publish(
             m.diagnostic_array(
@@ -477,7 +480,7 @@ class CanDriverNode(Node):
             "dropped_commands": dict(self.guard.dropped),
             "valve_faults": self.valve_faults,
             "armed": self.was_armed,
-            "last_diagnostic": self._last_diag,
+            "last_problem": self._last_problem,
             "safe_cycles": self.guard.safe_cycles,
             **self._latency.summary_us("latency"),
             "late_fraction": self.late / max(1, self.stats["samples"] - 1),

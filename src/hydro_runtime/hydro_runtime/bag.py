@@ -257,6 +257,8 @@ def _writer_main(conn: Any, args: tuple[Any, ...]) -> None:
             if isinstance(item, list):
                 for topic, t_ns, data in item:
                     writer.write(topic, t_ns, data)
+            elif item == "sync":  # the parent waits until everything sent is written
+                conn.send("synced")
             else:
                 writer.custom_data.update(item)
                 break
@@ -335,6 +337,18 @@ class BackgroundBagWriter:
     def counts(self) -> dict[str, int]:
         """Messages written per topic."""
         return dict(self._counts)
+
+    def sync(self, timeout_s: float = 30.0) -> None:
+        """Return once the child has written everything given so far (faster-than-real-time
+        runs can otherwise hold a backlog in the pipe)."""
+        if self.failed or self.closed:
+            return
+        if self._buf:
+            self._conn.send(self._buf)
+            self._buf = []
+        self._conn.send("sync")
+        if not self._conn.poll(timeout_s) or self._conn.recv() != "synced":
+            raise RuntimeError(f"bag writer for {self.directory} did not catch up")
 
     def close(self) -> None:
         """Send what is left, finish the bag in the child and wait for it."""

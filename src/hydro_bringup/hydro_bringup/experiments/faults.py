@@ -271,6 +271,11 @@ def _emcy(run: _Run) -> Callable[[], None]:
 
 
 def _kill_recorder(run: _Run) -> Callable[[], None]:
+    # lockstep runs ~15x faster than real time; at 1 kHz the writer keeps up, so let it catch
+    # up first: the loss measured is that of a crash of a recorder that kept pace
+    sync = getattr(run.recorder.writer, "sync", None)
+    if sync is not None:
+        sync()
     pid = getattr(run.recorder.writer, "pid", None)
     run.published_at_kill = Counter(run.published)
     if pid:
