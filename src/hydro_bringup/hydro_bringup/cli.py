@@ -258,7 +258,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     _say_damaged(series.damaged)
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    figures = run_figures(series, out)
+    figures = run_figures(series, out, summary)
     if args.json:
         print(json.dumps(summary))
     else:

@@ -51,77 +51,162 @@ def bode_fit(
 
 
 def _finish(fig: Any, axes: Any, path: Path, title: str) -> Path:
-    """Grid, title, layout; write the PNG and free the figure."""
+    """Grid, legends outside the data (right), title, layout; write the PNG."""
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    axes[0].set_title(title)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
-def _fig_time(series: object, path: Path, title: str) -> Path:
+def _wrap_deg(rad: np.ndarray) -> np.ndarray:
+    """Angles in (-180, 180] deg (a pendulum that fell does not unwrap to -300 deg)."""
+    return np.degrees(np.angle(np.exp(1j * np.asarray(rad))))
+
+
+def _robust_limits(*arrays: np.ndarray, pad: float = 0.15) -> tuple[float, float] | None:
+    """y-limits from the 1st-99th percentiles of the data (a saturated outlier does not
+    flatten the range that matters)."""
+    data = np.concatenate([a[np.isfinite(a)] for a in arrays if a.size])
+    if data.size == 0:
+        return None
+    lo, hi = np.percentile(data, [1, 99])
+    span = max(hi - lo, 1e-9)
+    return float(lo - pad * span), float(hi + pad * span)
+
+
+def _events(axes: Any, events: dict[str, float | None]) -> None:
+    """Vertical markers on every panel, labelled on the first."""
+    styles = {"control start": ("k", ":"), "settled": ("g", "--"), "gave up": ("r", "-")}
+    for name, t in events.items():
+        if t is None:
+            continue
+        color, ls = styles.get(name, ("0.4", ":"))
+        for i, ax in enumerate(axes):
+            ax.axvline(t, color=color, ls=ls, lw=1.0, label=name if i == 0 else None)
+
+
+def _fig_time(series: Any, path: Path, title: str, summary: dict[str, Any]) -> Path:
     s = series
-    fig, axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
-    axes[0].plot(s.cmd_t_s, s.cmd_m * 1e3, lw=0.8, label="command u")
-    axes[0].plot(s.t_s, s.spool_m * 1e3, lw=0.8, label="spool (measured)")
-    axes[0].set_ylabel("spool [mm]")
-    axes[0].legend(loc="upper right")
-    axes[1].plot(s.t_s, s.force_n, lw=0.8, label="F = A+ p+ - A- p-")
-    axes[1].plot(s.ref_t_s, s.ref_n, "--", lw=0.8, label="F^d")
-    axes[1].set_ylabel("force [N]")
-    axes[1].legend(loc="upper right")
-    axes[2].plot(s.t_s, np.degrees(s.pendulum_rad), lw=0.8, label="pendulum theta")
-    axes[2].plot(s.t_s, np.degrees(s.joint_rad), lw=0.8, label="joint phi")
-    axes[2].set_ylabel("angle [deg]")
-    axes[2].set_xlabel("time [s]")
-    axes[2].legend(loc="upper right")
+    c = s.custom
+    t0 = float(c.get("control_start_s", "0") or 0)
+    limit_deg = float(c.get("angle_limit_deg", "nan"))
+    theta = _wrap_deg(s.pendulum_rad)
+    beyond = np.flatnonzero(np.abs(theta) > limit_deg) if np.isfinite(limit_deg) else []
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9.5), sharex=True)
+    ax = axes[0]
+    ax.plot(s.t_s, s.spool_m * 1e3, lw=2.0, color="0.75", label="spool (measured)")
+    ax.plot(s.cmd_t_s, s.cmd_m * 1e3, lw=0.7, color="C0", label="command u")
+    travel = float(np.nanmax(np.abs(s.cmd_m))) * 1e3 if s.cmd_m.size else 0.0
+    ax.set_ylabel("spool [mm]")
+    ax.set_title(f"largest command {travel:.3g} mm", fontsize=8, loc="right")
+    ax = axes[1]
+    ax.plot(s.t_s, s.force_n, lw=0.8, label="F = A+ p+ - A- p-")
+    ax.plot(s.ref_t_s, s.ref_n, "--", lw=0.8, label="F^d (balancer)")
+    after = s.t_s >= t0
+    lim = _robust_limits(s.force_n[after], s.ref_n[s.ref_t_s >= t0] if s.ref_n.size else s.ref_n)
+    if lim is not None:
+        ax.set_ylim(*lim)
+    ax.set_ylabel("force [N]")
+    ax = axes[2]
+    ax.plot(s.t_s, s.cap_pa / 1e6, lw=0.8, label="p+ (cap)")
+    ax.plot(s.t_s, s.rod_pa / 1e6, lw=0.8, label="p- (rod)")
+    ax.set_ylabel("pressure [MPa]")
+    ax = axes[3]
+    ax.plot(s.t_s, theta, lw=0.8, label="pendulum theta")
+    ax.plot(s.t_s, np.degrees(s.joint_rad), lw=0.8, label="joint phi")
+    if np.isfinite(limit_deg):
+        for sign in (1, -1):
+            ax.axhline(sign * limit_deg, color="r", lw=0.6, ls=":", label=None)
+        ax.text(s.t_s[-1], limit_deg, " give-up limit", fontsize=7, color="r", va="bottom")
+    ax.set_ylabel("angle [deg]")
+    ax.set_xlabel("time [s]")
+    _events(
+        axes,
+        {
+            "control start": t0,
+            "settled": summary.get("settle_time_s"),
+            "gave up": float(s.t_s[beyond[0]]) if len(beyond) else None,
+        },
+    )
     return _finish(fig, axes, path, title)
 
 
-def _fig_step(series: object, path: Path, title: str) -> Path:
+def _fig_step(series: Any, path: Path, title: str, summary: dict[str, Any]) -> Path:
     s = series
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
-    axes[0].plot(s.cmd_t_s, s.cmd_m * 1e3, lw=0.8)
-    axes[0].set_ylabel("spool command u [mm]")
-    axes[1].plot(s.t_s, s.force_n, lw=0.8, label="F")
-    axes[1].plot(s.ref_t_s, s.ref_n, "--", lw=0.8, label="F^d")
-    axes[1].set_ylabel("force [N]")
-    axes[1].set_xlabel("time [s]")
-    axes[1].legend()
+    c = s.custom
+    t_step = float(c.get("step_time_s", c.get("control_start_s", "0")) or 0)
+    f_ref = float(c.get("force_ref_n", "nan"))
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8))
+    ax = axes[0]
+    ax.plot(s.t_s, s.force_n, lw=0.8, label="F")
+    ax.plot(s.ref_t_s, s.ref_n, "--", lw=0.8, label="F^d")
+    ax.set_ylabel("force [N]")
+    ax.set_xlabel("time [s]")
+    ax.axvspan(t_step - 0.01, t_step + 0.1, color="0.92", zorder=-1, label="zoomed below")
+    ax = axes[1]
+    zoom = (s.t_s >= t_step - 0.01) & (s.t_s <= t_step + 0.1)
+    ax.plot((s.t_s[zoom] - t_step) * 1e3, s.force_n[zoom], ".-", ms=2, lw=0.8, label="F")
+    zr = (s.ref_t_s >= t_step - 0.01) & (s.ref_t_s <= t_step + 0.1)
+    ax.step((s.ref_t_s[zr] - t_step) * 1e3, s.ref_n[zr], "--", where="post", lw=0.8, label="F^d")
+    err = summary.get("steady_state_error_n")
+    over = summary.get("overshoot_rel")
+    if np.isfinite(f_ref):
+        ax.axhline(f_ref, color="0.5", lw=0.6)
+        note = []
+        if over is not None:
+            note.append(f"overshoot {100 * over:.0f} %")
+        if err is not None:
+            note.append(f"steady-state error {err:.3g} N (mean of the last 0.2 s)")
+        ax.set_title("; ".join(note), fontsize=8, loc="right")
+    ax.set_ylabel("force [N]")
+    ax.set_xlabel("time after the step [ms]")
+    ax = axes[2]
+    ax.plot(s.cmd_t_s, s.cmd_m * 1e3, lw=0.8, label="command u")
+    ax.set_ylabel("spool [mm]")
+    ax.set_xlabel("time [s]")
     return _finish(fig, axes, path, title)
 
 
-def _fig_phase(series: object, path: Path, title: str) -> Path:
+def _fig_phase(series: Any, path: Path, title: str) -> Path:
     s = series
-    sdot = s.rate(s.piston_m)
-    th = np.degrees(s.pendulum_rad)
-    thdot = s.rate(th)
-    fig = plt.figure(figsize=(6.5, 5.5))
-    ax = fig.add_subplot(projection="3d")
-    ax.plot(sdot, th, thdot, lw=0.8)
-    ax.scatter([sdot[0]], [th[0]], [thdot[0]], color="g", label="start")
-    ax.scatter([0], [0], [0], color="r", marker="x", label="origin")
-    ax.set_xlabel("piston velocity [m/s]")
-    ax.set_ylabel("theta [deg]")
-    ax.set_zlabel("theta rate [deg/s]")
-    ax.set_title(title)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    th = _wrap_deg(s.pendulum_rad)
+    thdot = s.rate(np.unwrap(s.pendulum_rad) * 180 / np.pi)
+    vel = s.rate(s.piston_m) * 1e3
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
+    ax = axes[0]
+    sc = ax.scatter(th, thdot, c=s.t_s, s=2, cmap="viridis")
+    ax.plot([th[0]], [thdot[0]], "go", label="start")
+    ax.plot([0], [0], "rx", label="upright, at rest")
+    ax.set_xlabel("pendulum angle theta [deg]")
+    ax.set_ylabel("theta rate [deg/s]")
+    fig.colorbar(sc, ax=ax, label="time [s]")
+    ax = axes[1]
+    ax.plot(s.t_s, vel, lw=0.8, label="piston velocity")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("piston velocity [mm/s]")
+    return _finish(fig, axes, path, title)
 
 
-def run_figures(series: object, out: Path) -> list[Path]:
-    """The figures of one run: time responses (Figs. 6/8) and, for the pendulum, Fig. 9."""
+def run_figures(series: Any, out: Path, summary: dict[str, Any] | None = None) -> list[Path]:
+    """The figures of one run: time responses (Figs. 6/8) and, for the pendulum, the phase
+    portrait of Fig. 9 in two dimensions. ``summary`` adds its markers (settle time ...)."""
     c = series.custom
-    label = f"{c.get('experiment', '')}, {c.get('servo', '')} servo"
+    summary = summary or {}
+    servo = f"{c.get('servo', '?')} servo"
     if c.get("experiment") == "step":
-        return [_fig_step(series, out / "step_response.png", f"force step ({label})")]
+        f_ref = c.get("force_ref_n", "?")
+        return [
+            _fig_step(
+                series, out / "step_response.png", f"Force step to {f_ref} N, {servo}", summary
+            )
+        ]
     law = c.get("balancer_law", "")
     return [
-        _fig_time(series, out / "time_response.png", f"pendulum ({label}, {law} balancer)"),
-        _fig_phase(series, out / "trajectory.png", f"(s_dot, theta, theta_dot), {label}"),
+        _fig_time(series, out / "time_response.png", f"Pendulum, {servo}, {law} balancer", summary),
+        _fig_phase(series, out / "trajectory.png", f"Pendulum trajectory, {servo}"),
     ]

@@ -135,7 +135,7 @@ def _run(
     series = load_series(bag)
     summary = summarize(bag, rtf, series)  # the nodes' own figures come from the bag too
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    figures = run_figures(series, out)
+    figures = run_figures(series, out, summary)
     return ExperimentResult(out, bag, summary, figures)
 
 
