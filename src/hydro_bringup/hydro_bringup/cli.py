@@ -275,7 +275,9 @@ def cmd_results(args: argparse.Namespace) -> int:
     _fresh_out(Path(args.out), args.overwrite)
     with console.status("running") as status:
         rep = run_results(Path(args.out), progress=lambda text: status.update(text))
-    print(rep.markdown)
+    from rich.markdown import Markdown
+
+    Console().print(Markdown(rep.markdown))  # rendered: tables, not raw markdown
     console.print(f"written: {Path(args.out) / 'results.md'} and the runs under {args.out}")
     return 0
 
@@ -286,7 +288,16 @@ def cmd_delay_margin(args: argparse.Namespace) -> int:
     out = Path(args.out)
     _fresh_out(out, args.overwrite)
     delays = tuple(range(args.max_delay + 1))
-    with console.status("running") as status:
+    total = len(delays) * len(args.servo)
+    with _progress(count=True) as prog:
+        task = prog.add_task("delay margin", total=total)
+
+        runs = {"n": 0}
+
+        def tick(text: str) -> None:
+            prog.update(task, description=text, completed=runs["n"])
+            runs["n"] += 1
+
         rows = delay_margin(
             out,
             delays,
@@ -294,13 +305,25 @@ def cmd_delay_margin(args: argparse.Namespace) -> int:
             _overrides(args.set),
             args.duration,
             args.params,
-            progress=lambda text: status.update(text),
+            progress=tick,
         )
     md = delay_markdown(rows)
     out.mkdir(parents=True, exist_ok=True)
     (out / "delay_margin.md").write_text(md)
     (out / "delay_margin.json").write_text(json.dumps(rows, indent=2) + "\n")
-    print(md)
+    table = Table(title="delay margin: F^d reaching the servo late (lockstep pendulum runs)")
+    for col in ("servo", "F^d late [samples]", "balanced", "settle [s]", "spool std [um]"):
+        table.add_column(col.replace("[", "\\["), justify="right")
+    for r in rows:
+        std = r["spool_command_std_m_second_half"]
+        table.add_row(
+            r["servo"],
+            str(r["delay_samples"]),
+            "yes" if r["balanced"] else "NO",
+            _fmt(r["settle_time_s"]),
+            _fmt(None if std is None else std * 1e6),
+        )
+    Console().print(table)
     console.print(f"written: {out / 'delay_margin.md'}")
     return 0
 
