@@ -376,12 +376,17 @@ def _report_launch(
     expected_nodes: list[str],
     timing_node: str = "plant_sim",
 ) -> int:
+    from .analysis import load_series
+    from .plots import run_figures
+
     summary: dict[str, Any] = {}
+    series = None
     if (res.bag / "metadata.yaml").is_file():
         try:
-            summary = summarize(res.bag)
+            series = load_series(res.bag)
+            summary = summarize(res.bag, series=series)
         except ValueError as exc:
-            console.print(f"[red]bag without samples: {exc}[/red]")
+            console.print(f"[red]bag without samples: {escape(str(exc))}[/red]")
     plant = res.stats.get(timing_node, {})
     for key in ("latency_p50_us", "latency_p99_us", "latency_max_us", "late_fraction"):
         summary[key] = plant.get(key)
@@ -399,6 +404,7 @@ def _report_launch(
     problems = _launch_problems(res, summary)
     summary["problems"] = problems
     (res.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    figures = run_figures(series, res.out, summary) if series is not None else []
     if (res.bag / "metadata.yaml").is_file():  # the live run's figures, for `hydro analyze`
         from .experiments.runs import set_custom
 
@@ -424,6 +430,8 @@ def _report_launch(
         console.print(
             f"bag: {res.bag}\nlogs: {res.out / 'logs'}\nsummary: {res.out / 'summary.json'}"
         )
+        for fig in figures:
+            console.print(f"figure: {fig}")
     for line in problems:
         console.print(f"[red]{escape(line)}[/red]")
     if res.exit_code:
