@@ -171,7 +171,12 @@ def _bench_launch(
             env=env,
         )
         steal1 = _steal_s()
-        s = json.loads(proc.stdout)
+        d.mkdir(parents=True, exist_ok=True)
+        (d / "console.err").write_text(proc.stderr)  # what hydro launch said, for a failed run
+        try:
+            s = json.loads(proc.stdout.strip().splitlines()[-1])
+        except (json.JSONDecodeError, IndexError):
+            s = {"error": f"hydro launch exited {proc.returncode}: {proc.stderr[-500:]}"}
         counts = s.get("message_counts", {})
         runs.append(
             {
@@ -187,6 +192,8 @@ def _bench_launch(
                 "rss_mb": s.get("rss_mb"),
                 "period_jitter_p99_us": s.get("period_jitter_p99_us"),
                 "steal_s": None if steal0 is None or steal1 is None else steal1 - steal0,
+                "error": s.get("error"),
+                "problems": s.get("problems"),
             }
         )
     return {"runs": runs, "balanced": sum(bool(r["balanced"]) for r in runs)}
@@ -244,16 +251,22 @@ def bench_transports(out: Path, repeats: int = 3, duration_s: float = 10.0) -> d
     return res
 
 
-def bench_soak(out: Path, duration_s: float = 1800.0) -> dict[str, Any]:
+def bench_soak(out: Path, duration_s: float = 1800.0, parallel: bool = False) -> dict[str, Any]:
     """Long runs: the DDS sim graph and the emulated rig for ``duration_s`` each; each
-    process's resident memory once the graph runs and at the end (bounded memory)."""
-    res: dict[str, Any] = {"duration_s": duration_s}
-    # a DDS domain of its own: a long run must not meet other graphs on the machine
-    env = dict(os.environ, ROS_DOMAIN_ID=str(SOAK_DOMAIN_ID))
-    for name, target in (("sim", ["sim"]), ("rig", ["rig", "--emulate"])):
+    process's resident memory once the graph runs and at the end (bounded memory).
+
+    ``parallel``: both graphs at once, each in a DDS domain of its own (half the wall time;
+    the timing figures then say little, the memory figures as much)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    graphs = (("sim", ["sim"]), ("rig", ["rig", "--emulate"]))
+
+    def one(i: int, name: str, target: list[str]) -> dict[str, Any]:
+        # a DDS domain of its own: a long run must not meet other graphs on the machine
+        env = dict(os.environ, ROS_DOMAIN_ID=str(SOAK_DOMAIN_ID + i))
         run = _bench_launch(out, target, f"soak_{name}", 1, duration_s, env)["runs"][0]
         rss = run.get("rss_mb") or {}
-        res[name] = {
+        return {
             "balanced": run["balanced"],
             "late_fraction": run["late_fraction"],
             "steal_s": run["steal_s"],
@@ -263,6 +276,12 @@ def bench_soak(out: Path, duration_s: float = 1800.0) -> dict[str, Any]:
                 for n, v in rss.items()
             },
         }
+
+    res: dict[str, Any] = {"duration_s": duration_s, "parallel": parallel}
+    with ThreadPoolExecutor(max_workers=2 if parallel else 1) as pool:
+        futures = {name: pool.submit(one, i, name, t) for i, (name, t) in enumerate(graphs)}
+        for name, fut in futures.items():
+            res[name] = fut.result()
     return res
 
 
@@ -276,6 +295,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--soak-s", type=float, default=1800.0, help="soak: duration of each long run [s]"
     )
+    parser.add_argument(
+        "--soak-parallel", action="store_true", help="soak: both graphs at once (own domains)"
+    )
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -286,7 +308,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "dds": bench_dds,
         "rig": bench_rig,
         "transports": bench_transports,
-        "soak": lambda o: bench_soak(o, args.soak_s),
+        "soak": lambda o: bench_soak(o, args.soak_s, args.soak_parallel),
     }
     for name, fn in benches.items():
         if args.only and args.only != name:
