@@ -1,0 +1,323 @@
+"""``hydro launch sim|rig``: every node its own process, the run's verdict and figures."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from hydro_pendulum.balancer import BALANCER_LAWS
+from hydro_servo.servo import SERVO_KINDS
+
+from ..setups import load_setup
+from ..ui import console
+from .common import _add_setup_args, _fmt, _overrides, _positive, print_summary
+
+__all__ = ["register"]
+
+
+def cmd_launch(args: argparse.Namespace) -> int:
+    from .analysis import summarize
+    from .experiments.runs import _merge, pendulum_overrides, run_metadata
+    from .launcher import SIM_GRAPH, launch
+
+    if args.target != "sim":
+        return cmd_launch_rig(args)
+    out = Path(args.out)
+    if args.overwrite and out.exists():
+        shutil.rmtree(out)
+    ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
+    ov = _merge(ov, _no_rt(args, SIM_GRAPH))
+    setup = load_setup(args.params, ov)
+    custom = run_metadata(
+        setup, "pendulum", {"theta0_deg": repr(args.theta0), "transport": args.transport}
+    )
+    res = launch(
+        out,
+        SIM_GRAPH,
+        args.duration,
+        ov,
+        custom,
+        args.params,
+        say=lambda text: console.print(text),
+        transport=_transports(args.transport),
+    )
+    return _report_launch(res, summarize, args, expected_nodes=[n for n, *_ in SIM_GRAPH])
+
+
+def _transports(choice: str) -> str | dict[str, str]:
+    """``--transport``: one for every node, or ``mixed``."""
+    if choice != "mixed":
+        return choice
+    return {"force_servo": "rclpy", "balancer": "rclpy"}
+
+
+def _no_rt(args: argparse.Namespace, graph: Sequence[tuple[str, str, str]]) -> dict[str, Any]:
+    """``--no-rt``: every node of the graph at rt_priority 0."""
+    return {name: {"rt_priority": 0} for name, *_ in graph} if args.no_rt else {}
+
+
+def _report_launch(
+    res: Any,
+    summarize: Any,
+    args: argparse.Namespace,
+    expected_nodes: list[str],
+    timing_node: str = "plant_sim",
+) -> int:
+    from .analysis import load_series
+    from .plots import run_figures
+
+    summary: dict[str, Any] = {}
+    series = None
+    if (res.bag / "metadata.yaml").is_file():
+        try:
+            series = load_series(res.bag)
+            summary = summarize(res.bag, series=series)
+        except ValueError as exc:
+            console.print(f"[red]bag without samples: {escape(str(exc))}[/red]")
+    plant = res.stats.get(timing_node, {})
+    for key in ("latency_p50_us", "latency_p99_us", "latency_max_us", "late_fraction"):
+        summary[key] = plant.get(key)
+    summary["period_jitter_p99_us"] = {
+        n: s.get("period_jitter_p99_us") for n, s in res.stats.items()
+    }
+    summary["cpu_percent"] = {n: round(v, 1) for n, v in res.cpu_percent.items()}
+    summary["rss_mb"] = res.rss_mb
+    summary["plant_ticks"] = plant.get("plant_ticks", plant.get("ticks"))
+    summary["expected_samples"] = (
+        round(args.duration * load_setup(args.params).rate_hz) if args.duration else None
+    )
+    summary["exit_message"] = res.message
+    summary["realtime_factor"] = 1.0
+    problems = _launch_problems(res, summary)
+    summary["problems"] = problems
+    (res.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    figures = run_figures(series, res.out, summary) if series is not None else []
+    if (res.bag / "metadata.yaml").is_file():  # the live run's figures, for `hydro analyze`
+        from .experiments.runs import set_custom
+
+        live = {k: summary[k] for k in _LAUNCH_KEYS if k in summary}
+        set_custom(res.bag, {"launch_summary": json.dumps(live)})
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print_summary(summary, f"hydro launch {args.target} (DDS, one process per node)")
+        table = Table(title="timing")
+        for col in ("node", "period jitter p99 \\[us]", "cpu \\[%]"):
+            table.add_column(col, justify="right")
+        for n in expected_nodes:
+            table.add_row(
+                n, _fmt(summary["period_jitter_p99_us"].get(n)), _fmt(summary["cpu_percent"].get(n))
+            )
+        Console().print(table)
+        console.print(
+            f"latency p50/p99/max \\[us]: {_fmt(summary['latency_p50_us'])} / "
+            f"{_fmt(summary['latency_p99_us'])} / {_fmt(summary['latency_max_us'])}"
+            f", late_fraction {_fmt(summary['late_fraction'])}"
+        )
+        console.print(
+            f"bag: {res.bag}\nlogs: {res.out / 'logs'}\nsummary: {res.out / 'summary.json'}"
+        )
+        for fig in figures:
+            console.print(f"figure: {fig}")
+    for line in problems:
+        console.print(f"[red]{escape(line)}[/red]")
+    if res.exit_code:
+        return int(res.exit_code)
+    return 1 if problems else 0
+
+
+#: what only the live run knows (timing, CPU, memory, how it ended), kept in the bag's metadata
+_LAUNCH_KEYS = (
+    "latency_p50_us",
+    "latency_p99_us",
+    "latency_max_us",
+    "late_fraction",
+    "period_jitter_p99_us",
+    "cpu_percent",
+    "rss_mb",
+    "plant_ticks",
+    "expected_samples",
+    "exit_message",
+    "realtime_factor",
+    "problems",
+)
+
+
+def _launch_problems(res: Any, summary: dict[str, Any]) -> list[str]:
+    """One plain line per way the run did not do what was asked (empty: it did)."""
+    out = [res.message] if res.exit_code else []
+    stats = res.stats
+    if summary.get("experiment") == "pendulum" and summary.get("balanced") is False:
+        out.append("the pendulum was not balanced")
+    if stats.get("balancer", {}).get("balancer_gave_up"):
+        out.append("the balancer gave up: the pendulum passed the angle limit")
+    late = summary.get("late_fraction")
+    if isinstance(late, float) and late > 0.05:
+        out.append(f"{100 * late:.1f} % of the valve side's cycles came without a fresh command")
+    stale = stats.get("force_servo", {}).get("servo_skipped_stale_ref", 0)
+    if stale > 0.001 * max(1, summary.get("samples") or 0):
+        out.append(f"the servo found F^d stale for {stale} samples and stopped commanding")
+    drv = stats.get("can_driver")
+    if drv is not None:
+        if not drv.get("samples"):
+            why = drv.get("last_problem") or _last_diag(res.bag, "can_driver")
+            out.append(f"no samples from the CAN bus: {why}")
+        elif not drv.get("armed"):
+            out.append("the valve was never armed (`hydro arm`, or --arm)")
+    if not summary.get("samples") and not out:
+        out.append("no sensor samples were recorded")
+    return out
+
+
+def _last_diag(bag: Path, name: str) -> str:
+    """The last /diagnostics message of node ``name`` in ``bag``."""
+    from hydro_runtime import topics as T
+    from hydro_runtime.bag import read_bag
+
+    last = "no diagnostics recorded"
+    try:
+        for rec in read_bag(bag, [T.DIAGNOSTICS.name]):
+            for st in rec.msg.status:
+                if st.name.startswith(name):
+                    last = st.message
+    except Exception as exc:
+        last = f"bag unreadable ({exc})"
+    return last
+
+
+def cmd_launch_rig(args: argparse.Namespace) -> int:
+    """The rig graph: CAN driver instead of the plant; ``--emulate`` adds the emulated rig,
+    which serves its CAN bus over loopback TCP (the driver: python-can's socketcand client)."""
+    from .analysis import summarize
+    from .experiments.runs import _merge, pendulum_overrides, run_metadata
+    from .launcher import EMULATOR, RIG_GRAPH, launch
+
+    out = Path(args.out)
+    if args.overwrite and out.exists():
+        shutil.rmtree(out)
+    ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
+    driver: dict[str, Any] = {}
+    graph = list(RIG_GRAPH)
+    clock = None
+    if args.emulate:
+        port = _free_port()
+        bus = {"can_channel": "vcan0", "can_port": port}
+        # the emulated rig arms itself; hardware waits for `hydro arm` unless --arm
+        driver.update({**bus, "can_interface": "socketcand", "arm_on_start": True})
+        emulator = {
+            **bus,
+            **ov.get("plant_sim", {}),
+            "can_interface": "socketcand_server",
+            "jitter_us": args.jitter_us,
+            "wait_for_driver_s": 60.0,
+        }
+        ov = _merge(ov, {"rig_emulator": emulator})
+        console.print(
+            f"CAN bus: socketcand on 127.0.0.1:{port}; watch it with\n  cantools monitor "
+            f"config/rig.dbc -i socketcand -c vcan0 --bus-kwargs host=127.0.0.1 port={port}"
+        )
+        graph.insert(0, EMULATOR)  # it serves the bus; its clock starts with the driver
+        clock = EMULATOR[0]
+    else:
+        driver.update(
+            {
+                "can_interface": args.can_interface,
+                "can_channel": args.can_channel,
+                "arm_on_start": bool(args.arm),
+            }
+        )
+    ov = _merge(_merge(ov, {"can_driver": driver}), _no_rt(args, graph))
+    setup = load_setup(args.params, ov)
+    custom = run_metadata(
+        setup,
+        "pendulum",
+        {
+            "theta0_deg": repr(args.theta0),
+            "transport": f"{args.transport}, CAN "
+            + (
+                "emulated rig (socketcand over loopback TCP)"
+                if args.emulate
+                else f"{args.can_interface}:{args.can_channel}"
+            ),
+        },
+    )
+    duration = args.duration
+    res = launch(
+        out,
+        graph,
+        duration,
+        ov,
+        custom,
+        args.params,
+        say=lambda text: console.print(text),
+        transport=_transports(args.transport),
+        clock=clock,
+        await_line={EMULATOR[0]: "serving the CAN bus"},
+    )
+    return _report_launch(
+        res, summarize, args, expected_nodes=[n for n, *_ in graph], timing_node="can_driver"
+    )
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def register(sub: Any) -> None:
+    """Add ``hydro launch`` to the CLI's subparsers."""
+    p = sub.add_parser("launch", help="the node graph as separate processes over DDS")
+    p.add_argument("target", choices=("sim", "rig"), help="sim: SIL plant; rig: CAN driver")
+    p.add_argument(
+        "--duration", type=_positive, default=None, help="run this long [s] (none: until Ctrl-C)"
+    )
+    p.add_argument("--out", required=True, help="output directory (bag, logs, summary)")
+    p.add_argument("--servo", choices=SERVO_KINDS, default="proposed")
+    p.add_argument("--theta0", type=float, default=-16.0, help="initial pendulum angle [deg]")
+    p.add_argument("--law", choices=BALANCER_LAWS, default=None, help="balancer law")
+    p.add_argument(
+        "--no-rt",
+        action="store_true",
+        help="normal scheduling for every node (default: each node's rt_priority parameter)",
+    )
+    p.add_argument(
+        "--transport",
+        choices=("dds", "rclpy", "mixed"),
+        default="dds",
+        help="node transport: hydro's Cyclone DDS transport, rclpy (ROS 2 sourced), or mixed "
+        "(valve side and recorder on DDS, servo and balancer on rclpy)",
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    p.add_argument(
+        "--emulate",
+        action="store_true",
+        help="rig: run against the emulated rig (a CAN bus over loopback TCP)",
+    )
+    p.add_argument(
+        "--arm",
+        action="store_true",
+        help="rig: enable the valve as soon as every device is alive and the pressures are in "
+        "their window (default: wait for `hydro arm`)",
+    )
+    p.add_argument("--can-interface", default="socketcan", help="rig: python-can interface")
+    p.add_argument("--can-channel", default="can0", help="rig: python-can channel")
+    p.add_argument(
+        "--jitter-us",
+        type=float,
+        default=50.0,
+        help="rig --emulate: random delay of each cycle's sensor frames [us]",
+    )
+    _add_setup_args(p)
+    p.set_defaults(func=cmd_launch)
