@@ -24,9 +24,9 @@ __all__ = ["register"]
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
-    from .analysis import summarize
-    from .experiments.runs import _merge, pendulum_overrides, run_metadata
-    from .launcher import SIM_GRAPH, launch
+    from ..analysis import summarize
+    from ..experiments.runs import _merge, pendulum_overrides, run_metadata
+    from ..launcher import SIM_GRAPH, launch
 
     if args.target != "sim":
         return cmd_launch_rig(args)
@@ -71,8 +71,8 @@ def _report_launch(
     expected_nodes: list[str],
     timing_node: str = "plant_sim",
 ) -> int:
-    from .analysis import load_series
-    from .plots import run_figures
+    from ..analysis import load_series
+    from ..plots import run_figures
 
     summary: dict[str, Any] = {}
     series = None
@@ -101,7 +101,7 @@ def _report_launch(
     (res.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     figures = run_figures(series, res.out, summary) if series is not None else []
     if (res.bag / "metadata.yaml").is_file():  # the live run's figures, for `hydro analyze`
-        from .experiments.runs import set_custom
+        from ..experiments.runs import set_custom
 
         live = {k: summary[k] for k in _LAUNCH_KEYS if k in summary}
         set_custom(res.bag, {"launch_summary": json.dumps(live)})
@@ -196,9 +196,9 @@ def _last_diag(bag: Path, name: str) -> str:
 def cmd_launch_rig(args: argparse.Namespace) -> int:
     """The rig graph: CAN driver instead of the plant; ``--emulate`` adds the emulated rig,
     which serves its CAN bus over loopback TCP (the driver: python-can's socketcand client)."""
-    from .analysis import summarize
-    from .experiments.runs import _merge, pendulum_overrides, run_metadata
-    from .launcher import EMULATOR, RIG_GRAPH, launch
+    from ..analysis import summarize
+    from ..experiments.runs import _merge, pendulum_overrides, run_metadata
+    from ..launcher import EMULATOR, RIG_GRAPH, launch
 
     out = Path(args.out)
     if args.overwrite and out.exists():
