@@ -4,6 +4,7 @@ process; across processes over loopback TCP, ``socketcand`` (python-can's client
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping
 from typing import Any
 
@@ -14,6 +15,11 @@ from hydro_model.paramspec import ParamSpec
 from .socketcand_server import SocketcandServerBus
 
 __all__ = ["BUS_SPECS", "open_bus"]
+
+# python-can's socketcand client warns on every TCP read that ends mid-frame (normal at 1 kHz)
+# and logs a traceback when its peer goes away; that error also reaches the node as an
+# exception, which the driver reports on /diagnostics (safe state, reconnect)
+logging.getLogger("can.interfaces.socketcand").setLevel(logging.CRITICAL)
 
 BUS_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(

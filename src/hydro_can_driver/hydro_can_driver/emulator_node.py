@@ -12,7 +12,6 @@ frames to stop.
 from __future__ import annotations
 
 import contextlib
-import logging
 import random
 import time
 from collections.abc import Mapping, Sequence
@@ -32,8 +31,6 @@ from .codec import FrameCodec
 from .socketcand_server import SocketcandServerBus
 
 __all__ = ["RigEmulatorNode", "main"]
-
-logging.getLogger("can.interfaces.socketcand").setLevel(logging.ERROR)
 
 
 class RigEmulatorNode(Node):

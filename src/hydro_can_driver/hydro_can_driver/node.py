@@ -20,7 +20,6 @@ path stamps with the system clocks, not the node's tick clock.
 
 from __future__ import annotations
 
-import logging
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -43,10 +42,6 @@ from .codec import FrameCodec
 
 __all__ = ["DEVICES", "CanDriverNode", "main"]
 
-# python-can's socketcand client warns on every TCP read that ends mid-frame (normal at 1 kHz)
-# and logs a traceback when its peer goes away; that error also reaches the driver as an
-# exception, which it reports on /diagnostics (safe state, reconnect)
-logging.getLogger("can.interfaces.socketcand").setLevel(logging.CRITICAL)
 
 VALVE_FAULT = 2  # ValveActual Status "fault" (config/rig.dbc)
 #: SocketCAN error-frame classes (linux/can/error.h)
