@@ -22,7 +22,6 @@ import json
 import math
 import os
 import signal
-import uuid
 from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
@@ -39,7 +38,7 @@ from hydro_runtime.node import Node
 from hydro_runtime.recorder_node import RecorderNode
 
 from ..setups import NODE_CLASSES, load_setup
-from .runs import _merge, pendulum_overrides
+from .runs import _merge, lockstep_can, pendulum_overrides
 
 __all__ = ["FAULTS", "FaultRow", "run_campaign", "run_fault"]
 
@@ -381,20 +380,7 @@ def _build(
     rec = {"bag_path": str(bag), "split_period_s": 0.5}
     valve_side: tuple[str, ...] = ("plant_sim",)
     if kind == "can":
-        bus = {"can_interface": "virtual", "can_channel": f"faults-{uuid.uuid4().hex[:8]}"}
-        ov = _merge(
-            ov,
-            {
-                "rig_emulator": {**bus, **ov.get("plant_sim", {})},
-                "can_driver": {
-                    **bus,
-                    "stamp_source": "receive",
-                    "rx_thread": False,
-                    "arm_on_start": True,
-                },
-            },
-        )
-        valve_side = ("rig_emulator", "can_driver")
+        ov, valve_side = lockstep_can(ov, "faults")
     v = load_setup(params, _merge(ov, {"recorder": rec})).values
     nodes = {n: NODE_CLASSES[n](v[n]) for n in (*valve_side, "balancer", "force_servo")}
     recorder = RecorderNode(v["recorder"])
@@ -405,7 +391,7 @@ def _build(
         limit_m=float(v["plant_sim"]["spool_limit_m"]),
     )
     if kind == "can":
-        run.bus = can.Bus(interface="virtual", channel=bus["can_channel"])
+        run.bus = can.Bus(interface="virtual", channel=ov["can_driver"]["can_channel"])
     return run
 
 

@@ -26,7 +26,9 @@ from ..plots import run_figures
 from ..setups import NODE_CLASSES, Setup, load_setup
 
 __all__ = [
+    "CAN_VALVE_SIDE",
     "ExperimentResult",
+    "lockstep_can",
     "pendulum_overrides",
     "run_metadata",
     "run_pendulum",
@@ -173,6 +175,31 @@ def run_step(
     )
 
 
+#: the valve side in lockstep through the whole CAN path (emulated rig + driver)
+CAN_VALVE_SIDE = ("rig_emulator", "can_driver")
+
+
+def lockstep_can(
+    overrides: Mapping[str, Mapping[str, Any]], prefix: str = "hydro"
+) -> tuple[dict[str, dict[str, Any]], tuple[str, ...]]:
+    """Overrides that put the emulated rig (the plant's values) and the CAN driver on a
+    fresh python-can virtual bus, polled each tick and armed; and the valve-side nodes."""
+    bus = {"can_interface": "virtual", "can_channel": f"{prefix}-{uuid.uuid4().hex[:8]}"}
+    ov = _merge(
+        overrides,
+        {
+            "rig_emulator": {**bus, **overrides.get("plant_sim", {})},
+            "can_driver": {
+                **bus,
+                "stamp_source": "receive",
+                "rx_thread": False,
+                "arm_on_start": True,  # the emulated rig arms itself
+            },
+        },
+    )
+    return ov, CAN_VALVE_SIDE
+
+
 def run_pendulum(
     out: Path,
     servo: str = "proposed",
@@ -193,20 +220,6 @@ def run_pendulum(
     extra = {"theta0_deg": repr(float(theta0_deg))}
     valve_side: tuple[str, ...] = ("plant_sim",)
     if via_can:
-        channel = f"hydro-{uuid.uuid4().hex[:8]}"
-        bus = {"can_interface": "virtual", "can_channel": channel}
-        ov = _merge(
-            ov,
-            {
-                "rig_emulator": {**bus, **ov.get("plant_sim", {})},
-                "can_driver": {
-                    **bus,
-                    "stamp_source": "receive",
-                    "rx_thread": False,
-                    "arm_on_start": True,  # the emulated rig arms itself
-                },
-            },
-        )
-        valve_side = ("rig_emulator", "can_driver")
+        ov, valve_side = lockstep_can(ov)
         extra["transport"] = "lockstep, CAN (virtual bus)"
     return _run("pendulum", "balancer", out, duration_s, ov, params, progress, extra, valve_side)
