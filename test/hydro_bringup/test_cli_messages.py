@@ -96,3 +96,25 @@ def test_analyze_names_a_truncated_file_and_uses_the_rest(tmp_path, capsys):
     assert [d["file"] for d in summary["damaged_files"]] == [files[1].name]
     assert 2000 < summary["samples"] < 3000
     assert f"damaged bag file {files[1]}" in " ".join(captured.err.split())
+
+
+@pytest.mark.parametrize(
+    ("late", "stale", "problem", "warning"),
+    [
+        (0.0, 0, False, False),
+        (0.019, 20, False, True),  # a loaded run: told, not failed
+        (0.0, 700, True, False),  # F^d stale for 7 % of the run: failed
+        (0.08, 0, True, False),
+    ],
+)
+def test_realtime_shortfalls_warn_below_the_failure_limit(late, stale, problem, warning):
+    from types import SimpleNamespace
+
+    from hydro_bringup.commands.launch import _launch_problems, _launch_warnings
+
+    res = SimpleNamespace(
+        exit_code=0, message="finished", stats={"force_servo": {"servo_skipped_stale_ref": stale}}
+    )
+    summary = {"experiment": "pendulum", "balanced": True, "samples": 10000, "late_fraction": late}
+    assert bool(_launch_problems(res, summary)) is problem
+    assert bool(_launch_warnings(res, summary)) is warning

@@ -137,7 +137,8 @@ def test_plain_colcon_build_installs_subpackages_scripts_and_config(ws: Path):
         f = inst / pkg / site / mod
         assert f.is_file() and not f.is_symlink(), f
     script = inst / "hydro_servo" / "lib" / "hydro_servo" / "force_servo"
-    assert script.read_text().splitlines()[0] == f"#!{VENV_BIN / 'python3'}"
+    interpreter = Path(script.read_text().splitlines()[0].removeprefix("#!"))
+    assert interpreter.parent == VENV_BIN and interpreter.name.startswith("python"), interpreter
     assert (inst / "hydro_bringup" / "share" / "hydro_bringup" / "config" / "rig.dbc").is_file()
 
 

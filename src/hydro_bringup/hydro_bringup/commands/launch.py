@@ -98,6 +98,7 @@ def _report_launch(
     summary["realtime_factor"] = 1.0
     problems = _launch_problems(res, summary)
     summary["problems"] = problems
+    summary["warnings"] = _launch_warnings(res, summary)
     (res.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     figures = run_figures(series, res.out, summary) if series is not None else []
     if (res.bag / "metadata.yaml").is_file():  # the live run's figures, for `hydro analyze`
@@ -127,6 +128,8 @@ def _report_launch(
         )
         for fig in figures:
             console.print(f"figure: {fig}")
+    for line in summary["warnings"]:
+        console.print(f"[yellow]warning: {escape(line)}[/yellow]")
     for line in problems:
         console.print(f"[red]{escape(line)}[/red]")
     if res.exit_code:
@@ -148,7 +151,42 @@ _LAUNCH_KEYS = (
     "exit_message",
     "realtime_factor",
     "problems",
+    "warnings",
 )
+
+#: a real-time shortfall (late cycles, stale F^d) above this fraction of the run fails it
+REALTIME_FAIL_FRACTION = 0.05
+#: above this fraction (the real-time target, docs/rig-pc.md) it is reported as a warning
+REALTIME_WARN_FRACTION = 0.001
+
+
+def _realtime_fractions(res: Any, summary: dict[str, Any]) -> dict[str, float]:
+    """The fraction of the run's cycles without a fresh command and with a stale F^d."""
+    n = max(1, summary.get("samples") or 0)
+    late = summary.get("late_fraction")
+    stale = res.stats.get("force_servo", {}).get("servo_skipped_stale_ref", 0)
+    return {"late": late if isinstance(late, float) else 0.0, "stale": stale / n}
+
+
+def _realtime_lines(res: Any, summary: dict[str, Any], above: float) -> list[str]:
+    f = _realtime_fractions(res, summary)
+    out = []
+    if f["late"] > above:
+        pct = 100 * f["late"]
+        out.append(f"{pct:.2f} % of the valve side's cycles came without a fresh command")
+    if f["stale"] > above:
+        stale = res.stats.get("force_servo", {}).get("servo_skipped_stale_ref", 0)
+        out.append(
+            f"the servo found F^d stale for {stale} samples ({100 * f['stale']:.2f} %) "
+            "and stopped commanding for those"
+        )
+    return out
+
+
+def _launch_warnings(res: Any, summary: dict[str, Any]) -> list[str]:
+    """Real-time shortfalls past the target but not past the failure limit."""
+    worse = set(_realtime_lines(res, summary, REALTIME_FAIL_FRACTION))
+    return [w for w in _realtime_lines(res, summary, REALTIME_WARN_FRACTION) if w not in worse]
 
 
 def _launch_problems(res: Any, summary: dict[str, Any]) -> list[str]:
@@ -159,12 +197,7 @@ def _launch_problems(res: Any, summary: dict[str, Any]) -> list[str]:
         out.append("the pendulum was not balanced")
     if stats.get("balancer", {}).get("balancer_gave_up"):
         out.append("the balancer gave up: the pendulum passed the angle limit")
-    late = summary.get("late_fraction")
-    if isinstance(late, float) and late > 0.05:
-        out.append(f"{100 * late:.1f} % of the valve side's cycles came without a fresh command")
-    stale = stats.get("force_servo", {}).get("servo_skipped_stale_ref", 0)
-    if stale > 0.001 * max(1, summary.get("samples") or 0):
-        out.append(f"the servo found F^d stale for {stale} samples and stopped commanding")
+    out += _realtime_lines(res, summary, REALTIME_FAIL_FRACTION)
     drv = stats.get("can_driver")
     if drv is not None:
         if not drv.get("samples"):
