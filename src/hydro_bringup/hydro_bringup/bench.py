@@ -4,6 +4,8 @@
 * can: the CAN driver's frames per second on one core, and its CPU share at the rig's rate
 * dds: ``hydro launch sim --duration 10`` three times (latency, late fraction, counts)
 * rig: ``hydro launch rig --emulate --duration 10`` five times (the CAN path in real time)
+* bag-memory: the bag writer alone, 30 min of the recorder's topics as fast as it goes, its
+  resident memory each minute
 * soak: the DDS sim graph and the emulated rig for 30 min each, resident memory of every
   process at start and end
 * transports: ``hydro launch sim --transport dds|rclpy`` alternately, three runs each, in one
@@ -29,6 +31,7 @@ from rich.console import Console
 from rich.table import Table
 
 __all__ = [
+    "bench_bag_memory",
     "bench_dds",
     "bench_lockstep",
     "bench_rig",
@@ -190,6 +193,7 @@ def _bench_launch(
                 "expected_samples": s.get("expected_samples"),
                 "cpu_percent": s.get("cpu_percent"),
                 "rss_mb": s.get("rss_mb"),
+                "rss_trace_mb": s.get("rss_trace_mb"),
                 "period_jitter_p99_us": s.get("period_jitter_p99_us"),
                 "steal_s": None if steal0 is None or steal1 is None else steal1 - steal0,
                 "error": s.get("error"),
@@ -266,6 +270,7 @@ def bench_soak(out: Path, duration_s: float = 1800.0, parallel: bool = False) ->
         env = dict(os.environ, ROS_DOMAIN_ID=str(SOAK_DOMAIN_ID + i))
         run = _bench_launch(out, target, f"soak_{name}", 1, duration_s, env)["runs"][0]
         rss = run.get("rss_mb") or {}
+        trace = run.get("rss_trace_mb") or {}
         return {
             "balanced": run["balanced"],
             "late_fraction": run["late_fraction"],
@@ -275,6 +280,11 @@ def bench_soak(out: Path, duration_s: float = 1800.0, parallel: bool = False) ->
                 n: (v["end"] - v["start"]) if v.get("end") and v.get("start") else None
                 for n, v in rss.items()
             },
+            # from the 5th minute on: a queue that filled once is past, a leak still grows
+            "rss_growth_after_5_min_mb": {
+                n: round(t[-1] - t[5], 2) if len(t) > 6 else None for n, t in trace.items()
+            },
+            "rss_trace_mb": trace,
         }
 
     res: dict[str, Any] = {"duration_s": duration_s, "parallel": parallel}
@@ -285,12 +295,52 @@ def bench_soak(out: Path, duration_s: float = 1800.0, parallel: bool = False) ->
     return res
 
 
+def bench_bag_memory(out: Path, minutes: float = 30.0) -> dict[str, Any]:
+    """The bag writer alone: ``minutes`` of the recorder's five 1 kHz topics (message time,
+    1 s split files) written as fast as it goes; its process's resident memory each minute
+    of message time. Tells the writer's share of the recorder's growth in the soak."""
+    import psutil
+
+    from hydro_runtime.bag import BagWriter
+    from hydro_runtime.topics import CONTROL_TOPICS, TOPICS
+
+    d = out / "bag_memory"
+    shutil.rmtree(d, ignore_errors=True)
+    names = [t.name for t in CONTROL_TOPICS]
+    payload = bytes(120)
+    ps = psutil.Process()
+    w = BagWriter(d, TOPICS, split_period_s=1.0)
+    w._wall_due = lambda: False  # type: ignore[method-assign]  # message time only
+    trace, t_ns, t0 = [], 0, time.monotonic()
+    for second in range(int(minutes * 60)):
+        if second % 60 == 0:
+            trace.append(round(ps.memory_info().rss / 2**20, 2))
+        for _ in range(1000):
+            t_ns += 1_000_000
+            for n in names:
+                w.write(n, t_ns, payload)
+    trace.append(round(ps.memory_info().rss / 2**20, 2))
+    w.close()
+    files = len(list(d.glob("*.mcap")))
+    wall = time.monotonic() - t0
+    shutil.rmtree(d, ignore_errors=True)
+    return {
+        "minutes": minutes,
+        "files": files,
+        "messages_per_s": round(minutes * 60 * 1000 * len(names) / wall),
+        "rss_growth_mb": round(trace[-1] - trace[1], 2) if len(trace) > 2 else None,
+        "rss_trace_mb": trace,
+    }
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmarks and print a table; JSON goes to OUT/bench.json."""
     parser = argparse.ArgumentParser(prog="python -m hydro_bringup.bench", description=__doc__)
     parser.add_argument("--out", default="runs/bench")
     parser.add_argument(
-        "--only", choices=("lockstep", "dds", "can", "rig", "transports", "soak"), default=None
+        "--only",
+        choices=("lockstep", "dds", "can", "rig", "transports", "bag-memory", "soak"),
+        default=None,
     )
     parser.add_argument(
         "--soak-s", type=float, default=1800.0, help="soak: duration of each long run [s]"
@@ -308,6 +358,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "dds": bench_dds,
         "rig": bench_rig,
         "transports": bench_transports,
+        "bag-memory": bench_bag_memory,
         "soak": lambda o: bench_soak(o, args.soak_s, args.soak_parallel),
     }
     for name, fn in benches.items():

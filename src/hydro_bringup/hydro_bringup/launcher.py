@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +46,8 @@ class NodeProc:
     log: Path | None = None
     rss_start_mb: float | None = None
     rss_end_mb: float | None = None
+    #: resident memory once a minute while the graph runs (a day's worth at most)
+    rss_trace_mb: deque[float] = field(default_factory=lambda: deque(maxlen=1440))
 
 
 @dataclass
@@ -60,6 +63,8 @@ class LaunchResult:
     #: resident memory of each node process when the graph was running and at the end
     rss_mb: dict[str, dict[str, float | None]] = field(default_factory=dict)
     wall_s: float = 0.0
+    #: each node process's resident memory once a minute from the start of the graph
+    rss_trace_mb: dict[str, list[float]] = field(default_factory=dict)
 
 
 def _exe(name: str) -> str:
@@ -186,6 +191,7 @@ def launch(
             p.rss_start_mb = _rss_mb(p)
             p.started = time.monotonic()
         next_rss = time.monotonic() + 1.0
+        next_trace = time.monotonic()
         alive = list(procs)
         while not stop["flag"] and not stop["failed"]:
             dead = _first_dead(alive)
@@ -208,6 +214,11 @@ def launch(
                     p.rss_end_mb = _rss_mb(p) or p.rss_end_mb
             if rss_due:
                 next_rss = time.monotonic() + 1.0
+                if time.monotonic() >= next_trace:
+                    next_trace += 60.0
+                    for p in procs:
+                        if p.rss_end_mb is not None:
+                            p.rss_trace_mb.append(round(p.rss_end_mb, 2))
             time.sleep(0.01)
         if stop["flag"]:
             code, message = 130, "interrupted: all nodes stopped, the bag is finalised"
@@ -236,7 +247,10 @@ def launch(
         p.name: 100.0 * (p.cpu_s - p.cpu_at_start) / max(1e-9, p.ended - p.started) for p in procs
     }
     rss = {p.name: {"start": p.rss_start_mb, "end": p.rss_end_mb} for p in procs}
-    return LaunchResult(code, message, out, bag, stats, cpu, rss_mb=rss, wall_s=wall)
+    trace = {p.name: list(p.rss_trace_mb) for p in procs}
+    return LaunchResult(
+        code, message, out, bag, stats, cpu, rss_mb=rss, wall_s=wall, rss_trace_mb=trace
+    )
 
 
 def _wait_line(

@@ -61,7 +61,7 @@ def _qos_profile(q: Qos) -> list[dict[str, Any]]:
     return dump_qos_v9([profile])
 
 
-@dataclass
+@dataclass(eq=False)
 class _File:
     """One MCAP file of a bag and what it holds."""
 
@@ -69,6 +69,11 @@ class _File:
     count: int = 0
     t_min: int = 2**63 - 1
     t_max: int = 0
+    rendered: tuple[str, str] | None = None  # its metadata.yaml entries, once finished
+
+
+def _indent(text: str) -> str:
+    return "".join(f"  {line}\n" for line in text.splitlines())
 
 
 class BagWriter:
@@ -102,6 +107,16 @@ class BagWriter:
         self._split_ns = round(split_period_s * 1e9)
         self._topics: dict[str, Topic] = {t.name: t for t in topics}
         self._counts: dict[str, int] = dict.fromkeys(self._topics, 0)
+        self._topic_meta = {
+            t.name: {
+                "name": t.name,
+                "type": t.msgtype,
+                "serialization_format": "cdr",
+                "offered_qos_profiles": _qos_profile(t.qos),
+                "type_description_hash": typestore().hash_rihs01(t.msgtype),
+            }
+            for t in topics
+        }
         self._done: list[_File] = []
         self.custom_data: dict[str, str] = dict(custom_data or {})
         self.closed = False
@@ -135,6 +150,7 @@ class BagWriter:
         # stall the recorder for milliseconds; only a machine crash could lose it)
         self._writer.finish()
         self._fh.close()
+        self._cur.rendered = self._file_yaml(self._cur)
         self._done.append(self._cur)
 
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
@@ -186,48 +202,63 @@ class BagWriter:
         self.closed = True
 
     def _write_metadata(self) -> None:
+        """Write ``metadata.yaml`` atomically, listing every finished file.
+
+        Each finished file's two list entries are rendered once (:meth:`_file_yaml`) and
+        spliced in: a split costs one YAML dump of the fixed part and a join, not a dump of a
+        list that grows by one file per split period (which grew the recorder's memory
+        high-water mark and CPU with the run's length).
+        """
         files = [f for f in self._done if f.count or len(self._done) == 1]
-        total = sum(f.count for f in files)
         start = min((f.t_min for f in files if f.count), default=0)
         end = max((f.t_max for f in files if f.count), default=0)
-        counts = self._counts  # metadata is written only when every message is in a listed file
         info = {
             "version": 9,
             "storage_identifier": "mcap",
-            "relative_file_paths": [f.path.name for f in files],
             "duration": {"nanoseconds": max(0, end - start)},
             "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": total,
+            "message_count": sum(f.count for f in files),
             "topics_with_message_count": [
-                {
-                    "topic_metadata": {
-                        "name": t.name,
-                        "type": t.msgtype,
-                        "serialization_format": "cdr",
-                        "offered_qos_profiles": _qos_profile(t.qos),
-                        "type_description_hash": typestore().hash_rihs01(t.msgtype),
-                    },
-                    "message_count": counts[t.name],
-                }
-                for t in self._topics.values()
+                # metadata is written only when every message is in a listed file
+                {"topic_metadata": meta, "message_count": self._counts[name]}
+                for name, meta in self._topic_meta.items()
             ],
             "compression_format": "",
             "compression_mode": "",
-            "files": [
-                {
-                    "path": f.path.name,
-                    "starting_time": {"nanoseconds_since_epoch": f.t_min if f.count else 0},
-                    "duration": {"nanoseconds": max(0, f.t_max - f.t_min) if f.count else 0},
-                    "message_count": f.count,
-                }
-                for f in files
-            ],
             "custom_data": dict(self.custom_data) or None,
             "ros_distro": "jazzy",
         }
+        head = yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False)
+        rendered = [self._file_yaml(f) for f in files]
+        text = "".join(
+            [
+                head,
+                "  relative_file_paths:\n" if files else "  relative_file_paths: []\n",
+                *(r[0] for r in rendered),
+                "  files:\n" if files else "  files: []\n",
+                *(r[1] for r in rendered),
+            ]
+        )
         tmp = self.directory / "metadata.yaml.tmp"
-        tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
+        tmp.write_text(text)
         tmp.replace(self.directory / "metadata.yaml")
+
+    @staticmethod
+    def _file_yaml(f: _File) -> tuple[str, str]:
+        """``f``'s entries of ``relative_file_paths`` and ``files``, indented for the splice
+        (cached once the file is finished: its figures no longer change)."""
+        if f.rendered is not None:
+            return f.rendered
+        entry = {
+            "path": f.path.name,
+            "starting_time": {"nanoseconds_since_epoch": f.t_min if f.count else 0},
+            "duration": {"nanoseconds": max(0, f.t_max - f.t_min) if f.count else 0},
+            "message_count": f.count,
+        }
+        return (
+            _indent(yaml.safe_dump([f.path.name])),
+            _indent(yaml.safe_dump([entry], sort_keys=False)),
+        )
 
 
 def _writer_main(conn: Any, args: tuple[Any, ...]) -> None:

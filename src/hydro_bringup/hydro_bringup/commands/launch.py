@@ -90,6 +90,7 @@ def _report_launch(
     }
     summary["cpu_percent"] = {n: round(v, 1) for n, v in res.cpu_percent.items()}
     summary["rss_mb"] = res.rss_mb
+    summary["rss_trace_mb"] = res.rss_trace_mb
     summary["plant_ticks"] = plant.get("plant_ticks", plant.get("ticks"))
     summary["expected_samples"] = (
         round(args.duration * load_setup(args.params).rate_hz) if args.duration else None
