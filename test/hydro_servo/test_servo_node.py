@@ -109,3 +109,34 @@ def test_enable_after_s_holds_the_centred_spool():
     late = [u for t, u, _ in rig.commands if t >= 20 * MS]
     assert early and all(u == (0.0,) for u in early)
     assert late and all(u[0] != 0.0 for u in late)
+
+
+def _no_ref_until(t_ms):
+    return lambda t: {"silent": ("ref",)} if t < t_ms * MS else None
+
+
+def test_before_the_first_reference_the_measured_force_is_held():
+    rig, servo = _run(_no_ref_until(20))
+    held = [u[0] for t, u, _ in rig.commands if t < 20 * MS]
+    after = [u[0] for t, u, _ in rig.commands if t >= 30 * MS]
+    # commands (not stops) that hold the measured force: the spool stays where F is kept,
+    # while F^d = 100 N (far from the measured force) moves it once the balancer is there
+    assert len(held) == 20 and servo.hold_samples == 20 and servo.skipped_stale_ref == 0
+    assert max(abs(u) for u in held) < 0.01 * min(abs(u) for u in after)
+
+
+def test_the_balancer_takes_over_from_the_held_force_without_a_jump():
+    def jump(blend_s):
+        rig, _ = _run(_no_ref_until(20), restart_blend_s=blend_s)
+        u = {t: pos[0] for t, pos, _ in rig.commands}
+        return max(abs(u[(k + 1) * MS] - u[k * MS]) for k in range(19, 30))
+
+    # the reference moves from the held force to F^d in restart_blend_s; nearly at once
+    # (1 ms) the spool command jumps ~40x further in one sample
+    assert jump(0.05) < 0.1 * jump(1e-3)
+
+
+def test_holding_ends_after_hold_timeout_s():
+    rig, servo = _run(_no_ref_until(1000), hold_timeout_s=0.01)
+    stops = [t for t, u, why in rig.commands if not u]
+    assert stops and stops[0] == 11 * MS and servo.hold_samples == 11

@@ -56,6 +56,16 @@ SERVO_SPECS: tuple[ParamSpec, ...] = (
         10.0,
         default=0.05,
     ),
+    ParamSpec(
+        "hold_timeout_s",
+        "float",
+        "s",
+        "before the first F^d: hold the measured force at most this long, then stop "
+        "commanding (the valve side goes safe)",
+        0.0,
+        3600.0,
+        default=5.0,
+    ),
     SPOOL_LIMIT_SPEC,
 )
 
@@ -107,6 +117,9 @@ class ServoNode(Node):
         self.restarts = 0
         self.stops = 0
         self.skipped_old = 0
+        self._ref_seen = False  # a fresh F^d has arrived once: the balancer has taken over
+        self._hold: tuple[float, int] | None = None  # (measured force held, first stamp)
+        self.hold_samples = 0
 
     def setup(self, ctx: Context) -> None:
         self._pub = ctx.publisher(T.VALVE_COMMAND)
@@ -197,7 +210,10 @@ class ServoNode(Node):
         # fresh: younger than input_timeout_s (the valve side's command timeout counts from
         # the same sample, so the chain balancer -> servo -> valve stays within it)
         ref_ok = self._ref is not None and stamp - self._ref[0] < self.timeout_ns
-        if not ref_ok and not disabled:
+        hold = None
+        if not ref_ok and not disabled and not self._ref_seen:
+            hold = self._hold_force(stamp, parts)
+        if not ref_ok and not disabled and hold is None:
             self.skipped_stale_ref += 1
             self._stop(stamp, "stale force reference")
             return  # no fresh reference: stop commanding, the watchdog reports it
@@ -205,9 +221,15 @@ class ServoNode(Node):
         assert self.ctx is not None
         p_cap, p_rod, s_m = parts
         out = None
-        if ref_ok:
+        if hold is not None:
+            out = self.servo.update(hold, s_m, p_cap, p_rod)
+        elif ref_ok:
             assert self._ref is not None
             f_ref = self._ref[1]
+            if not self._ref_seen and self._hold is not None:
+                # the balancer takes over from the held force without a jump
+                self._blend = (self._hold[0], stamp)
+            self._ref_seen = True
             if not self._enabled and self._restart:
                 # after a reset: filters in steady state for the measured force, and a
                 # reference that moves from it to F^d (no jump in the spool command)
@@ -235,11 +257,25 @@ class ServoNode(Node):
         else:
             u = out.u_m
             self.saturated += out.saturated
-            self.state = "ok"
+            self.state = "holding the measured force until F^d arrives" if hold else "ok"
         self._pub.publish(m.joint_state(stamp, ("valve_spool",), (u,)))
         self._age.add(self.ctx.now_ns() - stamp)
         self.commands += 1
         self._last_cmd_mono = self.ctx.monotonic_ns()
+
+    def _hold_force(self, stamp: int, parts: list[float]) -> float | None:
+        """Before the balancer's first F^d: the force measured at the first such sample,
+        held for at most ``hold_timeout_s`` (None: not holding, stop commanding)."""
+        if self._hold is None:
+            p_cap, p_rod, s_m = parts
+            f0 = driving_force(self.nominal, p_cap, p_rod)
+            self.servo.reset(f0, s_m)  # filters in steady state for the measured force
+            self._enabled = True
+            self._hold = (f0, stamp)
+        if stamp - self._hold[1] > round(self.params["hold_timeout_s"] * 1e9):
+            return None
+        self.hold_samples += 1
+        return self._hold[0]
 
     def tick(self) -> None:
         assert self.ctx is not None
@@ -249,7 +285,11 @@ class ServoNode(Node):
             self.state = "inputs stale: not commanding"
         if self.state != self._last_state:
             self._last_state = self.state
-            level = m.OK if self.state == "ok" or self.state.startswith("disabled") else m.WARN
+            level = (
+                m.OK
+                if self.state == "ok" or self.state.startswith(("disabled", "hold"))
+                else m.WARN
+            )
             self._diag.publish(
                 m.diagnostic_array(
                     self.ctx.now_ns(),
@@ -278,6 +318,7 @@ class ServoNode(Node):
             "servo_dropped_non_finite": self.dropped,
             "servo_skipped_incomplete": self.skipped_incomplete,
             "servo_skipped_stale_ref": self.skipped_stale_ref,
+            "servo_hold_samples": self.hold_samples,
             "servo_compute_age_p50_us": age["servo_compute_age_p50_us"],
             "servo_compute_age_p99_us": age["servo_compute_age_p99_us"],
         }
