@@ -118,3 +118,133 @@ def test_realtime_shortfalls_warn_below_the_failure_limit(late, stale, problem, 
     summary = {"experiment": "pendulum", "balanced": True, "samples": 10000, "late_fraction": late}
     assert bool(_launch_problems(res, summary)) is problem
     assert bool(_launch_warnings(res, summary)) is warning
+
+
+@pytest.mark.parametrize(
+    ("summary", "stats", "line"),
+    [
+        ({"balanced": False}, {}, "the pendulum was not balanced"),
+        ({}, {"balancer": {"balancer_gave_up": True}}, "the balancer gave up"),
+    ],
+)
+def test_a_run_that_did_not_balance_fails_and_says_why(summary, stats, line):
+    from types import SimpleNamespace
+
+    from hydro_bringup.commands.launch import _launch_problems
+
+    res = SimpleNamespace(exit_code=0, message="finished", stats=stats)
+    base = {"experiment": "pendulum", "balanced": True, "samples": 10000, "late_fraction": 0.0}
+    assert any(p.startswith(line) for p in _launch_problems(res, {**base, **summary}))
+
+
+def test_a_graph_that_never_gets_ready_is_not_reported_running(tmp_path):
+    from hydro_bringup.launcher import launch
+
+    mute = tmp_path / "mute_node"
+    mute.write_text("#!/bin/sh\nexec sleep 60\n")  # never says "ready"
+    mute.chmod(0o755)
+    said: list[str] = []
+    res = launch(
+        tmp_path / "run",
+        [("mute", str(mute), "")],
+        1.0,
+        {},
+        {},
+        say=said.append,
+        ready_timeout_s=1.0,
+    )
+    assert res.exit_code == 1
+    assert res.message.startswith("the graph did not start: 'mute' not ready within 1 s")
+    assert not [s for s in said if "running" in s]
+
+
+def _launch_and_interrupt(out: Path, after: str | None) -> subprocess.CompletedProcess[str]:
+    """``hydro launch sim``, SIGINT once ``after`` is printed (None: at once)."""
+    import signal
+    import time
+
+    proc = subprocess.Popen(
+        [str(BIN / "hydro"), "launch", "sim", "--duration", "20", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    assert proc.stdout is not None
+    seen = []
+    if after is None:
+        time.sleep(1.0)
+    else:
+        for line in proc.stdout:
+            seen.append(line)
+            if after in line:
+                time.sleep(1.0)
+                break
+    proc.send_signal(signal.SIGINT)
+    rest, _ = proc.communicate(timeout=120)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, "".join(seen) + rest)
+
+
+@pytest.mark.parametrize("after", ["all 4 nodes running", None])
+def test_ctrl_c_says_interrupted_and_exits_130(after, tmp_path):
+    res = _launch_and_interrupt(tmp_path / "run", after)
+    text = " ".join(res.stdout.split())
+    assert res.returncode == 130, text[-2000:]
+    assert "interrupted" in text
+    assert "None" not in text  # no table of figures that were never measured
+    if after is not None:  # a bag of what ran, readable
+        from hydro_runtime.bag import read_bag
+
+        assert sum(1 for _ in read_bag(tmp_path / "run" / "bag", ["/rig/joint_states"])) > 100
+
+
+def test_replay_names_a_truncated_file_and_plays_the_rest(tmp_path):
+    import os
+
+    run = tmp_path / "run"
+    assert main(["sim", "step", "--duration", "2", "--out", str(run)]) == 0
+    files = sorted((run / "bag").glob("*.mcap"), key=lambda p: int(p.stem.split("_")[-1]))
+    files[0].write_bytes(files[0].read_bytes()[:5000])
+    env = dict(os.environ, CYCLONEDDS_URI=(BIN.parents[1] / "config" / "cyclonedds.xml").as_uri())
+    proc = subprocess.run(
+        [str(BIN / "hydro"), "replay", str(run / "bag"), "--rate", "20", "--wait", "0"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    text = " ".join(proc.stderr.split())
+    assert proc.returncode == 1 and "Traceback" not in text
+    assert f"damaged bag file {files[0]}" in text and "the other files read on" in text
+    published = int(text.split("published ")[1].split()[0])
+    assert published > 5000  # the second file's messages (1 s of five 1 kHz topics)
+
+
+@pytest.mark.parametrize("command", ["sim", "launch", "delay-margin", "faults", "identify"])
+def test_help_shows_the_defaults(command, capsys):
+    with pytest.raises(SystemExit):
+        main([command, "--help"] if command != "launch" else [command, "sim", "--help"])
+    assert "(default:" in capsys.readouterr().out
+
+
+def test_delay_margin_prints_a_table_and_counts_its_runs(tmp_path, capsys, monkeypatch):
+    from rich.progress import MofNCompleteColumn
+
+    from hydro_bringup import cli
+
+    bars = []
+    real = cli._progress
+
+    def spy(count=False):
+        bars.append(real(count))
+        return bars[-1]
+
+    monkeypatch.setattr(cli, "_progress", spy)
+    out = tmp_path / "dm"
+    args = ["delay-margin", "--max-delay", "1", "--duration", "0.3", "--out", str(out)]
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    assert "F^d late" in printed and "|---" not in printed  # a table, not raw markdown
+    (bar,) = bars
+    assert any(isinstance(c, MofNCompleteColumn) for c in bar.columns)
+    (task,) = bar.tasks
+    assert task.total == 4 and task.completed == 4  # 2 delays x 2 servos, n/4 shown

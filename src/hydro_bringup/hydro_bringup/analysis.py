@@ -7,7 +7,7 @@ rate, areas, reference); everything else comes from the recorded topics.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,7 @@ class RunSeries:
     counts: dict[str, int]
     damaged: list[DamagedFile]
     stop_commands: int = 0  # the servo's explicit stops (commands without a position)
+    stop_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # when they came
 
     def rate(self, x: np.ndarray, cutoff_hz: float = 20.0) -> np.ndarray:
         """Time derivative, smoothed by a zero-phase first-order filter pair."""
@@ -102,7 +103,7 @@ def _custom_from_parameters(params: dict[str, dict[str, Any]]) -> dict[str, str]
     if servo:
         out["servo"] = str(servo.get("servo"))
         out["control_start_s"] = repr(servo.get("enable_after_s"))
-    for key in ("rate_hz", "cap_area_m2", "rod_area_m2"):
+    for key in ("rate_hz", "cap_area_m2", "rod_area_m2", "cap_stroke_m", "rod_stroke_m"):
         if key in nominal:
             out[key] = repr(nominal[key])
     return out
@@ -121,7 +122,7 @@ def load_series(bag: str | Path) -> RunSeries:
     ref: list[tuple[int, float]] = []
     cmd: list[tuple[int, float]] = []
     counts: dict[str, int] = {}
-    stops = 0
+    stops: list[int] = []
     for rec in read_bag(bag, [t.name for t in T.CONTROL_TOPICS], damaged):
         counts[rec.topic] = counts.get(rec.topic, 0) + 1
         st = stamp_ns(rec.msg)
@@ -137,7 +138,7 @@ def load_series(bag: str | Path) -> RunSeries:
             if len(rec.msg.position):
                 cmd.append((st, float(rec.msg.position[0])))
             else:  # the servo's explicit stop: no command for this sample
-                stops += 1
+                stops.append(st)
     stamps = sorted(set(cap) & set(rod) & set(js))
     if not stamps:
         raise ValueError(f"{bag}: no complete sensor samples on the control topics")
@@ -166,7 +167,8 @@ def load_series(bag: str | Path) -> RunSeries:
         custom,
         counts,
         damaged,
-        stops,
+        len(stops),
+        (np.array(stops, dtype=np.int64) - t0) / 1e9,
     )
 
 

@@ -224,6 +224,7 @@ def cmd_delay_margin(args: argparse.Namespace) -> int:
             args.params,
             progress=tick,
         )
+        prog.update(task, completed=total)
     md = delay_markdown(rows)
     out.mkdir(parents=True, exist_ok=True)
     (out / "delay_margin.md").write_text(md)

@@ -92,14 +92,16 @@ def launch(
     await_line: Mapping[str, str] | None = None,
     expendable: Sequence[str] = (),
     domain_id: int | None = None,
+    ready_timeout_s: float = 60.0,
 ) -> LaunchResult:
     """Run ``nodes`` (name, executable, peers to wait for) in the order given.
 
     ``transport``: ``dds`` (hydro's Cyclone DDS transport) or ``rclpy`` (ROS 2; the
     environment must have ROS 2 sourced), for every node or per node name. ``clock``
     (default: the last node) drives time: it runs ``duration_s`` and its exit ends the
-    run. ``await_line`` names nodes whose log line must appear before the next node starts
-    (e.g. the emulated rig serving its CAN bus before the driver connects).
+    run; it must say it is ready within ``ready_timeout_s``. ``await_line`` names nodes
+    whose log line must appear before the next node starts (e.g. the emulated rig serving
+    its CAN bus before the driver connects).
 
     Stops after ``duration_s`` (or on SIGINT/SIGTERM); returns the exit code and figures.
     """
@@ -168,7 +170,7 @@ def launch(
         if on_start:
             on_start(procs)
         # wait until the clock node (the plant) says it is ready: then the clock runs
-        ready_by = time.monotonic() + 60.0
+        ready_by = time.monotonic() + ready_timeout_s
         last = next(p for p in procs if p.name == clock)
         dead = None
         while not _ready(last) and time.monotonic() < ready_by and not stop["flag"]:
@@ -182,7 +184,10 @@ def launch(
             stop["failed"] = True
         elif not _ready(last) and not stop["flag"]:
             code = 1
-            message = f"the graph did not start: '{clock}' not ready within 60 s (see its log)"
+            message = (
+                f"the graph did not start: '{clock}' not ready within {ready_timeout_s:g} s "
+                "(see its log)"
+            )
             stop["failed"] = True
         elif not stop["flag"]:
             say(f"all {len(procs)} nodes running")

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["bode_fit", "run_figures"]
+__all__ = ["bode_fit", "phase_figure", "run_figures", "step_figure", "time_figure"]
 
 
 def bode_fit(
@@ -50,14 +50,18 @@ def bode_fit(
     return path
 
 
-def _finish(fig: Any, axes: Any, path: Path, title: str) -> Path:
-    """Grid, legends outside the data (right), title, layout; write the PNG."""
+def _finish(fig: Any, axes: Any, title: str) -> Any:
+    """Grid, legends outside the data (right), title, layout."""
     for ax in axes:
         ax.grid(True, alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     fig.suptitle(title)
     fig.tight_layout()
+    return fig
+
+
+def _save(fig: Any, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -90,19 +94,38 @@ def _events(axes: Any, events: dict[str, float | None]) -> None:
             ax.axvline(t, color=color, ls=ls, lw=1.0, label=name if i == 0 else None)
 
 
-def _fig_time(series: Any, path: Path, title: str, summary: dict[str, Any]) -> Path:
+def _safe_times(s: Any) -> np.ndarray:
+    """Times of the samples for which no spool command came (the servo's explicit stops
+    and samples it skipped): the valve side was at its safe spool then."""
+    have = np.round(s.cmd_t_s * 1e6)
+    missing = s.t_s[~np.isin(np.round(s.t_s * 1e6), have)]
+    return np.unique(np.concatenate([missing[:-1], s.stop_t_s]))  # the last: the run ended
+
+
+def time_figure(series: Any, title: str, summary: dict[str, Any]) -> Any:
+    """Fig. 8 in our form: spool, force, pressures, piston, angles against time."""
     s = series
     c = s.custom
     t0 = float(c.get("control_start_s", "0") or 0)
     limit_deg = float(c.get("angle_limit_deg", "nan"))
     theta = _wrap_deg(s.pendulum_rad)
     beyond = np.flatnonzero(np.abs(theta) > limit_deg) if np.isfinite(limit_deg) else []
-    fig, axes = plt.subplots(4, 1, figsize=(9, 9.5), sharex=True)
+    fig, axes = plt.subplots(5, 1, figsize=(9, 11.5), sharex=True)
     ax = axes[0]
     ax.plot(s.t_s, s.spool_m * 1e3, lw=2.0, color="0.75", label="spool (measured)")
     ax.plot(s.cmd_t_s, s.cmd_m * 1e3, lw=0.7, color="C0", label="command u")
     travel = float(np.nanmax(np.abs(s.cmd_m))) * 1e3 if s.cmd_m.size else 0.0
     ax.set_ylabel("spool [mm]")
+    safe = _safe_times(s)
+    if safe.size:
+        ax.plot(
+            safe,
+            np.full(safe.size, ax.get_ylim()[0]),
+            "|",
+            color="r",
+            ms=8,
+            label=f"no command ({safe.size} samples: valve safe)",
+        )
     ax.set_title(f"largest command {travel:.3g} mm", fontsize=8, loc="right")
     ax = axes[1]
     ax.plot(s.t_s, s.force_n, lw=0.8, label="F = A+ p+ - A- p-")
@@ -117,6 +140,14 @@ def _fig_time(series: Any, path: Path, title: str, summary: dict[str, Any]) -> P
     ax.plot(s.t_s, s.rod_pa / 1e6, lw=0.8, label="p- (rod)")
     ax.set_ylabel("pressure [MPa]")
     ax = axes[3]
+    ax.plot(s.t_s, s.piston_m * 1e3, lw=0.8, label="piston s")
+    for key, sign in (("cap_stroke_m", 1), ("rod_stroke_m", -1)):
+        stroke = float(c.get(key, "nan"))
+        if np.isfinite(stroke):
+            ax.axhline(sign * stroke * 1e3, color="r", lw=0.6, ls=":")
+            ax.text(s.t_s[-1], sign * stroke * 1e3, " end stop", fontsize=7, color="r", va="center")
+    ax.set_ylabel("piston [mm]")
+    ax = axes[4]
     ax.plot(s.t_s, theta, lw=0.8, label="pendulum theta")
     ax.plot(s.t_s, np.degrees(s.joint_rad), lw=0.8, label="joint phi")
     if np.isfinite(limit_deg):
@@ -133,10 +164,11 @@ def _fig_time(series: Any, path: Path, title: str, summary: dict[str, Any]) -> P
             "gave up": float(s.t_s[beyond[0]]) if len(beyond) else None,
         },
     )
-    return _finish(fig, axes, path, title)
+    return _finish(fig, axes, title)
 
 
-def _fig_step(series: Any, path: Path, title: str, summary: dict[str, Any]) -> Path:
+def step_figure(series: Any, title: str, summary: dict[str, Any]) -> Any:
+    """Fig. 6 in our form: the force step, its first 100 ms zoomed, the spool."""
     s = series
     c = s.custom
     t_step = float(c.get("step_time_s", c.get("control_start_s", "0")) or 0)
@@ -169,10 +201,11 @@ def _fig_step(series: Any, path: Path, title: str, summary: dict[str, Any]) -> P
     ax.plot(s.cmd_t_s, s.cmd_m * 1e3, lw=0.8, label="command u")
     ax.set_ylabel("spool [mm]")
     ax.set_xlabel("time [s]")
-    return _finish(fig, axes, path, title)
+    return _finish(fig, axes, title)
 
 
-def _fig_phase(series: Any, path: Path, title: str) -> Path:
+def phase_figure(series: Any, title: str) -> Any:
+    """Fig. 9 in two dimensions: theta against its rate, and the piston velocity."""
     s = series
     th = _wrap_deg(s.pendulum_rad)
     thdot = s.rate(np.unwrap(s.pendulum_rad) * 180 / np.pi)
@@ -189,7 +222,7 @@ def _fig_phase(series: Any, path: Path, title: str) -> Path:
     ax.plot(s.t_s, vel, lw=0.8, label="piston velocity")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("piston velocity [mm/s]")
-    return _finish(fig, axes, path, title)
+    return _finish(fig, axes, title)
 
 
 def run_figures(series: Any, out: Path, summary: dict[str, Any] | None = None) -> list[Path]:
@@ -200,13 +233,13 @@ def run_figures(series: Any, out: Path, summary: dict[str, Any] | None = None) -
     servo = f"{c.get('servo', '?')} servo"
     if c.get("experiment") == "step":
         f_ref = c.get("force_ref_n", "?")
-        return [
-            _fig_step(
-                series, out / "step_response.png", f"Force step to {f_ref} N, {servo}", summary
-            )
-        ]
+        fig = step_figure(series, f"Force step to {f_ref} N, {servo}", summary)
+        return [_save(fig, out / "step_response.png")]
     law = c.get("balancer_law", "")
     return [
-        _fig_time(series, out / "time_response.png", f"Pendulum, {servo}, {law} balancer", summary),
-        _fig_phase(series, out / "trajectory.png", f"Pendulum trajectory, {servo}"),
+        _save(
+            time_figure(series, f"Pendulum, {servo}, {law} balancer", summary),
+            out / "time_response.png",
+        ),
+        _save(phase_figure(series, f"Pendulum trajectory, {servo}"), out / "trajectory.png"),
     ]

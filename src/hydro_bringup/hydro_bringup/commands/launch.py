@@ -227,6 +227,15 @@ def _last_diag(bag: Path, name: str) -> str:
     return last
 
 
+def monitor_line(port: int, channel: str = "vcan0") -> str:
+    """The ``cantools monitor`` command that watches the emulated rig's bus (the database
+    comes first: ``--bus-kwargs`` takes every word after it)."""
+    return (
+        f"cantools monitor config/rig.dbc -i socketcand -c {channel} "
+        f"--bus-kwargs host=127.0.0.1 port={port}"
+    )
+
+
 def cmd_launch_rig(args: argparse.Namespace) -> int:
     """The rig graph: CAN driver instead of the plant; ``--emulate`` adds the emulated rig,
     which serves its CAN bus over loopback TCP (the driver: python-can's socketcand client)."""
@@ -255,8 +264,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
         }
         ov = _merge(ov, {"rig_emulator": emulator})
         console.print(
-            f"CAN bus: socketcand on 127.0.0.1:{port}; watch it with\n  cantools monitor "
-            f"config/rig.dbc -i socketcand -c vcan0 --bus-kwargs host=127.0.0.1 port={port}"
+            f"CAN bus: socketcand on 127.0.0.1:{port}; watch it with\n  {monitor_line(port)}"
         )
         graph.insert(0, EMULATOR)  # it serves the bus; its clock starts with the driver
         clock = EMULATOR[0]

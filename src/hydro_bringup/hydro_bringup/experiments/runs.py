@@ -67,6 +67,8 @@ def run_metadata(setup: Setup, experiment: str, extra: Mapping[str, str]) -> dic
         "rate_hz": repr(setup.rate_hz),
         "cap_area_m2": repr(v["plant_sim"]["cap_area_m2"]),
         "rod_area_m2": repr(v["plant_sim"]["rod_area_m2"]),
+        "cap_stroke_m": repr(v["plant_sim"]["cap_stroke_m"]),
+        "rod_stroke_m": repr(v["plant_sim"]["rod_stroke_m"]),
         "control_start_s": repr(v["force_servo"]["enable_after_s"]),
         "balancer_law": v["balancer"]["law"],
         "angle_limit_deg": repr(v["balancer"]["angle_limit_deg"]),
