@@ -24,6 +24,6 @@ setup(
     description="Launch files, the hydro CLI, experiments, analysis and plots.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["hydro = hydro_bringup.cli:main"],
+        "console_scripts": ["hydro = hydro_bringup.console:main"],
     },
 )

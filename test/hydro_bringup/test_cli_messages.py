@@ -219,11 +219,14 @@ def test_replay_names_a_truncated_file_and_plays_the_rest(tmp_path):
     assert published > 5000  # the second file's messages (1 s of five 1 kHz topics)
 
 
-@pytest.mark.parametrize("command", ["sim", "launch", "delay-margin", "faults", "identify"])
+@pytest.mark.parametrize(
+    "command", ["sim pendulum", "launch sim", "delay-margin", "faults", "identify"]
+)
 def test_help_shows_the_defaults(command, capsys):
     with pytest.raises(SystemExit):
-        main([command, "--help"] if command != "launch" else [command, "sim", "--help"])
-    assert "(default:" in capsys.readouterr().out
+        main([*command.split(), "--help"])
+    text = capsys.readouterr().out
+    assert "(default:" in text and "(default: None)" not in text
 
 
 def test_delay_margin_prints_a_table_and_counts_its_runs(tmp_path, capsys, monkeypatch):

@@ -279,11 +279,28 @@ def _say_damaged(damaged: Sequence[Any]) -> None:
         )
 
 
+class _DefaultsFormatter(argparse.HelpFormatter):
+    """Help lines end in "(default: X)" where there is a default worth saying: not for
+    required options, flags, empty values or help that already says its default."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        d = action.default
+        if (
+            "default" in text
+            or action.required
+            or d in (None, False, [], "", argparse.SUPPRESS)
+            or not action.option_strings
+        ):
+            return text
+        return f"{text} (default: %(default)s)".lstrip()
+
+
 class _Parser(argparse.ArgumentParser):
     """Every (sub)command's ``--help`` shows the defaults (subparsers share the class)."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        kwargs.setdefault("formatter_class", _DefaultsFormatter)
         super().__init__(*args, **kwargs)
 
 
@@ -325,7 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("pendulum", "inverted pendulum from theta0 (Figs. 6, 7, 9)"),
     ):
         q = ssub.add_parser(name, help=helptext)
-        q.add_argument("--servo", choices=SERVO_KINDS, default="proposed")
+        q.add_argument("--servo", choices=SERVO_KINDS, default="proposed", help="force servo")
         q.add_argument("--out", required=True, help="output directory (bag, summary, figures)")
         q.add_argument("--json", action="store_true", help="print the summary as JSON")
         q.add_argument("--overwrite", action="store_true", help="replace --out if it exists")

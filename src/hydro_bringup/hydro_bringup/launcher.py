@@ -68,6 +68,8 @@ class LaunchResult:
 
 
 def _exe(name: str) -> str:
+    if Path(name).is_absolute():
+        return name
     cand = Path(sys.executable).with_name(name)
     return str(cand) if cand.exists() else name
 

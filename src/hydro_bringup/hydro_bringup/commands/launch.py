@@ -325,7 +325,7 @@ def register(sub: Any) -> None:
         "--duration", type=_positive, default=None, help="run this long [s] (none: until Ctrl-C)"
     )
     p.add_argument("--out", required=True, help="output directory (bag, logs, summary)")
-    p.add_argument("--servo", choices=SERVO_KINDS, default="proposed")
+    p.add_argument("--servo", choices=SERVO_KINDS, default="proposed", help="force servo")
     p.add_argument("--theta0", type=float, default=-16.0, help="initial pendulum angle [deg]")
     p.add_argument("--law", choices=BALANCER_LAWS, default=None, help="balancer law")
     p.add_argument(
