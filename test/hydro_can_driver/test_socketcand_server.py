@@ -230,6 +230,10 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
     assert drv["frames_rx"] == emu["emulator_frames_tx"] == 3 * 2001
     assert drv["samples"] == 2001 and drv["rejected_frames"] == {}
     assert summary["message_counts"]["/rig/joint_states"] == 2001
+    # the line that watches the bus, with the port it needs, works as printed (test_docs)
+    printed = " ".join(proc.stderr.split())
+    assert "cantools monitor config/rig.dbc -i socketcand -c vcan0 --bus-kwargs " in printed
+    assert (out / "time_response.png").is_file()  # a launched run writes its figures too
     for log in (out / "logs").glob("*.log"):  # the emulator stops first: no traceback anywhere
         assert "Traceback" not in log.read_text(), log.name
     assert "valve disabled" in (out / "logs" / "can_driver.log").read_text() or (

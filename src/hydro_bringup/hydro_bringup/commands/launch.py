@@ -153,6 +153,7 @@ _LAUNCH_KEYS = (
     "realtime_factor",
     "problems",
     "warnings",
+    "rss_trace_mb",
 )
 
 #: a real-time shortfall (late cycles, stale F^d) above this fraction of the run fails it
