@@ -127,6 +127,26 @@ force_step:
     force_step_n: 500.0            # [paper] Fig. 8: step to 500 N
     step_time_s: 0.1               # [paper] control starts at t = 0.1 s
 
+experiment:
+  ros__parameters:
+    mode: spool                    # 'spool' (open loop, replaces the servo) or 'force' (F^d)
+    excitation: chirp              # 'chirp', 'steps' or 'prbs'
+    spool_amplitude_m: 5.0e-6      # [assumed] ~0.8 kN of C_f at 1 Hz with a locked piston
+    force_amplitude_n: 100.0       # [assumed] force mode
+    start_s: 0.5                   # settle this long before the excitation
+    excitation_s: 40.0             # [assumed] 40 s: 1 Hz to 50 Hz, coherence >= 0.95 in 1-20 Hz
+    f_start_hz: 1.0
+    f_stop_hz: 50.0
+    step_dwell_s: 0.5
+    prbs_bit_s: 0.002
+    seed: 1
+    hold_gain_1_s: 20.0            # [assumed] weak hold on C_f (pole at ~3 Hz); 0: pure open loop
+    gf_guard_pa: 1.0e+5
+    envelope_min_pressure_pa: 0.5e+6   # [assumed] abort outside 0.5-6.5 MPa (P = 7 MPa)
+    envelope_max_pressure_pa: 6.5e+6
+    envelope_stroke_m: 0.030       # [assumed] 8 mm short of either end stop (L+- = 38 mm)
+    envelope_duration_s: 120.0     # [assumed] abort a run that goes on longer than this
+
 recorder:
   ros__parameters:
     bag_path: ""                   # set per run (hydro sets it to OUT/bag)

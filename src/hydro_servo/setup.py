@@ -23,7 +23,11 @@ setup(
         "hydro.nodes": [
             "force_servo = hydro_servo.node:ServoNode",
             "force_step = hydro_servo.reference:ForceStepNode",
+            "experiment = hydro_servo.experiment_node:ExperimentNode",
         ],
-        "console_scripts": ["force_servo = hydro_servo.node:main"],
+        "console_scripts": [
+            "force_servo = hydro_servo.node:main",
+            "experiment = hydro_servo.experiment_node:main",
+        ],
     },
 )

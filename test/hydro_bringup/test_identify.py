@@ -66,3 +66,57 @@ def test_fitter_recovers_a_known_factor_where_it_is_resolvable(u2):
     assert fit.u1 == pytest.approx(2.7e-3, rel=1e-3)
     assert fit.u2 == pytest.approx(u2, rel=1e-2)
     assert fit.u3 == pytest.approx(1.3, rel=1e-3)
+
+
+@pytest.fixture(scope="module")
+def chirp_bag(tmp_path_factory):
+    """A 40 s spool chirp on the locked SIL piston, recorded by the experiment node."""
+    from hydro_bringup.experiments.excite import run_experiment
+
+    return run_experiment(tmp_path_factory.mktemp("exp") / "chirp", "chirp", True).bag
+
+
+def test_fit_from_the_experiment_bag_matches_the_built_in_chirp(chirp_bag, ident, capsys):
+    """u1 and u3 from the bag alone within 10 % of `hydro identify --sim` (same plant)."""
+    assert main(["identify", "--sim", "--json", "--out", str(ident / "sim")]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    overlay = ident / "fit.yaml"
+    report = ident / "report"
+    args = ["identify", str(chirp_bag), "--out", str(overlay), "--report", str(report), "--json"]
+    assert main(args) == 0
+    bag = json.loads(capsys.readouterr().out)
+    assert bag["u1"] == pytest.approx(sim["u1"], rel=0.10)
+    assert bag["u3"] == pytest.approx(sim["u3"], rel=0.10)
+    lo, hi = bag["ci95"]["u3"]
+    assert lo < bag["u3"] < hi and hi - lo < 0.2 * bag["u3"]
+    assert bag["mean_coherence_in_band"] > 0.95 and bag["nrmse_time"] > 0.8
+    assert (report / "identify_bode.png").stat().st_size > 10_000
+    assert "95 % interval" in (report / "identify.md").read_text()
+
+
+def test_the_overlay_holds_only_the_identified_keys_and_loads_as_params(chirp_bag, ident):
+    import yaml
+
+    from hydro_bringup.setups import load_setup
+
+    overlay = ident / "overlay.yaml"
+    assert main(["identify", str(chirp_bag), "--out", str(overlay)]) == 0
+    text = overlay.read_text()
+    doc = yaml.safe_load(text)
+    # u2 is not resolved at 1 kHz (its zero is above Nyquist): left out, and said so
+    assert set(doc) == {"/**"} and set(doc["/**"]["ros__parameters"]) == {"u1_s", "u3"}
+    assert "u2: not identified" in text
+    assert str(chirp_bag) in text and "95 % CI [" in text
+    setup = load_setup(None)  # config/rig.yaml
+    layered = load_setup([setup.path, overlay])
+    fitted = doc["/**"]["ros__parameters"]
+    assert layered.values["force_servo"]["u3"] == pytest.approx(fitted["u3"])
+    assert layered.nominal.u1_s == pytest.approx(fitted["u1_s"])
+
+
+def test_identify_without_an_excitation_bag_says_why(tmp_path, capsys):
+    run = tmp_path / "step"
+    assert main(["sim", "step", "--duration", "0.3", "--out", str(run)]) == 0
+    capsys.readouterr()
+    assert main(["identify", str(run / "bag"), "--out", str(tmp_path / "f.yaml")]) == 1
+    assert "cannot identify" in capsys.readouterr().err

@@ -18,7 +18,7 @@ from hydro_model import ParamError
 from hydro_pendulum.balancer import BALANCER_LAWS
 from hydro_servo.servo import SERVO_KINDS
 
-from .commands import estop, faults, launch
+from .commands import estop, experiment, faults, launch
 from .commands.common import _add_setup_args, _fmt, _fresh_out, _overrides, _positive, print_summary
 from .experiments.identify import IdentSettings
 from .setups import load_setup
@@ -46,10 +46,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from .experiments.identify import identify
     from .plots import bode_fit
 
+    if args.bags:
+        return experiment.identify_bags(args)
     if not args.sim:
         console.print(
-            "[red]only --sim is implemented here: identification on the rig needs "
-            "`hydro launch rig` and a recorded chirp[/red]"
+            "[red]give the bags to fit (BAG ...), or --sim to identify the SIL plant[/red]"
         )
         return 2
     setup = load_setup(args.params, _overrides(args.set))
@@ -319,9 +320,16 @@ def build_parser() -> argparse.ArgumentParser:
     pc.set_defaults(func=cmd_params_check)
 
     p = sub.add_parser("identify", help="fit the uncertainty factor of eq. (8)")
-    p.add_argument("--sim", action="store_true", help="identify the SIL plant")
+    p.add_argument("bags", nargs="*", help="bags of `hydro experiment` runs to fit from")
+    p.add_argument("--sim", action="store_true", help="identify the SIL plant (built-in chirp)")
     p.add_argument("--json", action="store_true", help="print one JSON object only")
-    p.add_argument("--out", default="runs/identify", help="directory for figure and JSON")
+    p.add_argument(
+        "--out",
+        default="runs/identify",
+        help="--sim: directory for figure and JSON; with bags: the overlay FILE.yaml",
+    )
+    p.add_argument("--report", default=None, help="with bags: Bode figure and markdown here")
+    p.add_argument("--overwrite", action="store_true", help="replace --out / --report")
     p.add_argument("--rate-hz", type=float, default=None, help="sample rate (default rate_hz)")
     p.add_argument("--duration", type=_positive, default=40.0, help="chirp length [s]")
     p.add_argument(
@@ -364,6 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     launch.register(sub)
     estop.register(sub)
+    experiment.register(sub, _add_setup_args)
     faults.register(sub, _add_setup_args)
 
     p = sub.add_parser("replay", help="republish a bag over DDS with its recorded timing")

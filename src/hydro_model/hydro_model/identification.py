@@ -33,11 +33,16 @@ class FactorFit:
     band_hz: tuple[float, float]
     points: int
     rms_log_error: float
+    #: 95 % intervals of u1, u2, u3 from the fit's Jacobian (log parameters, Gauss-Newton
+    #: covariance scaled by the residual variance; Welch bins are treated as independent)
+    ci95: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] | None = None
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready mapping."""
         d = asdict(self)
         d["band_hz"] = list(self.band_hz)
+        if self.ci95 is not None:
+            d["ci95"] = {k: list(v) for k, v in zip(("u1", "u2", "u3"), self.ci95, strict=True)}
         return d
 
 
@@ -98,4 +103,11 @@ def fit_uncertainty_factor(
     sol = so.least_squares(residual, x0, bounds=(lo, hi))
     u1, u2, u3, lam = (float(x) for x in np.exp(sol.x))
     rms = float(np.sqrt(np.mean(sol.fun**2)))
-    return FactorFit(u1, u2, u3, lam, rate_hz, band_hz, int(sel.sum()), rms)
+    dof = max(1, sol.fun.size - sol.x.size)
+    cov = np.linalg.pinv(sol.jac.T @ sol.jac) * float(sol.fun @ sol.fun) / dof
+    half = np.minimum(1.96 * np.sqrt(np.clip(np.diag(cov)[:3], 0.0, None)), 50.0)  # e^50: none
+    lo_hi = [
+        (float(np.exp(x - h)), float(np.exp(x + h))) for x, h in zip(sol.x[:3], half, strict=True)
+    ]
+    ci = (lo_hi[0], lo_hi[1], lo_hi[2])
+    return FactorFit(u1, u2, u3, lam, rate_hz, band_hz, int(sel.sum()), rms, ci)

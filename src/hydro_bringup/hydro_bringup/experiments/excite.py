@@ -1,0 +1,216 @@
+"""Identification experiments on the node graph: the ``experiment`` node excites the valve
+(or ``F^d`` through the servo) inside its envelope; the recorder writes the same rosbag2 MCAP
+bag as every run, and ``OUT/experiment.json`` says what was excited, the limits, and any
+abort. ``hydro identify BAG`` fits from that bag alone.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hydro_runtime.lockstep import LockstepGraph
+from hydro_runtime.recorder_node import RecorderNode
+
+from ..analysis import node_stats
+from ..setups import NODE_CLASSES, load_setup
+from .runs import _merge, lockstep_can, run_metadata
+
+__all__ = [
+    "EXPERIMENTS",
+    "ExcitationResult",
+    "experiment_overrides",
+    "graph_of",
+    "run_experiment",
+    "run_experiment_dds",
+]
+
+#: command name -> (mode, excitation) of the experiment node
+EXPERIMENTS: dict[str, tuple[str, str]] = {
+    "chirp": ("spool", "chirp"),
+    "steps": ("spool", "steps"),
+    "prbs": ("spool", "prbs"),
+    "force-chirp": ("force", "chirp"),
+}
+
+_ENVELOPE_KEYS = (
+    "envelope_min_pressure_pa",
+    "envelope_max_pressure_pa",
+    "envelope_stroke_m",
+    "envelope_duration_s",
+)
+
+
+@dataclass(frozen=True)
+class ExcitationResult:
+    """Where the experiment wrote, and what ``experiment.json`` holds."""
+
+    out: Path
+    bag: Path
+    report: dict[str, Any]
+
+
+def experiment_overrides(name: str, locked: bool) -> dict[str, dict[str, Any]]:
+    """Parameter overrides of experiment ``name`` (piston locked or free)."""
+    if name not in EXPERIMENTS:
+        raise ValueError(f"experiment '{name}': choose one of {sorted(EXPERIMENTS)}")
+    mode, excitation = EXPERIMENTS[name]
+    ov: dict[str, dict[str, Any]] = {
+        "experiment": {"mode": mode, "excitation": excitation},
+        "plant_sim": {"lock_piston": locked},
+    }
+    if mode == "force":
+        ov["force_servo"] = {"enable_after_s": 0.0}
+    return ov
+
+
+def _report(
+    name: str,
+    setup: Any,
+    locked: bool,
+    graph: str,
+    stats: Mapping[str, Any],
+    interrupted: bool,
+    bag: Path,
+) -> dict[str, Any]:
+    """What ``experiment.json`` holds: what was excited, the limits, how it ended."""
+    exp = setup.values["experiment"]
+    spool = exp["mode"] == "spool"
+    return {
+        "experiment": name,
+        "mode": exp["mode"],
+        "excitation": exp["excitation"],
+        "lock_piston": locked,
+        "graph": graph,
+        "amplitude": exp["spool_amplitude_m" if spool else "force_amplitude_n"],
+        "amplitude_unit": "m" if spool else "N",
+        "start_s": exp["start_s"],
+        "excitation_s": exp["excitation_s"],
+        "f_start_hz": exp["f_start_hz"],
+        "f_stop_hz": exp["f_stop_hz"],
+        "hold_gain_1_s": exp["hold_gain_1_s"],
+        "envelope": {k: exp[k] for k in _ENVELOPE_KEYS},
+        "aborted": stats.get("experiment_aborted") or ("interrupted" if interrupted else ""),
+        "abort_time_s": stats.get("experiment_abort_time_s"),
+        "finished": bool(stats.get("experiment_finished")),
+        "samples": stats.get("experiment_samples"),
+        "bag": str(bag),
+        "params_files": [str(p) for p in setup.paths],
+    }
+
+
+def _duration_s(exp: Mapping[str, Any]) -> float:
+    """How long the graph runs: the excitation and 0.1 s of safe state after it."""
+    return float(min(exp["start_s"] + exp["excitation_s"] + 0.1, exp["envelope_duration_s"] + 0.1))
+
+
+def run_experiment(
+    out: Path,
+    name: str,
+    locked: bool = True,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    params: Any = None,
+    progress: Callable[[float], None] | None = None,
+    can: bool = False,
+) -> ExcitationResult:
+    """Experiment ``name`` as a lockstep graph (``can``: through the emulated CAN rig and
+    the driver instead of the plant node); stops 0.1 s after an abort or at its end."""
+    out = Path(out)
+    bag = out / "bag"
+    if bag.exists():
+        raise FileExistsError(f"{bag} exists; choose another --out or remove it")
+    ov = _merge(experiment_overrides(name, locked), overrides or {})
+    valve_side: tuple[str, ...] = ("plant_sim",)
+    if can:
+        ov, valve_side = lockstep_can(ov, "hydro-exp")
+    setup = load_setup(params, _merge(ov, {"recorder": {"bag_path": str(bag)}}))
+    v = setup.values
+    exp = v["experiment"]
+    out.mkdir(parents=True, exist_ok=True)
+    custom = run_metadata(setup, f"identification:{name}", {"lock_piston": repr(locked)})
+    experiment = NODE_CLASSES["experiment"](exp)
+    nodes = [*(NODE_CLASSES[n](v[n]) for n in valve_side), experiment]
+    if exp["mode"] == "force":
+        nodes.append(NODE_CLASSES["force_servo"](v["force_servo"]))
+    recorder = RecorderNode(v["recorder"], custom_data=custom)
+    graph = LockstepGraph([*nodes, recorder])
+    duration_s = _duration_s(exp)
+    after: dict[str, int] = {}
+
+    def stop() -> bool:
+        if experiment.aborted or experiment.finished:
+            after["n"] = after.get("n", 0) + 1
+        return after.get("n", 0) > 100  # 0.1 s of the safe state in the bag
+
+    interrupted = False
+    try:
+        graph.run(duration_s, progress, stop)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        graph.shutdown()
+    stats = node_stats(bag).get("experiment", experiment.summary())
+    graph_name = "lockstep (CAN path)" if can else "lockstep"
+    report = _report(name, setup, locked, graph_name, stats, interrupted, bag)
+    (out / "experiment.json").write_text(json.dumps(report, indent=2) + "\n")
+    if interrupted:
+        raise KeyboardInterrupt
+    return ExcitationResult(out, bag, report)
+
+
+def graph_of(mode: str, valve_side: tuple[str, str]) -> list[tuple[str, str, str]]:
+    """The launched graph of an experiment: recorder, experiment node, (force mode) the
+    servo, then the valve side (the clock), with the start-up waits of :mod:`..graph`."""
+    readers = 3 if mode == "force" else 2  # recorder + experiment (+ servo)
+    nodes = [("recorder", "recorder", "")]
+    if mode == "force":
+        nodes += [
+            ("experiment", "experiment", "w:/servo/force_ref=2;r:/rig/joint_states=1"),
+            ("force_servo", "force_servo", "w:/valve/command=2;r:/servo/force_ref=1"),
+        ]
+    else:
+        nodes.append(("experiment", "experiment", "w:/valve/command=2;r:/rig/joint_states=1"))
+    wait = ";".join(
+        [
+            f"w:{t}={readers}"
+            for t in ("/rig/pressure/cap", "/rig/pressure/rod", "/rig/joint_states")
+        ]
+        + ["r:/valve/command=1"]
+    )
+    nodes.append((valve_side[0], valve_side[1], wait))
+    return nodes
+
+
+def run_experiment_dds(
+    out: Path,
+    name: str,
+    locked: bool = True,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    params: Any = None,
+    say: Callable[[str], None] = print,
+) -> ExcitationResult:
+    """Experiment ``name`` in real time: every node its own process on DDS (``hydro launch``)."""
+    from ..launcher import launch
+
+    out = Path(out)
+    ov = _merge(experiment_overrides(name, locked), overrides or {})
+    setup = load_setup(params, ov)
+    exp = setup.values["experiment"]
+    custom = run_metadata(setup, f"identification:{name}", {"lock_piston": repr(locked)})
+    res = launch(
+        out,
+        graph_of(exp["mode"], ("plant_sim", "plant_sim")),
+        _duration_s(exp),
+        ov,
+        custom,
+        params,
+        say=say,
+    )
+    stats = res.stats.get("experiment", {})
+    report = _report(name, setup, locked, "dds", stats, res.exit_code == 130, res.bag)
+    report["exit_message"] = res.message
+    (out / "experiment.json").write_text(json.dumps(report, indent=2) + "\n")
+    return ExcitationResult(out, res.bag, report)
