@@ -61,11 +61,11 @@ def _qos_profile(q: Qos) -> list[dict[str, Any]]:
     return dump_qos_v9([profile])
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class _File:
-    """One MCAP file of a bag and what it holds."""
+    """One MCAP file of a bag and what it holds (small: a long run lists thousands)."""
 
-    path: Path
+    name: str
     count: int = 0
     t_min: int = 2**63 - 1
     t_max: int = 0
@@ -125,7 +125,7 @@ class BagWriter:
 
     def _open_file(self) -> None:
         path = self.directory / f"{self.directory.name}_{len(self._done)}.mcap"
-        self._cur = _File(path)
+        self._cur = _File(path.name)
         self._fh = path.open("wb")
         self._writer = Writer(self._fh, chunk_size=self._chunk_size, compression=self._compression)
         self._writer.start(profile="ros2", library="hydro_runtime")
@@ -197,7 +197,7 @@ class BagWriter:
             return
         self._finish_file()
         if self._done[-1].count == 0 and len(self._done) > 1:
-            self._done.pop().path.unlink()
+            (self.directory / self._done.pop().name).unlink()
         self._write_metadata()
         self.closed = True
 
@@ -250,13 +250,13 @@ class BagWriter:
         if f.rendered is not None:
             return f.rendered
         entry = {
-            "path": f.path.name,
+            "path": f.name,
             "starting_time": {"nanoseconds_since_epoch": f.t_min if f.count else 0},
             "duration": {"nanoseconds": max(0, f.t_max - f.t_min) if f.count else 0},
             "message_count": f.count,
         }
         return (
-            _indent(yaml.safe_dump([f.path.name])),
+            _indent(yaml.safe_dump([f.name])),
             _indent(yaml.safe_dump([entry], sort_keys=False)),
         )
 
