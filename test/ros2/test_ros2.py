@@ -295,11 +295,9 @@ def test_rig_launch_emulated_runs_the_can_path(env, tmp_path):
     assert params["can_driver"]["can_interface"] == "socketcand"
     assert params["rig_emulator"]["can_interface"] == "socketcand_server"
     assert summary["samples"] > 0.9 * 1000 * summary["duration_s"]
-    if not summary["balanced"]:
-        # Found on this 2-core machine: the emulated rig under rclpy balanced in 2 of 3 full
-        # test runs (the emulator, driver, servo and balancer all at SCHED_FIFO 30 on two
-        # cores); the CAN path itself is checked above. docs/ros2.md says so.
-        pytest.xfail(f"emulated rig under rclpy not balanced this run: {summary.get('problems')}")
+    # the driver, servo, balancer and recorder on rclpy; the emulated rig (the hardware's
+    # stand-in) on hydro's DDS transport: under rclpy its clock jittered by 28-33 ms
+    assert summary["balanced"], summary.get("problems")
 
 
 def _launch_hydro(env, out: Path, transport: str, duration: float) -> Proc:

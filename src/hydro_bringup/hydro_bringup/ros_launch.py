@@ -85,13 +85,19 @@ def _truth(text: str) -> bool:
 
 
 def node_action(
-    context: LaunchContext, name: str, wait: str, params: dict[str, Any], record: bool
+    context: LaunchContext,
+    name: str,
+    wait: str,
+    params: dict[str, Any],
+    record: bool,
+    transport: str = "rclpy",
 ) -> Node:
-    """One hydro node on rclpy: the params file(s), then ``params`` (which win)."""
+    """One hydro node on rclpy (``transport``: or hydro's DDS transport, which ros2cli
+    sees as well): the params file(s), then ``params`` (which win)."""
     files: list[Any] = [value(context, "params_file")]
     if value(context, "overlay"):
         files.append(value(context, "overlay"))
-    env = {"HYDRO_TRANSPORT": "rclpy", "HYDRO_WAIT": waits(wait, record)}
+    env = {"HYDRO_TRANSPORT": transport, "HYDRO_WAIT": waits(wait, record)}
     if name == "recorder":
         env["HYDRO_NICE"] = "10"  # the recorder may lag (deep queues); the control loop may not
     return Node(

@@ -31,7 +31,12 @@ def _nodes(context):
             "jitter_us": float(value(context, "jitter_us")),
             "wait_for_driver_s": 60.0,
         }
-        nodes.insert(0, node_action(context, EMULATOR[0], EMULATOR[2], emulator, record))
+        # the emulated rig stands in for the hardware, not for a ROS node: it runs on hydro's
+        # DDS transport (under rclpy its 1 kHz clock jittered by 28-33 ms p99 on a 2-core
+        # machine and the pendulum fell; on DDS 0.5 ms, balanced: docs/ros2.md)
+        nodes.insert(
+            0, node_action(context, EMULATOR[0], EMULATOR[2], emulator, record, transport="dds")
+        )
     else:
         driver = {
             "can_interface": value(context, "can_interface"),
