@@ -427,6 +427,10 @@ class CanDriverNode(Node):
         self._report(m.OK if why == "ok" else m.ERROR, why)
 
     def _report(self, level: int, why: str) -> None:
+        with self._lock:  # the reject counter grows on the Notifier thread
+            self._report_locked(level, why)
+
+    def _report_locked(self, level: int, why: str) -> None:
         assert self.ctx is not None
         if why == self._last_diag:
             return

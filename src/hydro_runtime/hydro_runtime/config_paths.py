@@ -31,12 +31,23 @@ def _ament_share() -> list[Path]:
         return []
 
 
+def _checkout(here: Path) -> Path | None:
+    """The repository root if this file is its ``src/hydro_runtime/hydro_runtime/`` (a
+    checkout, an editable or a symlink install), else None: an installed copy never takes
+    an unrelated ``config/`` of some ancestor directory."""
+    if len(here.parents) < 4:
+        return None
+    repo = here.parents[3]
+    return repo if (repo / "src" / "hydro_runtime" / "hydro_runtime") == here.parent else None
+
+
 def find_config(name: str) -> Path:
     """The path of ``config/NAME``; FileNotFoundError lists where it was looked for."""
     here = Path(__file__).resolve()
     tried: list[Path] = []
-    for parent in here.parents:
-        cand = parent / "config" / name
+    repo = _checkout(here)
+    if repo is not None:
+        cand = repo / "config" / name
         tried.append(cand)
         if cand.is_file():
             return cand
