@@ -341,7 +341,8 @@ def test_mixed_graph_plant_on_dds_controllers_on_rclpy(env, tmp_path):
     hashes = _type_hashes(info.stdout)
     assert len(hashes) >= 3 and len(set(hashes)) == 1 and hashes[0].startswith("RIHS01_")
     _clean(info.stderr)
-    summary = json.loads(out.strip().splitlines()[-1])
+    # stdout and stderr share the log: the JSON line, then any warnings
+    summary = json.loads(next(ln for ln in out.splitlines()[::-1] if ln.startswith("{")))
     assert summary["balanced"] is True, summary
     expected = summary["expected_samples"]
     counts = summary["message_counts"]
