@@ -13,6 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ..setups import parse_set_args
+from ..ui import cell
 
 __all__ = [
     "_add_setup_args",
@@ -94,9 +95,7 @@ def _fresh_out(out: Path, overwrite: bool) -> None:
 
 
 def _fmt(value: Any) -> str:
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return str(value)
+    return cell(value, 4)
 
 
 def print_summary(summary: dict[str, Any], title: str) -> None:

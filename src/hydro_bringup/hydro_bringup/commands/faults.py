@@ -11,19 +11,13 @@ from typing import Any
 
 from rich.table import Table
 
-from ..ui import console, progress
+from ..ui import cell, console, progress
 
 __all__ = ["register"]
 
 
 def _fmt(x: Any) -> str:
-    if x is None:
-        return "-"
-    if isinstance(x, bool):
-        return "yes" if x else "NO"
-    if isinstance(x, float):
-        return f"{x:.3g}"
-    return str(x)
+    return cell(x, 3, no="NO")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..ui import cell
 from .runs import run_pendulum, run_step
 
 __all__ = ["PAPER", "ResultsReport", "delay_margin", "k_theta_sweep", "run_results"]
@@ -138,13 +139,7 @@ def delay_markdown(rows: list[dict[str, Any]]) -> str:
 
 
 def _cell(v: Any) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return f"{v:.3g}"
-    return str(v)
+    return cell(v, 3)
 
 
 def _markdown(summaries: dict[str, dict[str, Any]], sweep: list[dict[str, Any]]) -> str:
