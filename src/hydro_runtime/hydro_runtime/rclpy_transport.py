@@ -240,9 +240,10 @@ def _spin(
     samples; more than 100 periods behind, it skips ahead and counts the loss).
 
     The loop waits on one rcl wait set of the waking subscriptions and drains every
-    subscription's queue after a wake; the executor only serves the node's services
-    (parameters) every 20 ms. A per-callback executor costs ~100 us a message in Python,
-    more than a 1 kHz node with four inputs can spend.
+    subscription's queue after a wake; every 20 ms a wait set of the node's services
+    (parameters) is polled and the executor runs only if a request waits. A per-callback
+    executor costs ~100 us a message in Python, more than a 1 kHz node with four inputs can
+    spend.
     """
     from contextlib import ExitStack
 
@@ -259,6 +260,10 @@ def _spin(
         for handle, _, _ in subs:
             held.enter_context(handle)
         ws = _rclpy.WaitSet(len(waking), 0, 0, 0, 0, 0, ctx.ros.context.handle)
+        srv_handles = [srv.handle for srv in ctx.ros.services]
+        for handle in srv_handles:
+            held.enter_context(handle)
+        srv_ws = _rclpy.WaitSet(0, 0, 0, 0, len(srv_handles), 0, ctx.ros.context.handle)
 
         def drain() -> None:
             for handle, msg_type, cb in subs:
@@ -285,7 +290,14 @@ def _spin(
                 drain()
                 continue
             if now >= services_due:
-                executor.spin_once(timeout_sec=0.0)
+                # the executor only when a request waits: a spin_once costs ~0.6 ms and,
+                # called every 20 ms, stalled the emulated rig's clock by ~30 ms p99
+                srv_ws.clear_entities()
+                for handle in srv_handles:
+                    srv_ws.add_service(handle)
+                srv_ws.wait(0)
+                if srv_ws.get_ready_entities("service"):
+                    executor.spin_once(timeout_sec=0.0)
                 services_due = now + 20_000_000
             wait = deadline - now
             if wait > 50_000:
