@@ -229,7 +229,7 @@ class BagWriter:
             "ros_distro": "jazzy",
         }
         head = yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False)
-        rendered = [self._file_yaml(f) for f in files]
+        rendered = [f.rendered for f in files if f.rendered is not None]  # finished: all
         text = "".join(
             [
                 head,
@@ -246,9 +246,7 @@ class BagWriter:
     @staticmethod
     def _file_yaml(f: _File) -> tuple[str, str]:
         """``f``'s entries of ``relative_file_paths`` and ``files``, indented for the splice
-        (cached once the file is finished: its figures no longer change)."""
-        if f.rendered is not None:
-            return f.rendered
+        (rendered once, when the file is finished: its figures no longer change)."""
         entry = {
             "path": f.name,
             "starting_time": {"nanoseconds_since_epoch": f.t_min if f.count else 0},

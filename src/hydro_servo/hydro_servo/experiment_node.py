@@ -30,6 +30,7 @@ from hydro_runtime import messages as m
 from hydro_runtime import topics as T
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
+from hydro_runtime.sensor_topics import SampleAssembler
 
 from .excitation import EXCITATION_KINDS, Excitation
 
@@ -84,8 +85,7 @@ class ExperimentNode(Node):
             p["prbs_bit_s"],
             seed=p["seed"],
         )
-        self._pending: dict[int, list[float]] = {}
-        self._done_stamp = -1
+        self._samples = SampleAssembler()
         self._t0: int | None = None
         self._y0 = 0.0  # C_f at the first sample [N]
         self._f0 = 0.0  # driving force at the first sample [N]
@@ -115,14 +115,9 @@ class ExperimentNode(Node):
 
     def _part(self, msg: Any, index: int, value: float) -> None:
         stamp = m.stamp_ns(msg)
-        if stamp <= self._done_stamp:
-            return
-        parts = self._pending.setdefault(stamp, [math.nan] * 3)
-        parts[index] = float(value)
-        if all(not math.isnan(x) for x in parts):
-            for old in [k for k in self._pending if k <= stamp]:
-                del self._pending[old]
-            self._done_stamp = stamp
+        parts = self._samples.add(stamp, index, float(value))
+        if parts is not None:
+            self._samples.done_stamp = stamp
             self._sample(stamp, *parts)
 
     def _violation(self, t_s: float, p_cap: float, p_rod: float, s_m: float) -> str:

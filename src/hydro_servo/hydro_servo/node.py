@@ -23,6 +23,7 @@ from hydro_runtime import messages as m
 from hydro_runtime import topics as T
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
+from hydro_runtime.sensor_topics import SampleAssembler
 from hydro_runtime.stats import Histogram
 
 from .servo import SERVO_KINDS, ForceServo, ServoSettings
@@ -96,11 +97,9 @@ class ServoNode(Node):
         )
         self.timeout_ns = round(p["input_timeout_s"] * 1e9)
         self.enable_ns = round(p["enable_after_s"] * 1e9)
-        self._pending: dict[int, list[float]] = {}  # stamp -> [p+, p-, s]
-        self.skipped_incomplete = 0
+        self._samples = SampleAssembler()
         self.skipped_stale_ref = 0
         self._ref: tuple[int, float] | None = None
-        self._done_stamp = -1
         self._last_cmd_mono = 0
         self._enabled = False  # filters initialised
         self._first_stamp: int | None = None
@@ -160,11 +159,8 @@ class ServoNode(Node):
             self.dropped += 1
             self._stop(stamp, "non-finite input")
             return
-        if stamp <= self._done_stamp:
-            return  # older than what was already computed
-        parts = self._pending.setdefault(stamp, [math.nan, math.nan, math.nan])
-        parts[index] = value
-        if not any(math.isnan(x) for x in parts):
+        parts = self._samples.add(stamp, index, value)
+        if parts is not None:
             self._compute(stamp, parts)
 
     def _on_cap(self, msg: Any) -> None:
@@ -186,22 +182,18 @@ class ServoNode(Node):
         self._ref = (m.stamp_ns(msg), f)
 
     def _compute(self, stamp: int, parts: list[float]) -> None:
-        older = [k for k in self._pending if k <= stamp]
-        self.skipped_incomplete += len(older) - 1
-        for old in older:
-            del self._pending[old]
         if not math.isfinite(parts[2]):
             self.dropped += 1
             self._stop(stamp, "non-finite input")
             return
         if self._halted:
-            self._done_stamp = stamp
+            self._samples.done_stamp = stamp
             self.state = self._halted
             return
         if self.ctx is not None and self.ctx.now_ns() - stamp > self.timeout_ns:
             # a backlog (the process was stalled): its commands would be dropped as stale;
             # skip to the newest sample instead of computing them
-            self._done_stamp = stamp
+            self._samples.done_stamp = stamp
             self.skipped_old += 1
             return
         if self._first_stamp is None:
@@ -217,7 +209,7 @@ class ServoNode(Node):
             self.skipped_stale_ref += 1
             self._stop(stamp, "stale force reference")
             return  # no fresh reference: stop commanding, the watchdog reports it
-        self._done_stamp = stamp
+        self._samples.done_stamp = stamp
         assert self.ctx is not None
         p_cap, p_rod, s_m = parts
         out = None
@@ -316,7 +308,7 @@ class ServoNode(Node):
             "servo_skipped_old": self.skipped_old,
             "servo_saturated": self.saturated,
             "servo_dropped_non_finite": self.dropped,
-            "servo_skipped_incomplete": self.skipped_incomplete,
+            "servo_skipped_incomplete": self._samples.skipped_incomplete,
             "servo_skipped_stale_ref": self.skipped_stale_ref,
             "servo_hold_samples": self.hold_samples,
             "servo_compute_age_p50_us": age["servo_compute_age_p50_us"],

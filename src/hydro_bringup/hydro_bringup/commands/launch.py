@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
@@ -162,24 +163,21 @@ REALTIME_FAIL_FRACTION = 0.05
 REALTIME_WARN_FRACTION = 0.001
 
 
-def _realtime_fractions(res: Any, summary: dict[str, Any]) -> dict[str, float]:
-    """The fraction of the run's cycles without a fresh command and with a stale F^d."""
-    n = max(1, summary.get("samples") or 0)
+def _realtime_lines(
+    res: Any, summary: dict[str, Any], above: float, up_to: float = math.inf
+) -> list[str]:
+    """A line per real-time shortfall (cycles without a fresh command, samples with a stale
+    F^d) whose fraction of the run lies in ``(above, up_to]``."""
     late = summary.get("late_fraction")
+    late = late if isinstance(late, float) else 0.0
     stale = res.stats.get("force_servo", {}).get("servo_skipped_stale_ref", 0)
-    return {"late": late if isinstance(late, float) else 0.0, "stale": stale / n}
-
-
-def _realtime_lines(res: Any, summary: dict[str, Any], above: float) -> list[str]:
-    f = _realtime_fractions(res, summary)
+    stale_fraction = stale / max(1, summary.get("samples") or 0)
     out = []
-    if f["late"] > above:
-        pct = 100 * f["late"]
-        out.append(f"{pct:.2f} % of the valve side's cycles came without a fresh command")
-    if f["stale"] > above:
-        stale = res.stats.get("force_servo", {}).get("servo_skipped_stale_ref", 0)
+    if above < late <= up_to:
+        out.append(f"{100 * late:.2f} % of the valve side's cycles came without a fresh command")
+    if above < stale_fraction <= up_to:
         out.append(
-            f"the servo found F^d stale for {stale} samples ({100 * f['stale']:.2f} %) "
+            f"the servo found F^d stale for {stale} samples ({100 * stale_fraction:.2f} %) "
             "and stopped commanding for those"
         )
     return out
@@ -187,8 +185,7 @@ def _realtime_lines(res: Any, summary: dict[str, Any], above: float) -> list[str
 
 def _launch_warnings(res: Any, summary: dict[str, Any]) -> list[str]:
     """Real-time shortfalls past the target but not past the failure limit."""
-    worse = set(_realtime_lines(res, summary, REALTIME_FAIL_FRACTION))
-    return [w for w in _realtime_lines(res, summary, REALTIME_WARN_FRACTION) if w not in worse]
+    return _realtime_lines(res, summary, REALTIME_WARN_FRACTION, REALTIME_FAIL_FRACTION)
 
 
 def _launch_problems(res: Any, summary: dict[str, Any]) -> list[str]:
