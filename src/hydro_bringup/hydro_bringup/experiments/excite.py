@@ -15,7 +15,6 @@ from typing import Any
 from hydro_runtime.lockstep import LockstepGraph
 from hydro_runtime.recorder_node import RecorderNode
 
-from ..analysis import node_stats
 from ..setups import NODE_CLASSES, load_setup
 from .runs import _merge, lockstep_can, run_metadata
 
@@ -152,7 +151,7 @@ def run_experiment(
         interrupted = True
     finally:
         graph.shutdown()
-    stats = node_stats(bag).get("experiment", experiment.summary())
+    stats = experiment.summary()  # the node ran in this process: no need to read the bag
     graph_name = "lockstep (CAN path)" if can else "lockstep"
     report = _report(name, setup, locked, graph_name, stats, interrupted, bag)
     (out / "experiment.json").write_text(json.dumps(report, indent=2) + "\n")
