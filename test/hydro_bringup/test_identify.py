@@ -97,21 +97,99 @@ def test_fit_from_the_experiment_bag_matches_the_built_in_chirp(chirp_bag, ident
 def test_the_overlay_holds_only_the_identified_keys_and_loads_as_params(chirp_bag, ident):
     import yaml
 
+    from hydro_bringup.experiments.fit_bag import OVERLAY_NODES
     from hydro_bringup.setups import load_setup
 
     overlay = ident / "overlay.yaml"
     assert main(["identify", str(chirp_bag), "--out", str(overlay)]) == 0
     text = overlay.read_text()
     doc = yaml.safe_load(text)
-    # u2 is not resolved at 1 kHz (its zero is above Nyquist): left out, and said so
-    assert set(doc) == {"/**"} and set(doc["/**"]["ros__parameters"]) == {"u1_s", "u3"}
-    assert "u2: not identified" in text
+    # only the controllers' sections: the plant's own values are the SIL's truth
+    assert set(doc) == set(OVERLAY_NODES) and "plant_sim" not in doc
+    # a locked bag alone: b and Cc are not separated; u2 is not resolved at 1 kHz (its
+    # zero is above Nyquist): both left out, and said so
+    for node in OVERLAY_NODES:
+        assert set(doc[node]["ros__parameters"]) == {"u1_s", "u3"}
+    assert "u2: not identified" in text and "not separated" in text
     assert str(chirp_bag) in text and "95 % CI [" in text
     setup = load_setup(None)  # config/rig.yaml
     layered = load_setup([setup.path, overlay])
-    fitted = doc["/**"]["ros__parameters"]
+    fitted = doc["force_servo"]["ros__parameters"]
     assert layered.values["force_servo"]["u3"] == pytest.approx(fitted["u3"])
-    assert layered.nominal.u1_s == pytest.approx(fitted["u1_s"])
+    assert layered.values["balancer"]["u1_s"] == pytest.approx(fitted["u1_s"])
+    assert layered.values["plant_sim"]["u3"] == setup.values["plant_sim"]["u3"]
+
+
+def _truth(values):
+    """The SIL plant's true b+-, Cc+- (Table II x valve_flow_gain_scale)."""
+    scale = values["valve_flow_gain_scale"]
+    return {
+        "cap_bulk_modulus_pa": values["cap_bulk_modulus_pa"],
+        "rod_bulk_modulus_pa": values["rod_bulk_modulus_pa"],
+        "cap_flow_gain": values["cap_flow_gain"] * scale,
+        "rod_flow_gain": values["rod_flow_gain"] * scale,
+    }
+
+
+def _assert_follows(identified, truth):
+    for key in ("cap_bulk_modulus_pa", "rod_bulk_modulus_pa"):
+        assert identified[key] == pytest.approx(truth[key], rel=0.10), key
+    for key in ("cap_flow_gain", "rod_flow_gain"):
+        assert identified[key] == pytest.approx(truth[key], rel=0.05), key
+
+
+@pytest.fixture(scope="module")
+def balance_bag(tmp_path_factory):
+    """The pendulum catch on a free piston, inside the experiment's envelope."""
+    from hydro_bringup.experiments.excite import run_experiment
+
+    res = run_experiment(tmp_path_factory.mktemp("exp") / "balance", "balance")
+    assert not res.report["aborted"] and not res.report["lock_piston"]
+    assert res.report["mode"] == "watch"
+    return res.bag
+
+
+def test_a_locked_and_a_moving_bag_give_b_and_cc_of_the_sil(
+    chirp_bag, balance_bag, ident, capsys, setup
+):
+    overlay = ident / "both.yaml"
+    report = ident / "both"
+    args = ["identify", str(chirp_bag), str(balance_bag), "--out", str(overlay)]
+    assert main([*args, "--report", str(report), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["locked"] == [True, False]
+    _assert_follows(got["identified"], _truth(setup.values["plant_sim"]))
+    # against the identified chambers the flow gain is explained: u3 falls towards 1
+    assert got["eq8_against"] == "identified"
+    assert 1.0 < got["u3"] < 0.9 * setup.nominal.u3
+    assert (report / "identify_chambers.png").stat().st_size > 10_000
+    assert "cap_bulk_modulus_pa" in (report / "identify.md").read_text()
+    assert "cap_flow_gain" in overlay.read_text()
+
+
+def test_the_fit_follows_a_perturbed_plant_and_the_overlay_is_consistent(
+    ident, capsys, setup, tmp_path
+):
+    """b+ and the flow gain changed on the plant only: the fit finds the plant's values; a
+    chirp with the overlay applied re-identifies u3 as the one-pass fit did (near 1)."""
+    from hydro_bringup.experiments.excite import run_experiment
+
+    plant = {"cap_bulk_modulus_pa": 1.12e8, "valve_flow_gain_scale": 1.35}
+    ov = {"plant_sim": plant, "experiment": {"excitation_s": 20.0}}
+    chirp = run_experiment(tmp_path / "c", "chirp", True, ov).bag
+    bal = run_experiment(tmp_path / "b", "balance", False, {"plant_sim": plant}).bag
+    overlay = tmp_path / "fit.yaml"
+    assert main(["identify", str(chirp), str(bal), "--out", str(overlay), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    _assert_follows(got["identified"], _truth({**setup.values["plant_sim"], **plant}))
+    assert main(["identify", str(chirp), "--out", str(tmp_path / "t2.yaml"), "--json"]) == 0
+    against_table2 = json.loads(capsys.readouterr().out)
+    again = run_experiment(tmp_path / "c2", "chirp", True, ov, [setup.path, overlay]).bag
+    assert main(["identify", str(again), "--out", str(tmp_path / "f2.yaml"), "--json"]) == 0
+    re_fit = json.loads(capsys.readouterr().out)
+    assert re_fit["eq8_against"] == "recorded nominal"
+    assert abs(re_fit["u3"] - 1.0) < 0.5 * abs(against_table2["u3"] - 1.0)
+    assert re_fit["u3"] == pytest.approx(got["u3"], rel=0.02)
 
 
 def test_identify_without_an_excitation_bag_says_why(tmp_path, capsys):

@@ -255,7 +255,12 @@ def bench_transports(out: Path, repeats: int = 3, duration_s: float = 10.0) -> d
     return res
 
 
-def bench_soak(out: Path, duration_s: float = 1800.0, parallel: bool = False) -> dict[str, Any]:
+def bench_soak(
+    out: Path,
+    duration_s: float = 1800.0,
+    parallel: bool = False,
+    only: Sequence[str] = ("sim", "rig"),
+) -> dict[str, Any]:
     """Long runs: the DDS sim graph and the emulated rig for ``duration_s`` each; each
     process's resident memory once the graph runs and at the end (bounded memory).
 
@@ -263,7 +268,7 @@ def bench_soak(out: Path, duration_s: float = 1800.0, parallel: bool = False) ->
     the timing figures then say little, the memory figures as much)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    graphs = (("sim", ["sim"]), ("rig", ["rig", "--emulate"]))
+    graphs = [g for g in (("sim", ["sim"]), ("rig", ["rig", "--emulate"])) if g[0] in only]
 
     def one(i: int, name: str, target: list[str]) -> dict[str, Any]:
         # a DDS domain of its own: a long run must not meet other graphs on the machine
@@ -348,6 +353,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--soak-parallel", action="store_true", help="soak: both graphs at once (own domains)"
     )
+    parser.add_argument(
+        "--soak-graphs",
+        nargs="+",
+        choices=("sim", "rig"),
+        default=["sim", "rig"],
+        help="soak: which graphs to run (default both, one after the other)",
+    )
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -359,7 +371,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "rig": bench_rig,
         "transports": bench_transports,
         "bag-memory": bench_bag_memory,
-        "soak": lambda o: bench_soak(o, args.soak_s, args.soak_parallel),
+        "soak": lambda o: bench_soak(o, args.soak_s, args.soak_parallel, args.soak_graphs),
     }
     for name, fn in benches.items():
         if args.only and args.only != name:

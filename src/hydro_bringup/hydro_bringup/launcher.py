@@ -27,7 +27,48 @@ import yaml
 from .graph import EMULATOR, RIG_GRAPH, SIM_GRAPH
 from .setups import load_setup
 
-__all__ = ["EMULATOR", "RIG_GRAPH", "SIM_GRAPH", "LaunchResult", "NodeProc", "launch"]
+__all__ = [
+    "EMULATOR",
+    "RIG_GRAPH",
+    "SIM_GRAPH",
+    "LaunchResult",
+    "NodeProc",
+    "emulated_rig",
+    "free_port",
+    "launch",
+]
+
+
+def free_port() -> int:
+    """A free TCP port on the loopback interface."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def emulated_rig(
+    overrides: Mapping[str, Mapping[str, Any]], jitter_us: float = 0.0
+) -> tuple[dict[str, dict[str, Any]], int]:
+    """Overrides that put the CAN driver on the emulated rig's bus (socketcand over loopback
+    TCP, a free port), the emulator on the plant's values; and that port. The emulated rig
+    arms itself, serves the bus first and is the clock of the run (:data:`EMULATOR`)."""
+    port = free_port()
+    bus = {"can_channel": "vcan0", "can_port": port}
+    out = {k: dict(v) for k, v in overrides.items()}
+    out.setdefault("can_driver", {}).update(
+        {**bus, "can_interface": "socketcand", "arm_on_start": True}
+    )
+    out["rig_emulator"] = {
+        **out.get("rig_emulator", {}),
+        **bus,
+        **out.get("plant_sim", {}),
+        "can_interface": "socketcand_server",
+        "jitter_us": jitter_us,
+        "wait_for_driver_s": 60.0,
+    }
+    return out, port
 
 
 @dataclass

@@ -11,7 +11,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["bode_fit", "phase_figure", "run_figures", "step_figure", "time_figure"]
+__all__ = [
+    "bode_fit",
+    "chamber_fit_figure",
+    "phase_figure",
+    "run_figures",
+    "step_figure",
+    "time_figure",
+]
 
 
 def bode_fit(
@@ -48,6 +55,25 @@ def bode_fit(
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def chamber_fit_figure(
+    path: Path,
+    panels: list[tuple[str, np.ndarray, np.ndarray, np.ndarray, str]],
+    title: str,
+) -> Path:
+    """Measured against model, one panel per ``(title, t_s, measured, model, ylabel)``:
+    the chamber continuity of eqs. (1)-(3) on the low-passed signals."""
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.4 * len(panels)), squeeze=False)
+    for ax, (name, t, measured, model, ylabel) in zip(axes[:, 0], panels, strict=True):
+        ax.plot(t, measured, "k-", lw=1.0, label="measured")
+        ax.plot(t, model, "C1--", lw=1.0, label="fitted model")
+        ax.set_title(name, fontsize=9)
+        ax.set_ylabel(ylabel)
+    axes[-1, 0].set_xlabel("sample time [s] (fitted samples, low-passed)")
+    _finish(fig, axes[:, 0], title)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return _save(fig, path)
 
 
 def _finish(fig: Any, axes: Any, title: str) -> Any:

@@ -8,6 +8,9 @@ the balancer's (``mode: force``) and excites the rig inside a safety envelope.
   bias it.
 * ``force``: ``F^d`` is the measured force at the start plus the excitation (in N); the
   force servo runs as usual.
+* ``watch``: no excitation of its own; the balancer and the force servo drive a free
+  piston (the pendulum catch), the node keeps the envelope. Its bag has the piston motion
+  that tells the bulk moduli from the flow gains (:mod:`hydro_model.chamber_fit`).
 
 Envelope, checked on every sample: both pressures inside ``[envelope_min_pressure_pa,
 envelope_max_pressure_pa]``, ``|s| <= envelope_stroke_m``, and at most
@@ -36,7 +39,7 @@ from .excitation import EXCITATION_KINDS, Excitation
 
 __all__ = ["EXPERIMENT_MODES", "EXPERIMENT_SPECS", "ExperimentNode", "main"]
 
-EXPERIMENT_MODES = ("spool", "force")
+EXPERIMENT_MODES = ("spool", "force", "watch")
 _F = "float"
 
 EXPERIMENT_SPECS: tuple[ParamSpec, ...] = (
@@ -155,6 +158,9 @@ class ExperimentNode(Node):
             self.finished = True
             self.state = "finished: valve at its safe spool"
             self._stop(stamp, "experiment finished")
+            return
+        if self.params["mode"] == "watch":
+            self.state = "watching the envelope"
             return
         x = self.excitation.sample(t_exc)
         if self._ref is not None:

@@ -239,7 +239,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
     which serves its CAN bus over loopback TCP (the driver: python-can's socketcand client)."""
     from ..analysis import summarize
     from ..experiments.runs import _merge, pendulum_overrides, run_metadata
-    from ..launcher import EMULATOR, RIG_GRAPH, launch
+    from ..launcher import EMULATOR, RIG_GRAPH, emulated_rig, launch
 
     out = Path(args.out)
     if args.overwrite and out.exists():
@@ -249,18 +249,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
     graph = list(RIG_GRAPH)
     clock = None
     if args.emulate:
-        port = _free_port()
-        bus = {"can_channel": "vcan0", "can_port": port}
-        # the emulated rig arms itself; hardware waits for `hydro arm` unless --arm
-        driver.update({**bus, "can_interface": "socketcand", "arm_on_start": True})
-        emulator = {
-            **bus,
-            **ov.get("plant_sim", {}),
-            "can_interface": "socketcand_server",
-            "jitter_us": args.jitter_us,
-            "wait_for_driver_s": 60.0,
-        }
-        ov = _merge(ov, {"rig_emulator": emulator})
+        ov, port = emulated_rig(ov, args.jitter_us)
         console.print(
             f"CAN bus: socketcand on 127.0.0.1:{port}; watch it with\n  {monitor_line(port)}"
         )
@@ -305,14 +294,6 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
     return _report_launch(
         res, summarize, args, expected_nodes=[n for n, *_ in graph], timing_node="can_driver"
     )
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def register(sub: Any) -> None:

@@ -7,6 +7,7 @@ abort. ``hydro identify BAG`` fits from that bag alone.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,7 +17,7 @@ from hydro_runtime.lockstep import LockstepGraph
 from hydro_runtime.recorder_node import RecorderNode
 
 from ..setups import NODE_CLASSES, load_setup
-from .runs import _merge, lockstep_can, run_metadata
+from .runs import CONTROL_START_S, _merge, lockstep_can, run_metadata
 
 __all__ = [
     "EXPERIMENTS",
@@ -33,7 +34,11 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
     "steps": ("spool", "steps"),
     "prbs": ("spool", "prbs"),
     "force-chirp": ("force", "chirp"),
+    # the pendulum catch from -16 deg: balancer and servo move a free piston (b from Cc)
+    "balance": ("watch", "chirp"),
 }
+BALANCE_THETA0_DEG = -16.0
+BALANCE_S = 10.0
 
 _ENVELOPE_KEYS = (
     "envelope_min_pressure_pa",
@@ -53,10 +58,25 @@ class ExcitationResult:
 
 
 def experiment_overrides(name: str, locked: bool) -> dict[str, dict[str, Any]]:
-    """Parameter overrides of experiment ``name`` (piston locked or free)."""
+    """Parameter overrides of experiment ``name`` (piston locked or free; ``balance``
+    always runs free)."""
     if name not in EXPERIMENTS:
         raise ValueError(f"experiment '{name}': choose one of {sorted(EXPERIMENTS)}")
     mode, excitation = EXPERIMENTS[name]
+    if mode == "watch":
+        return {
+            "experiment": {
+                "mode": mode,
+                "excitation": excitation,
+                "start_s": 0.0,
+                "excitation_s": BALANCE_S,
+            },
+            "plant_sim": {
+                "lock_piston": False,
+                "initial_pendulum_rad": math.radians(BALANCE_THETA0_DEG),
+            },
+            "force_servo": {"enable_after_s": CONTROL_START_S},
+        }
     ov: dict[str, dict[str, Any]] = {
         "experiment": {"mode": mode, "excitation": excitation},
         "plant_sim": {"lock_piston": locked},
@@ -118,6 +138,7 @@ def run_experiment(
     """Experiment ``name`` as a lockstep graph (``can``: through the emulated CAN rig and
     the driver instead of the plant node); stops 0.1 s after an abort or at its end."""
     out = Path(out)
+    locked = locked and EXPERIMENTS.get(name, ("",))[0] != "watch"
     bag = out / "bag"
     if bag.exists():
         raise FileExistsError(f"{bag} exists; choose another --out or remove it")
@@ -132,7 +153,9 @@ def run_experiment(
     custom = run_metadata(setup, f"identification:{name}", {"lock_piston": repr(locked)})
     experiment = NODE_CLASSES["experiment"](exp)
     nodes = [*(NODE_CLASSES[n](v[n]) for n in valve_side), experiment]
-    if exp["mode"] == "force":
+    if exp["mode"] == "watch":
+        nodes.append(NODE_CLASSES["balancer"](v["balancer"]))
+    if exp["mode"] in ("force", "watch"):
         nodes.append(NODE_CLASSES["force_servo"](v["force_servo"]))
     recorder = RecorderNode(v["recorder"], custom_data=custom)
     graph = LockstepGraph([*nodes, recorder])
@@ -163,9 +186,15 @@ def run_experiment(
 def graph_of(mode: str, valve_side: tuple[str, str]) -> list[tuple[str, str, str]]:
     """The launched graph of an experiment: recorder, experiment node, (force mode) the
     servo, then the valve side (the clock), with the start-up waits of :mod:`..graph`."""
-    readers = 3 if mode == "force" else 2  # recorder + experiment (+ servo)
+    readers = {"force": 3, "watch": 4}.get(mode, 2)  # recorder + experiment (+ controllers)
     nodes = [("recorder", "recorder", "")]
-    if mode == "force":
+    if mode == "watch":
+        nodes += [
+            ("experiment", "experiment", "r:/rig/joint_states=1"),
+            ("balancer", "balancer", "w:/servo/force_ref=2;r:/rig/joint_states=1"),
+            ("force_servo", "force_servo", "w:/valve/command=2;r:/servo/force_ref=1"),
+        ]
+    elif mode == "force":
         nodes += [
             ("experiment", "experiment", "w:/servo/force_ref=2;r:/rig/joint_states=1"),
             ("force_servo", "force_servo", "w:/valve/command=2;r:/servo/force_ref=1"),
@@ -190,26 +219,49 @@ def run_experiment_dds(
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
     params: Any = None,
     say: Callable[[str], None] = print,
+    valve: str = "plant",
 ) -> ExcitationResult:
-    """Experiment ``name`` in real time: every node its own process on DDS (``hydro launch``)."""
-    from ..launcher import launch
+    """Experiment ``name`` in real time: every node its own process on DDS (``hydro
+    launch``). ``valve``: ``plant`` (the SIL plant node), ``rig`` (the CAN driver on the
+    configured bus: hardware) or ``rig-emulated`` (the driver on the emulated rig's bus,
+    socketcand over loopback TCP)."""
+    from ..graph import EMULATOR
+    from ..launcher import emulated_rig, launch
 
+    if valve not in ("plant", "rig", "rig-emulated"):
+        raise ValueError(f"valve '{valve}': plant, rig or rig-emulated")
     out = Path(out)
+    locked = locked and EXPERIMENTS.get(name, ("",))[0] != "watch"
     ov = _merge(experiment_overrides(name, locked), overrides or {})
+    side = ("plant_sim", "plant_sim") if valve == "plant" else ("can_driver", "can_driver")
+    clock = None
+    graph = graph_of(ov["experiment"]["mode"], side)
+    if valve == "rig-emulated":
+        ov, port = emulated_rig(ov)
+        say(f"CAN bus: socketcand on 127.0.0.1:{port}")
+        graph.insert(0, EMULATOR)
+        clock = EMULATOR[0]
     setup = load_setup(params, ov)
     exp = setup.values["experiment"]
-    custom = run_metadata(setup, f"identification:{name}", {"lock_piston": repr(locked)})
+    graph_name = {"plant": "dds", "rig": "rig (CAN)", "rig-emulated": "rig (emulated CAN)"}
+    custom = run_metadata(
+        setup,
+        f"identification:{name}",
+        {"lock_piston": repr(locked), "transport": f"dds, {graph_name[valve]}"},
+    )
     res = launch(
         out,
-        graph_of(exp["mode"], ("plant_sim", "plant_sim")),
+        graph,
         _duration_s(exp),
         ov,
         custom,
         params,
         say=say,
+        clock=clock,
+        await_line={EMULATOR[0]: "serving the CAN bus"},
     )
     stats = res.stats.get("experiment", {})
-    report = _report(name, setup, locked, "dds", stats, res.exit_code == 130, res.bag)
+    report = _report(name, setup, locked, graph_name[valve], stats, res.exit_code == 130, res.bag)
     report["exit_message"] = res.message
     (out / "experiment.json").write_text(json.dumps(report, indent=2) + "\n")
     return ExcitationResult(out, res.bag, report)

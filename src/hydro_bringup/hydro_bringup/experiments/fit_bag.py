@@ -1,5 +1,9 @@
-"""Identification from recorded bags alone: the uncertainty factor of eq. (8) from an
-excitation experiment's ``v -> C_f``.
+"""Identification from recorded bags alone: the chamber parameters b+-, Cc+- of eqs.
+(1)-(3) (:mod:`hydro_model.chamber_fit`: products from locked-piston bags, the split from a
+bag with piston motion) and the uncertainty factor of eq. (8) from an excitation
+experiment's ``v -> C_f``, against the identified chambers where they were identified.
+
+A bag counts as locked when its piston moved less than :data:`LOCKED_TOLERANCE_M`.
 
 For each sample ``k`` of the excitation window the bag holds the measured pressures, the
 piston position and the spool command ``u_k`` computed from that sample. With the nominal
@@ -12,6 +16,7 @@ band) and in time (NRMSE of ``y_{k+1} - y_k`` simulated from ``v`` by the fitted
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,11 +28,35 @@ import scipy.signal as sg
 import yaml
 
 from hydro_model import NominalParams, casimir, input_gain
+from hydro_model.chamber_fit import (
+    ChamberFit,
+    ChamberRecord,
+    FlowGainFit,
+    chamber_records,
+    fit_chamber,
+    flow_gains,
+)
 from hydro_model.identification import FactorFit, fit_uncertainty_factor
 
-from ..analysis import load_series, node_parameters
+from ..analysis import RunSeries, load_series, node_parameters
 
-__all__ = ["BagFit", "excitation_record", "fit_bags", "fit_summary", "overlay_text"]
+__all__ = [
+    "LOCKED_TOLERANCE_M",
+    "OVERLAY_NODES",
+    "BagFit",
+    "chamber_model",
+    "excitation_record",
+    "fit_bags",
+    "fit_summary",
+    "overlay_entries",
+    "overlay_text",
+]
+
+#: a bag whose piston moved less than this [m] is a locked-piston bag
+LOCKED_TOLERANCE_M = 1e-4
+#: the nodes that design from the nominal model; an overlay never touches the plant's
+#: own values (on the SIL those are the truth the fit is checked against)
+OVERLAY_NODES = ("force_servo", "balancer", "experiment")
 
 #: the fitter's lower bound on u2 (hydro_model.identification)
 U2_LOWER_BOUND = 1e-4
@@ -37,28 +66,50 @@ _NOMINAL_FROM = ("experiment", "force_servo", "plant_sim", "rig_emulator")
 
 @dataclass(frozen=True)
 class BagFit:
-    """The fit, the data it came from, and how well it explains them."""
+    """The fits, the data they came from, and how well they explain them."""
 
-    fit: FactorFit
-    nominal: NominalParams
+    fit: FactorFit | None  # eq. (8); None without a locked-piston excitation bag
+    nominal: NominalParams  # as recorded in the first bag
     bags: tuple[Path, ...]
     f_hz: np.ndarray
     response: np.ndarray
     coherence: np.ndarray
     mean_coherence_in_band: float
     nrmse_time: float  # 1 - |dy - dy_model| / |dy - mean|: 1 is a perfect fit
+    chambers: tuple[ChamberFit, ChamberFit] | None = None  # cap, rod
+    flow: FlowGainFit | None = None  # Cc+- (None: no bag with piston motion)
+    identified: NominalParams | None = None  # nominal with the identified b+-, Cc+-
+    locked: tuple[bool, ...] = ()  # per bag
+    notes: tuple[str, ...] = ()  # bags or fits left out, and why
+    records: tuple[tuple[ChamberRecord, ChamberRecord], ...] = ()  # per bag: cap, rod
 
 
-def excitation_record(bag: Path) -> tuple[np.ndarray, np.ndarray, float, NominalParams]:
-    """``v_k`` [N/s], ``y_k = C_f`` [N], the sample rate and the nominal model, over the
-    longest run of consecutive samples that each got a spool command."""
+def _nominal_of(bag: Path) -> tuple[NominalParams, dict[str, Any]]:
     params = node_parameters(bag)
     source = next((n for n in _NOMINAL_FROM if n in params), None)
     if source is None:
         raise ValueError(f"{bag}: no recorded parameters of {_NOMINAL_FROM}; not a hydro bag")
-    nom = NominalParams.from_values(params[source])
+    return NominalParams.from_values(params[source]), params
+
+
+def _chamber_records(
+    s: RunSeries, nom: NominalParams, locked: bool, cutoff_hz: float
+) -> tuple[ChamberRecord, ChamberRecord]:
+    rate = 1.0 / float(np.median(np.diff(s.t_s)))
+    return chamber_records(
+        nom, s.piston_m, s.cap_pa, s.rod_pa, s.spool_m, rate, cutoff_hz, locked=locked
+    )
+
+
+def excitation_record(
+    bag: Path, nominal: NominalParams | None = None, series: RunSeries | None = None
+) -> tuple[np.ndarray, np.ndarray, float, NominalParams]:
+    """``v_k`` [N/s], ``y_k = C_f`` [N], the sample rate and the nominal model (``nominal``,
+    else the recorded one), over the longest run of samples that each got a spool command."""
+    recorded, params = _nominal_of(bag)
+    nom = nominal or recorded
     guard = float(params.get("experiment", {}).get("gf_guard_pa", 1e5))
-    s = load_series(bag)
+    s = series if series is not None else load_series(bag)
     cmd = dict(zip(np.round(s.cmd_t_s * 1e6).astype(np.int64), s.cmd_m, strict=True))
     keys = np.round(s.t_s * 1e6).astype(np.int64)
     has = np.array([k in cmd for k in keys])
@@ -90,15 +141,52 @@ def fit_bags(
     band_hz: tuple[float, float] = (1.0, 20.0),
     min_coherence: float = 0.95,
     nperseg: int = 4096,
+    cutoff_hz: float = 5.0,
 ) -> BagFit:
-    """Fit eq. (8) to the summed spectra of ``bags`` (one nominal model: the first's)."""
+    """b+-, Cc+- from every bag, then eq. (8) from the locked-piston bags' summed spectra
+    (against the identified chambers if both were identified, else the first bag's
+    recorded nominal model)."""
+    if not bags:
+        raise ValueError("no bags given")
+    paths = [Path(b) for b in bags]
+    nom, _ = _nominal_of(paths[0])
+    series = [load_series(b) for b in paths]
+    locked = tuple(bool(np.ptp(s.piston_m) < LOCKED_TOLERANCE_M) for s in series)
+    recs = [_chamber_records(s, nom, lk, cutoff_hz) for s, lk in zip(series, locked, strict=True)]
+    cap = fit_chamber([r[0] for r in recs])
+    rod = fit_chamber([r[1] for r in recs])
+    flow = flow_gains(nom.flow_gain_reading, cap, rod)
+    identified = None
+    if flow is not None and cap.bulk_modulus_pa and rod.bulk_modulus_pa:
+        identified = dataclasses.replace(
+            nom,
+            cap_bulk_modulus_pa=cap.bulk_modulus_pa,
+            rod_bulk_modulus_pa=rod.bulk_modulus_pa,
+            cap_flow_gain=flow.cap_flow_gain,
+            rod_flow_gain=flow.rod_flow_gain,
+        )
+    notes: list[str] = []
+    if flow is None:
+        notes.append(
+            "b+- and Cc+- not separated: every bag has a locked piston, which fixes only the "
+            "products b Cc; add a bag with piston motion (hydro experiment balance)"
+        )
+    if not any(locked):
+        notes.append(
+            "no locked-piston bag: the products b Cc and eq. (8) come from a locked-piston "
+            "excitation (hydro experiment chirp)"
+        )
     pvy = pvv = pyy = None
     rate = 0.0
-    nom = None
     records = []
-    for bag in bags:
-        v, y, rate, nom_b = excitation_record(Path(bag))
-        nom = nom or nom_b
+    for bag, s, lk in zip(paths, series, locked, strict=True):
+        if not lk:
+            continue  # closed-loop or moving: not an eq. (8) excitation
+        try:
+            v, y, rate, _ = excitation_record(bag, identified, s)
+        except ValueError as exc:
+            notes.append(f"eq. (8): {exc}")  # it still served the chambers
+            continue
         dy = np.diff(y)
         vv = v[: dy.size]
         n = min(nperseg, dy.size)
@@ -107,22 +195,42 @@ def fit_bags(
         _, c = sg.welch(dy, fs=rate, nperseg=n)
         pvy, pvv, pyy = (a, b, c) if pvy is None else (pvy + a, pvv + b, pyy + c)
         records.append((v, y))
-    assert pvy is not None and pvv is not None and pyy is not None and nom is not None
+    common = {
+        "nominal": nom,
+        "bags": tuple(paths),
+        "chambers": (cap, rod),
+        "flow": flow,
+        "identified": identified,
+        "locked": locked,
+        "notes": tuple(notes),
+        "records": tuple(recs),
+    }
+    if pvy is None or pvv is None or pyy is None:
+        empty = np.zeros(0)
+        return BagFit(
+            None,
+            f_hz=empty,
+            response=empty,
+            coherence=empty,
+            mean_coherence_in_band=float("nan"),
+            nrmse_time=float("nan"),
+            **common,
+        )
     h = pvy / pvv
     coh = np.abs(pvy) ** 2 / (pvv * pyy)
+    base = identified or nom
     fit = fit_uncertainty_factor(
-        f, h, coh, rate, band_hz, min_coherence, (nom.u1_s, nom.u2, nom.u3)
+        f, h, coh, rate, band_hz, min_coherence, (base.u1_s, base.u2, base.u3)
     )
     band = (f >= band_hz[0]) & (f <= band_hz[1])
     return BagFit(
         fit,
-        nom,
-        tuple(Path(b) for b in bags),
-        f,
-        h,
-        coh,
-        float(np.mean(coh[band])) if band.any() else float("nan"),
-        _nrmse(records, fit),
+        f_hz=f,
+        response=h,
+        coherence=coh,
+        mean_coherence_in_band=float(np.mean(coh[band])) if band.any() else float("nan"),
+        nrmse_time=_nrmse(records, fit),
+        **common,
     )
 
 
@@ -146,46 +254,126 @@ def _nrmse(records: list[tuple[np.ndarray, np.ndarray]], fit: FactorFit) -> floa
     return 1.0 - float(np.sqrt(err / ref)) if ref > 0 else float("nan")
 
 
-def overlay_text(result: BagFit, when: dt.datetime | None = None) -> str:
-    """A ROS 2 params overlay holding only the identified keys, under ``/**`` (every node
-    that reads Table II), each with the bags, the date and its 95 % interval."""
-    when = when or dt.datetime.now().astimezone()
+def chamber_model(fit: ChamberFit, rec: ChamberRecord) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(measured, model)`` of one record: ``V dp/dt`` of a locked record from the
+    products, the displacement flow of a moving one from the gains and ``b``."""
+    if not rec.moving and fit.products is not None:
+        return rec.vdp, rec.regressors @ np.array(fit.products)
+    if rec.moving and fit.edge_gains is not None and fit.bulk_modulus_pa:
+        assert fit.leak_m3_s_pa is not None
+        gains = np.array([*fit.edge_gains, fit.leak_m3_s_pa])
+        return rec.flow, rec.regressors @ gains - rec.vdp / fit.bulk_modulus_pa
+    return None
+
+
+def _fmt_ci(ci: tuple[float, float] | None) -> str:
+    return f"[{ci[0]:.4g}, {ci[1]:.4g}]" if ci else "[n/a]"
+
+
+def overlay_entries(result: BagFit) -> list[tuple[str, float, str]]:
+    """``(key, value, comment)`` of every identified parameter."""
+    out: list[tuple[str, float, str]] = []
+    if result.identified is not None and result.chambers is not None and result.flow:
+        cap, rod = result.chambers
+        fl = result.flow
+        for key, value, ci in (
+            ("cap_bulk_modulus_pa", cap.bulk_modulus_pa, cap.bulk_modulus_ci95),
+            ("rod_bulk_modulus_pa", rod.bulk_modulus_pa, rod.bulk_modulus_ci95),
+            ("cap_flow_gain", fl.cap_flow_gain, fl.cap_flow_gain_ci95),
+            ("rod_flow_gain", fl.rod_flow_gain, fl.rod_flow_gain_ci95),
+        ):
+            assert value is not None
+            out.append((key, value, f"95 % CI {_fmt_ci(ci)}, eqs. (1)-(3)"))
     fit = result.fit
+    if fit is not None:
+        ci = fit.ci95 or ((np.nan, np.nan),) * 3
+        against = "the identified b, Cc" if result.identified else "the recorded nominal"
+        for key, value, interval in (
+            ("u1_s", fit.u1, ci[0]),
+            ("u2", fit.u2, ci[1]),
+            ("u3", fit.u3, ci[2]),
+        ):
+            if key == "u2" and value <= U2_LOWER_BOUND * 1.001:
+                continue  # on its bound: the zero 1/(u1 u2) lies above the Nyquist frequency
+            out.append((key, value, f"95 % CI {_fmt_ci(interval)}, eq. (8) against {against}"))
+    return out
+
+
+def overlay_text(result: BagFit, when: dt.datetime | None = None) -> str:
+    """A ROS 2 params overlay holding only the identified keys, for each node that designs
+    from the nominal model (:data:`OVERLAY_NODES`), each with the bags, the date and its
+    95 % interval. The plant's and the emulator's own values are left alone."""
+    when = when or dt.datetime.now().astimezone()
     names = ", ".join(str(b) for b in result.bags)
-    ci = fit.ci95 or ((np.nan, np.nan),) * 3
+    entries = overlay_entries(result)
+    if not entries:
+        raise ValueError("nothing identified: " + "; ".join(result.notes))
     lines = [
-        "# hydro identify: eq. (8) fitted from " + names,
-        f"# on {when:%Y-%m-%d %H:%M %Z}; band {fit.band_hz[0]:g}-{fit.band_hz[1]:g} Hz, "
-        f"{fit.points} points, mean coherence {result.mean_coherence_in_band:.3f}, "
-        f"NRMSE fit {result.nrmse_time:.3f}",
-        "# use: --params config/rig.yaml --params THIS_FILE (later files win)",
-        "/**:",
-        "  ros__parameters:",
+        "# hydro identify: fitted from " + names,
+        f"# on {when:%Y-%m-%d %H:%M %Z}",
     ]
-    for key, value, (lo, hi) in (
-        ("u1_s", fit.u1, ci[0]),
-        ("u2", fit.u2, ci[1]),
-        ("u3", fit.u3, ci[2]),
-    ):
-        if key == "u2" and value <= U2_LOWER_BOUND * 1.001:
+    fit = result.fit
+    if fit is not None:
+        lines.append(
+            f"# eq. (8): band {fit.band_hz[0]:g}-{fit.band_hz[1]:g} Hz, {fit.points} points, "
+            f"mean coherence {result.mean_coherence_in_band:.3f}, NRMSE fit {result.nrmse_time:.3f}"
+        )
+        if fit.u2 <= U2_LOWER_BOUND * 1.001:
             lines.append(
-                "    # u2: not identified (the fit ends on its bound: the zero 1/(u1 u2) lies "
+                "# u2: not identified (the fit ends on its bound: the zero 1/(u1 u2) lies "
                 "above the Nyquist frequency); the base file's value stays"
             )
-            continue
-        lines.append(f"    {key}: {value:.6g}  # 95 % CI [{lo:.4g}, {hi:.4g}]")
+    lines += [f"# {n}" for n in result.notes]
+    lines.append("# use: --params config/rig.yaml --params THIS_FILE (later files win)")
+    for node in OVERLAY_NODES:
+        lines += [f"{node}:", "  ros__parameters:"]
+        lines += [f"    {key}: {value:.6g}  # {comment}" for key, value, comment in entries]
     text = "\n".join(lines) + "\n"
     yaml.safe_load(text)  # a valid params file, or fail here rather than in the next run
     return text
 
 
-def fit_summary(result: BagFit) -> dict[str, Any]:
-    """JSON-ready figures of the fit, beside the nominal (Table II) values."""
-    nom = result.nominal
+def _chamber_summary(c: ChamberFit) -> dict[str, Any]:
     return {
-        **result.fit.as_dict(),
-        "bags": [str(b) for b in result.bags],
-        "table2": {"u1": nom.u1_s, "u2": nom.u2, "u3": nom.u3},
-        "mean_coherence_in_band": result.mean_coherence_in_band,
-        "nrmse_time": result.nrmse_time,
+        "products_bK_a_bK_b_bG": c.products,
+        "products_ci95": c.products_ci95,
+        "bulk_modulus_pa": c.bulk_modulus_pa,
+        "bulk_modulus_ci95": c.bulk_modulus_ci95,
+        "edge_gains": c.edge_gains,
+        "edge_gains_ci95": c.edge_gains_ci95,
+        "leak_m3_s_pa": c.leak_m3_s_pa,
+        "nrmse_locked": c.nrmse_locked,
+        "nrmse_moving": c.nrmse_moving,
+        "samples_locked": c.samples_locked,
+        "samples_moving": c.samples_moving,
     }
+
+
+def fit_summary(result: BagFit) -> dict[str, Any]:
+    """JSON-ready figures of the fits, beside the nominal (Table II) values."""
+    nom = result.nominal
+    out: dict[str, Any] = {
+        "bags": [str(b) for b in result.bags],
+        "locked": list(result.locked),
+        "notes": list(result.notes),
+        "table2": {
+            "u1": nom.u1_s,
+            "u2": nom.u2,
+            "u3": nom.u3,
+            "cap_bulk_modulus_pa": nom.cap_bulk_modulus_pa,
+            "rod_bulk_modulus_pa": nom.rod_bulk_modulus_pa,
+            "cap_flow_gain": nom.cap_flow_gain,
+            "rod_flow_gain": nom.rod_flow_gain,
+        },
+        "identified": {key: value for key, value, _ in overlay_entries(result)},
+    }
+    if result.chambers is not None:
+        out["chambers"] = {c.side: _chamber_summary(c) for c in result.chambers}
+    if result.flow is not None:
+        out["flow_gains"] = dataclasses.asdict(result.flow)
+    if result.fit is not None:
+        out.update(result.fit.as_dict())
+        out["mean_coherence_in_band"] = result.mean_coherence_in_band
+        out["nrmse_time"] = result.nrmse_time
+        out["eq8_against"] = "identified" if result.identified else "recorded nominal"
+    return out
