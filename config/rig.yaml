@@ -90,9 +90,11 @@ plant_sim:
 
 force_servo:
   ros__parameters:
-    servo: proposed                # 'proposed' (2DOF, eq. 10) or 'conventional' (eq. 15)
+    servo: proposed                # 'proposed' (2DOF, eq. 10), 'conventional' (eq. 15) or
+                                   #   'proposed_i' (eq. 10 with integral action, docs/theory.md)
     kp_1_s: 30.0                   # [assumed] Kp, identical for both servos; <= 30 keeps the
                                    #   1 kHz closed loop within 1 % of 1/(Tr s + 1) (README)
+    ki_1_s2: 300.0                 # [assumed] proposed_i: Ki = 10 Kp, integral corner 1.6 Hz
     td_s: 0.002                    # [assumed] Td = 2 samples: the conventional pseudo-derivative
     prewarp_hz: 70.0               # [assumed] Tustin prewarping: minimises the F_F error to 100 Hz
     gf_guard_pa: 1.0e+5            # [assumed] g_f uses pressure drops of at least 0.1 MPa

@@ -113,3 +113,21 @@ def test_paper_law_is_selectable(tmp_path):
     r = run_pendulum(tmp_path / "paper", law="paper", duration_s=3.0)
     assert r.summary["balancer_law"] == "paper"
     assert "balanced" in r.summary
+
+
+def test_proposed_i_removes_the_step_error_the_leak_leaves_and_balances(runs, tmp_path):
+    """Integral action on C_f: the 500 N step's steady-state error below 0.5 % with the
+    valve's null leakage in the plant (the proposed servo's is larger), and the pendulum
+    caught from -16 deg."""
+    from hydro_bringup.setups import load_setup
+
+    assert load_setup(None).values["plant_sim"]["valve_null_leakage_m3_s"] > 0.0
+    step = run_step(tmp_path / "step", "proposed_i").summary
+    assert step["servo"] == "proposed_i"
+    assert step["steady_state_error_rel"] < 0.005
+    assert (
+        step["steady_state_error_rel"]
+        < runs[("step", "proposed")].summary["steady_state_error_rel"]
+    )
+    pend = run_pendulum(tmp_path / "pendulum", "proposed_i").summary
+    assert pend["balanced"] is True and pend["settle_time_s"] <= 2.0

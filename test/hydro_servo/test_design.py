@@ -72,3 +72,25 @@ def test_general_parametrisation_other_q(unc):
     ns, ds = bezout(unc)
     assert d.feedback.gain == pytest.approx(ns.gain / ds.gain)
     assert d.feedforward.gain == pytest.approx(2.0 / ds.gain)
+
+
+def test_pi_q_gives_integral_feedback_and_keeps_the_reference_model(unc):
+    from hydro_servo.design import pi_design
+
+    kp, ki, tr = 30.0, 300.0, 0.005
+    d = pi_design(unc, kp, ki, tr)
+    assert all(p.real < 0 for p in d.q.poles)  # Q stable: internally stable on the nominal
+    s = 2j * np.pi * np.logspace(-1, 3, 40)
+    assert np.allclose(d.feedback(s), kp + ki / s, rtol=1e-6)
+    assert np.allclose(d.reference_to_output()(s), 1 / (tr * s + 1), rtol=1e-6)
+    lag = (unc.u1_s * unc.u2 * unc.u3 * s + unc.u3) / (unc.u1_s * s + 1)
+    assert np.allclose(d.feedforward(s), (s / lag + kp + ki / s) / (tr * s + 1), rtol=1e-6)
+
+
+def test_pi_design_refuses_an_integral_gain_that_makes_q_unstable(unc):
+    """The nominal loop's cubic is Hurwitz only for Ki below ~1.1e4 at Kp = 30."""
+    from hydro_servo.design import pi_design
+
+    pi_design(unc, 30.0, 1.0e4, 0.005)
+    with pytest.raises(ValueError, match="unstable"):
+        pi_design(unc, 30.0, 2.0e4, 0.005)

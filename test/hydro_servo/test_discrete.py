@@ -22,8 +22,27 @@ def _servo(setup, kind="proposed"):
             v["spool_limit_m"],
             v["gf_guard_pa"],
             v["prewarp_hz"],
+            v["ki_1_s2"],
         ),
     )
+
+
+def _closed_loop(setup, servo, n, disturbance_n_s=0.0):
+    """Nominal plant unc(s)/s (exact ZOH) with a constant input disturbance in ``v`` (a
+    leak), the sampled servo's law; the unit reference step's response."""
+    unc = setup.nominal.uncertainty
+    num, den = unc.num_den()
+    a, b, c, _ = sg.tf2ss(num, np.polymul(den, [1.0, 0.0]))
+    ad, bd, cd, _, _ = sg.cont2discrete((a, b, c, np.zeros((1, 1))), 1 / setup.rate_hz, "zoh")
+    servo.reset(0.0, 0.0)
+    x = np.zeros((a.shape[0], 1))
+    y = np.empty(n)
+    for k in range(n):
+        y[k] = (cd @ x).item()
+        v, e = servo.law(1.0, y[k])
+        servo.integrate(e, False, v)
+        x = ad @ x + bd * (v + disturbance_n_s)
+    return y
 
 
 def test_discrete_ff_matches_continuous_to_100hz(setup):
@@ -55,6 +74,33 @@ def test_sampled_closed_loop_on_nominal_plant_is_first_order(setup):
     ideal = 1.0 - np.exp(-np.arange(n) * t_s / tr)
     assert np.max(np.abs(y - ideal)) <= 0.01
     assert y[-1] == pytest.approx(1.0, abs=1e-3)
+
+
+def test_integral_action_removes_the_offset_a_leak_leaves(setup):
+    """A constant leak (input disturbance) leaves the proposed servo an offset of d/Kp;
+    proposed_i returns to the reference, and still follows 1/(Tr s+1) without the leak."""
+    kp = setup.values["force_servo"]["kp_1_s"]
+    leak = -0.3 * kp  # would leave 30 % of the unit step
+    n = 4000
+    p = _closed_loop(setup, _servo(setup, "proposed"), n, leak)
+    pi = _closed_loop(setup, _servo(setup, "proposed_i"), n, leak)
+    assert p[-1] == pytest.approx(0.7, abs=0.01)
+    assert abs(pi[-1] - 1.0) < 1e-3
+    clean = _closed_loop(setup, _servo(setup, "proposed_i"), 300)
+    tr = setup.values["force_servo"]["tr_s"]
+    ideal = 1.0 - np.exp(-np.arange(300) / setup.rate_hz / tr)
+    assert np.max(np.abs(clean - ideal)) <= 0.01
+
+
+def test_the_integral_stops_while_the_spool_saturates_in_its_direction(setup):
+    servo = _servo(setup, "proposed_i")
+    servo.reset(0.0, 0.0)
+    servo.integrate(100.0, True, 1e-3)  # saturated, error pushes further: no windup
+    assert servo.integral_n_s == 0.0
+    servo.integrate(100.0, True, -1e-3)  # saturated the other way: integrating unwinds
+    assert servo.integral_n_s > 0.0
+    servo.integrate(100.0, False, 1e-4)
+    assert servo.integral_n_s == pytest.approx(2 * 100.0 * servo.ki / setup.rate_hz)
 
 
 def test_conventional_feedforward_is_kp_plus_pseudo_derivative(setup):

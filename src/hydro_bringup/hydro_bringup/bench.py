@@ -8,6 +8,8 @@
   resident memory each minute
 * soak: the DDS sim graph and the emulated rig for 30 min each, resident memory of every
   process at start and end
+* commissioning: identification from experiment bags against the SIL plant's truth, configured
+  and perturbed plant, lockstep and emulated CAN rig in real time (docs/commissioning.md)
 * transports: ``hydro launch sim --transport dds|rclpy`` alternately, three runs each, in one
   bench run (needs ROS 2 at /opt/ros/jazzy; it is sourced for the runs)
 
@@ -338,13 +340,34 @@ def bench_bag_memory(out: Path, minutes: float = 30.0) -> dict[str, Any]:
     }
 
 
+def bench_commissioning(out: Path) -> dict[str, Any]:
+    """The commissioning study (:mod:`.experiments.commissioning`): identification from
+    experiment bags on the configured and a perturbed plant, lockstep and the emulated CAN
+    rig in real time; the errors against the plant's truth and the pendulum on the overlay."""
+    from .experiments.commissioning import commissioning_study
+
+    d = out / "commissioning"
+    if d.exists():
+        shutil.rmtree(d)
+    return commissioning_study(d, say=lambda t: print(t, flush=True))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmarks and print a table; JSON goes to OUT/bench.json."""
     parser = argparse.ArgumentParser(prog="python -m hydro_bringup.bench", description=__doc__)
     parser.add_argument("--out", default="runs/bench")
     parser.add_argument(
         "--only",
-        choices=("lockstep", "dds", "can", "rig", "transports", "bag-memory", "soak"),
+        choices=(
+            "lockstep",
+            "dds",
+            "can",
+            "rig",
+            "transports",
+            "bag-memory",
+            "soak",
+            "commissioning",
+        ),
         default=None,
     )
     parser.add_argument(
@@ -371,6 +394,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "rig": bench_rig,
         "transports": bench_transports,
         "bag-memory": bench_bag_memory,
+        "commissioning": bench_commissioning,
         "soak": lambda o: bench_soak(o, args.soak_s, args.soak_parallel, args.soak_graphs),
     }
     for name, fn in benches.items():

@@ -9,6 +9,10 @@ descending powers). Everything follows docs/theory.md sec. 3-5:
 * the paper's choice: ``Q = (Kp Ds - Ns)/(Dp + Kp Np)`` (eq. 13, whose printed s^1
   coefficient is garbled) gives ``F_B = Kp``; ``R = 1/(Np (Tr s + 1))`` (the stated intent
   of eq. 14) gives ``C_f/C_f^d = 1/(Tr s + 1)``.
+* beyond the paper, ``proposed_i`` (docs/theory.md sec. 5b): any wanted ``F_B`` comes from
+  ``Q = (F_B Ds - Ns)/(Dp + F_B Np)``; for ``F_B = Kp + Ki/s`` this ``Q`` is stable when the
+  nominal loop's characteristic polynomial ``u1 s^3 + (1 + Kp u1 u2 u3) s^2 + (Kp u3 + Ki
+  u1 u2 u3) s + Ki u3`` is Hurwitz. With the same ``R``, ``F_F = (s/unc + F_B)/(Tr s + 1)``.
 """
 
 from __future__ import annotations
@@ -28,7 +32,9 @@ __all__ = [
     "bezout",
     "coprime_factors",
     "paper_design",
+    "pi_design",
     "printed_q13",
+    "q_for_feedback",
 ]
 
 
@@ -210,6 +216,26 @@ def paper_design(unc: UncertaintyFactor, kp_1_s: float, tr_s: float) -> TwoDofDe
     ns, ds = bezout(unc)
     kp = Tf.const(kp_1_s)
     q = (kp * ds - ns) / (dp + kp * np_)
+    r = Tf.const(1.0) / (np_ * Tf.zpk([-1.0 / tr_s], [], tr_s))
+    return TwoDofDesign(unc, q, r)
+
+
+def q_for_feedback(unc: UncertaintyFactor, feedback: Tf) -> Tf:
+    """The Youla parameter that yields the feedback ``F_B``: ``(F_B Ds - Ns)/(Dp + F_B Np)``
+    (eq. 10 solved for ``Q``)."""
+    np_, dp = coprime_factors(unc)
+    ns, ds = bezout(unc)
+    return (feedback * ds - ns) / (dp + feedback * np_)
+
+
+def pi_design(unc: UncertaintyFactor, kp_1_s: float, ki_1_s2: float, tr_s: float) -> TwoDofDesign:
+    """``F_B = Kp + Ki/s`` (integral action on ``C_f``) with the paper's ``R``:
+    ``C_f/C_f^d = 1/(Tr s + 1)`` still; raises ValueError if ``Q`` is unstable."""
+    np_, _ = coprime_factors(unc)
+    pi = Tf.zpk([-ki_1_s2 / kp_1_s], [0.0], kp_1_s) if ki_1_s2 > 0 else Tf.const(kp_1_s)
+    q = q_for_feedback(unc, pi)
+    if any(p.real >= 0 for p in q.poles):
+        raise ValueError(f"Kp {kp_1_s:g}, Ki {ki_1_s2:g}: Q has unstable poles {q.poles}")
     r = Tf.const(1.0) / (np_ * Tf.zpk([-1.0 / tr_s], [], tr_s))
     return TwoDofDesign(unc, q, r)
 

@@ -35,6 +35,9 @@ SERVO_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("kp_1_s", "float", "1/s", "feedback gain Kp on C_f (same for both servos)", 0.1, 1e4),
     TR_SPEC,
     ParamSpec("td_s", "float", "s", "conventional: pseudo-derivative time constant Td", 1e-4, 10.0),
+    ParamSpec(
+        "ki_1_s2", "float", "1/s^2", "proposed_i: integral gain Ki on C_f", 0.0, 1e6, default=300.0
+    ),
     ParamSpec("prewarp_hz", "float", "Hz", "Tustin prewarping frequency", 0.1, 1e4),
     ParamSpec("gf_guard_pa", "float", "Pa", "smallest pressure drop used in g_f", 1.0, 1e6),
     ParamSpec("input_timeout_s", "float", "s", "inputs older than this are stale", 1e-4, 10.0),
@@ -93,6 +96,7 @@ class ServoNode(Node):
                 p["spool_limit_m"],
                 p["gf_guard_pa"],
                 p["prewarp_hz"],
+                p["ki_1_s2"],
             ),
         )
         self.timeout_ns = round(p["input_timeout_s"] * 1e9)

@@ -5,6 +5,11 @@ Both act on ``r = F^d + K(s)`` and ``y = C_f = K(s) + F`` (eq. 5):
 * conventional, eq. (15): ``v = Kp (r - y) + s/(Td s + 1) r``
 * proposed 2DOF, eq. (10): ``v = F_F(s) r - F_B(s) y`` with the paper's ``Q``, ``R``, for
   which ``F_B = Kp`` exactly (:mod:`hydro_servo.design`).
+* ``proposed_i`` (beyond the paper): the same ``R`` with the ``Q`` of ``F_B = Kp + Ki/s``
+  (:func:`hydro_servo.design.pi_design`), run as ``v = s/(unc (Tr s+1)) r + Kp e + Ki int e``
+  with ``e = r/(Tr s+1) - y``: the inverse-lag feedforward, and a PI on the reference
+  model's error whose integral stops while the spool saturates in the error's direction
+  (anti-windup, conditional integration).
 
 The spool command is ``u = v / g_f`` (eq. 6, nominal model, sign of ``v``, pressure guard),
 saturated to the spool travel.
@@ -16,12 +21,12 @@ from dataclasses import dataclass
 
 from hydro_model import NominalParams, casimir_potential, driving_force, input_gain
 
-from .design import Tf, paper_design
+from .design import Tf, paper_design, pi_design
 from .filters import DiscreteFilter, tustin
 
 __all__ = ["SERVO_KINDS", "ForceServo", "ServoOutput", "ServoSettings"]
 
-SERVO_KINDS = ("proposed", "conventional")
+SERVO_KINDS = ("proposed", "conventional", "proposed_i")
 
 
 @dataclass(frozen=True)
@@ -36,6 +41,7 @@ class ServoSettings:
     spool_limit_m: float
     gf_guard_pa: float
     prewarp_hz: float
+    ki_1_s2: float = 0.0  # proposed_i: integral gain Ki on C_f [1/s^2]
 
 
 @dataclass(frozen=True)
@@ -59,10 +65,25 @@ class ForceServo:
         self.nominal = nominal
         self.settings = settings
         st = settings
+        self.integral_n_s = 0.0  # proposed_i: Ki int e [N/s]
+        self.ref_model: DiscreteFilter | None = None
         if st.kind == "proposed":
             design = paper_design(nominal.uncertainty, st.kp_1_s, st.tr_s)
             self.feedback_tf = design.feedback
             self.feedforward_tf = design.feedforward
+        elif st.kind == "proposed_i":
+            design = pi_design(nominal.uncertainty, st.kp_1_s, st.ki_1_s2, st.tr_s)
+            self.feedback_tf = design.feedback
+            self.feedforward_tf = design.feedforward
+            unc = nominal.uncertainty
+            lag = Tf.of(*unc.num_den())  # unc(s)
+            model = Tf.zpk([], [-1.0 / st.tr_s], 1.0 / st.tr_s)  # 1/(Tr s + 1)
+            inverse = Tf.zpk([0.0], [], 1.0) / lag * model  # s/(unc (Tr s + 1))
+            self.ref_model = DiscreteFilter(*tustin(model, st.rate_hz, st.prewarp_hz))
+            self.ff = DiscreteFilter(*tustin(inverse, st.rate_hz, st.prewarp_hz))
+            self.kp = st.kp_1_s
+            self.ki = st.ki_1_s2
+            return
         else:
             self.feedback_tf = Tf.const(st.kp_1_s)
             derivative = Tf.zpk([0.0], [-1.0 / st.td_s], 1.0 / st.td_s)
@@ -70,11 +91,16 @@ class ForceServo:
         if self.feedback_tf.zeros or self.feedback_tf.poles:
             raise ValueError(f"F_B is not a static gain: {self.feedback_tf}")
         self.kp = self.feedback_tf.gain
+        self.ki = 0.0
         self.ff = DiscreteFilter(*tustin(self.feedforward_tf, st.rate_hz, st.prewarp_hz))
 
     def reset(self, f_ref_n: float, s_m: float) -> None:
         """Start from steady state for the reference ``f_ref_n`` at piston ``s_m``."""
-        self.ff.reset(f_ref_n + casimir_potential(self.nominal, s_m))
+        r0 = f_ref_n + casimir_potential(self.nominal, s_m)
+        self.ff.reset(r0)
+        if self.ref_model is not None:
+            self.ref_model.reset(r0)
+            self.integral_n_s = 0.0
 
     def update(self, f_ref_n: float, s_m: float, p_cap_pa: float, p_rod_pa: float) -> ServoOutput:
         """One sample: measured ``s``, ``p+``, ``p-`` and the desired force ``F^d``."""
@@ -83,7 +109,7 @@ class ForceServo:
         force = driving_force(nom, p_cap_pa, p_rod_pa)
         r = f_ref_n + k
         y = k + force
-        v = self.ff.step(r) - self.kp * y
+        v, e = self.law(r, y)
         g = input_gain(
             nom, s_m, p_cap_pa, p_rod_pa, 1.0 if v >= 0 else -1.0, self.settings.gf_guard_pa
         )
@@ -92,4 +118,19 @@ class ForceServo:
         sat = abs(u) > lim
         if sat:
             u = lim if u > 0 else -lim
+        self.integrate(e, sat, u)
         return ServoOutput(u, v, r, y, force, sat)
+
+    def law(self, r_n: float, y_n: float) -> tuple[float, float]:
+        """One sample of the control law in Casimir coordinates: ``v`` [N/s] from ``r`` and
+        ``y``, and the reference model's error ``e`` [N] (``proposed_i``; else 0)."""
+        if self.ref_model is None:
+            return self.ff.step(r_n) - self.kp * y_n, 0.0
+        e = self.ref_model.step(r_n) - y_n
+        return self.ff.step(r_n) + self.kp * e + self.integral_n_s, e
+
+    def integrate(self, e_n: float, saturated: bool, u: float) -> None:
+        """``proposed_i``: advance ``Ki int e``, except while the spool saturates in the
+        direction the error pushes (conditional integration: no windup)."""
+        if self.ref_model is not None and not (saturated and e_n * u > 0.0):
+            self.integral_n_s += self.ki * e_n / self.settings.rate_hz

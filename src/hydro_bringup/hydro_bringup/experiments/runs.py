@@ -23,7 +23,7 @@ from hydro_runtime.recorder_node import RecorderNode
 
 from ..analysis import load_series, summarize
 from ..plots import run_figures
-from ..setups import NODE_CLASSES, Setup, load_setup
+from ..setups import NODE_CLASSES, ParamsArg, Setup, load_setup
 
 __all__ = [
     "CAN_VALVE_SIDE",
@@ -107,7 +107,7 @@ def _run(
     out: Path,
     duration_s: float,
     overrides: Mapping[str, Mapping[str, Any]],
-    params: Path | None,
+    params: ParamsArg,
     progress: Callable[[float], None] | None,
     extra_custom: Mapping[str, str],
     valve_side: tuple[str, ...] = ("plant_sim",),
@@ -149,7 +149,7 @@ def run_step(
     force_n: float = 500.0,
     duration_s: float = 1.0,
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
-    params: Path | None = None,
+    params: ParamsArg = None,
     progress: Callable[[float], None] | None = None,
 ) -> ExperimentResult:
     """Force step with the piston locked at mid-stroke (Fig. 8).
@@ -209,7 +209,7 @@ def run_pendulum(
     duration_s: float = 10.0,
     law: str | None = None,
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
-    params: Path | None = None,
+    params: ParamsArg = None,
     progress: Callable[[float], None] | None = None,
     via_can: bool = False,
 ) -> ExperimentResult:
