@@ -7,6 +7,7 @@ rate, areas, reference); everything else comes from the recorded topics.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,7 +18,14 @@ from hydro_runtime import topics as T
 from hydro_runtime.bag import DamagedFile, read_bag, read_custom_data
 from hydro_runtime.messages import parameters_of_event, stamp_ns
 
-__all__ = ["RunSeries", "load_series", "pendulum_metrics", "step_metrics", "summarize"]
+__all__ = [
+    "RunSeries",
+    "load_series",
+    "pendulum_metrics",
+    "series_from_messages",
+    "step_metrics",
+    "summarize",
+]
 
 SETTLE_DEG = 1.0
 
@@ -116,6 +124,22 @@ def load_series(bag: str | Path) -> RunSeries:
     params = node_parameters(bag, damaged)
     custom = {**_custom_from_parameters(params), **read_custom_data(bag)}
     damaged.clear()  # reported once, from the pass over the control topics
+    records = (
+        (rec.topic, rec.msg) for rec in read_bag(bag, [t.name for t in T.CONTROL_TOPICS], damaged)
+    )
+    series = series_from_messages(records, custom, damaged)
+    if series is None:
+        raise ValueError(f"{bag}: no complete sensor samples on the control topics")
+    return series
+
+
+def series_from_messages(
+    records: Iterable[tuple[str, Any]],
+    custom: dict[str, str],
+    damaged: list[DamagedFile] | None = None,
+) -> RunSeries | None:
+    """The run's arrays from ``(topic, message)`` pairs of the control topics (a bag's, or
+    a lockstep run's kept in memory); None without a complete sensor sample."""
     cap: dict[int, float] = {}
     rod: dict[int, float] = {}
     js: dict[int, np.ndarray] = {}
@@ -123,25 +147,25 @@ def load_series(bag: str | Path) -> RunSeries:
     cmd: list[tuple[int, float]] = []
     counts: dict[str, int] = {}
     stops: list[int] = []
-    for rec in read_bag(bag, [t.name for t in T.CONTROL_TOPICS], damaged):
-        counts[rec.topic] = counts.get(rec.topic, 0) + 1
-        st = stamp_ns(rec.msg)
-        if rec.topic == T.CAP_PRESSURE.name:
-            cap[st] = rec.msg.fluid_pressure
-        elif rec.topic == T.ROD_PRESSURE.name:
-            rod[st] = rec.msg.fluid_pressure
-        elif rec.topic == T.JOINT_STATES.name:
-            js[st] = np.asarray(rec.msg.position)
-        elif rec.topic == T.FORCE_REF.name:
-            ref.append((st, rec.msg.wrench.force.x))
-        elif rec.topic == T.VALVE_COMMAND.name:
-            if len(rec.msg.position):
-                cmd.append((st, float(rec.msg.position[0])))
+    for topic, msg in records:
+        counts[topic] = counts.get(topic, 0) + 1
+        st = stamp_ns(msg)
+        if topic == T.CAP_PRESSURE.name:
+            cap[st] = msg.fluid_pressure
+        elif topic == T.ROD_PRESSURE.name:
+            rod[st] = msg.fluid_pressure
+        elif topic == T.JOINT_STATES.name:
+            js[st] = np.asarray(msg.position)
+        elif topic == T.FORCE_REF.name:
+            ref.append((st, msg.wrench.force.x))
+        elif topic == T.VALVE_COMMAND.name:
+            if len(msg.position):
+                cmd.append((st, float(msg.position[0])))
             else:  # the servo's explicit stop: no command for this sample
                 stops.append(st)
     stamps = sorted(set(cap) & set(rod) & set(js))
     if not stamps:
-        raise ValueError(f"{bag}: no complete sensor samples on the control topics")
+        return None
     t0 = stamps[0]  # times are relative to the first sample (DDS stamps are epoch times)
     t = (np.array(stamps, dtype=np.int64) - t0) / 1e9
     pc = np.array([cap[s] for s in stamps])
@@ -166,7 +190,7 @@ def load_series(bag: str | Path) -> RunSeries:
         cmd_a[:, 1],
         custom,
         counts,
-        damaged,
+        damaged if damaged is not None else [],
         len(stops),
         (np.array(stops, dtype=np.int64) - t0) / 1e9,
     )

@@ -77,6 +77,11 @@ class LockstepGraph:
             node.announce()
         self.wall_s = 0.0
 
+    def tap(self, topic: Topic, callback: Callable[[Any], None]) -> None:
+        """Observe ``topic``'s messages from outside the graph (analysis of a run kept in
+        memory); called synchronously, after the subscribers registered before it."""
+        self._subs[topic.name].append(callback)
+
     def run(
         self,
         duration_s: float,

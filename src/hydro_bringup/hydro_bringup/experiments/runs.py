@@ -18,10 +18,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hydro_runtime import topics as T
 from hydro_runtime.lockstep import LockstepGraph
 from hydro_runtime.recorder_node import RecorderNode
 
-from ..analysis import load_series, summarize
+from ..analysis import load_series, series_from_messages, summarize
 from ..plots import run_figures
 from ..setups import NODE_CLASSES, ParamsArg, Setup, load_setup
 
@@ -104,20 +105,27 @@ def set_custom(bag: Path, values: Mapping[str, str]) -> None:
 def _run(
     experiment: str,
     reference_node: str,
-    out: Path,
+    out: Path | None,
     duration_s: float,
     overrides: Mapping[str, Mapping[str, Any]],
     params: ParamsArg,
     progress: Callable[[float], None] | None,
     extra_custom: Mapping[str, str],
     valve_side: tuple[str, ...] = ("plant_sim",),
+    record: bool = True,
 ) -> ExperimentResult:
-    out = Path(out)
-    bag = out / "bag"
-    if bag.exists():
-        raise FileExistsError(f"{bag} exists; choose another --out or remove it")
-    out.mkdir(parents=True, exist_ok=True)
-    setup = load_setup(params, _merge(overrides, {"recorder": {"bag_path": str(bag)}}))
+    """One lockstep run. ``record``: write OUT/bag, summary.json and the figures (the
+    summary from the bag); else keep the control topics in memory, no bag and no files
+    (``out`` may be None; the summary from the same arrays, plus each node's counters)."""
+    bag = Path(out) / "bag" if out is not None else Path()
+    if record:
+        if out is None:
+            raise ValueError("a recorded run needs an output directory")
+        if bag.exists():
+            raise FileExistsError(f"{bag} exists; choose another --out or remove it")
+        Path(out).mkdir(parents=True, exist_ok=True)
+        overrides = _merge(overrides, {"recorder": {"bag_path": str(bag)}})
+    setup = load_setup(params, overrides)
     v = setup.values
     custom = run_metadata(setup, experiment, extra_custom)
     nodes = [
@@ -125,8 +133,12 @@ def _run(
         NODE_CLASSES[reference_node](v[reference_node]),
         NODE_CLASSES["force_servo"](v["force_servo"]),
     ]
-    recorder = RecorderNode(v["recorder"], custom_data=custom)
-    graph = LockstepGraph([*nodes, recorder])
+    recorder = RecorderNode(v["recorder"], custom_data=custom) if record else None
+    graph = LockstepGraph([*nodes, recorder] if recorder is not None else nodes)
+    kept: list[tuple[str, Any]] = []
+    if recorder is None:
+        for topic in T.CONTROL_TOPICS:
+            graph.tap(topic, lambda msg, name=topic.name: kept.append((name, msg)))
     t0 = time.perf_counter()
     try:
         graph.run(duration_s, progress)
@@ -134,23 +146,33 @@ def _run(
         # the real-time factor includes finishing the bag (the recorder's share)
         graph.shutdown()
         rtf = graph.ticks * graph.tick_ns / 1e9 / (time.perf_counter() - t0)
-        if recorder.writer is not None:
+        if recorder is not None and recorder.writer is not None:
             set_custom(bag, {"realtime_factor": repr(rtf)})
+    if recorder is None:
+        series = series_from_messages(kept, custom)
+        if series is None:
+            raise RuntimeError(f"{experiment}: the run produced no complete sensor sample")
+        summary = summarize(bag, rtf, series, with_stats=False)
+        for node in nodes:
+            summary.update({k: val for k, val in node.summary().items() if k != "loop"})
+        return ExperimentResult(Path(out) if out is not None else Path(), bag, summary, [])
+    assert out is not None
     series = load_series(bag)
     summary = summarize(bag, rtf, series)  # the nodes' own figures come from the bag too
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    figures = run_figures(series, out, summary)
-    return ExperimentResult(out, bag, summary, figures)
+    (Path(out) / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    figures = run_figures(series, Path(out), summary)
+    return ExperimentResult(Path(out), bag, summary, figures)
 
 
 def run_step(
-    out: Path,
+    out: Path | None,
     servo: str = "proposed",
     force_n: float = 500.0,
     duration_s: float = 1.0,
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
     params: ParamsArg = None,
     progress: Callable[[float], None] | None = None,
+    record: bool = True,
 ) -> ExperimentResult:
     """Force step with the piston locked at mid-stroke (Fig. 8).
 
@@ -174,6 +196,7 @@ def run_step(
         params,
         progress,
         {"force_ref_n": repr(float(force_n)), "step_time_s": repr(CONTROL_START_S)},
+        record=record,
     )
 
 
@@ -203,7 +226,7 @@ def lockstep_can(
 
 
 def run_pendulum(
-    out: Path,
+    out: Path | None,
     servo: str = "proposed",
     theta0_deg: float = -16.0,
     duration_s: float = 10.0,
@@ -212,6 +235,7 @@ def run_pendulum(
     params: ParamsArg = None,
     progress: Callable[[float], None] | None = None,
     via_can: bool = False,
+    record: bool = True,
 ) -> ExperimentResult:
     """The paper's pendulum run: theta(0) = theta0, p+(0), p-(0) from the params file.
 
@@ -224,4 +248,6 @@ def run_pendulum(
     if via_can:
         ov, valve_side = lockstep_can(ov)
         extra["transport"] = "lockstep, CAN (virtual bus)"
-    return _run("pendulum", "balancer", out, duration_s, ov, params, progress, extra, valve_side)
+    return _run(
+        "pendulum", "balancer", out, duration_s, ov, params, progress, extra, valve_side, record
+    )

@@ -1,0 +1,132 @@
+"""``hydro sweep SPEC.yaml --out DIR`` and ``hydro sweep-report DIR``
+(:mod:`hydro_bringup.experiments.sweep`, ``.sweep_report``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from rich.markup import escape
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.table import Table
+
+from ..ui import cell, console
+
+__all__ = ["register"]
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..experiments.sweep import load_spec, run_sweep
+
+    try:
+        spec = load_spec(args.spec)
+    except ValueError as exc:
+        console.print(f"[red]{escape(str(exc))}[/red]")
+        return 2
+    columns = (
+        TextColumn("[bold]sweep {task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[rate]} runs/s, {task.fields[failed]} failed"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    )
+    failed = 0
+    with Progress(*columns, console=console, transient=True) as prog:
+        task = prog.add_task(spec.name, total=None, rate="-", failed=0)
+
+        def tick(i: int, n: int, row: dict[str, Any]) -> None:
+            nonlocal failed
+            failed += bool(row["error"])
+            t = prog.tasks[0]
+            rate = f"{i / t.elapsed:.2f}" if t.elapsed else "-"
+            prog.update(task, total=n, completed=i, rate=rate, failed=failed)
+
+        try:
+            res = run_sweep(spec, args.out, args.workers, args.scheduler, args.limit, tick)
+        except KeyboardInterrupt:
+            console.print(
+                f"[yellow]interrupted: finished rows are in {args.out}/rows; "
+                "the same command resumes[/yellow]"
+            )
+            return 130
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    table = Table(title=f"hydro sweep {spec.name} ({spec.experiment})")
+    table.add_column("")
+    table.add_column("value", justify="right")
+    for key, value in res.items():
+        table.add_row(key, cell(value))
+    console.print(table)
+    console.print(f"rows: {Path(args.out) / 'results.parquet'}")
+    return 1 if res["failed"] else 0
+
+
+def report(args: argparse.Namespace) -> int:
+    from ..experiments.sweep_report import sweep_report
+
+    try:
+        res = sweep_report(args.dir)
+    except (FileNotFoundError, ValueError) as exc:
+        console.print(f"[red]{escape(str(exc))}[/red]")
+        return 2
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    table = Table(title=f"sweep {args.dir}")
+    for col in ("servo", "runs", "failed", "balanced", "settle median [s]", "settle p90 [s]"):
+        table.add_column(col, justify="right")
+    for t in res["servos"]:
+        table.add_row(
+            t["servo"],
+            str(t["runs"]),
+            str(t["failed"]),
+            f"{t['balanced_fraction']:.1%}",
+            cell(t["settle_median_s"], 3),
+            cell(t["settle_p90_s"], 3),
+        )
+    console.print(table)
+    console.print(f"report: {res['report']}")
+    return 0
+
+
+def _workers(text: str) -> int:
+    n = int(text)
+    if n < 1:
+        raise argparse.ArgumentTypeError("at least 1 worker")
+    return n
+
+
+def register(sub: Any) -> None:
+    """``hydro sweep`` and ``hydro sweep-report`` on the subcommand parser ``sub``."""
+    p = sub.add_parser(
+        "sweep",
+        help="Monte Carlo sweep of lockstep runs over plant uncertainty (Parquet rows)",
+    )
+    p.add_argument("spec", help="sweep spec (YAML), e.g. config/sweeps/robustness.yaml")
+    p.add_argument("--out", required=True, help="sweep directory (a rerun resumes it)")
+    p.add_argument("--workers", type=_workers, default=2, help="local worker processes")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="run on this Dask distributed scheduler instead of local processes",
+    )
+    p.add_argument("--limit", type=int, default=None, help="only the first N runs of the plan")
+    p.add_argument("--json", action="store_true", help="print the counts as JSON")
+    p.set_defaults(func=run)
+    r = sub.add_parser("sweep-report", help="robustness maps and tables of a sweep directory")
+    r.add_argument("dir", help="the sweep's --out directory")
+    r.add_argument("--json", action="store_true", help="print the tables as JSON")
+    r.set_defaults(func=report)
