@@ -165,6 +165,28 @@ def _print_help(cls: type[Node]) -> None:
         print(f"  {s.name:32s} {s.allowed():40s} {s.doc}{default}")
 
 
+def _trace_heap(path: Path, warmup_s: float = 60.0) -> None:
+    """Start tracemalloc; ``warmup_s`` later take a baseline snapshot, and at exit write
+    the 25 source lines whose allocations grew most since then to ``path``."""
+    import atexit
+    import threading
+    import tracemalloc
+
+    tracemalloc.start(8)
+    base: list[Any] = []
+    threading.Timer(warmup_s, lambda: base.append(tracemalloc.take_snapshot())).start()
+
+    def report() -> None:
+        if not base:
+            return
+        stats = tracemalloc.take_snapshot().compare_to(base[0], "lineno")
+        lines = [f"growth since {warmup_s:g} s after ready (tracemalloc, Python heap only)"]
+        lines += [str(st) for st in stats[:25]]
+        path.write_text("\n".join(lines) + "\n")
+
+    atexit.register(report)
+
+
 def run_node(cls: type[Node], argv: Sequence[str] | None = None) -> int:
     """Run ``cls`` as a process; returns the exit code (2: bad parameters)."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -214,6 +236,9 @@ def _run_dds(cls: type[Node], ros: RosArgs) -> int:
             return 3
     print(f"{name}: ready", flush=True)
     run_for = os.environ.get("HYDRO_DURATION_S")
+    trace_dir = os.environ.get("HYDRO_TRACEMALLOC_DIR")
+    if trace_dir:  # developer aid: where the node's Python heap grows
+        _trace_heap(Path(trace_dir) / f"{cls.NAME}.tracemalloc.txt")
     profile_dir = os.environ.get("HYDRO_PROFILE_DIR")
     if profile_dir:  # developer aid: cProfile of the node's loop
         import cProfile

@@ -112,16 +112,28 @@ def excitation_record(
     s = series if series is not None else load_series(bag)
     cmd = dict(zip(np.round(s.cmd_t_s * 1e6).astype(np.int64), s.cmd_m, strict=True))
     keys = np.round(s.t_s * 1e6).astype(np.int64)
-    has = np.array([k in cmd for k in keys])
-    moving = has & np.array([abs(cmd.get(k, 0.0)) > 0.0 for k in keys])
-    if not moving.any():
+    if not any(abs(cmd.get(k, 0.0)) > 0.0 for k in keys):
         raise ValueError(f"{bag}: no spool commands to fit (an excitation experiment's bag?)")
-    # the longest run of samples with commands
+    # a sample without a command of its own (real time: the node missed it) had the last
+    # command on the valve, for up to command_timeout_s; past that the valve went safe
+    hold = max(1, round(float(params.get("experiment", {}).get("command_timeout_s", 0.005))
+                        * 1000.0))  # fmt: skip
+    u_all = np.full(keys.size, np.nan)
+    last, age = np.nan, hold + 1
+    for i, k in enumerate(keys):
+        if k in cmd:
+            last, age = cmd[k], 0
+        else:
+            age += 1
+        if age <= hold:
+            u_all[i] = last
+    has = np.isfinite(u_all)
+    # the longest run of samples with a command on the valve
     edges = np.flatnonzero(np.diff(np.concatenate([[0], has.astype(int), [0]])))
     starts, ends = edges[::2], edges[1::2]
     i = int(np.argmax(ends - starts))
     sl = slice(int(starts[i]), int(ends[i]))
-    u = np.array([cmd[k] for k in keys[sl]])
+    u = u_all[sl]
     pc, pr, x = s.cap_pa[sl], s.rod_pa[sl], s.piston_m[sl]
     y = np.array([casimir(nom, xi, a, b) for xi, a, b in zip(x, pc, pr, strict=True)])
     g = np.array(

@@ -1,0 +1,199 @@
+"""hydro sweep: the plan, rows in Parquet read back by pyarrow, resume, failures recorded,
+a Dask scheduler and workers on 127.0.0.1 giving the same metrics as local processes."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from hydro_bringup.cli import main
+from hydro_bringup.experiments.sweep import (
+    METRICS,
+    load_rows,
+    load_spec,
+    plan_runs,
+    run_one,
+    run_sweep,
+)
+
+REPO = Path(__file__).resolve().parents[2]
+SPEC = """
+name: tiny
+experiment: pendulum
+duration_s: 3.0
+servos: [proposed, proposed_i]
+samples: 3
+seed: 7
+parameters:
+  plant_sim.hose_length_m: {uniform: [1.0, 3.0]}
+  plant_sim.valve_flow_gain_scale: {uniform: [1.0, 1.4]}
+  plant_sim.coulomb_friction_n: {grid: [0.0, 50.0]}
+maps:
+  - [plant_sim.hose_length_m, plant_sim.valve_flow_gain_scale]
+"""
+
+
+@pytest.fixture
+def spec_file(tmp_path):
+    p = tmp_path / "tiny.yaml"
+    p.write_text(SPEC)
+    return p
+
+
+def test_the_shipped_specs_load_and_plan_300_runs_per_servo():
+    spec = load_spec(REPO / "config" / "sweeps" / "robustness.yaml")
+    plans = plan_runs(spec)
+    assert len(spec.servos) == 3 and len(spec.draws) >= 6
+    assert len(plans) == 3 * 300 and len({p.run_id for p in plans}) == len(plans)
+    assert spec.theta0_deg == -16.0
+    # every servo meets the same plant draw (paired), and the plan is reproducible
+    by_sample = {}
+    for p in plans:
+        by_sample.setdefault(p.sample, set()).add(tuple(sorted(p.values.items())))
+    assert all(len(v) == 1 for v in by_sample.values())
+    assert plans == plan_runs(spec)
+    # a Latin hypercube: each of 300 equal strata of a uniform draw holds exactly one sample
+    d = next(d for d in spec.draws if d.kind == "uniform")
+    lo, hi = d.args
+    strata = sorted(int((p.values[d.key] - lo) / (hi - lo) * 300) for p in plans[::3])
+    assert strata == list(range(300))
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("experiment: orbit\nservos: [proposed]\nsamples: 1\nparameters: {}", "experiment"),
+        (SPEC.replace("proposed_i]", "pid]"), "servos"),
+        (
+            SPEC.replace(
+                "hose_length_m: {uniform: [1.0, 3.0]}", "hose_length_m: {uniform: [3, 1]}"
+            ),
+            "lo < hi",
+        ),
+        (SPEC.replace("plant_sim.hose_length_m", "plant_sim.hose_lenght_m"), "hose_lenght_m"),
+        (SPEC.replace("[1.0, 3.0]", "[1.0, 300.0]"), "300"),  # outside the parameter's range
+        (SPEC + "colour: red\n", "unknown keys"),
+    ],
+    ids=["experiment", "servo", "range", "typo", "limit", "key"],
+)
+def test_a_bad_spec_says_what_is_wrong(tmp_path, text, message):
+    p = tmp_path / "bad.yaml"
+    p.write_text(text)
+    with pytest.raises(ValueError, match=message):
+        load_spec(p)
+
+
+def test_sweep_rows_resume_and_report(spec_file, tmp_path, capsys):
+    out = tmp_path / "sweep"
+    # the first 4 runs, then "interrupted": the rerun does only the rest
+    assert main(["sweep", str(spec_file), "--out", str(out), "--limit", "4", "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert first["ran"] == 4 and first["failed"] == 0
+    assert main(["sweep", str(spec_file), "--out", str(out), "--json"]) == 0
+    second = json.loads(capsys.readouterr().out)
+    assert second == {**second, "planned": 6, "skipped_done": 4, "ran": 2}
+    table = pq.read_table(out / "results.parquet")  # pyarrow reads what the sweep wrote
+    assert table.num_rows == 6
+    cols = set(table.column_names)
+    assert {"run_id", "seed", "servo", "error", *METRICS} <= cols
+    assert {"plant_sim__hose_length_m", "plant_sim__coulomb_friction_n"} <= cols
+    rows = table.to_pylist()
+    assert sorted(r["run_id"] for r in rows) == sorted(
+        p.run_id for p in plan_runs(load_spec(spec_file))
+    )
+    assert all(r["balanced"] in (0.0, 1.0) for r in rows)
+    assert main(["sweep-report", str(out)]) == 0
+    report = (out / "report" / "report.md").read_text()
+    assert "| proposed |" in report and "hose_length_m" in report
+    assert (out / "report" / "sweep_parameters.png").stat().st_size > 10_000
+    assert any(p.name.startswith("map_") for p in (out / "report").iterdir())
+
+
+def test_a_failed_or_hung_run_is_a_row_not_the_end_of_the_sweep(spec_file, tmp_path):
+    spec = load_spec(spec_file)
+    hung = run_one(spec.__class__(**{**spec.__dict__, "timeout_s": 0.05}), plan_runs(spec)[0])
+    assert hung["error"].startswith("TimeoutError") and math.isnan(hung["balanced"])
+    broken = spec.__class__(**{**spec.__dict__, "fixed": {"plant_sim": {"substeps": -1}}})
+    res = run_sweep(broken, tmp_path / "s", workers=1, limit=2)
+    assert res["ran"] == 2 and res["failed"] == 2
+    assert all("substeps" in r["error"] for r in load_rows(tmp_path / "s"))
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _metrics(rows):
+    return {r["run_id"]: {k: r[k] for k in METRICS} for r in rows}
+
+
+def test_dask_scheduler_and_two_workers_give_the_local_metrics(spec_file, tmp_path):
+    dask = shutil.which("dask", path=str(Path(sys.executable).parent))
+    if dask is None:
+        pytest.skip("the dask command is not installed in this environment")
+    spec = load_spec(spec_file)
+    port = _free_port()
+    addr = f"tcp://127.0.0.1:{port}"
+    procs = [
+        subprocess.Popen(
+            [
+                dask,
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(port),
+                "--dashboard-address",
+                ":0",
+                "--no-show",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
+    try:
+        time.sleep(2.0)
+        for _ in range(2):
+            procs.append(
+                subprocess.Popen(
+                    [
+                        dask,
+                        "worker",
+                        addr,
+                        "--nthreads",
+                        "1",
+                        "--nworkers",
+                        "1",
+                        "--no-dashboard",
+                        "--host",
+                        "127.0.0.1",
+                    ],
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+            )
+        from dask.distributed import Client
+
+        with Client(addr, timeout="30s") as c:
+            c.wait_for_workers(2, timeout=60)
+        res = run_sweep(spec, tmp_path / "dask", scheduler=addr)
+        assert res["ran"] == 6 and res["failed"] == 0
+        local = run_sweep(spec, tmp_path / "local", workers=2)
+        assert local["ran"] == 6
+        assert _metrics(load_rows(tmp_path / "dask")) == _metrics(load_rows(tmp_path / "local"))
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=30)
