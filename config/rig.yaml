@@ -149,6 +149,14 @@ experiment:
     envelope_stroke_m: 0.030       # [assumed] 8 mm short of either end stop (L+- = 38 mm)
     envelope_duration_s: 120.0     # [assumed] abort a run that goes on longer than this
 
+viewer:
+  ros__parameters:
+    host: 127.0.0.1                # [assumed] loopback: open it to the LAN deliberately
+    port: 8765                     # Foxglove's default WebSocket port
+    max_rate_hz: 0.0               # every message (set e.g. 50 for a slow link)
+    derived: true                  # serve /view/driving_force, /view/casimir, /view/force_error
+    nice_increment: 10             # lower priority than every control node
+
 recorder:
   ros__parameters:
     bag_path: ""                   # set per run (hydro sets it to OUT/bag)

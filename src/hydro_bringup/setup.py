@@ -1,6 +1,7 @@
 """Packaging for hydro_bringup: an ament_python package that also installs with pip."""
 
 from glob import glob
+from os.path import isfile
 
 from setuptools import find_packages, setup
 
@@ -15,7 +16,9 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
-        ("share/" + package_name + "/config", glob("config/*")),
+        ("share/" + package_name + "/config", [f for f in glob("config/*") if isfile(f)]),
+        ("share/" + package_name + "/config/foxglove", glob("config/foxglove/*.json")),
+        ("share/" + package_name + "/config/sweeps", glob("config/sweeps/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
@@ -24,6 +27,10 @@ setup(
     description="Launch files, the hydro CLI, experiments, analysis and plots.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["hydro = hydro_bringup.console:main"],
+        "hydro.nodes": ["viewer = hydro_bringup.viewer.node:ViewerNode"],
+        "console_scripts": [
+            "hydro = hydro_bringup.console:main",
+            "viewer = hydro_bringup.viewer.node:main",
+        ],
     },
 )

@@ -8,6 +8,8 @@
   resident memory each minute
 * soak: the DDS sim graph and the emulated rig for 30 min each, resident memory of every
   process at start and end
+* view: ``hydro launch sim`` without and with ``--view`` (a Foxglove client subscribed to
+  every channel), alternately in one run: what the viewer costs the control loop
 * commissioning: identification from experiment bags against the SIL plant's truth, configured
   and perturbed plant, lockstep and emulated CAN rig in real time (docs/commissioning.md)
 * transports: ``hydro launch sim --transport dds|rclpy`` alternately, three runs each, in one
@@ -210,6 +212,87 @@ def bench_dds(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dict[str
     return _bench_launch(out, ["sim"], "dds", repeats, duration_s)
 
 
+def bench_view(out: Path, pairs: int = 3, duration_s: float = 10.0) -> dict[str, Any]:
+    """``hydro launch sim`` without and with ``--view`` (a Foxglove client subscribed to
+    every channel), alternately, ``pairs`` times in one bench run: what the viewer costs the
+    control loop (late fraction, p99 latency; medians and the paired differences)."""
+    import statistics
+    import threading
+
+    res: dict[str, Any] = {"without": [], "with": []}
+    for i in range(pairs):
+        res["without"] += _bench_launch(out, ["sim"], f"view_off_{i}", 1, duration_s)["runs"]
+        port = _free_port()
+        stop = threading.Event()
+        counter = {"messages": 0}
+        client = threading.Thread(target=_drain_view, args=(port, stop, counter), daemon=True)
+        client.start()
+        on = _bench_launch(out, ["sim", "--view", "--view-port", str(port)], f"view_on_{i}", 1,
+                           duration_s)["runs"][0]  # fmt: skip
+        stop.set()
+        client.join(timeout=10)
+        on["view_messages_received"] = counter["messages"]
+        res["with"].append(on)
+
+    def med(runs: list[dict[str, Any]], key: str) -> float | None:
+        vals = [r[key] for r in runs if r.get(key) is not None]
+        return statistics.median(vals) if vals else None
+
+    for side in ("without", "with"):
+        res[f"{side}_late_fraction_median"] = med(res[side], "late_fraction")
+        res[f"{side}_latency_p99_us_median"] = med(res[side], "latency_p99_us")
+    diffs = [
+        (b["late_fraction"] - a["late_fraction"], b["latency_p99_us"] - a["latency_p99_us"])
+        for a, b in zip(res["without"], res["with"], strict=True)
+        if None not in (a["late_fraction"], b["late_fraction"], a["latency_p99_us"],
+                        b["latency_p99_us"])
+    ]  # fmt: skip
+    if diffs:
+        res["late_fraction_cost_median"] = statistics.median(d[0] for d in diffs)
+        res["latency_p99_cost_us_median"] = statistics.median(d[1] for d in diffs)
+    return res
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _drain_view(port: int, stop: Any, counter: dict[str, int]) -> None:
+    """A Foxglove client (foxglove.websocket.v1) subscribed to every channel, counting."""
+    from websockets.sync.client import connect
+
+    end = time.monotonic() + 120
+    while not stop.is_set() and time.monotonic() < end:
+        try:
+            ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.websocket.v1"])
+            break
+        except OSError:
+            time.sleep(0.2)
+    else:
+        return
+    subscribed = False
+    with ws:
+        while not stop.is_set():
+            try:
+                frame = ws.recv(timeout=0.5)
+            except TimeoutError:
+                continue
+            except Exception:
+                return
+            if isinstance(frame, bytes):
+                counter["messages"] += 1
+            elif not subscribed:
+                msg = json.loads(frame)
+                if msg.get("op") == "advertise":
+                    subs = [{"id": c["id"], "channelId": c["id"]} for c in msg["channels"]]
+                    ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                    subscribed = True
+
+
 def bench_rig(out: Path, repeats: int = 5, duration_s: float = 10.0) -> dict[str, Any]:
     """``hydro launch rig --emulate``: the CAN path in real time (socketcand over TCP)."""
     return _bench_launch(out, ["rig", "--emulate"], "rig", repeats, duration_s)
@@ -367,6 +450,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "bag-memory",
             "soak",
             "commissioning",
+            "view",
         ),
         default=None,
     )
@@ -395,6 +479,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "transports": bench_transports,
         "bag-memory": bench_bag_memory,
         "commissioning": bench_commissioning,
+        "view": bench_view,
         "soak": lambda o: bench_soak(o, args.soak_s, args.soak_parallel, args.soak_graphs),
     }
     for name, fn in benches.items():

@@ -255,6 +255,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         console.print(f"[red]{bag} is not a rosbag2 directory (no metadata.yaml)[/red]")
         return 2
     damaged: list[Any] = []
+    if args.view:
+        return _replay_view(args, bag, damaged)
     with _progress() as prog:
         task = prog.add_task(f"replaying {bag} at x{args.rate:g}", total=1.0)
         n = replay(
@@ -267,6 +269,41 @@ def cmd_replay(args: argparse.Namespace) -> int:
             damaged,
         )
     console.print(f"published {n} messages")
+    _say_damaged(damaged)
+    return 1 if damaged else 0
+
+
+def _replay_view(args: argparse.Namespace, bag: Path, damaged: list[Any]) -> int:
+    """``hydro replay BAG --view``: the bag into the Foxglove viewer, no DDS."""
+    from .viewer.replay import replay_into_view
+
+    url = f"ws://{args.view_host}:{args.view_port}"
+    console.print(
+        f"Foxglove: open {url} (Open connection -> Foxglove WebSocket; layout: "
+        "config/foxglove/rig.json); play/pause and seek from Foxglove's playback bar"
+    )
+    try:
+        with _progress() as prog:
+            task = prog.add_task(f"{bag} -> {url} at x{args.rate:g}", total=1.0)
+            res = replay_into_view(
+                bag,
+                args.rate,
+                args.view_host,
+                args.view_port,
+                args.max_rate_hz,
+                lambda x: prog.update(task, completed=x),
+                damaged,
+            )
+    except KeyboardInterrupt:
+        console.print("[yellow]stopped[/yellow]")
+        return 130
+    if args.json:
+        print(json.dumps(res))
+    else:
+        console.print(
+            f"served {res['messages']} messages of {res['bag_s']:.2f} s of bag in "
+            f"{res['wall_s']:.2f} s"
+        )
     _say_damaged(damaged)
     return 1 if damaged else 0
 
@@ -376,7 +413,9 @@ def build_parser() -> argparse.ArgumentParser:
     faults.register(sub, _add_setup_args)
     sweep.register(sub)
 
-    p = sub.add_parser("replay", help="republish a bag over DDS with its recorded timing")
+    p = sub.add_parser(
+        "replay", help="republish a bag over DDS with its recorded timing (--view: to Foxglove)"
+    )
     p.add_argument("bag", help="rosbag2 directory")
     p.add_argument("--rate", type=_positive, default=1.0, help="time scale (2 = twice as fast)")
     p.add_argument("--topics", nargs="*", default=None, help="only these topics")
@@ -386,6 +425,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=2.0,
         help="wait up to this long [s] for subscribers before playing",
     )
+    launch.add_view_args(p)
+    p.add_argument("--json", action="store_true", help="--view: print what was served as JSON")
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("results", help="paper vs SIL: both servos, both experiments, sweep")

@@ -9,7 +9,15 @@ recorder listen, and the bag holds every sample.
 
 from __future__ import annotations
 
-__all__ = ["CONTROLLERS", "EMULATOR", "RIG_GRAPH", "SIM_GRAPH", "VALVE_SIDE_WAIT", "waits"]
+__all__ = [
+    "CONTROLLERS",
+    "EMULATOR",
+    "RIG_GRAPH",
+    "SIM_GRAPH",
+    "VALVE_SIDE_WAIT",
+    "VIEWER",
+    "waits",
+]
 
 #: (node name, executable, wait spec); the recorder counts in every ``w:`` figure
 CONTROLLERS: tuple[tuple[str, str, str], ...] = (
@@ -22,6 +30,8 @@ VALVE_SIDE_WAIT = (
 )
 SIM_GRAPH = (*CONTROLLERS, ("plant_sim", "plant_sim", VALVE_SIDE_WAIT))
 RIG_GRAPH = (*CONTROLLERS, ("can_driver", "can_driver", VALVE_SIDE_WAIT))
+#: the Foxglove viewer (``--view``): starts first, waits for no one, and nobody waits for it
+VIEWER = ("viewer", "viewer", "")
 #: the emulated rig starts first (it serves the CAN bus) and is the clock of the run
 EMULATOR = ("rig_emulator", "rig_emulator", "")
 

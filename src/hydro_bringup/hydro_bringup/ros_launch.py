@@ -34,6 +34,7 @@ PACKAGES = {
     "recorder": "hydro_runtime",
     "can_driver": "hydro_can_driver",
     "rig_emulator": "hydro_can_driver",
+    "viewer": "hydro_bringup",
 }
 
 
@@ -62,6 +63,14 @@ def common_arguments(graph: str) -> list[DeclareLaunchArgument]:
             "bag",
             default_value=f"hydro_{graph}_{stamp}",
             description="bag directory the recorder creates (must not exist)",
+        ),
+        DeclareLaunchArgument(
+            "view",
+            default_value="false",
+            description="serve every topic to Foxglove (ws://127.0.0.1:view_port)",
+        ),
+        DeclareLaunchArgument(
+            "view_port", default_value="8765", description="the Foxglove WebSocket port"
         ),
         DeclareLaunchArgument(
             "theta0",
@@ -125,5 +134,8 @@ def controller_nodes(context: LaunchContext) -> tuple[list[Node], dict[str, Any]
         for name, _, wait in CONTROLLERS
         if record or name != "recorder"
     ]
+    if _truth(value(context, "view")):  # first: it waits for no one, nobody waits for it
+        view = {"port": int(value(context, "view_port"))}
+        nodes.insert(0, node_action(context, "viewer", "", view, record))
     plant = {"initial_pendulum_rad": math.radians(float(value(context, "theta0")))}
     return nodes, plant, record

@@ -37,14 +37,15 @@ def _ros_type(msgtype: str) -> Any:
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
-def _ros_qos(topic: Topic, depth: int | None = None) -> Any:
+def _ros_qos(topic: Topic, depth: int | None = None, best_effort: bool = False) -> Any:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     q = topic.qos
+    reliable = q.reliable and not (best_effort and not q.transient_local)
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=q.depth if depth is None else depth,
-        reliability=ReliabilityPolicy.RELIABLE if q.reliable else ReliabilityPolicy.BEST_EFFORT,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL
         if q.transient_local
         else DurabilityPolicy.VOLATILE,
@@ -105,13 +106,15 @@ class RclpyContext:
         callback: Callable[[bytes, int], None],
         wake: bool = True,
         depth: int | None = None,
+        best_effort: bool = False,
     ) -> None:
-        """Deliver ``(cdr_bytes, receive_time_ns)``; ``depth`` overrides the history depth."""
+        """Deliver ``(cdr_bytes, receive_time_ns)``; ``depth`` overrides the history depth;
+        ``best_effort``: an observer's reader (latched topics stay reliable)."""
         self._add(
             topic,
             lambda data: callback(bytes(data), time.time_ns()),
             wake,
-            _ros_qos(topic, depth),
+            _ros_qos(topic, depth, best_effort),
         )
 
     def log(self, level: str, text: str) -> None:

@@ -18,6 +18,10 @@ __all__ = [
     "ROD_PRESSURE",
     "TOPICS",
     "VALVE_COMMAND",
+    "VIEW_CASIMIR",
+    "VIEW_DRIVING_FORCE",
+    "VIEW_FORCE_ERROR",
+    "VIEW_TOPICS",
     "Qos",
     "Topic",
 ]
@@ -106,3 +110,24 @@ JOINT_NAMES = ("piston", "joint", "pendulum", "valve_spool")
 
 CONTROL_TOPICS = (CAP_PRESSURE, ROD_PRESSURE, JOINT_STATES, FORCE_REF, VALVE_COMMAND)
 TOPICS = (*CONTROL_TOPICS, DIAGNOSTICS, ESTOP, ESTOP_RESET, ARM, PARAMETERS)
+
+# derived signals the viewer computes and serves to Foxglove only (not published on DDS)
+VIEW_DRIVING_FORCE = Topic(
+    "/view/driving_force",
+    "geometry_msgs/msg/WrenchStamped",
+    CONTROL,
+    "F = A+ p+ - A- p- [N] in force.x, stamp of the sample",
+)
+VIEW_CASIMIR = Topic(
+    "/view/casimir",
+    "geometry_msgs/msg/WrenchStamped",
+    CONTROL,
+    "C_f = K(s) + F [N] (eq. 5) in force.x",
+)
+VIEW_FORCE_ERROR = Topic(
+    "/view/force_error",
+    "geometry_msgs/msg/WrenchStamped",
+    CONTROL,
+    "F^d - F [N] in force.x, for the samples that have an F^d",
+)
+VIEW_TOPICS = (VIEW_DRIVING_FORCE, VIEW_CASIMIR, VIEW_FORCE_ERROR)

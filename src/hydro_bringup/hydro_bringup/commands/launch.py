@@ -36,21 +36,40 @@ def cmd_launch(args: argparse.Namespace) -> int:
         shutil.rmtree(out)
     ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
     ov = _merge(ov, _no_rt(args, SIM_GRAPH))
+    graph, ov = _with_view(args, list(SIM_GRAPH), ov)
     setup = load_setup(args.params, ov)
     custom = run_metadata(
         setup, "pendulum", {"theta0_deg": repr(args.theta0), "transport": args.transport}
     )
     res = launch(
         out,
-        SIM_GRAPH,
+        graph,
         args.duration,
         ov,
         custom,
         args.params,
         say=lambda text: console.print(text),
         transport=_transports(args.transport),
+        expendable=("viewer",),
     )
-    return _report_launch(res, summarize, args, expected_nodes=[n for n, *_ in SIM_GRAPH])
+    return _report_launch(res, summarize, args, expected_nodes=[n for n, *_ in graph])
+
+
+def _with_view(
+    args: argparse.Namespace, graph: list[tuple[str, str, str]], ov: dict[str, Any]
+) -> tuple[list[tuple[str, str, str]], dict[str, Any]]:
+    """``--view``: the Foxglove viewer first in the graph, on --view-host/--view-port."""
+    from ..experiments.runs import _merge
+    from ..graph import VIEWER
+
+    if not args.view:
+        return graph, ov
+    view = {"host": args.view_host, "port": args.view_port, "max_rate_hz": args.max_rate_hz}
+    console.print(
+        f"Foxglove: open ws://{args.view_host}:{args.view_port} "
+        "(Open connection -> Foxglove WebSocket; layout: config/foxglove/rig.json)"
+    )
+    return [VIEWER, *graph], _merge(ov, {"viewer": view})
 
 
 def _transports(choice: str) -> str | dict[str, str]:
@@ -264,6 +283,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
             }
         )
     ov = _merge(_merge(ov, {"can_driver": driver}), _no_rt(args, graph))
+    graph, ov = _with_view(args, graph, ov)
     setup = load_setup(args.params, ov)
     custom = run_metadata(
         setup,
@@ -290,9 +310,23 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
         transport=_transports(args.transport),
         clock=clock,
         await_line={EMULATOR[0]: "serving the CAN bus"},
+        expendable=("viewer",),
     )
     return _report_launch(
         res, summarize, args, expected_nodes=[n for n, *_ in graph], timing_node="can_driver"
+    )
+
+
+def add_view_args(p: argparse.ArgumentParser) -> None:
+    """``--view`` and its server options (launch, replay)."""
+    p.add_argument("--view", action="store_true", help="serve every topic to Foxglove too")
+    p.add_argument("--view-host", default="127.0.0.1", help="--view: WebSocket address")
+    p.add_argument("--view-port", type=int, default=8765, help="--view: WebSocket port")
+    p.add_argument(
+        "--max-rate-hz",
+        type=float,
+        default=0.0,
+        help="--view: decimate each topic to this rate (0: every message)",
     )
 
 
@@ -321,6 +355,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    add_view_args(p)
     p.add_argument(
         "--emulate",
         action="store_true",

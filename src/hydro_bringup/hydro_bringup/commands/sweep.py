@@ -53,7 +53,15 @@ def run(args: argparse.Namespace) -> int:
             prog.update(task, total=n, completed=i, rate=rate, failed=failed)
 
         try:
-            res = run_sweep(spec, args.out, args.workers, args.scheduler, args.limit, tick)
+            res = run_sweep(
+                spec,
+                args.out,
+                args.workers,
+                args.scheduler,
+                args.limit,
+                tick,
+                retry_failed=args.retry_failed,
+            )
         except KeyboardInterrupt:
             console.print(
                 f"[yellow]interrupted: finished rows are in {args.out}/rows; "
@@ -124,6 +132,9 @@ def register(sub: Any) -> None:
         help="run on this Dask distributed scheduler instead of local processes",
     )
     p.add_argument("--limit", type=int, default=None, help="only the first N runs of the plan")
+    p.add_argument(
+        "--retry-failed", action="store_true", help="run the failed rows of DIR again too"
+    )
     p.add_argument("--json", action="store_true", help="print the counts as JSON")
     p.set_defaults(func=run)
     r = sub.add_parser("sweep-report", help="robustness maps and tables of a sweep directory")

@@ -33,6 +33,7 @@ __all__ = [
     "plan_runs",
     "run_one",
     "run_sweep",
+    "uniform_link",
 ]
 
 #: summary figures kept per run (missing ones are NaN)
@@ -86,6 +87,7 @@ class SweepSpec:
     timeout_s: float = 120.0
     fixed: dict[str, dict[str, Any]] = field(default_factory=dict)
     pairs: tuple[tuple[str, str], ...] = ()  # 2-D maps in the report
+    uniform_link: bool = False  # link_com_m = l1/2, link_inertia_kgm2 = m1 l1^2/3 follow
 
 
 @dataclass(frozen=True)
@@ -129,6 +131,7 @@ def load_spec(path: str | Path) -> SweepSpec:
         "timeout_s",
         "fixed",
         "maps",
+        "uniform_link",
     }
     unknown = set(doc) - known
     if unknown:
@@ -189,6 +192,7 @@ def load_spec(path: str | Path) -> SweepSpec:
         timeout_s=float(doc.get("timeout_s", 120.0)),
         fixed={str(k): dict(v) for k, v in (doc.get("fixed") or {}).items()},
         pairs=maps,  # type: ignore[arg-type]
+        uniform_link=bool(doc.get("uniform_link", False)),
     )
     _check_values(spec, path)
     return spec
@@ -257,6 +261,17 @@ def plan_runs(spec: SweepSpec) -> list[RunPlan]:
     return plans
 
 
+def uniform_link(plant: Mapping[str, Any]) -> dict[str, float]:
+    """A uniform link's centre of mass ``l1/2`` and inertia ``m1 l1^2/3`` about the joint,
+    from the drawn (or configured) length and mass."""
+    from ..setups import load_setup
+
+    base = load_setup(None).values["plant_sim"]
+    length = float(plant.get("link_length_m", base["link_length_m"]))
+    mass = float(plant.get("link_mass_kg", base["link_mass_kg"]))
+    return {"link_com_m": length / 2.0, "link_inertia_kgm2": mass * length**2 / 3.0}
+
+
 def run_one(spec: SweepSpec, plan: RunPlan, out: str | None = None) -> dict[str, Any]:
     """One run of the sweep as a result row; never raises (a failure is a row with its
     error text). Picklable, for the process pool and for Dask workers."""
@@ -273,6 +288,8 @@ def run_one(spec: SweepSpec, plan: RunPlan, out: str | None = None) -> dict[str,
     for key, value in plan.values.items():
         node, name = key.split(".", 1)
         ov.setdefault(node, {})[name] = value
+    if spec.uniform_link:
+        ov.setdefault("plant_sim", {}).update(uniform_link(ov["plant_sim"]))
     deadline = time.monotonic() + spec.timeout_s
 
     def watchdog(_: float) -> None:
@@ -316,14 +333,16 @@ def run_one(spec: SweepSpec, plan: RunPlan, out: str | None = None) -> dict[str,
 
 
 def load_rows(out: str | Path) -> list[dict[str, Any]]:
-    """Every row written so far (all complete part files), in run-id order."""
+    """Every row written so far (all complete part files), in run-id order; a run that was
+    retried counts with its latest row (parts are named by their write time)."""
     import pyarrow.parquet as pq
 
     parts = sorted((Path(out) / "rows").glob("part-*.parquet"))
-    rows: list[dict[str, Any]] = []
+    rows: dict[str, dict[str, Any]] = {}
     for part in parts:
-        rows.extend(pq.read_table(part).to_pylist())
-    return sorted(rows, key=lambda r: r["run_id"])
+        for row in pq.read_table(part).to_pylist():
+            rows[row["run_id"]] = row
+    return [rows[k] for k in sorted(rows)]
 
 
 def _write_part(out: Path, rows: Sequence[dict[str, Any]]) -> None:
@@ -392,16 +411,18 @@ def run_sweep(
     limit: int | None = None,
     progress: Callable[[int, int, dict[str, Any]], None] | None = None,
     flush_every: int = 20,
+    retry_failed: bool = False,
 ) -> dict[str, Any]:
     """Run every planned run not yet in ``out`` (the first ``limit`` of the plan only, if
-    given); rows stream to part files every ``flush_every`` rows. Returns counts."""
+    given; ``retry_failed``: the failed ones again too); rows stream to part files every
+    ``flush_every`` rows. Returns counts."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "spec.yaml").write_text(yaml.safe_dump(_spec_doc(spec), sort_keys=False))
     plans = plan_runs(spec)
     if limit is not None:
         plans = plans[:limit]
-    done = {r["run_id"] for r in load_rows(out)}
+    done = {r["run_id"] for r in load_rows(out) if not (retry_failed and r["error"])}
     todo = [p for p in plans if p.run_id not in done]
     source = _dask(spec, todo, out, scheduler) if scheduler else _local(spec, todo, out, workers)
     pending: list[dict[str, Any]] = []

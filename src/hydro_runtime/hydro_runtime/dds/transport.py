@@ -174,13 +174,16 @@ class DdsTransport:
         callback: Callable[[bytes, int], None],
         wake: bool = True,
         depth: int | None = None,
+        best_effort: bool = False,
     ) -> None:
-        """Deliver ``(cdr_bytes, receive_time_ns)`` without decoding (the recorder).
+        """Deliver ``(cdr_bytes, receive_time_ns)`` without decoding (recorder, viewer).
 
         ``depth`` overrides the reader's history depth (not an RxO policy): a recorder
-        that may stall on disk keeps a deeper queue.
+        that may stall on disk keeps a deeper queue. ``best_effort``: a best-effort reader
+        (an observer: the writers never resend to it); latched topics stay reliable.
         """
-        self._add_reader(topic, callback, raw=True, wake=wake, depth=depth)
+        self._add_reader(topic, callback, raw=True, wake=wake, depth=depth,
+                         best_effort=best_effort)  # fmt: skip
 
     def _add_reader(
         self,
@@ -189,12 +192,11 @@ class DdsTransport:
         raw: bool,
         wake: bool,
         depth: int | None = None,
+        best_effort: bool = False,
     ) -> None:
-        qos = (
-            topic.qos
-            if depth is None
-            else RosQos(topic.qos.reliable, depth, topic.qos.transient_local)
-        )
+        q = topic.qos
+        reliable = q.reliable and not (best_effort and not q.transient_local)
+        qos = RosQos(reliable, q.depth if depth is None else depth, q.transient_local)
         r = DataReader(self.dp, self._topic(topic), dds_qos(qos, topic.msgtype))
         self._decoders[topic.msgtype] = decoder_for(topic.msgtype)
         if wake:

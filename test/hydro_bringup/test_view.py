@@ -1,0 +1,163 @@
+"""The Foxglove viewer against a client written from the published protocol spec
+(foxglove.websocket.v1: JSON "advertise"/"subscribe", binary opcode 0x01 message data),
+not the SDK's own classes; payloads decoded with the schema the server advertised (rosbags
+parses the ros2msg text)."""
+
+from __future__ import annotations
+
+import json
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("foxglove")
+websockets = pytest.importorskip("websockets.sync.client")
+
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
+
+from hydro_runtime.bag import read_bag  # noqa: E402
+from hydro_runtime.messages import stamp_ns  # noqa: E402
+
+BIN = Path(sys.executable).parent
+SUBPROTOCOL = "foxglove.websocket.v1"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class SpecClient:
+    """A minimal foxglove.websocket.v1 client: advertise -> subscribe -> message data."""
+
+    def __init__(self, url: str, topics: list[str], timeout_s: float = 60.0) -> None:
+        end = time.monotonic() + timeout_s
+        while True:
+            try:
+                self.ws = websockets.connect(url, subprotocols=[SUBPROTOCOL], open_timeout=2)
+                break
+            except OSError:
+                if time.monotonic() > end:
+                    raise
+                time.sleep(0.2)
+        assert self.ws.subprotocol == SUBPROTOCOL
+        self.channels: dict[str, dict] = {}
+        while not set(topics) <= set(self.channels):
+            msg = json.loads(self.ws.recv(timeout=timeout_s))
+            if msg.get("op") == "advertise":
+                self.channels.update({c["topic"]: c for c in msg["channels"]})
+        self.subs = {i + 1: self.channels[t] for i, t in enumerate(topics)}
+        self.ws.send(json.dumps({
+            "op": "subscribe",
+            "subscriptions": [{"id": i, "channelId": c["id"]} for i, c in self.subs.items()],
+        }))  # fmt: skip
+        self.received: dict[str, list[bytes]] = {t: [] for t in topics}
+        self._thread = threading.Thread(target=self._pump, daemon=True)
+        self._thread.start()
+
+    def _pump(self) -> None:
+        try:
+            for frame in self.ws:
+                if isinstance(frame, bytes) and frame[0] == 0x01:
+                    sub_id, _log_time = struct.unpack_from("<IQ", frame, 1)
+                    self.received[self.subs[sub_id]["topic"]].append(frame[13:])
+        except Exception:
+            return
+
+    def decoded(self, topic: str) -> list:
+        """Every payload of ``topic`` decoded with the advertised schema."""
+        ch = self.channels[topic]
+        assert ch["encoding"] == "cdr" and ch["schemaEncoding"] == "ros2msg"
+        store = get_typestore(Stores.EMPTY)
+        store.register(get_types_from_msg(ch["schema"], ch["schemaName"]))
+        return [store.deserialize_cdr(p, ch["schemaName"]) for p in self.received[topic]]
+
+
+def test_launch_sim_view_serves_95_percent_of_the_full_rate_topics(tmp_path):
+    port = _free_port()
+    out = tmp_path / "run"
+    topics = ["/rig/pressure/cap", "/rig/joint_states"]
+    proc = subprocess.Popen(
+        [str(BIN / "hydro"), "launch", "sim", "--view", "--view-port", str(port),
+         "--duration", "12", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        client = SpecClient(f"ws://127.0.0.1:{port}", topics)
+        assert proc.wait(timeout=180) == 0, proc.stdout.read()
+        time.sleep(0.5)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    recorded: dict[str, list[int]] = {t: [] for t in topics}
+    for rec in read_bag(out / "bag", topics):
+        recorded[rec.topic].append(stamp_ns(rec.msg))
+    t0 = min(recorded["/rig/pressure/cap"]) + 3_000_000_000  # a 5 s window inside the run
+    window = (t0, t0 + 5_000_000_000)
+    for topic in topics:
+        got = {stamp_ns(m) for m in client.decoded(topic)}
+        want = [s for s in recorded[topic] if window[0] <= s < window[1]]
+        assert len(want) > 4500  # full rate: 1 kHz
+        seen = sum(s in got for s in want)
+        assert seen >= 0.95 * len(want), f"{topic}: {seen} of {len(want)}"
+    # the decoded payloads are the rig's messages, not just bytes
+    cap = client.decoded("/rig/pressure/cap")
+    assert 1e5 < cap[len(cap) // 2].fluid_pressure < 7e6
+    js = client.decoded("/rig/joint_states")
+    assert len(js[len(js) // 2].position) == 4  # piston, joint, pendulum, spool
+
+
+def test_replay_view_streams_a_bag_at_its_recorded_rate(tmp_path):
+    from hydro_bringup.cli import main
+    from hydro_bringup.viewer.replay import replay_into_view
+
+    run = tmp_path / "p"
+    assert main(["sim", "pendulum", "--duration", "3", "--out", str(run)]) == 0
+    port = _free_port()
+    got: dict[str, SpecClient] = {}
+
+    def connect(view) -> None:
+        got["c"] = SpecClient(f"ws://127.0.0.1:{view.port}", ["/rig/pressure/cap",
+                                                               "/view/driving_force"])  # fmt: skip
+
+    res = replay_into_view(run / "bag", 1.0, "127.0.0.1", port, on_ready=connect)
+    assert res["wall_s"] == pytest.approx(res["bag_s"], rel=0.05)
+    time.sleep(0.3)
+    client = got["c"]
+    caps = client.decoded("/rig/pressure/cap")
+    assert len(caps) > 0.9 * 3000
+    force = client.decoded("/view/driving_force")  # derived in the viewer, not in the graph
+    assert len(force) > 0.9 * 3000 and all(abs(f.wrench.force.x) < 1e4 for f in force)
+
+
+def test_the_shipped_layout_plots_only_topics_the_viewer_serves():
+    """config/foxglove/rig.json: every panel of the layout tree has a config, and every
+    plotted path names a topic the viewer serves and a field its message type has."""
+    from hydro_runtime.messages import msgdef
+    from hydro_runtime.topics import TOPICS, VIEW_TOPICS
+
+    doc = json.loads((Path(__file__).parents[2] / "config" / "foxglove" / "rig.json").read_text())
+    served = {t.name: t.msgtype for t in (*TOPICS, *VIEW_TOPICS)}
+
+    def leaves(node):
+        if isinstance(node, str):
+            return [node]
+        return leaves(node["first"]) + leaves(node["second"])
+
+    panels = leaves(doc["layout"])
+    assert set(panels) == set(doc["configById"])
+    assert any(p.startswith("DiagnosticSummary!") for p in panels)
+    paths = [p["value"] for c in doc["configById"].values() for p in c.get("paths", [])]
+    assert len(paths) >= 10
+    for path in paths:
+        topic, _, field = path.partition(".")
+        assert topic in served, path
+        first = field.split(".")[0].split("[")[0]
+        assert f" {first}" in msgdef(served[topic]), path  # a field of the message
