@@ -1,6 +1,7 @@
 """``make bench``: speed figures, each a ratio or a best-of-N on this machine.
 
-* lockstep: real-time factor of the 10 s pendulum run, recorder included (best of 3)
+* lockstep: real-time factor of the 10 s pendulum run with the recorder and with summaries
+  only (best of 3 each), and a 40-run robustness sweep: runs per second per worker
 * can: the CAN driver's frames per second on one core, and its CPU share at the rig's rate
 * dds: ``hydro launch sim --duration 10`` three times (latency, late fraction, counts)
 * rig: ``hydro launch rig --emulate --duration 10`` five times (the CAN path in real time)
@@ -46,17 +47,31 @@ __all__ = [
 
 
 def bench_lockstep(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dict[str, Any]:
-    """Best-of-``repeats`` real-time factor of the pendulum run, recorder included."""
+    """Best-of-``repeats`` real-time factor of the pendulum run with the recorder and with
+    summaries only (the sweep's mode), alternately in one run; and a 40-run sweep of the
+    shipped robustness spec on 2 workers: runs per second per worker."""
     from .experiments.runs import run_pendulum
+    from .experiments.sweep import load_spec, run_sweep
+    from .setups import find_config
 
-    rtf = []
+    rtf, rtf_mem = [], []
     for i in range(repeats):
         d = out / f"lockstep_{i}"
         shutil.rmtree(d, ignore_errors=True)
         rtf.append(run_pendulum(d, duration_s=duration_s).summary["realtime_factor"])
+        mem = run_pendulum(None, duration_s=duration_s, record=False)
+        rtf_mem.append(mem.summary["realtime_factor"])
+    sweep_dir = out / "lockstep_sweep"
+    shutil.rmtree(sweep_dir, ignore_errors=True)
+    spec = load_spec(find_config("sweeps/robustness.yaml"))
+    sw = run_sweep(spec, sweep_dir, workers=2, limit=40)
     return {
         "pendulum_realtime_factor_best": max(rtf),
         "pendulum_realtime_factor_all": rtf,
+        "pendulum_realtime_factor_no_recorder_best": max(rtf_mem),
+        "pendulum_realtime_factor_no_recorder_all": rtf_mem,
+        "sweep_runs_per_s_per_worker": sw["runs_per_s"] / 2,
+        "sweep_runs": sw["ran"],
         "duration_s": duration_s,
     }
 
@@ -219,10 +234,12 @@ def bench_view(out: Path, pairs: int = 3, duration_s: float = 10.0) -> dict[str,
     import statistics
     import threading
 
+    from .launcher import free_port
+
     res: dict[str, Any] = {"without": [], "with": []}
     for i in range(pairs):
         res["without"] += _bench_launch(out, ["sim"], f"view_off_{i}", 1, duration_s)["runs"]
-        port = _free_port()
+        port = free_port()
         stop = threading.Event()
         counter = {"messages": 0}
         client = threading.Thread(target=_drain_view, args=(port, stop, counter), daemon=True)
@@ -251,14 +268,6 @@ def bench_view(out: Path, pairs: int = 3, duration_s: float = 10.0) -> dict[str,
         res["late_fraction_cost_median"] = statistics.median(d[0] for d in diffs)
         res["latency_p99_cost_us_median"] = statistics.median(d[1] for d in diffs)
     return res
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _drain_view(port: int, stop: Any, counter: dict[str, int]) -> None:

@@ -70,9 +70,10 @@ def servo_table(rows: Sequence[dict[str, Any]], servos: Sequence[str]) -> list[d
     return out
 
 
-def _edges(x: np.ndarray) -> np.ndarray:
+def _edges(x: np.ndarray, log: bool) -> np.ndarray:
+    """Bin edges over the drawn range: geometric for a log-uniform draw."""
     lo, hi = float(np.nanmin(x)), float(np.nanmax(x))
-    if lo > 0 and hi / lo > 20:
+    if log and lo > 0:
         return np.geomspace(lo, hi * (1 + 1e-9), _BINS + 1)
     return np.linspace(lo, hi + 1e-12 * max(1.0, abs(hi)), _BINS + 1)
 
@@ -83,13 +84,15 @@ def _per_parameter(
     servos: Sequence[str],
     columns: Sequence[str],
     nominal: dict[str, float],
+    log_columns: set[str],
 ) -> Path:
     fig, axes = plt.subplots(
         2, len(columns), figsize=(2.6 * len(columns) + 1, 5.2), sharey="row", squeeze=False
     )
     for j, col in enumerate(columns):
         x_all = np.array([r[col] for r in rows], dtype=float)
-        edges = _edges(x_all)
+        log = col in log_columns
+        edges = _edges(x_all, log)
         mids = 0.5 * (edges[1:] + edges[:-1])
         for servo in servos:
             rs = [r for r in rows if r["servo"] == servo]
@@ -110,7 +113,7 @@ def _per_parameter(
             if col in nominal:
                 ax.axvline(nominal[col], color="k", ls=":", lw=1)
             ax.grid(True, alpha=0.3)
-            if edges[0] > 0 and edges[-1] / edges[0] > 20:
+            if log:
                 ax.set_xscale("log")
         axes[1, j].set_xlabel(col.split("__", 1)[1], fontsize=8)
     axes[0, 0].set_ylabel("balanced fraction")
@@ -207,7 +210,10 @@ def sweep_report(sweep_dir: str | Path) -> dict[str, Any]:
             nominal[dr["key"].replace(".", "__")] = dr["nominal"]
     out = d / "report"
     out.mkdir(exist_ok=True)
-    figures = [_per_parameter(out, rows, servos, columns, nominal)]
+    log_columns = {
+        dr["key"].replace(".", "__") for dr in spec["draws"] if dr["kind"] == "loguniform"
+    }
+    figures = [_per_parameter(out, rows, servos, columns, nominal, log_columns)]
     figures += _maps(out, rows, servos, [tuple(p) for p in spec.get("pairs", [])], nominal)
     step = _step_errors(out, rows, servos) if spec["experiment"] == "step" else None
     if step:
