@@ -127,3 +127,22 @@ def test_delay_margin_experiment_finds_the_loop_breaking(tmp_path):
     rows = delay_margin(tmp_path, delays=(0, 8), servos=("proposed",), duration_s=4.0)
     assert [r["delay_samples"] for r in rows] == [0, 8]
     assert rows[0]["balanced"] and not rows[1]["balanced"]
+
+
+def test_the_paper_law_has_a_growing_mode_wherever_the_sweep_looked(setup):
+    """F^d = K_theta theta on the linearised chain with the servo's reference model and
+    joint damping: a pole in the right half-plane over the paper-law sweep's whole box
+    (config/sweeps/paper_law.yaml: K_theta 0.2-200 N/deg, damping 0.001-20 N m s/rad)."""
+    import numpy as np
+
+    from hydro_pendulum.stability import paper_law_growth_rate
+
+    tr = setup.values["force_servo"]["tr_s"]
+    worst = min(
+        paper_law_growth_rate(setup.chain, setup.nominal, k, c, tr)
+        for k in np.geomspace(0.2, 200, 25)
+        for c in np.geomspace(1e-3, 20, 15)
+    )
+    assert worst > 0.0
+    # at the configured gain it falls fast: a pole pair near +3 1/s
+    assert paper_law_growth_rate(setup.chain, setup.nominal, 2.0, 0.01, tr) > 2.0
