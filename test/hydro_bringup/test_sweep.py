@@ -136,9 +136,7 @@ def _free_port():
 
 def _metrics(rows):
     """Every metric of every run (NaN as None: NaN never equals itself)."""
-    return {
-        r["run_id"]: {k: None if math.isnan(r[k]) else r[k] for k in METRICS} for r in rows
-    }
+    return {r["run_id"]: {k: None if math.isnan(r[k]) else r[k] for k in METRICS} for r in rows}
 
 
 def test_dask_scheduler_and_two_workers_give_the_local_metrics(spec_file, tmp_path):

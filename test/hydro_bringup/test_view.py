@@ -1,11 +1,14 @@
 """The Foxglove viewer against a client written from the published protocol spec
-(foxglove.websocket.v1: JSON "advertise"/"subscribe", binary opcode 0x01 message data),
-not the SDK's own classes; payloads decoded with the schema the server advertised (rosbags
+(foxglove.websocket.v1: JSON "advertise"/"subscribe", binary opcode 0x01 message data; the
+SDK >= 0.30 negotiates it under the subprotocol name foxglove.sdk.v1), not the SDK's own
+classes; payloads decoded with the schema the server advertised (rosbags
 parses the ros2msg text)."""
 
 from __future__ import annotations
 
 import json
+import os
+import signal
 import socket
 import struct
 import subprocess
@@ -25,7 +28,8 @@ from hydro_runtime.bag import read_bag  # noqa: E402
 from hydro_runtime.messages import stamp_ns  # noqa: E402
 
 BIN = Path(sys.executable).parent
-SUBPROTOCOL = "foxglove.websocket.v1"
+#: the protocol's name, and the name foxglove-sdk >= 0.30 serves the same protocol under
+SUBPROTOCOLS = ["foxglove.websocket.v1", "foxglove.sdk.v1"]
 
 
 def _free_port() -> int:
@@ -41,13 +45,14 @@ class SpecClient:
         end = time.monotonic() + timeout_s
         while True:
             try:
-                self.ws = websockets.connect(url, subprotocols=[SUBPROTOCOL], open_timeout=2)
+                conn = websockets.connect(url, subprotocols=SUBPROTOCOLS, open_timeout=2)
+                self.ws = conn.__enter__()  # the connection; closed by the server at the end
                 break
             except OSError:
                 if time.monotonic() > end:
                     raise
                 time.sleep(0.2)
-        assert self.ws.subprotocol == SUBPROTOCOL
+        assert self.ws.subprotocol in SUBPROTOCOLS
         self.channels: dict[str, dict] = {}
         while not set(topics) <= set(self.channels):
             msg = json.loads(self.ws.recv(timeout=timeout_s))
@@ -87,15 +92,19 @@ def test_launch_sim_view_serves_95_percent_of_the_full_rate_topics(tmp_path):
     proc = subprocess.Popen(
         [str(BIN / "hydro"), "launch", "sim", "--view", "--view-port", str(port),
          "--duration", "12", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
     )  # fmt: skip
     try:
         client = SpecClient(f"ws://127.0.0.1:{port}", topics)
         assert proc.wait(timeout=180) == 0, proc.stdout.read()
         time.sleep(0.5)
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        if proc.poll() is None:  # the launcher stops its whole graph on SIGINT
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
     recorded: dict[str, list[int]] = {t: [] for t in topics}
     for rec in read_bag(out / "bag", topics):
         recorded[rec.topic].append(stamp_ns(rec.msg))

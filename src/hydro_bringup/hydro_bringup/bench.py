@@ -277,7 +277,9 @@ def _drain_view(port: int, stop: Any, counter: dict[str, int]) -> None:
     end = time.monotonic() + 120
     while not stop.is_set() and time.monotonic() < end:
         try:
-            ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.websocket.v1"])
+            ws = connect(
+                f"ws://127.0.0.1:{port}", subprotocols=["foxglove.websocket.v1", "foxglove.sdk.v1"]
+            ).__enter__()
             break
         except OSError:
             time.sleep(0.2)
