@@ -18,7 +18,7 @@ from hydro_model import ParamError
 from hydro_pendulum.balancer import BALANCER_LAWS
 from hydro_servo.servo import SERVO_KINDS
 
-from .commands import estop, experiment, faults, launch, sweep
+from .commands import estop, experiment, faults, launch, sweep, view
 from .commands.common import _add_setup_args, _fmt, _fresh_out, _overrides, _positive, print_summary
 from .experiments.identify import IdentSettings
 from .setups import load_setup
@@ -412,6 +412,7 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.register(sub, _add_setup_args)
     faults.register(sub, _add_setup_args)
     sweep.register(sub)
+    view.register(sub, _add_setup_args)
 
     p = sub.add_parser(
         "replay", help="republish a bag over DDS with its recorded timing (--view: to Foxglove)"
