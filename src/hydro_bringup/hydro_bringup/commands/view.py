@@ -17,8 +17,8 @@ def run(args: argparse.Namespace) -> int:
     from hydro_runtime.entry import run_node
 
     from ..setups import params_paths
-    from .common import _overrides
     from ..viewer.node import ViewerNode
+    from .common import _overrides
 
     argv = ["--ros-args"]
     for path in params_paths(args.params):
