@@ -170,3 +170,33 @@ def test_the_shipped_layout_plots_only_topics_the_viewer_serves():
         assert topic in served, path
         first = field.split(".")[0].split("[")[0]
         assert f" {first}" in msgdef(served[topic]), path  # a field of the message
+
+
+def test_hydro_view_joins_a_running_graph_and_stops_on_ctrl_c(tmp_path):
+    port = _free_port()
+    graph = subprocess.Popen(
+        [str(BIN / "hydro"), "launch", "sim", "--duration", "15", "--out", str(tmp_path / "g")],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
+    viewer = subprocess.Popen(
+        [str(BIN / "hydro"), "view", "--port", str(port), "--max-rate-hz", "100"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+    )  # fmt: skip
+    try:
+        client = SpecClient(f"ws://127.0.0.1:{port}", ["/rig/pressure/cap", "/view/casimir"])
+        time.sleep(6.0)
+        caps = client.decoded("/rig/pressure/cap")
+        # decimated to 100 Hz: a few hundred in 6 s, not the 1 kHz the graph publishes
+        assert 200 < len(caps) < 900, len(caps)
+        assert len(client.decoded("/view/casimir")) > 100
+        viewer.send_signal(signal.SIGINT)
+        assert viewer.wait(timeout=30) in (0, 130)
+        assert graph.poll() is None  # the graph runs on without its viewer
+    finally:
+        for p in (viewer, graph):
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+                try:
+                    p.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.pid, signal.SIGKILL)
