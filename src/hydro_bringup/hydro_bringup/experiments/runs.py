@@ -9,6 +9,7 @@ figures in the manner of Figs. 6, 8 and 9.
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import time
@@ -140,9 +141,16 @@ def _run(
         for topic in T.CONTROL_TOPICS:
             graph.tap(topic, lambda msg, name=topic.name: kept.append((name, msg)))
     t0 = time.perf_counter()
+    # the messages kept in memory are tens of thousands of small objects: the cyclic
+    # collector would rescan them again and again (measured: 11x -> 19x real time without)
+    collect = recorder is None and gc.isenabled()
+    if collect:
+        gc.disable()
     try:
         graph.run(duration_s, progress)
     finally:
+        if collect:
+            gc.enable()
         # the real-time factor includes finishing the bag (the recorder's share)
         graph.shutdown()
         rtf = graph.ticks * graph.tick_ns / 1e9 / (time.perf_counter() - t0)
