@@ -82,7 +82,11 @@ class Proc:
     def __init__(self, args: list[str], env: dict[str, str], log: Path) -> None:
         self.log = log
         self._fh = log.open("w")
-        self.proc = subprocess.Popen(args, env=env, stdout=self._fh, stderr=subprocess.STDOUT)
+        # a session of its own: a launch that hangs is killed with all its nodes, so no
+        # orphaned graph runs on into the next test
+        self.proc = subprocess.Popen(
+            args, env=env, stdout=self._fh, stderr=subprocess.STDOUT, start_new_session=True
+        )
 
     @property
     def output(self) -> str:
@@ -104,7 +108,7 @@ class Proc:
         try:
             self.proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
-            self.proc.kill()
+            os.killpg(self.proc.pid, signal.SIGKILL)
             self.proc.wait()
             pytest.fail(f"did not finish within {timeout} s:\n{self.output[-3000:]}")
         self._fh.close()
