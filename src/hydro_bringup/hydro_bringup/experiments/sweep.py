@@ -299,26 +299,20 @@ def run_one(spec: SweepSpec, plan: RunPlan, out: str | None = None) -> dict[str,
     run_dir = Path(out) / "bags" / plan.run_id if (spec.record and out) else None
     t0 = time.perf_counter()
     try:
-        if spec.experiment == "pendulum":
-            res = run_pendulum(
-                run_dir,
-                plan.servo,
-                spec.theta0_deg,
-                spec.duration_s,
-                overrides=ov,
-                progress=watchdog,
-                record=spec.record,
-            )
-        else:
-            res = run_step(
-                run_dir,
-                plan.servo,
-                spec.force_n,
-                spec.duration_s,
-                overrides=ov,
-                progress=watchdog,
-                record=spec.record,
-            )
+        run, arg = (
+            (run_pendulum, spec.theta0_deg)
+            if spec.experiment == "pendulum"
+            else (run_step, spec.force_n)
+        )
+        res = run(  # type: ignore[operator]
+            run_dir,
+            plan.servo,
+            arg,
+            spec.duration_s,
+            overrides=ov,
+            progress=watchdog,
+            record=spec.record,
+        )
         summary = res.summary
         row["error"] = ""
     except Exception as exc:
