@@ -378,3 +378,26 @@ def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
             _clean(echo.stderr)
     finally:
         proc.stop(120)
+
+
+def test_sim_launch_view_serves_foxglove_from_rclpy(env, tmp_path):
+    """``view:=true``: the viewer runs as a ROS 2 node (rclpy) and serves the topics."""
+    from test.hydro_bringup.test_view import SpecClient, _free_port
+
+    port = _free_port()
+    proc = Proc(
+        ["ros2", "launch", "hydro_bringup", "sim.launch.py", "record:=false", "view:=true",
+         f"view_port:={port}"],
+        env,
+        tmp_path / "launch.log",
+    )  # fmt: skip
+    try:
+        proc.wait_for("viewer: serving", 90)
+        client = SpecClient(f"ws://127.0.0.1:{port}", ["/rig/pressure/cap", "/view/casimir"])
+        time.sleep(4.0)
+        caps = client.decoded("/rig/pressure/cap")
+        assert len(caps) > 1000 and 1e5 < caps[-1].fluid_pressure < 7e6
+        assert len(client.decoded("/view/casimir")) > 1000
+    finally:
+        out = proc.stop()
+    _clean(out)
