@@ -17,11 +17,14 @@ import time
 import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
+
+from .runs import _merge
 
 __all__ = [
     "METRICS",
@@ -213,13 +216,6 @@ def _check_values(spec: SweepSpec, path: Path) -> None:
                 _fail(path, f"parameter {d.key} = {value:g}: {exc}")
 
 
-def _merge(a: Mapping[str, Mapping[str, Any]], b: Mapping[str, Mapping[str, Any]]) -> dict:
-    out = {k: dict(v) for k, v in a.items()}
-    for node, vals in b.items():
-        out.setdefault(node, {}).update(vals)
-    return out
-
-
 def _unit_samples(n: int, dims: int, method: str, rng: np.random.Generator) -> np.ndarray:
     """``(n, dims)`` points in [0, 1): Latin hypercube (scipy.stats.qmc) or plain random."""
     if dims == 0:
@@ -261,12 +257,18 @@ def plan_runs(spec: SweepSpec) -> list[RunPlan]:
     return plans
 
 
+@cache
+def _configured_plant() -> dict[str, Any]:
+    """The plant's values in config/rig.yaml (read once per process, not once per run)."""
+    from ..setups import load_setup
+
+    return dict(load_setup(None).values["plant_sim"])
+
+
 def uniform_link(plant: Mapping[str, Any]) -> dict[str, float]:
     """A uniform link's centre of mass ``l1/2`` and inertia ``m1 l1^2/3`` about the joint,
     from the drawn (or configured) length and mass."""
-    from ..setups import load_setup
-
-    base = load_setup(None).values["plant_sim"]
+    base = _configured_plant()
     length = float(plant.get("link_length_m", base["link_length_m"]))
     mass = float(plant.get("link_mass_kg", base["link_mass_kg"]))
     return {"link_com_m": length / 2.0, "link_inertia_kgm2": mass * length**2 / 3.0}
