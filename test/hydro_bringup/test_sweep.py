@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import math
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -24,6 +23,7 @@ from hydro_bringup.experiments.sweep import (
     run_one,
     run_sweep,
 )
+from hydro_bringup.launcher import free_port
 
 REPO = Path(__file__).resolve().parents[2]
 SPEC = """
@@ -128,12 +128,6 @@ def test_a_failed_or_hung_run_is_a_row_not_the_end_of_the_sweep(spec_file, tmp_p
     assert all("substeps" in r["error"] for r in load_rows(tmp_path / "s"))
 
 
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _metrics(rows):
     """Every metric of every run (NaN as None: NaN never equals itself)."""
     return {r["run_id"]: {k: None if math.isnan(r[k]) else r[k] for k in METRICS} for r in rows}
@@ -144,7 +138,7 @@ def test_dask_scheduler_and_two_workers_give_the_local_metrics(spec_file, tmp_pa
     if dask is None:
         pytest.skip("the dask command is not installed in this environment")
     spec = load_spec(spec_file)
-    port = _free_port()
+    port = free_port()
     addr = f"tcp://127.0.0.1:{port}"
     procs = [
         subprocess.Popen(

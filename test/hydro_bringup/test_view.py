@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import struct
 import subprocess
 import sys
@@ -24,18 +23,13 @@ websockets = pytest.importorskip("websockets.sync.client")
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 
+from hydro_bringup.launcher import free_port  # noqa: E402
 from hydro_runtime.bag import read_bag  # noqa: E402
 from hydro_runtime.messages import stamp_ns  # noqa: E402
 
 BIN = Path(sys.executable).parent
 #: the protocol's name, and the name foxglove-sdk >= 0.30 serves the same protocol under
 SUBPROTOCOLS = ["foxglove.websocket.v1", "foxglove.sdk.v1"]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class SpecClient:
@@ -86,7 +80,7 @@ class SpecClient:
 
 
 def test_launch_sim_view_serves_95_percent_of_the_full_rate_topics(tmp_path):
-    port = _free_port()
+    port = free_port()
     out = tmp_path / "run"
     topics = ["/rig/pressure/cap", "/rig/joint_states"]
     proc = subprocess.Popen(
@@ -129,7 +123,7 @@ def test_replay_view_streams_a_bag_at_its_recorded_rate(tmp_path):
 
     run = tmp_path / "p"
     assert main(["sim", "pendulum", "--duration", "3", "--out", str(run)]) == 0
-    port = _free_port()
+    port = free_port()
     got: dict[str, SpecClient] = {}
 
     def connect(view) -> None:
@@ -173,7 +167,7 @@ def test_the_shipped_layout_plots_only_topics_the_viewer_serves():
 
 
 def test_hydro_view_joins_a_running_graph_and_stops_on_ctrl_c(tmp_path):
-    port = _free_port()
+    port = free_port()
     graph = subprocess.Popen(
         [str(BIN / "hydro"), "launch", "sim", "--duration", "15", "--out", str(tmp_path / "g")],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,

@@ -382,9 +382,10 @@ def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
 
 def test_sim_launch_view_serves_foxglove_from_rclpy(env, tmp_path):
     """``view:=true``: the viewer runs as a ROS 2 node (rclpy) and serves the topics."""
-    from test.hydro_bringup.test_view import SpecClient, _free_port
+    from hydro_bringup.launcher import free_port
+    from test.hydro_bringup.test_view import SpecClient
 
-    port = _free_port()
+    port = free_port()
     proc = Proc(
         ["ros2", "launch", "hydro_bringup", "sim.launch.py", "record:=false", "view:=true",
          f"view_port:={port}"],

@@ -275,13 +275,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def _replay_view(args: argparse.Namespace, bag: Path, damaged: list[Any]) -> int:
     """``hydro replay BAG --view``: the bag into the Foxglove viewer, no DDS."""
+    from .viewer import how_to_open
     from .viewer.replay import replay_into_view
 
     url = f"ws://{args.view_host}:{args.view_port}"
-    console.print(
-        f"Foxglove: open {url} (Open connection -> Foxglove WebSocket; layout: "
-        "config/foxglove/rig.json); play/pause and seek from Foxglove's playback bar"
-    )
+    console.print(how_to_open(url) + "; play/pause and seek from Foxglove's playback bar")
     try:
         with _progress() as prog:
             task = prog.add_task(f"{bag} -> {url} at x{args.rate:g}", total=1.0)

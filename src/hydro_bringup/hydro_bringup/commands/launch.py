@@ -61,14 +61,12 @@ def _with_view(
     """``--view``: the Foxglove viewer first in the graph, on --view-host/--view-port."""
     from ..experiments.runs import _merge
     from ..graph import VIEWER
+    from ..viewer import how_to_open
 
     if not args.view:
         return graph, ov
     view = {"host": args.view_host, "port": args.view_port, "max_rate_hz": args.max_rate_hz}
-    console.print(
-        f"Foxglove: open ws://{args.view_host}:{args.view_port} "
-        "(Open connection -> Foxglove WebSocket; layout: config/foxglove/rig.json)"
-    )
+    console.print(how_to_open(f"ws://{args.view_host}:{args.view_port}"))
     return [VIEWER, *graph], _merge(ov, {"viewer": view})
 
 

@@ -17,6 +17,7 @@ def run(args: argparse.Namespace) -> int:
     from hydro_runtime.entry import run_node
 
     from ..setups import params_paths
+    from ..viewer import how_to_open
     from ..viewer.node import ViewerNode
     from .common import _overrides
 
@@ -28,10 +29,8 @@ def run(args: argparse.Namespace) -> int:
     for key, value in _overrides(args.set).get("viewer", {}).items():
         argv += ["-p", f"{key}:={value}"]
     os.environ["HYDRO_TRANSPORT"] = args.transport
-    console.print(
-        f"Foxglove: open ws://{args.host}:{args.port} (Open connection -> Foxglove WebSocket; "
-        "layout: config/foxglove/rig.json); Ctrl-C stops the viewer, not the graph"
-    )
+    url = f"ws://{args.host}:{args.port}"
+    console.print(how_to_open(url) + "; Ctrl-C stops the viewer, not the graph")
     return run_node(ViewerNode, argv)
 
 
