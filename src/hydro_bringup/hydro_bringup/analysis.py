@@ -22,6 +22,7 @@ __all__ = [
     "RunSeries",
     "load_series",
     "pendulum_metrics",
+    "recorded_nominal",
     "series_from_messages",
     "step_metrics",
     "summarize",
@@ -73,6 +74,19 @@ def node_parameters(
     for rec in read_bag(bag, [T.PARAMETERS.name], damaged):
         out[rec.msg.node.lstrip("/")] = parameters_of_event(rec.msg)
     return out
+
+
+#: the nodes whose recorded parameters hold the nominal model a run's controllers used
+NOMINAL_FROM = ("experiment", "force_servo", "plant_sim", "rig_emulator")
+
+
+def recorded_nominal(params: dict[str, dict[str, Any]]) -> Any:
+    """The nominal model (``hydro_model.NominalParams``) from a bag's recorded parameters
+    (:func:`node_parameters`), the first of :data:`NOMINAL_FROM` that has them; None if none."""
+    from hydro_model import NominalParams
+
+    source = next((n for n in NOMINAL_FROM if n in params), None)
+    return NominalParams.from_values(params[source]) if source else None
 
 
 STATS_SUFFIX = ": statistics"

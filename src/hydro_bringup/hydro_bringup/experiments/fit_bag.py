@@ -38,7 +38,7 @@ from hydro_model.chamber_fit import (
 )
 from hydro_model.identification import FactorFit, fit_uncertainty_factor
 
-from ..analysis import RunSeries, load_series, node_parameters
+from ..analysis import NOMINAL_FROM, RunSeries, load_series, node_parameters, recorded_nominal
 
 __all__ = [
     "LOCKED_TOLERANCE_M",
@@ -60,8 +60,8 @@ OVERLAY_NODES = ("force_servo", "balancer", "experiment")
 
 #: the fitter's lower bound on u2 (hydro_model.identification)
 U2_LOWER_BOUND = 1e-4
-#: the node whose recorded parameters hold the nominal model the experiment used
-_NOMINAL_FROM = ("experiment", "force_servo", "plant_sim", "rig_emulator")
+#: the valve-side nodes, whose command_timeout_s says how long a missed command was held
+_VALVE_SIDE = ("plant_sim", "rig_emulator", "can_driver")
 
 
 @dataclass(frozen=True)
@@ -84,12 +84,11 @@ class BagFit:
     records: tuple[tuple[ChamberRecord, ChamberRecord], ...] = ()  # per bag: cap, rod
 
 
-def _nominal_of(bag: Path) -> tuple[NominalParams, dict[str, Any]]:
-    params = node_parameters(bag)
-    source = next((n for n in _NOMINAL_FROM if n in params), None)
-    if source is None:
-        raise ValueError(f"{bag}: no recorded parameters of {_NOMINAL_FROM}; not a hydro bag")
-    return NominalParams.from_values(params[source]), params
+def _nominal_of(bag: Path, params: dict[str, dict[str, Any]]) -> NominalParams:
+    nom = recorded_nominal(params)
+    if nom is None:
+        raise ValueError(f"{bag}: no recorded parameters of {NOMINAL_FROM}; not a hydro bag")
+    return nom
 
 
 def _chamber_records(
@@ -102,12 +101,16 @@ def _chamber_records(
 
 
 def excitation_record(
-    bag: Path, nominal: NominalParams | None = None, series: RunSeries | None = None
+    bag: Path,
+    nominal: NominalParams | None = None,
+    series: RunSeries | None = None,
+    params: dict[str, dict[str, Any]] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, float, NominalParams]:
     """``v_k`` [N/s], ``y_k = C_f`` [N], the sample rate and the nominal model (``nominal``,
-    else the recorded one), over the longest run of samples that each got a spool command."""
-    recorded, params = _nominal_of(bag)
-    nom = nominal or recorded
+    else the recorded one), over the longest run of samples that each got a spool command.
+    ``series`` and ``params`` (the bag's recorded parameters), if the caller has them."""
+    params = params if params is not None else node_parameters(bag)
+    nom = nominal or _nominal_of(bag, params)
     guard = float(params.get("experiment", {}).get("gf_guard_pa", 1e5))
     s = series if series is not None else load_series(bag)
     cmd = dict(zip(np.round(s.cmd_t_s * 1e6).astype(np.int64), s.cmd_m, strict=True))
@@ -116,8 +119,9 @@ def excitation_record(
         raise ValueError(f"{bag}: no spool commands to fit (an excitation experiment's bag?)")
     # a sample without a command of its own (real time: the node missed it) had the last
     # command on the valve, for up to command_timeout_s; past that the valve went safe
-    hold = max(1, round(float(params.get("experiment", {}).get("command_timeout_s", 0.005))
-                        * 1000.0))  # fmt: skip
+    valve = next((params[n] for n in _VALVE_SIDE if n in params), {})
+    period_s = float(np.median(np.diff(s.t_s)))
+    hold = max(1, round(float(valve.get("command_timeout_s", 0.005)) / period_s))
     u_all = np.full(keys.size, np.nan)
     last, age = np.nan, hold + 1
     for i, k in enumerate(keys):
@@ -161,7 +165,8 @@ def fit_bags(
     if not bags:
         raise ValueError("no bags given")
     paths = [Path(b) for b in bags]
-    nom, _ = _nominal_of(paths[0])
+    recorded = [node_parameters(b) for b in paths]
+    nom = _nominal_of(paths[0], recorded[0])
     series = [load_series(b) for b in paths]
     locked = tuple(bool(np.ptp(s.piston_m) < LOCKED_TOLERANCE_M) for s in series)
     recs = [_chamber_records(s, nom, lk, cutoff_hz) for s, lk in zip(series, locked, strict=True)]
@@ -191,11 +196,11 @@ def fit_bags(
     pvy = pvv = pyy = None
     rate = 0.0
     records = []
-    for bag, s, lk in zip(paths, series, locked, strict=True):
+    for bag, s, lk, params in zip(paths, series, locked, recorded, strict=True):
         if not lk:
             continue  # closed-loop or moving: not an eq. (8) excitation
         try:
-            v, y, rate, _ = excitation_record(bag, identified, s)
+            v, y, rate, _ = excitation_record(bag, identified, s, params)
         except ValueError as exc:
             notes.append(f"eq. (8): {exc}")  # it still served the chambers
             continue

@@ -11,16 +11,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from hydro_model import NominalParams
 from hydro_runtime.bag import DamagedFile, read_bag
 from hydro_runtime.topics import TOPICS, Qos, Topic
 
-from ..analysis import node_parameters
+from ..analysis import node_parameters, recorded_nominal
 from .core import FoxgloveView
 
 __all__ = ["BagPlayback", "replay_into_view"]
-
-_NOMINAL_FROM = ("force_servo", "plant_sim", "rig_emulator", "experiment")
 
 
 class BagPlayback:
@@ -89,9 +86,7 @@ def replay_into_view(
     bag = Path(bag)
     if rate <= 0:
         raise ValueError(f"rate must be positive, got {rate}")
-    params = node_parameters(bag)
-    source = next((n for n in _NOMINAL_FROM if n in params), None)
-    nominal = NominalParams.from_values(params[source]) if source else None
+    nominal = recorded_nominal(node_parameters(bag))
     t0, t1 = _bag_range(bag)
     playback = BagPlayback(t0, t1, rate)
     known = {t.name: t for t in TOPICS}
