@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal as sg
 
+from .cylinder import EDGES, edge_sources
 from .nominal import NominalParams
 
 __all__ = [
@@ -264,12 +265,11 @@ def flow_gains(reading: str, cap: ChamberFit, rod: ChamberFit) -> FlowGainFit | 
         "rod_tank": (rod.edge_gains[0], rod.edge_gains_ci95[0]),
         "rod_supply": (rod.edge_gains[1], rod.edge_gains_ci95[1]),
     }
-    if reading == "eq3":
-        plus, minus = ("cap_supply", "rod_supply"), ("cap_tank", "rod_tank")
-    else:
-        plus, minus = ("cap_supply", "cap_tank"), ("rod_tank", "rod_supply")
+    sources = dict(zip(EDGES, edge_sources(reading), strict=True))
+    plus = tuple(e for e in EDGES if sources[e] == "Cc+")
+    minus = tuple(e for e in EDGES if sources[e] == "Cc-")
 
-    def mean(names: tuple[str, str]) -> tuple[float, tuple[float, float]]:
+    def mean(names: tuple[str, ...]) -> tuple[float, tuple[float, float]]:
         vals = [edges[n][0] for n in names]
         sds = [max((edges[n][1][1] - edges[n][1][0]) / (2 * _Z95), 1e-30) for n in names]
         w = [1.0 / sd**2 for sd in sds]

@@ -12,10 +12,12 @@ import math
 from .nominal import NominalParams
 
 __all__ = [
+    "EDGES",
     "casimir",
     "casimir_potential",
     "driving_force",
     "edge_gains",
+    "edge_sources",
     "flows",
     "input_gain",
     "nominal_rhs",
@@ -34,12 +36,22 @@ def volumes(p: NominalParams, s_m: float) -> tuple[float, float]:
     )
 
 
+#: the metering edges, in the order :func:`edge_gains` returns them
+EDGES = ("cap_supply", "cap_tank", "rod_supply", "rod_tank")
+
+
+def edge_sources(reading: str) -> tuple[str, str, str, str]:
+    """Which gain, ``"Cc+"`` or ``"Cc-"``, each of :data:`EDGES` carries in a reading."""
+    if reading == "eq3":  # Cc+ on supply edges, Cc- on tank edges
+        return "Cc+", "Cc-", "Cc+", "Cc-"
+    return "Cc+", "Cc+", "Cc-", "Cc-"  # "table2": Cc+ for the cap side, Cc- for the rod side
+
+
 def edge_gains(p: NominalParams) -> tuple[float, float, float, float]:
     """Flow gains (cap supply, cap tank, rod supply, rod tank) for the chosen reading."""
-    cp, cm = p.cap_flow_gain, p.rod_flow_gain
-    if p.flow_gain_reading == "eq3":  # Cc+ on supply edges, Cc- on tank edges
-        return cp, cm, cp, cm
-    return cp, cp, cm, cm  # "table2": Cc+ for the cap side, Cc- for the rod side
+    gain = {"Cc+": p.cap_flow_gain, "Cc-": p.rod_flow_gain}
+    a, b, c, d = (gain[src] for src in edge_sources(p.flow_gain_reading))
+    return a, b, c, d
 
 
 def orifice_gains(
