@@ -39,12 +39,8 @@ def cmd_params_check(args: argparse.Namespace) -> int:
 
 # --- hydro identify --------------------------------------------------------------------
 def cmd_identify(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from hydro_model.identification import factor_response
-
     from .experiments.identify import identify
-    from .plots import bode_fit
+    from .plots import factor_bode
 
     if args.bags:
         return experiment.identify_bags(args)
@@ -66,21 +62,14 @@ def cmd_identify(args: argparse.Namespace) -> int:
             nom, setup.plant, setup.chain, settings, lambda x: prog.update(task, completed=x)
         )
     out = Path(args.out)
-    sel = (f > 0) & (f <= settings.f_stop_hz)
-    lam = fit.leak_rate_1_s
-    measured = h[sel] * (2j * np.pi * f[sel] + lam) / (2j * np.pi * f[sel])
-    z_fit = factor_response(f[sel], fit.u1, fit.u2, fit.u3, 0.0, fit.rate_hz)
-    z_nom = factor_response(f[sel], nom.u1_s, nom.u2, nom.u3, 0.0, fit.rate_hz)
-    # divide out the ZOH integrator so the plot shows unc itself
-    integ = factor_response(f[sel], 1.0, 1.0, 1.0, 0.0, fit.rate_hz)
-    png = bode_fit(
+    png = factor_bode(
         out / "identify_bode.png",
-        f[sel],
-        measured / integ,
-        z_fit / integ,
-        z_nom / integ,
-        coh[sel],
-        settings.band_hz,
+        f,
+        h,
+        coh,
+        fit,
+        (nom.u1_s, nom.u2, nom.u3),
+        settings.f_stop_hz,
         f"v -> C_f uncertainty factor, fitted at {fit.rate_hz:g} Hz",
     )
     result = {
@@ -109,7 +98,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         ("u3", nom.u3, fit.u3),
     ):
         table.add_row(name, f"{t2:.3g}", f"{val:.3g}", f"{100 * (val / t2 - 1):+.0f} %")
-    table.add_row("leak [1/s]", "-", f"{lam:.3g}", "")
+    table.add_row("leak [1/s]", "-", f"{fit.leak_rate_1_s:.3g}", "")
     Console().print(table)
     console.print(
         f"u2: the zero 1/(u1 u2) lies above the {fit.rate_hz / 2:g} Hz Nyquist "

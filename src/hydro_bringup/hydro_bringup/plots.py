@@ -57,6 +57,38 @@ def bode_fit(
     return path
 
 
+def factor_bode(
+    path: Path,
+    f_hz: np.ndarray,
+    response: np.ndarray,
+    coherence: np.ndarray,
+    fit: Any,
+    nominal: tuple[float, float, float],
+    f_max_hz: float,
+    title: str,
+) -> Path:
+    """:func:`bode_fit` of the uncertainty factor itself: the measured ``v -> C_f`` response
+    with the fit's leakage pole and the ZOH integrator divided out, against the fitted and
+    the ``nominal`` ``(u1, u2, u3)`` of eq. (8), up to ``f_max_hz``."""
+    from hydro_model.identification import factor_response
+
+    sel = (f_hz > 0) & (f_hz <= f_max_hz)
+    f = f_hz[sel]
+    s = 2j * np.pi * f
+    measured = response[sel] * (s + fit.leak_rate_1_s) / s
+    integ = factor_response(f, 1.0, 1.0, 1.0, 0.0, fit.rate_hz)
+    return bode_fit(
+        path,
+        f,
+        measured / integ,
+        factor_response(f, fit.u1, fit.u2, fit.u3, 0.0, fit.rate_hz) / integ,
+        factor_response(f, *nominal, 0.0, fit.rate_hz) / integ,
+        coherence[sel],
+        fit.band_hz,
+        title,
+    )
+
+
 def chamber_fit_figure(
     path: Path,
     panels: list[tuple[str, np.ndarray, np.ndarray, np.ndarray, str]],

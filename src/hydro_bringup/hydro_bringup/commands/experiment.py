@@ -232,27 +232,18 @@ def _chamber_png(path: Path, result: Any) -> bool:
 
 
 def _bode_png(path: Path, result: Any) -> None:
-    import numpy as np
-
-    from hydro_model.identification import factor_response
-
-    from ..plots import bode_fit
+    from ..plots import factor_bode
 
     fit = result.fit
     base = result.identified or result.nominal
-    f = result.f_hz
-    sel = (f > 0) & (f <= 0.5 * fit.rate_hz)
-    s = 2j * np.pi * f[sel]
-    measured = result.response[sel] * (s + fit.leak_rate_1_s) / s
-    integ = factor_response(f[sel], 1.0, 1.0, 1.0, 0.0, fit.rate_hz)
-    bode_fit(
+    factor_bode(
         path,
-        f[sel],
-        measured / integ,
-        factor_response(f[sel], fit.u1, fit.u2, fit.u3, 0.0, fit.rate_hz) / integ,
-        factor_response(f[sel], base.u1_s, base.u2, base.u3, 0.0, fit.rate_hz) / integ,
-        result.coherence[sel],
-        fit.band_hz,
+        result.f_hz,
+        result.response,
+        result.coherence,
+        fit,
+        (base.u1_s, base.u2, base.u3),
+        0.5 * fit.rate_hz,
         "v -> C_f uncertainty factor from the bag(s)",
     )
 
