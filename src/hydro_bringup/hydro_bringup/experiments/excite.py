@@ -89,7 +89,6 @@ def experiment_overrides(name: str, locked: bool) -> dict[str, dict[str, Any]]:
 def _report(
     name: str,
     setup: Any,
-    locked: bool,
     graph: str,
     stats: Mapping[str, Any],
     interrupted: bool,
@@ -102,7 +101,7 @@ def _report(
         "experiment": name,
         "mode": exp["mode"],
         "excitation": exp["excitation"],
-        "lock_piston": locked,
+        "lock_piston": bool(setup.values["plant_sim"]["lock_piston"]),
         "graph": graph,
         "amplitude": exp["spool_amplitude_m" if spool else "force_amplitude_n"],
         "amplitude_unit": "m" if spool else "N",
@@ -138,7 +137,6 @@ def run_experiment(
     """Experiment ``name`` as a lockstep graph (``can``: through the emulated CAN rig and
     the driver instead of the plant node); stops 0.1 s after an abort or at its end."""
     out = Path(out)
-    locked = locked and EXPERIMENTS.get(name, ("",))[0] != "watch"
     bag = out / "bag"
     if bag.exists():
         raise FileExistsError(f"{bag} exists; choose another --out or remove it")
@@ -150,7 +148,9 @@ def run_experiment(
     v = setup.values
     exp = v["experiment"]
     out.mkdir(parents=True, exist_ok=True)
-    custom = run_metadata(setup, f"identification:{name}", {"lock_piston": repr(locked)})
+    custom = run_metadata(
+        setup, f"identification:{name}", {"lock_piston": repr(v["plant_sim"]["lock_piston"])}
+    )
     experiment = NODE_CLASSES["experiment"](exp)
     nodes = [*(NODE_CLASSES[n](v[n]) for n in valve_side), experiment]
     if exp["mode"] == "watch":
@@ -176,7 +176,7 @@ def run_experiment(
         graph.shutdown()
     stats = experiment.summary()  # the node ran in this process: no need to read the bag
     graph_name = "lockstep (CAN path)" if can else "lockstep"
-    report = _report(name, setup, locked, graph_name, stats, interrupted, bag)
+    report = _report(name, setup, graph_name, stats, interrupted, bag)
     (out / "experiment.json").write_text(json.dumps(report, indent=2) + "\n")
     if interrupted:
         raise KeyboardInterrupt
@@ -231,7 +231,6 @@ def run_experiment_dds(
     if valve not in ("plant", "rig", "rig-emulated"):
         raise ValueError(f"valve '{valve}': plant, rig or rig-emulated")
     out = Path(out)
-    locked = locked and EXPERIMENTS.get(name, ("",))[0] != "watch"
     ov = _merge(experiment_overrides(name, locked), overrides or {})
     side = ("plant_sim", "plant_sim") if valve == "plant" else ("can_driver", "can_driver")
     clock = None
@@ -247,7 +246,10 @@ def run_experiment_dds(
     custom = run_metadata(
         setup,
         f"identification:{name}",
-        {"lock_piston": repr(locked), "transport": f"dds, {graph_name[valve]}"},
+        {
+            "lock_piston": repr(setup.values["plant_sim"]["lock_piston"]),
+            "transport": f"dds, {graph_name[valve]}",
+        },
     )
     res = launch(
         out,
@@ -261,7 +263,7 @@ def run_experiment_dds(
         await_line={EMULATOR[0]: "serving the CAN bus"},
     )
     stats = res.stats.get("experiment", {})
-    report = _report(name, setup, locked, graph_name[valve], stats, res.exit_code == 130, res.bag)
+    report = _report(name, setup, graph_name[valve], stats, res.exit_code == 130, res.bag)
     report["exit_message"] = res.message
     (out / "experiment.json").write_text(json.dumps(report, indent=2) + "\n")
     return ExcitationResult(out, res.bag, report)
