@@ -486,7 +486,7 @@ class BagMessage:
     msgtype: str
     t_ns: int
     data: bytes
-    msg: Any
+    msg: Any  # None when read with decode=False
 
 
 @dataclass(frozen=True)
@@ -507,7 +507,7 @@ def bag_files(directory: str | Path) -> list[Path]:
 
 
 def _read_file(
-    path: Path, topics: Sequence[str] | None, damaged: list[DamagedFile] | None
+    path: Path, topics: Sequence[str] | None, damaged: list[DamagedFile] | None, decode: bool
 ) -> Iterator[BagMessage]:
     from mcap.records import Channel, Message, Schema
     from mcap.stream_reader import StreamReader
@@ -528,7 +528,7 @@ def _read_file(
                         continue
                     n += 1
                     raw = bytes(rec.data)
-                    msg = deserialize(raw, msgtype)
+                    msg = deserialize(raw, msgtype) if decode else None
                     yield BagMessage(topic, msgtype, rec.log_time, raw, msg)
     except Exception as exc:  # truncated, garbled: keep what came before, name the file
         if damaged is None:
@@ -540,11 +540,13 @@ def read_bag(
     directory: str | Path,
     topics: Sequence[str] | None = None,
     damaged: list[DamagedFile] | None = None,
+    decode: bool = True,
 ) -> Iterator[BagMessage]:
     """Every message of a rosbag2 bag (file after file, each in recorded order).
 
     A file that does not read to its end (truncated, garbled) raises, or with ``damaged``
     given is recorded there, its readable part kept and the other files read on.
+    ``decode=False``: the raw CDR only (``msg`` is None), for a caller that forwards bytes.
     """
     for path in bag_files(directory):
         if not path.is_file():
@@ -552,4 +554,4 @@ def read_bag(
                 raise FileNotFoundError(f"{path}: listed in metadata.yaml but missing")
             damaged.append(DamagedFile(str(path), 0, "missing"))
             continue
-        yield from _read_file(path, topics, damaged)
+        yield from _read_file(path, topics, damaged, decode)

@@ -63,12 +63,10 @@ class BagPlayback:
         return Listener()
 
 
-def _bag_range(bag: Path) -> tuple[int, int]:
+def _bag_info(bag: Path) -> dict[str, Any]:
     import yaml
 
-    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    t0 = int(info["starting_time"]["nanoseconds_since_epoch"])
-    return t0, t0 + int(info["duration"]["nanoseconds"])
+    return dict(yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"])
 
 
 def replay_into_view(
@@ -87,16 +85,15 @@ def replay_into_view(
     if rate <= 0:
         raise ValueError(f"rate must be positive, got {rate}")
     nominal = recorded_nominal(node_parameters(bag))
-    t0, t1 = _bag_range(bag)
+    info = _bag_info(bag)
+    t0 = int(info["starting_time"]["nanoseconds_since_epoch"])
+    t1 = t0 + int(info["duration"]["nanoseconds"])
     playback = BagPlayback(t0, t1, rate)
     known = {t.name: t for t in TOPICS}
-    import yaml
-
-    listed = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     topics = [
         known.get(e["topic_metadata"]["name"])
         or Topic(e["topic_metadata"]["name"], e["topic_metadata"]["type"], Qos())
-        for e in listed["topics_with_message_count"]
+        for e in info["topics_with_message_count"]
     ]
     view = FoxgloveView(topics, nominal, host, port, max_rate_hz, playback=playback)
     if on_ready is not None:
@@ -128,7 +125,7 @@ def _play_from(
     t0, t1 = pb.time_range
     sent = 0
     anchor_bag, anchor_wall = start_ns, time.monotonic_ns()
-    for rec in read_bag(bag, None, damaged):
+    for rec in read_bag(bag, None, damaged, decode=False):  # the bytes go out as they are
         if rec.t_ns < start_ns:
             continue
         while True:
