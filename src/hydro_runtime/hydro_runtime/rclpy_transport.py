@@ -40,12 +40,11 @@ def _ros_type(msgtype: str) -> Any:
 def _ros_qos(topic: Topic, depth: int | None = None, best_effort: bool = False) -> Any:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    q = topic.qos
-    reliable = q.reliable and not (best_effort and not q.transient_local)
+    q = topic.qos.for_reader(depth, best_effort)
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=q.depth if depth is None else depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        depth=q.depth,
+        reliability=ReliabilityPolicy.RELIABLE if q.reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL
         if q.transient_local
         else DurabilityPolicy.VOLATILE,

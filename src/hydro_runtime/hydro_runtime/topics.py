@@ -35,6 +35,16 @@ class Qos:
     depth: int = 50
     transient_local: bool = False
 
+    def for_reader(self, depth: int | None = None, best_effort: bool = False) -> Qos:
+        """This QoS for one reader: its own history ``depth``; ``best_effort`` for an
+        observer that writers need not resend to (latched topics stay reliable: their
+        late joiners need the history)."""
+        return Qos(
+            self.reliable and not (best_effort and not self.transient_local),
+            self.depth if depth is None else depth,
+            self.transient_local,
+        )
+
 
 @dataclass(frozen=True)
 class Topic:

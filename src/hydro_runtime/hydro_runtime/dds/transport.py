@@ -194,9 +194,7 @@ class DdsTransport:
         depth: int | None = None,
         best_effort: bool = False,
     ) -> None:
-        q = topic.qos
-        reliable = q.reliable and not (best_effort and not q.transient_local)
-        qos = RosQos(reliable, q.depth if depth is None else depth, q.transient_local)
+        qos = topic.qos.for_reader(depth, best_effort)
         r = DataReader(self.dp, self._topic(topic), dds_qos(qos, topic.msgtype))
         self._decoders[topic.msgtype] = decoder_for(topic.msgtype)
         if wake:
