@@ -107,12 +107,11 @@ class FoxgloveView:
             while len(self._refs) > 200:
                 self._refs.popitem(last=False)
             return
-        index, value = {
-            T.CAP_PRESSURE.name: (0, lambda: msg.fluid_pressure),
-            T.ROD_PRESSURE.name: (1, lambda: msg.fluid_pressure),
-            T.JOINT_STATES.name: (2, lambda: msg.position[0] if len(msg.position) else math.nan),
-        }[topic]
-        parts = self._samples.add(stamp, index, float(value()))
+        if topic == T.JOINT_STATES.name:
+            index, value = 2, msg.position[0] if len(msg.position) else math.nan
+        else:
+            index, value = (0 if topic == T.CAP_PRESSURE.name else 1), msg.fluid_pressure
+        parts = self._samples.add(stamp, index, float(value))
         if parts is None:
             return
         self._samples.done_stamp = stamp
