@@ -300,7 +300,8 @@ def _say_damaged(damaged: Sequence[Any]) -> None:
     for d in damaged:
         console.print(
             f"[yellow]damaged bag file {escape(d.path)}: {escape(d.reason)}; "
-            f"{d.messages_read} of its messages used, the other files read on[/yellow]"
+            f"{d.messages_read} of its messages used, the other files read on[/yellow]",
+            soft_wrap=True,  # one line: rich would break the path itself at the width
         )
 
 
