@@ -23,6 +23,9 @@ setup(
         "hydro.nodes": [
             "recorder = hydro_runtime.recorder_node:RecorderNode",
         ],
-        "console_scripts": ["recorder = hydro_runtime.recorder_node:main"],
+        "console_scripts": [
+            "recorder = hydro_runtime.recorder_node:main",
+            "hydro_container = hydro_runtime.container:main",
+        ],
     },
 )

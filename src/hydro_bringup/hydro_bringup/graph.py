@@ -10,12 +10,15 @@ recorder listen, and the bag holds every sample.
 from __future__ import annotations
 
 __all__ = [
+    "CONTAINER",
+    "CONTAINER_WAIT",
     "CONTROLLERS",
     "EMULATOR",
     "RIG_GRAPH",
     "SIM_GRAPH",
     "VALVE_SIDE_WAIT",
     "VIEWER",
+    "contained",
     "waits",
 ]
 
@@ -45,3 +48,26 @@ def waits(spec: str, record: bool = True) -> str:
         key, _, n = part.partition("=")
         parts.append(f"{key}={int(n) - 1 if key.startswith('w:') else int(n)}")
     return ";".join(parts)
+
+
+#: ``--container`` / ``container:=true``: the process that holds the valve side, the servo and
+#: the balancer (hydro_runtime.container); they talk in the process, so it waits only for the
+#: recorder on each topic it writes
+CONTAINER = "control"
+CONTAINER_WAIT = (
+    "w:/rig/pressure/cap=1;w:/rig/pressure/rod=1;w:/rig/joint_states=1;"
+    "w:/valve/command=1;w:/servo/force_ref=1"
+)
+_CONTAINED = ("force_servo", "balancer")
+
+
+def contained(graph: tuple[tuple[str, str, str], ...] | list[tuple[str, str, str]]
+              ) -> list[tuple[str, str, str]]:  # fmt: skip
+    """``graph`` (its valve side last) with the valve side, servo and balancer in one
+    :data:`CONTAINER` process, the valve side first (it is the clock); the recorder, viewer
+    and emulated rig stay processes of their own. The executable field carries the
+    container's arguments: ``hydro_container plant_sim force_servo balancer``."""
+    *rest, (valve, _, _) = graph
+    members = [valve, *(n for n, *_ in rest if n in _CONTAINED)]
+    kept = [entry for entry in rest if entry[0] not in _CONTAINED]
+    return [*kept, (CONTAINER, " ".join(["hydro_container", *members]), CONTAINER_WAIT)]

@@ -137,7 +137,8 @@ def launch(
     domain_id: int | None = None,
     ready_timeout_s: float = 60.0,
 ) -> LaunchResult:
-    """Run ``nodes`` (name, executable, peers to wait for) in the order given.
+    """Run ``nodes`` (name, executable [and its leading arguments], peers to wait for) in
+    the order given.
 
     ``transport``: ``dds`` (hydro's Cyclone DDS transport) or ``rclpy`` (ROS 2; the
     environment must have ROS 2 sourced), for every node or per node name. ``clock``
@@ -189,11 +190,13 @@ def launch(
             )
             if domain_id is not None:
                 env["ROS_DOMAIN_ID"] = str(domain_id)
+            exe, *exe_args = exe.split()  # a container names its nodes after the executable
             np_ = NodeProc(name, _exe(exe), env, log=out / "logs" / f"{name}.log")
             fh = np_.log.open("wb")
             np_.proc = subprocess.Popen(
                 [
                     np_.executable,
+                    *exe_args,
                     "--ros-args",
                     "--params-file",
                     str(run_params),
@@ -286,11 +289,9 @@ def launch(
         for s, h in old.items():
             signal.signal(s, h)
     wall = time.monotonic() - t_start
-    stats = {}
-    for p in procs:
-        f = out / "stats" / f"{p.name}.json"
-        if f.is_file():
-            stats[p.name] = json.loads(f.read_text())
+    stats = {}  # one file per node (a container writes one per node it holds)
+    for f in sorted((out / "stats").glob("*.json")):
+        stats[f.stem] = json.loads(f.read_text())
     cpu = {
         p.name: 100.0 * (p.cpu_s - p.cpu_at_start) / max(1e-9, p.ended - p.started) for p in procs
     }

@@ -148,6 +148,7 @@ class HydraulicPlant:
         not in the first real-time tick)."""
         scratch = self.x.copy()
         dyn.rk4_tick(scratch, 0.0, self.prm, self.locked, self.tick_s, 1)
+        dyn.cylinder_geometry(self.prm, float(self.x[2]))
 
     # --- state -----------------------------------------------------------------------
     @property

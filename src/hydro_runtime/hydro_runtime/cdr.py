@@ -25,6 +25,7 @@ from .messages import (
     fluid_pressure,
     header,
     serialize,
+    typestore,
 )
 
 __all__ = ["decoder_for", "encoder_for"]
@@ -114,10 +115,12 @@ _FAST: dict[str, Callable[[Any], bytes]] = {
 
 
 def encoder_for(msgtype: str) -> Callable[[Any], bytes]:
-    """A function ``msg -> CDR bytes`` for ``msgtype``."""
+    """A function ``msg -> CDR bytes`` for ``msgtype``; rosbags' code for other types is
+    generated here, not at the first message (tens of ms: a real-time node's first tick)."""
     fast = _FAST.get(msgtype)
     if fast is not None:
         return fast
+    typestore().get_msgdef(msgtype)
     return lambda msg: serialize(msg, msgtype)
 
 
@@ -188,4 +191,5 @@ def decoder_for(msgtype: str) -> Callable[[bytes], Any]:
     fast = _FAST_DECODE.get(msgtype)
     if fast is not None:
         return fast
+    typestore().get_msgdef(msgtype)  # generated now, not at the first message
     return lambda data: deserialize(data, msgtype)

@@ -147,11 +147,13 @@ def transport_choice() -> str:
     return "rclpy"
 
 
-def write_stats(name: str, stats: dict[str, Any], node: Node) -> None:
-    """Write the loop's and the node's figures to ``HYDRO_STATS_FILE`` (if set)."""
+def write_stats(name: str, stats: dict[str, Any], node: Node, beside: bool = False) -> None:
+    """Write the loop's and the node's figures to ``HYDRO_STATS_FILE`` (if set); ``beside``
+    (a node of a container): to ``NAME.json`` in that file's folder."""
     stats_file = os.environ.get("HYDRO_STATS_FILE")
     if stats_file:
-        Path(stats_file).write_text(json.dumps({"node": name, **stats, **node.summary()}, indent=2))
+        path = Path(stats_file).with_name(f"{name}.json") if beside else Path(stats_file)
+        path.write_text(json.dumps({"node": name, **stats, **node.summary()}, indent=2))
 
 
 def _print_help(cls: type[Node]) -> None:
@@ -213,15 +215,27 @@ def _run_dds(cls: type[Node], ros: RosArgs) -> int:
     except (ParamError, ValueError, FileNotFoundError) as exc:
         print(f"{name}: {exc}", file=sys.stderr)
         return 2
+    return serve_dds([node], ros, name, node_name=name)
+
+
+def serve_dds(nodes: Sequence[Node], ros: RosArgs, name: str, node_name: str | None = None) -> int:
+    """Run ``nodes`` in this process on the DDS transport (one node, or a container) until
+    the duration is up or a signal stops them; ``name`` names the process in messages."""
     from .dds.transport import DdsTransport
 
     try:
         transport = DdsTransport(
-            node, int(os.environ.get("ROS_DOMAIN_ID", "0")), ros.remaps, name, ros.namespace
+            nodes,
+            int(os.environ.get("ROS_DOMAIN_ID", "0")),
+            ros.remaps,
+            node_name,
+            ros.namespace,
+            process_name=name,
         )
     except (OSError, ValueError, RuntimeError) as exc:
         print(f"{name}: cannot start: {exc}", file=sys.stderr)
-        node.shutdown()
+        for node in nodes:
+            node.shutdown()
         return 1
     wanted = parse_wait_spec(os.environ.get("HYDRO_WAIT", ""))
     if wanted:
@@ -232,21 +246,23 @@ def _run_dds(cls: type[Node], ros: RosArgs) -> int:
                 f"have {transport.matched()}",
                 file=sys.stderr,
             )
-            node.shutdown()
+            for node in nodes:
+                node.shutdown()
             return 3
     print(f"{name}: ready", flush=True)
     run_for = os.environ.get("HYDRO_DURATION_S")
     trace_dir = os.environ.get("HYDRO_TRACEMALLOC_DIR")
     if trace_dir:  # developer aid: where the node's Python heap grows
-        _trace_heap(Path(trace_dir) / f"{cls.NAME}.tracemalloc.txt")
+        _trace_heap(Path(trace_dir) / f"{name}.tracemalloc.txt")
     profile_dir = os.environ.get("HYDRO_PROFILE_DIR")
     if profile_dir:  # developer aid: cProfile of the node's loop
         import cProfile
 
         prof = cProfile.Profile()
         prof.runcall(transport.spin, float(run_for) if run_for else None)
-        prof.dump_stats(str(Path(profile_dir) / f"{cls.NAME}.prof"))
+        prof.dump_stats(str(Path(profile_dir) / f"{name}.prof"))
     else:
         transport.spin(float(run_for) if run_for else None)
-    write_stats(cls.NAME, transport.stats.summary(), node)
+    for mb in transport.members:
+        write_stats(mb.name, mb.stats.summary(), mb.node, len(nodes) > 1)
     return 0

@@ -29,6 +29,9 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from ..experiments.runs import _merge, pendulum_overrides, run_metadata
     from ..launcher import SIM_GRAPH, launch
 
+    if args.container and args.transport != "dds":
+        console.print("[red]--container runs on the DDS transport: drop --transport[/red]")
+        return 2
     if args.target != "sim":
         return cmd_launch_rig(args)
     out = Path(args.out)
@@ -36,7 +39,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         shutil.rmtree(out)
     ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
     ov = _merge(ov, _no_rt(args, SIM_GRAPH))
-    graph, ov = _with_view(args, list(SIM_GRAPH), ov)
+    graph, ov = _with_view(args, _processes(args, SIM_GRAPH), ov)
     setup = load_setup(args.params, ov)
     custom = run_metadata(
         setup, "pendulum", {"theta0_deg": repr(args.theta0), "transport": args.transport}
@@ -52,7 +55,25 @@ def cmd_launch(args: argparse.Namespace) -> int:
         transport=_transports(args.transport),
         expendable=("viewer",),
     )
-    return _report_launch(res, summarize, args, expected_nodes=[n for n, *_ in graph])
+    return _report_launch(res, summarize, args, expected_nodes=_names(graph))
+
+
+def _processes(
+    args: argparse.Namespace, graph: Sequence[tuple[str, str, str]]
+) -> list[tuple[str, str, str]]:
+    """``--container``: the valve side, servo and balancer in one process."""
+    from ..graph import contained
+
+    return contained(list(graph)) if args.container else list(graph)
+
+
+def _names(graph: Sequence[tuple[str, str, str]]) -> list[str]:
+    """Each process of ``graph`` and, after a container, the nodes it holds."""
+    out = []
+    for name, exe, _ in graph:
+        out.append(name)
+        out += exe.split()[1:]
+    return out
 
 
 def _with_view(
@@ -128,7 +149,12 @@ def _report_launch(
     if args.json:
         print(json.dumps(summary))
     else:
-        print_summary(summary, f"hydro launch {args.target} (DDS, one process per node)")
+        how = (
+            "valve side, servo, balancer in one process"
+            if args.container
+            else ("one process per node")
+        )
+        print_summary(summary, f"hydro launch {args.target} (DDS, {how})")
         table = Table(title="timing")
         for col in ("node", "period jitter p99 \\[us]", "cpu \\[%]"):
             table.add_column(col, justify="right")
@@ -281,7 +307,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
             }
         )
     ov = _merge(_merge(ov, {"can_driver": driver}), _no_rt(args, graph))
-    graph, ov = _with_view(args, graph, ov)
+    graph, ov = _with_view(args, _processes(args, graph), ov)
     setup = load_setup(args.params, ov)
     custom = run_metadata(
         setup,
@@ -310,9 +336,8 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
         await_line={EMULATOR[0]: "serving the CAN bus"},
         expendable=("viewer",),
     )
-    return _report_launch(
-        res, summarize, args, expected_nodes=[n for n, *_ in graph], timing_node="can_driver"
-    )
+    return _report_launch(res, summarize, args, expected_nodes=_names(graph),
+                          timing_node="can_driver")  # fmt: skip
 
 
 def add_view_args(p: argparse.ArgumentParser) -> None:
@@ -350,6 +375,12 @@ def register(sub: Any) -> None:
         default="dds",
         help="node transport: hydro's Cyclone DDS transport, rclpy (ROS 2 sourced), or mixed "
         "(valve side and recorder on DDS, servo and balancer on rclpy)",
+    )
+    p.add_argument(
+        "--container",
+        action="store_true",
+        help="the valve side, servo and balancer in one process (in-process delivery between "
+        "them, every topic still on DDS; the recorder and viewer stay apart); DDS transport only",
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")

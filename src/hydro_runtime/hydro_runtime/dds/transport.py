@@ -1,22 +1,33 @@
-"""Run one node in its own process over Cyclone DDS, in real time.
+"""Run nodes in one process over Cyclone DDS, in real time: one node, or a container of several.
 
-Writers send the node's messages as plain CDR (the same bytes the recorder and rosbags
+Writers send the nodes' messages as plain CDR (the same bytes the recorder and rosbags
 produce) through ``ddspy_write``; readers take raw samples and decode them with rosbags,
 so the Python IDL machinery is only used to register types. The loop waits on a WaitSet
 until data arrives or the next tick is due; ticks follow absolute deadlines on the
 monotonic clock (drift-free); a late tick still runs (ticks catch up), and only a node
 more than 100 periods behind skips ahead and counts the ticks it lost.
+
+A container (several nodes, one participant, one loop, as ROS 2 composition) delivers a
+message between its own nodes in the process (intra-process: the message object, no CDR, no
+DDS), queued and handed over right after the publishing tick or callback returns; every
+message still goes out on DDS for the recorder, the viewer and ros2cli. The readers ignore
+the participant's own writers, so an external writer of the same topic (``hydro estop``)
+still reaches a node and nothing arrives twice.
 """
 
 from __future__ import annotations
 
+import gc
 import signal
+import threading
 import time
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from cyclonedds._clayer import ddspy_take, ddspy_write
 from cyclonedds.core import (
+    GuardCondition,
     InstanceState,
     Policy,
     Qos,
@@ -40,10 +51,11 @@ from ..topics import Topic
 from .config import apply_default_config
 from .idl import dds_topic_name, idl_type, type_hash
 
-__all__ = ["DdsTransport", "LoopStats", "dds_qos"]
+__all__ = ["DdsTransport", "LoopStats", "Member", "dds_qos"]
 
 _MASK = SampleState.Any | ViewState.Any | InstanceState.Any
 _MAX_CATCH_UP = 100  # periods
+_IGNORE_LOCAL = Policy.IgnoreLocal.Participant
 
 
 def dds_qos(q: RosQos, msgtype: str | None = None) -> Qos:
@@ -63,14 +75,32 @@ def dds_qos(q: RosQos, msgtype: str | None = None) -> Qos:
     return Qos(*policies)
 
 
+#: the in-process subscribers of one topic name: each is called with the message object
+_LocalSubs = list[Callable[[Any], None]]
+
+
 class _Pub:
-    def __init__(self, writer: DataWriter, topic: Topic) -> None:
+    def __init__(self, transport: DdsTransport, writer: DataWriter, topic: Topic,
+                 local: _LocalSubs) -> None:  # fmt: skip
         self.topic = topic
         self._ref = writer._ref
         self._encode = encoder_for(topic.msgtype)
+        self._local = local
+        self._transport = transport
         self.writer = writer
 
     def publish(self, msg: Any) -> None:
+        """Queue ``msg`` for the process's own subscribers and for DDS: both go out once the
+        publishing tick or callback has returned, the process's own first."""
+        t = self._transport
+        if self._local:
+            t._pending.append((self._local, msg))
+        t._outbox.append((self, msg))
+        if threading.get_ident() != t._loop_thread:
+            t._wake()
+
+    def write(self, msg: Any) -> None:
+        """Encode and write ``msg`` on DDS now."""
         data = self._encode(msg)
         pad = -len(data) % 4
         ret = ddspy_write(self._ref, data + b"\0" * pad if pad else data)
@@ -78,43 +108,152 @@ class _Pub:
             raise RuntimeError(f"DDS write on {self.topic.name} failed ({ret})")
 
 
+class Member:
+    """One node of the process: the :class:`~hydro_runtime.node.Context` it is handed (its
+    clock, publishers and subscriptions, all on the shared participant) and its tick schedule."""
+
+    def __init__(self, transport: DdsTransport, node: Node, name: str) -> None:
+        self.transport = transport
+        self.node = node
+        self.name = name
+        self.stats = LoopStats()
+        self.period_ns = node.period_ns * node.TICK_DIVIDER
+        self.deadline_ns = 0
+        self.tick_time_ns = 0
+        self.in_tick = False
+        self.readers: list[DataReader] = []
+        self.writers: list[DataWriter] = []
+
+    # --- Context ------------------------------------------------------------------------
+    def now_ns(self) -> int:
+        """System time; during this node's tick, the tick's scheduled time (evenly spaced
+        stamps)."""
+        return self.tick_time_ns if self.in_tick else time.time_ns()
+
+    def monotonic_ns(self) -> int:
+        return time.monotonic_ns()
+
+    def log(self, level: str, text: str) -> None:
+        print(f"[{level}] [{self.node.NAME}] {text}", flush=True)
+
+    def publisher(self, topic: Topic) -> _Pub:
+        pub = self.transport._publisher(topic)
+        self.writers.append(pub.writer)
+        return pub
+
+    def subscribe(self, topic: Topic, callback: Callable[[Any], None], wake: bool = True) -> None:
+        self.readers.append(self.transport._add_reader(topic, callback, raw=False, wake=wake))
+
+    def subscribe_raw(
+        self,
+        topic: Topic,
+        callback: Callable[[bytes, int], None],
+        wake: bool = True,
+        depth: int | None = None,
+        best_effort: bool = False,
+    ) -> None:
+        """Deliver ``(cdr_bytes, receive_time_ns)`` without decoding (recorder, viewer).
+
+        ``depth`` overrides the reader's history depth (not an RxO policy): a recorder
+        that may stall on disk keeps a deeper queue. ``best_effort``: a best-effort reader
+        (an observer: the writers never resend to it); latched topics stay reliable.
+        """
+        r = self.transport._add_reader(topic, callback, raw=True, wake=wake, depth=depth,
+                                       best_effort=best_effort)  # fmt: skip
+        self.readers.append(r)
+
+    # --- loop ---------------------------------------------------------------------------
+    def run_tick(self, now: int, epoch: int) -> None:
+        """Run the tick due at :attr:`deadline_ns` (``now``: the monotonic time)."""
+        late = now - self.deadline_ns
+        if late > _MAX_CATCH_UP * self.period_ns:
+            # hopelessly behind (suspended?): skip ahead, count what was lost
+            skipped = late // self.period_ns
+            self.stats.skipped += int(skipped)
+            self.deadline_ns += skipped * self.period_ns
+        # a tick less than _MAX_CATCH_UP periods late still runs: time-driven nodes (the
+        # plant) keep exactly rate x duration samples
+        self.stats.jitter.add(now - self.deadline_ns)
+        self.tick_time_ns = epoch + self.deadline_ns
+        self.in_tick = True
+        try:
+            self.node.tick()
+        finally:
+            self.in_tick = False
+        self.stats.ticks += 1
+        self.deadline_ns += self.period_ns
+
+
 class DdsTransport:
-    """One participant, the node's readers and writers, and its real-time loop."""
+    """One participant, the nodes' readers and writers, and one real-time loop.
+
+    ``nodes``: one node (then ``node_name`` may rename it) or several (a container; each
+    keeps its ``NAME``). The first node with the earliest deadline ticks first: list the
+    valve side (the clock) first.
+    """
 
     def __init__(
         self,
-        node: Node,
+        nodes: Node | Sequence[Node],
         domain_id: int = 0,
         remaps: dict[str, str] | None = None,
         node_name: str | None = None,
         namespace: str = "",
+        process_name: str | None = None,
     ) -> None:
+        nodes = [nodes] if isinstance(nodes, Node) else list(nodes)
+        if not nodes:
+            raise ValueError("a transport needs at least one node")
+        if node_name is not None and len(nodes) > 1:
+            raise ValueError("node_name renames a single node; a container keeps the NAMEs")
+        names = [node_name or nodes[0].NAME] if node_name else [n.NAME for n in nodes]
+        if len(set(names)) != len(names):
+            raise ValueError(f"node names in one process must differ: {names}")
         apply_default_config()
         # before the participant exists, so that Cyclone's receive threads inherit it
-        apply_process_policy(node_name or node.NAME, int(node.params.get("rt_priority", 0)))
-        self.node = node
+        apply_process_policy(
+            process_name or names[0], max(int(n.params.get("rt_priority", 0)) for n in nodes)
+        )
         self.remaps = dict(remaps or {})
         self.dp = DomainParticipant(domain_id)
         self.waitset = WaitSet(self.dp)
+        self._wakeup = GuardCondition(self.dp)  # a message posted from another thread
+        self.waitset.attach(self._wakeup)
         self._topics: dict[str, DdsTopic] = {}
-        self._readers: list[tuple[DataReader, Topic, list[Callable[[Any], None]], bool]] = []
+        self._readers: list[tuple[DataReader, Topic, Callable[..., None], bool]] = []
         self.writers: list[DataWriter] = []
         self._writer_topics: list[str] = []
         self._conditions: list[ReadCondition] = []
         self._decoders: dict[str, Callable[[bytes], Any]] = {}
-        self.stats = LoopStats()
-        self.node_name = node_name or node.NAME
+        self._local: dict[str, _LocalSubs] = {}
+        self._pending: deque[tuple[_LocalSubs, Any]] = deque()  # to local subscribers
+        self._outbox: deque[tuple[_Pub, Any]] = deque()  # to DDS
+        self._loop_thread = threading.get_ident()
+        self._woken = False
         self.namespace = "/" + namespace.strip("/")
         self._stop = False
-        self._in_tick = False
-        self._tick_time_ns = 0
-        node.attach(self)
-        node.announce(f"{self.namespace.rstrip('/')}/{self.node_name}")
+        self.members = [Member(self, n, name) for n, name in zip(nodes, names, strict=True)]
+        for mb in self.members:
+            mb.node.attach(mb)
+        prefix = self.namespace.rstrip("/")
+        for mb in self.members:
+            mb.node.announce(f"{prefix}/{mb.name}")
+        self._flush()
         self._announce()
+
+    @property
+    def node(self) -> Node:
+        """The first (or only) node."""
+        return self.members[0].node
+
+    @property
+    def stats(self) -> LoopStats:
+        """The first (or only) node's loop figures."""
+        return self.members[0].stats
 
     def _announce(self) -> None:
         """Publish ``ros_discovery_info`` (rmw_dds_common), so ``ros2 node list`` and the
-        graph tools see this node with its readers and writers."""
+        graph tools see the process's nodes with their readers and writers."""
         info_t = idl_type("rmw_dds_common/msg/ParticipantEntitiesInfo")
         node_t = idl_type("rmw_dds_common/msg/NodeEntitiesInfo")
         gid_t = idl_type("rmw_dds_common/msg/Gid")
@@ -131,25 +270,16 @@ class DdsTransport:
                 node_entities_info_seq=[
                     node_t(
                         node_namespace=self.namespace,
-                        node_name=self.node_name,
-                        reader_gid_seq=[gid(r) for r, *_ in self._readers],
-                        writer_gid_seq=[gid(w) for w in self.writers],
+                        node_name=mb.name,
+                        reader_gid_seq=[gid(r) for r in mb.readers],
+                        writer_gid_seq=[gid(w) for w in mb.writers],
                     )
+                    for mb in self.members
                 ],
             )
         )
 
-    # --- Context ------------------------------------------------------------------------
-    def now_ns(self) -> int:
-        """System time; during a tick, the tick's scheduled time (evenly spaced stamps)."""
-        return self._tick_time_ns if self._in_tick else time.time_ns()
-
-    def monotonic_ns(self) -> int:
-        return time.monotonic_ns()
-
-    def log(self, level: str, text: str) -> None:
-        print(f"[{level}] [{self.node.NAME}] {text}", flush=True)
-
+    # --- endpoints ----------------------------------------------------------------------
     def _name(self, topic: Topic) -> str:
         return dds_topic_name(self.remaps.get(topic.name, topic.name))
 
@@ -159,31 +289,11 @@ class DdsTransport:
             self._topics[name] = DdsTopic(self.dp, name, idl_type(topic.msgtype))
         return self._topics[name]
 
-    def publisher(self, topic: Topic) -> _Pub:
+    def _publisher(self, topic: Topic) -> _Pub:
         w = DataWriter(self.dp, self._topic(topic), dds_qos(topic.qos, topic.msgtype))
         self.writers.append(w)
         self._writer_topics.append(topic.name)
-        return _Pub(w, topic)
-
-    def subscribe(self, topic: Topic, callback: Callable[[Any], None], wake: bool = True) -> None:
-        self._add_reader(topic, callback, raw=False, wake=wake)
-
-    def subscribe_raw(
-        self,
-        topic: Topic,
-        callback: Callable[[bytes, int], None],
-        wake: bool = True,
-        depth: int | None = None,
-        best_effort: bool = False,
-    ) -> None:
-        """Deliver ``(cdr_bytes, receive_time_ns)`` without decoding (recorder, viewer).
-
-        ``depth`` overrides the reader's history depth (not an RxO policy): a recorder
-        that may stall on disk keeps a deeper queue. ``best_effort``: a best-effort reader
-        (an observer: the writers never resend to it); latched topics stay reliable.
-        """
-        self._add_reader(topic, callback, raw=True, wake=wake, depth=depth,
-                         best_effort=best_effort)  # fmt: skip
+        return _Pub(self, w, topic, self._local.setdefault(self._name(topic), []))
 
     def _add_reader(
         self,
@@ -193,30 +303,66 @@ class DdsTransport:
         wake: bool,
         depth: int | None = None,
         best_effort: bool = False,
-    ) -> None:
-        qos = topic.qos.for_reader(depth, best_effort)
-        r = DataReader(self.dp, self._topic(topic), dds_qos(qos, topic.msgtype))
+    ) -> DataReader:
+        qos = dds_qos(topic.qos.for_reader(depth, best_effort), topic.msgtype)
+        r = DataReader(self.dp, self._topic(topic), Qos(*qos, _IGNORE_LOCAL))
         self._decoders[topic.msgtype] = decoder_for(topic.msgtype)
         if wake:
             self._conditions.append(ReadCondition(r, _MASK))
             self.waitset.attach(self._conditions[-1])
-        self._readers.append((r, topic, [callback], raw))
+        self._readers.append((r, topic, callback, raw))
+        local = self._local.setdefault(self._name(topic), [])
+        if raw:  # an in-process observer of the topic (the recorder's own parameters)
+            encode = encoder_for(topic.msgtype)
+            local.append(lambda msg: callback(encode(msg), time.time_ns()))
+        else:
+            local.append(callback)
+        return r
+
+    def _wake(self) -> None:
+        """A message was published off the loop's thread (the CAN driver's receive thread):
+        wake the loop to hand it over."""
+        self._woken = True
+        self._wakeup.set(True)
+
+    def _flush(self) -> None:
+        """Hand the queued messages over: to the process's own subscribers first, in
+        publication order, then to DDS. Local delivery first keeps DDS writes off the
+        sensor-to-command path."""
+        pending, outbox = self._pending, self._outbox
+        while pending or outbox:
+            while pending:
+                self._deliver(*pending.popleft())
+            if outbox:
+                pub, msg = outbox.popleft()
+                pub.write(msg)
+
+    def _deliver(self, subs: _LocalSubs, msg: Any) -> None:
+        """``msg`` to each local subscriber; what a callback publishes is handed over before
+        the next subscriber's turn (the servo's command reaches the plant before the balancer
+        computes from the same sample), never into a callback that is still running."""
+        pending = self._pending
+        for cb in subs:
+            n = len(pending)
+            cb(msg)
+            if len(pending) > n:
+                new = [pending.pop() for _ in range(len(pending) - n)]
+                for item in reversed(new):
+                    self._deliver(*item)
 
     # --- running ------------------------------------------------------------------------
     def matched(self) -> dict[str, int]:
-        """Matched peers per endpoint: ``w:/topic`` (readers seen), ``r:/topic`` (writers)."""
+        """Matched peers per endpoint: ``w:/topic`` (readers seen), ``r:/topic`` (writers);
+        other processes only (the process's own nodes are served in the process)."""
         # the matched-status counts, not get_matched_*(): those size a buffer, then fill it
         # in a second call, and raise IndexError when a peer matches in between
         out = {
             f"w:{t}": int(w.get_publication_matched_status().current_count)
             for t, w in zip(self._writer_topics, self.writers, strict=True)
         }
-        out.update(
-            {
-                f"r:{t.name}": int(r.get_subscription_matched_status().current_count)
-                for r, t, *_ in self._readers
-            }
-        )
+        for r, t, *_ in self._readers:
+            n = int(r.get_subscription_matched_status().current_count)
+            out[f"r:{t.name}"] = max(n, out.get(f"r:{t.name}", 0))
         return out
 
     def wait_for_peers(self, wanted: dict[str, int], timeout_s: float) -> bool:
@@ -233,7 +379,7 @@ class DdsTransport:
     def _drain(self) -> int:
         n = 0
         decoders = self._decoders
-        for reader, topic, callbacks, raw in self._readers:
+        for reader, topic, callback, raw in self._readers:
             samples = ddspy_take(reader._ref, _MASK, 64)
             if isinstance(samples, int):
                 continue
@@ -242,13 +388,12 @@ class DdsTransport:
                     continue
                 n += 1
                 if raw:
-                    now = time.time_ns()
-                    for cb in callbacks:
-                        cb(data, now)
+                    callback(data, time.time_ns())
                 else:
-                    msg = decoders[topic.msgtype](data)
-                    for cb in callbacks:
-                        cb(msg)
+                    callback(decoders[topic.msgtype](data))
+                self._flush()
+        if self._pending or self._outbox:
+            self._flush()
         return n
 
     def stop(self, *_: Any) -> None:
@@ -256,52 +401,49 @@ class DdsTransport:
         self._stop = True
 
     def spin(self, duration_s: float | None = None) -> None:
-        """Tick at ``rate_hz`` until stopped (SIGINT/SIGTERM) or ``duration_s`` elapsed."""
+        """Tick every node at its rate until stopped (SIGINT/SIGTERM) or ``duration_s``
+        elapsed."""
         signal.signal(signal.SIGTERM, self.stop)
         signal.signal(signal.SIGINT, self.stop)
-        period = self.node.period_ns * self.node.TICK_DIVIDER
+        self._loop_thread = threading.get_ident()
+        members = self.members
+        # what exists now (modules, types, parameters) lives as long as the process: out of
+        # the collector's sight, a full collection no longer walks it (pauses of 3-7 ms)
+        gc.collect()
+        gc.freeze()
         start = time.monotonic_ns()
         epoch = time.time_ns() - start  # system time of a monotonic instant
         end = start + round(duration_s * 1e9) if duration_s else None
-        deadline = start
-        tick = self.node.tick
-        stats = self.stats
+        for mb in members:
+            mb.deadline_ns = start
+        wakeup = self._wakeup
         try:
             while not self._stop:
                 now = time.monotonic_ns()
-                if now >= deadline:
-                    late = now - deadline
-                    if late > _MAX_CATCH_UP * period:
-                        # hopelessly behind (suspended?): skip ahead, count what was lost
-                        skipped = late // period
-                        stats.skipped += int(skipped)
-                        deadline += skipped * period
-                    # a tick less than _MAX_CATCH_UP periods late still runs: time-driven
-                    # nodes (the plant) keep exactly rate x duration samples
-                    stats.jitter.add(now - deadline)
-                    self._tick_time_ns = epoch + deadline
-                    self._in_tick = True
-                    try:
-                        tick()
-                    finally:
-                        self._in_tick = False
-                    stats.ticks += 1
-                    deadline += period
+                due = members[0]
+                for mb in members:
+                    if mb.deadline_ns < due.deadline_ns:
+                        due = mb
+                if now >= due.deadline_ns:
+                    due.run_tick(now, epoch)
+                    self._flush()
                     if end is not None and now >= end:
                         break
                     self._drain()
                     continue
-                wait = deadline - now
+                wait = due.deadline_ns - now
                 if wait > 50_000:
-                    if self._conditions:
-                        self.waitset.wait(duration(microseconds=(wait - 30_000) // 1000))
-                    else:  # nothing wakes this node: sleep to the tick
-                        time.sleep((wait - 30_000) / 1e9)
+                    self.waitset.wait(duration(microseconds=(wait - 30_000) // 1000))
+                    if self._woken:
+                        self._woken = False
+                        wakeup.take()
                 self._drain()
         finally:
             try:
-                self.node.publish_stats(self.stats.summary())
+                for mb in members:
+                    mb.node.publish_stats(mb.stats.summary())
                 self._drain()
                 time.sleep(0.05)  # reliable delivery to the recorder before the writer goes
             finally:
-                self.node.shutdown()
+                for mb in members:
+                    mb.node.shutdown()
