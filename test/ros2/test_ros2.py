@@ -280,6 +280,33 @@ def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
     assert params["plant_sim"]["initial_pendulum_rad"] == pytest.approx(-0.2792526803190927)
 
 
+def test_sim_launch_container_one_process_every_node_seen_by_ros2cli(env, tmp_path):
+    """container:=true: the plant, servo and balancer in one process; ros2cli lists each
+    node, and the recorder (a process of its own, on rclpy) records every sample."""
+    bag = tmp_path / "sim_bag"
+    proc = Proc(
+        ["ros2", "launch", "hydro_bringup", "sim.launch.py", "container:=true", f"bag:={bag}"],
+        env,
+        tmp_path / "launch.log",
+    )
+    proc.wait_for("control: ready", 90)
+    nodes = _ros2(env, "node", "list")
+    time.sleep(10.0)
+    out = proc.stop()
+    _clean(out)
+    assert set(nodes.stdout.split()) >= {"/plant_sim", "/force_servo", "/balancer", "/recorder"}
+    assert out.count("process has finished cleanly") == 2, out[-3000:]  # container, recorder
+    summary = _analyze(bag, tmp_path / "analysis", env)
+    assert summary["balanced"] is True, summary
+
+    from hydro_bringup.analysis import node_parameters
+
+    params = node_parameters(bag)
+    assert set(params) == {"plant_sim", "force_servo", "balancer", "recorder"}
+    assert params["force_servo"]["enable_after_s"] == pytest.approx(0.1)  # the launch file's
+    assert summary["samples"] > 0.95 * 1000 * summary["duration_s"]
+
+
 def test_rig_launch_emulated_runs_the_can_path(env, tmp_path):
     bag = tmp_path / "rig_bag"
     proc = Proc(

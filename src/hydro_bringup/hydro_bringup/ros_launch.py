@@ -20,9 +20,9 @@ from launch.launch_context import LaunchContext
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from .graph import CONTROLLERS, waits
+from .graph import CONTAINER, CONTAINER_WAIT, CONTROLLERS, VALVE_SIDE_WAIT, waits
 
-__all__ = ["common_arguments", "controller_nodes", "node_action", "value"]
+__all__ = ["common_arguments", "controller_nodes", "node_action", "value", "valve_side"]
 
 #: the paper: control starts at t = 0.1 s
 CONTROL_START_S = 0.1
@@ -73,6 +73,12 @@ def common_arguments(graph: str) -> list[DeclareLaunchArgument]:
             "view_port", default_value="8765", description="the Foxglove WebSocket port"
         ),
         DeclareLaunchArgument(
+            "container",
+            default_value="false",
+            description="true: the valve side, servo and balancer in one process (hydro's DDS "
+            "transport, in-process delivery between them, every topic still on DDS)",
+        ),
+        DeclareLaunchArgument(
             "theta0",
             default_value="-16.0",
             description="initial pendulum angle [deg] of the simulated or emulated plant",
@@ -119,23 +125,61 @@ def node_action(
     )
 
 
-def controller_nodes(context: LaunchContext) -> tuple[list[Node], dict[str, Any], bool]:
-    """Recorder (if ``record``), balancer and servo; also the plant-side parameters of the
-    pendulum run and whether the graph records."""
-    record = _truth(value(context, "record"))
-    servo = value(context, "servo")
-    per_node: dict[str, dict[str, Any]] = {
+def _controller_params(context: LaunchContext) -> dict[str, dict[str, Any]]:
+    """What the launch arguments set on the recorder, balancer and servo."""
+    return {
         "recorder": {"bag_path": str(Path(value(context, "bag")).absolute())},
         "balancer": {},
-        "force_servo": {"servo": servo, "enable_after_s": CONTROL_START_S},
+        "force_servo": {"servo": value(context, "servo"), "enable_after_s": CONTROL_START_S},
     }
+
+
+def controller_nodes(context: LaunchContext) -> tuple[list[Node], dict[str, Any], bool]:
+    """Recorder (if ``record``), balancer and servo (not with ``container:=true``: they run
+    in the valve side's process, :func:`valve_side`); also the plant-side parameters of the
+    pendulum run and whether the graph records."""
+    record = _truth(value(context, "record"))
+    contain = _truth(value(context, "container"))
+    per_node = _controller_params(context)
     nodes = [
         node_action(context, name, wait, per_node[name], record)
         for name, _, wait in CONTROLLERS
-        if record or name != "recorder"
+        if (record or name != "recorder") and not (contain and name != "recorder")
     ]
     if _truth(value(context, "view")):  # first: it waits for no one, nobody waits for it
         view = {"port": int(value(context, "view_port"))}
         nodes.insert(0, node_action(context, "viewer", "", view, record))
     plant = {"initial_pendulum_rad": math.radians(float(value(context, "theta0")))}
     return nodes, plant, record
+
+
+def valve_side(context: LaunchContext, name: str, params: dict[str, Any], record: bool) -> Node:
+    """The valve side (``plant_sim`` or ``can_driver``) as a node of its own; with
+    ``container:=true`` the :data:`~hydro_bringup.graph.CONTAINER` process that holds it, the
+    servo and the balancer (hydro_container, always on hydro's DDS transport). The
+    arguments' values for each node go in a params file of sections by node name, after
+    ``params_file`` and ``overlay``."""
+    import tempfile
+
+    import yaml
+
+    if not _truth(value(context, "container")):
+        return node_action(context, name, VALVE_SIDE_WAIT, params, record)
+    members = {name: params, **{k: v for k, v in _controller_params(context).items()
+                                if k != "recorder"}}  # fmt: skip
+    with tempfile.NamedTemporaryFile(
+        "w", prefix="hydro_container_", suffix=".yaml", delete=False
+    ) as fh:
+        yaml.safe_dump({k: {"ros__parameters": v} for k, v in members.items() if v}, fh)
+    files: list[Any] = [value(context, "params_file")]
+    if value(context, "overlay"):
+        files.append(value(context, "overlay"))
+    return Node(
+        package="hydro_runtime",
+        executable="hydro_container",
+        name=CONTAINER,
+        arguments=list(members),
+        parameters=[*files, Path(fh.name)],
+        additional_env={"HYDRO_TRANSPORT": "dds", "HYDRO_WAIT": waits(CONTAINER_WAIT, record)},
+        output="screen",
+    )

@@ -3,20 +3,26 @@
     ros2 launch hydro_bringup rig.launch.py can_interface:=socketcan can_channel:=can0
     ros2 launch hydro_bringup rig.launch.py emulate:=true      # the emulated rig, no hardware
 
-Arguments (`--show-args`): servo, params_file, overlay, record, bag, view, view_port, theta0,
-can_interface, can_channel, emulate, arm, can_port, jitter_us. The valve starts disabled; it is
-enabled once every device is alive, the pressures are in their window and the operator arms
-it (`hydro arm`, or arm:=true; the emulated rig arms itself). They win over the params files. With
-emulate:=true the emulated rig serves its CAN bus over loopback TCP (socketcand protocol)
-and the driver connects with python-can's socketcand client, as under `hydro launch rig
---emulate`.
+Arguments (`--show-args`): servo, params_file, overlay, record, bag, view, view_port, container,
+theta0, can_interface, can_channel, emulate, arm, can_port, jitter_us. The valve starts
+disabled; it is enabled once every device is alive, the pressures are in their window and the
+operator arms it (`hydro arm`, or arm:=true; the emulated rig arms itself). They win over the
+params files. With emulate:=true the emulated rig serves its CAN bus over loopback TCP
+(socketcand protocol) and the driver connects with python-can's socketcand client, as under
+`hydro launch rig --emulate`.
 """
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 
-from hydro_bringup.graph import EMULATOR, VALVE_SIDE_WAIT
-from hydro_bringup.ros_launch import common_arguments, controller_nodes, node_action, value
+from hydro_bringup.graph import EMULATOR
+from hydro_bringup.ros_launch import (
+    common_arguments,
+    controller_nodes,
+    node_action,
+    value,
+    valve_side,
+)
 
 
 def _nodes(context):
@@ -43,7 +49,7 @@ def _nodes(context):
             "can_channel": value(context, "can_channel"),
             "arm_on_start": value(context, "arm").lower() in ("true", "1", "yes", "on"),
         }
-    return [*nodes, node_action(context, "can_driver", VALVE_SIDE_WAIT, driver, record)]
+    return [*nodes, valve_side(context, "can_driver", driver, record)]
 
 
 def generate_launch_description():

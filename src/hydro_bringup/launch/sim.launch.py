@@ -3,19 +3,18 @@
     ros2 launch hydro_bringup sim.launch.py servo:=conventional record:=true bag:=runs/sim1
 
 Arguments (`ros2 launch hydro_bringup sim.launch.py --show-args`): servo, params_file,
-overlay, record, bag, view, view_port, theta0. They win over the params files.
+overlay, record, bag, view, view_port, container, theta0. They win over the params files.
 """
 
 from launch import LaunchDescription
 from launch.actions import OpaqueFunction
 
-from hydro_bringup.graph import VALVE_SIDE_WAIT
-from hydro_bringup.ros_launch import common_arguments, controller_nodes, node_action
+from hydro_bringup.ros_launch import common_arguments, controller_nodes, valve_side
 
 
 def _nodes(context):
     nodes, plant, record = controller_nodes(context)
-    return [*nodes, node_action(context, "plant_sim", VALVE_SIDE_WAIT, plant, record)]
+    return [*nodes, valve_side(context, "plant_sim", plant, record)]
 
 
 def generate_launch_description():

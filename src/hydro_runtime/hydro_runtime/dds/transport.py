@@ -445,5 +445,6 @@ class DdsTransport:
                 self._drain()
                 time.sleep(0.05)  # reliable delivery to the recorder before the writer goes
             finally:
+                gc.unfreeze()
                 for mb in members:
                     mb.node.shutdown()

@@ -1,0 +1,184 @@
+"""A container (several nodes in one DDS transport): in-process delivery, DDS for the rest."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from cyclonedds.domain import DomainParticipant
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic as DdsTopic
+
+from hydro_runtime import messages as m
+from hydro_runtime.cdr import decoder_for, encoder_for
+from hydro_runtime.dds.idl import dds_topic_name, idl_type
+from hydro_runtime.dds.transport import DdsTransport, dds_qos
+from hydro_runtime.node import Node
+from hydro_runtime.topics import Qos, Topic
+
+from ..conftest import REPO
+
+BIN = Path(sys.executable).parent
+ENV = dict(
+    os.environ, HYDRO_TRANSPORT="dds", CYCLONEDDS_URI=(REPO / "config" / "cyclonedds.xml").as_uri()
+)
+FP = "sensor_msgs/msg/FluidPressure"
+A = Topic("/test/container/a", FP, Qos(True, 1000))
+B = Topic("/test/container/b", FP, Qos(True, 1000))
+C = Topic("/test/container/c", FP, Qos(True, 1000))
+DOMAIN = 47
+
+
+class Source(Node):
+    """Publishes sample k on A each tick; notes the tick at which each echo on B came back.
+    A thread of its own publishes once on C (as the CAN driver's receive thread does)."""
+
+    NAME = "source"
+    SPECS = ()
+
+    def __init__(self) -> None:
+        super().__init__({"rate_hz": 1000.0})
+        self.k = 0
+        self.echo_ticks: list[tuple[int, int]] = []  # (sample k echoed, ticks done then)
+
+    def setup(self, ctx):
+        self._a = ctx.publisher(A)
+        c = ctx.publisher(C)
+        ctx.subscribe(B, lambda msg: self.echo_ticks.append((int(msg.fluid_pressure), self.k)))
+        threading.Timer(0.2, lambda: c.publish(m.fluid_pressure(0, "thread", 7.0))).start()
+
+    def tick(self):
+        self._a.publish(m.fluid_pressure(self.ctx.now_ns(), "src", float(self.k)))
+        self.k += 1
+
+
+class Echo(Node):
+    """Sends every sample of A back on B; keeps what it got on A and C."""
+
+    NAME = "echo"
+    SPECS = ()
+
+    def __init__(self) -> None:
+        super().__init__({"rate_hz": 250.0})
+        self.got: list[tuple[str, float]] = []
+        self.on_c: list[float] = []
+
+    def setup(self, ctx):
+        self._b = ctx.publisher(B)
+        ctx.subscribe(A, self._on_a)
+        ctx.subscribe(C, lambda msg: self.on_c.append(msg.fluid_pressure))
+
+    def _on_a(self, msg):
+        self.got.append((msg.header.frame_id, msg.fluid_pressure))
+        if msg.header.frame_id == "src":
+            self._b.publish(msg)
+
+    def tick(self):
+        pass
+
+
+def test_container_delivers_in_process_once_and_still_on_dds():
+    source, echo = Source(), Echo()
+    # a domain of its own: the graphs that later tests launch must not see these nodes
+    transport = DdsTransport([source, echo], domain_id=DOMAIN, process_name="test_container")
+    # another participant is another process to the container (its own writers are ignored)
+    peer = DomainParticipant(DOMAIN)
+    readers = {
+        t.name: DataReader(
+            peer, DdsTopic(peer, dds_topic_name(t.name), idl_type(FP)), dds_qos(t.qos, FP)
+        )
+        for t in (A, B)
+    }
+    ext = DataWriter(peer, DdsTopic(peer, dds_topic_name(A.name), idl_type(FP)), dds_qos(A.qos, FP))
+    assert transport.wait_for_peers({"w:/test/container/a": 1, "r:/test/container/a": 1}, 10)
+    encode, decode = encoder_for(FP), decoder_for(FP)
+    ext_samples = 5
+
+    def outside() -> None:
+        time.sleep(0.1)
+        for i in range(ext_samples):
+            ext.write(idl_type(FP).deserialize(encode(m.fluid_pressure(0, "ext", 100.0 + i))))
+            time.sleep(0.01)
+
+    t = threading.Thread(target=outside)
+    t.start()
+    transport.spin(0.6)
+    t.join()
+    n = source.k
+    assert n > 500
+    # every sample reached the echo exactly once, in order: nothing came back through DDS
+    assert [v for f, v in echo.got if f == "src"] == [float(k) for k in range(n)]
+    # the outside writer's samples reached it too, once each
+    assert [v for f, v in echo.got if f == "ext"] == [100.0 + i for i in range(ext_samples)]
+    # each echo came back before the source's next tick: in the process, not over the wire
+    assert all(done == k + 1 for k, done in source.echo_ticks)
+    assert len(source.echo_ticks) == n
+    # a message published on another thread woke the loop and was delivered
+    assert echo.on_c == [7.0]
+    # and every message also went out on DDS
+    time.sleep(0.2)
+    seen = {
+        name: [decode(bytes(s.serialize())) for s in r.take(N=10_000)]
+        for name, r in readers.items()
+    }
+    assert [s.fluid_pressure for s in seen[A.name] if s.header.frame_id == "src"] == [
+        float(k) for k in range(n)
+    ]
+    assert len(seen[B.name]) == n
+
+
+def test_container_rejects_unknown_nodes_by_name():
+    res = subprocess.run(
+        [str(BIN / "hydro_container"), "plant_sim", "force_sevro"],
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert res.returncode == 2
+    assert "unknown node(s) ['force_sevro']" in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_launch_sim_container_balances_and_records_every_sample(tmp_path):
+    out = tmp_path / "run"
+    res = subprocess.run(
+        [
+            str(BIN / "hydro"),
+            "launch",
+            "sim",
+            "--container",
+            "--duration",
+            "4",
+            "--out",
+            str(out),
+            "--json",
+        ],
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    s = json.loads(res.stdout.strip().splitlines()[-1])
+    assert s["balanced"] is True
+    assert set(s["cpu_percent"]) == {"recorder", "control"}  # two processes
+    assert set(s["period_jitter_p99_us"]) >= {"plant_sim", "force_servo", "balancer"}
+    # the recorder got every sensor sample and every command over DDS
+    from hydro_bringup.analysis import node_parameters
+    from hydro_runtime.bag import read_bag
+
+    counts: dict[str, int] = {}
+    for rec in read_bag(out / "bag", ["/rig/pressure/cap", "/rig/joint_states", "/valve/command"]):
+        counts[rec.topic] = counts.get(rec.topic, 0) + 1
+    plant = json.loads((out / "stats" / "plant_sim.json").read_text())
+    servo = json.loads((out / "stats" / "force_servo.json").read_text())
+    assert counts["/rig/pressure/cap"] == counts["/rig/joint_states"] == plant["plant_ticks"]
+    assert counts["/valve/command"] == servo["servo_commands"] + servo["servo_stops"]
+    assert set(node_parameters(out / "bag")) == {"plant_sim", "force_servo", "balancer", "recorder"}
