@@ -13,6 +13,8 @@
   every channel), alternately in one run: what the viewer costs the control loop
 * commissioning: identification from experiment bags against the SIL plant's truth, configured
   and perturbed plant, lockstep and emulated CAN rig in real time (docs/commissioning.md)
+* headroom: ``hydro launch sim`` and ``rig --emulate``, one process per node and in the
+  container, quiet and beside a CPU hog, 3 judged runs each (runs in a steal phase rerun)
 * transports: ``hydro launch sim --transport dds|rclpy`` alternately, three runs each, in one
   bench run (needs ROS 2 at /opt/ros/jazzy; it is sourced for the runs)
 
@@ -34,6 +36,8 @@ from typing import Any
 
 from rich.console import Console
 from rich.table import Table
+
+from .bench_runs import launch_runs
 
 __all__ = [
     "bench_bag_memory",
@@ -151,80 +155,9 @@ def bench_can(out: Path, ticks: int = 10_000) -> dict[str, Any]:
     }
 
 
-def _steal_s() -> float | None:
-    """CPU time the hypervisor took from this VM so far (``/proc/stat``), all CPUs [s]."""
-    try:
-        fields = Path("/proc/stat").read_text().splitlines()[0].split()
-        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
-    except (OSError, IndexError, ValueError):
-        return None
-
-
-def _bench_launch(
-    out: Path,
-    target: Sequence[str],
-    name: str,
-    repeats: int,
-    duration_s: float,
-    env: dict[str, str] | None = None,
-) -> dict[str, Any]:
-    """``hydro launch TARGET`` for ``duration_s``, ``repeats`` times, with the steal time."""
-    import subprocess
-
-    runs = []
-    for i in range(repeats):
-        d = out / f"{name}_{i}"
-        shutil.rmtree(d, ignore_errors=True)
-        steal0 = _steal_s()
-        proc = subprocess.run(
-            [
-                str(Path(sys.executable).with_name("hydro")),
-                "launch",
-                *target,
-                "--duration",
-                str(duration_s),
-                "--out",
-                str(d),
-                "--json",
-            ],
-            capture_output=True,
-            text=True,
-            timeout=duration_s + 600,
-            env=env,
-        )
-        steal1 = _steal_s()
-        d.mkdir(parents=True, exist_ok=True)
-        (d / "console.err").write_text(proc.stderr)  # what hydro launch said, for a failed run
-        try:
-            s = json.loads(proc.stdout.strip().splitlines()[-1])
-        except (json.JSONDecodeError, IndexError):
-            s = {"error": f"hydro launch exited {proc.returncode}: {proc.stderr[-500:]}"}
-        counts = s.get("message_counts", {})
-        runs.append(
-            {
-                "balanced": s.get("balanced"),
-                "settle_time_s": s.get("settle_time_s"),
-                "late_fraction": s.get("late_fraction"),
-                "latency_p50_us": s.get("latency_p50_us"),
-                "latency_p99_us": s.get("latency_p99_us"),
-                "latency_max_us": s.get("latency_max_us"),
-                "min_control_topic_count": min(counts.values()) if counts else 0,
-                "expected_samples": s.get("expected_samples"),
-                "cpu_percent": s.get("cpu_percent"),
-                "rss_mb": s.get("rss_mb"),
-                "rss_trace_mb": s.get("rss_trace_mb"),
-                "period_jitter_p99_us": s.get("period_jitter_p99_us"),
-                "steal_s": None if steal0 is None or steal1 is None else steal1 - steal0,
-                "error": s.get("error"),
-                "problems": s.get("problems"),
-            }
-        )
-    return {"runs": runs, "balanced": sum(bool(r["balanced"]) for r in runs)}
-
-
 def bench_dds(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dict[str, Any]:
     """``hydro launch sim`` for ``duration_s``, ``repeats`` times: the issue's figures."""
-    return _bench_launch(out, ["sim"], "dds", repeats, duration_s)
+    return launch_runs(out, ["sim"], "dds", repeats, duration_s)
 
 
 def bench_view(out: Path, pairs: int = 3, duration_s: float = 10.0) -> dict[str, Any]:
@@ -238,13 +171,13 @@ def bench_view(out: Path, pairs: int = 3, duration_s: float = 10.0) -> dict[str,
 
     res: dict[str, Any] = {"without": [], "with": []}
     for i in range(pairs):
-        res["without"] += _bench_launch(out, ["sim"], f"view_off_{i}", 1, duration_s)["runs"]
+        res["without"] += launch_runs(out, ["sim"], f"view_off_{i}", 1, duration_s)["runs"]
         port = free_port()
         stop = threading.Event()
         counter = {"messages": 0}
         client = threading.Thread(target=_drain_view, args=(port, stop, counter), daemon=True)
         client.start()
-        on = _bench_launch(out, ["sim", "--view", "--view-port", str(port)], f"view_on_{i}", 1,
+        on = launch_runs(out, ["sim", "--view", "--view-port", str(port)], f"view_on_{i}", 1,
                            duration_s)["runs"][0]  # fmt: skip
         stop.set()
         client.join(timeout=10)
@@ -306,7 +239,7 @@ def _drain_view(port: int, stop: Any, counter: dict[str, int]) -> None:
 
 def bench_rig(out: Path, repeats: int = 5, duration_s: float = 10.0) -> dict[str, Any]:
     """``hydro launch rig --emulate``: the CAN path in real time (socketcand over TCP)."""
-    return _bench_launch(out, ["rig", "--emulate"], "rig", repeats, duration_s)
+    return launch_runs(out, ["rig", "--emulate"], "rig", repeats, duration_s)
 
 
 ROS_SETUP = Path("/opt/ros/jazzy/setup.bash")
@@ -336,7 +269,7 @@ def bench_transports(out: Path, repeats: int = 3, duration_s: float = 10.0) -> d
     res: dict[str, Any] = {"dds": {"runs": []}, "rclpy": {"runs": []}}
     for i in range(repeats):
         for transport in ("dds", "rclpy"):
-            one = _bench_launch(
+            one = launch_runs(
                 out,
                 ["sim", "--transport", transport],
                 f"transport_{transport}_{i}",
@@ -369,7 +302,7 @@ def bench_soak(
     def one(i: int, name: str, target: list[str]) -> dict[str, Any]:
         # a DDS domain of its own: a long run must not meet other graphs on the machine
         env = dict(os.environ, ROS_DOMAIN_ID=str(SOAK_DOMAIN_ID + i))
-        run = _bench_launch(out, target, f"soak_{name}", 1, duration_s, env)["runs"][0]
+        run = launch_runs(out, target, f"soak_{name}", 1, duration_s, env)["runs"][0]
         rss = run.get("rss_mb") or {}
         trace = run.get("rss_trace_mb") or {}
         return {
@@ -446,6 +379,19 @@ def bench_commissioning(out: Path) -> dict[str, Any]:
     return commissioning_study(d, say=lambda t: print(t, flush=True))
 
 
+def bench_headroom(out: Path, code: Sequence[Path] = (), repeats: int = 3) -> dict[str, Any]:
+    """Real-time headroom (:mod:`.headroom`): ``hydro launch sim`` and ``rig --emulate``,
+    one process per node and in the container, quiet and beside a CPU hog; ``code``: other
+    checkouts run one process per node beside them."""
+    from .headroom import Variant, headroom
+
+    variants = [Variant(f"code@{c.resolve().name}", (), c.resolve()) for c in code]
+    variants += [Variant("processes", ("--no-container",)), Variant("container", ("--container",))]
+    d = out / "headroom"
+    shutil.rmtree(d, ignore_errors=True)
+    return headroom(d, variants, repeats=repeats, say=lambda t: print(t, flush=True))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmarks and print a table; JSON goes to OUT/bench.json."""
     parser = argparse.ArgumentParser(prog="python -m hydro_bringup.bench", description=__doc__)
@@ -462,9 +408,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             "soak",
             "commissioning",
             "view",
+            "headroom",
         ),
         default=None,
     )
+    parser.add_argument(
+        "--headroom-code",
+        type=Path,
+        action="append",
+        default=[],
+        help="headroom: also run the graph from this checkout of the code (its src/ packages), "
+        "one process per node: before/after figures of a change on the same machine phase",
+    )
+    parser.add_argument("--headroom-repeats", type=int, default=3, help="headroom: judged runs")
     parser.add_argument(
         "--soak-s", type=float, default=1800.0, help="soak: duration of each long run [s]"
     )
@@ -492,6 +448,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "commissioning": bench_commissioning,
         "view": bench_view,
         "soak": lambda o: bench_soak(o, args.soak_s, args.soak_parallel, args.soak_graphs),
+        "headroom": lambda o: bench_headroom(o, args.headroom_code, args.headroom_repeats),
     }
     for name, fn in benches.items():
         if args.only and args.only != name:

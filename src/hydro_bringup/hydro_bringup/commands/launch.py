@@ -32,6 +32,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
     if args.container and args.transport != "dds":
         console.print("[red]--container runs on the DDS transport: drop --transport[/red]")
         return 2
+    if args.container is None:
+        args.container = args.transport == "dds"
     if args.target != "sim":
         return cmd_launch_rig(args)
     out = Path(args.out)
@@ -378,9 +380,11 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--container",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
+        default=None,
         help="the valve side, servo and balancer in one process (in-process delivery between "
-        "them, every topic still on DDS; the recorder and viewer stay apart); DDS transport only",
+        "them, every topic still on DDS; the recorder and viewer stay apart). Default on the "
+        "DDS transport; --no-container: one process per node (as rclpy and mixed run)",
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")

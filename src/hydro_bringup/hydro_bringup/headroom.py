@@ -1,0 +1,149 @@
+"""Real-time headroom (``make bench``, ``--only headroom``): the launched graphs quiet and
+beside a CPU hog, in each process layout, with the hypervisor's steal time of every run.
+
+For every repeat, each variant (a layout of this code, or another checkout of the code via
+``--headroom-code``) runs once quiet and once loaded, so that all of them see the same phase of
+the machine. The hog is one busy loop at normal priority (one core's worth of work), started
+before the run and stopped after it, bounded in time. A run whose steal time exceeds
+``steal_limit`` of the machine's CPU time is rerun (up to ``max_reruns`` times) and kept apart,
+not judged: the verdicts are about the code, not the hypervisor's hour.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import subprocess
+import sys
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .bench_runs import launch_runs
+
+__all__ = ["LOADED", "QUIET", "Variant", "cpu_hog", "headroom", "verdict"]
+
+#: the issue's targets: a quiet machine (steal under 1 %) and one with a CPU hog beside it
+QUIET = {"latency_p99_us": 500.0, "late_fraction": 0.001, "cpu_cores": 0.6}
+LOADED = {"late_fraction": 0.01, "settle_time_s": 2.0}
+
+_HOG = "import time\nend = time.monotonic() + {s}\nwhile time.monotonic() < end:\n    pass\n"
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A way to run the graph: ``hydro launch`` arguments, and optionally another checkout
+    of the code (its ``src/*`` packages shadow the installed ones in the launched processes)."""
+
+    label: str
+    args: tuple[str, ...] = ()
+    code: Path | None = None
+
+    def env(self) -> dict[str, str] | None:
+        """The launch's environment (``None``: this process's)."""
+        if self.code is None:
+            return None
+        paths = sorted(str(p) for p in (self.code / "src").iterdir() if (p / "setup.py").is_file())
+        return dict(os.environ, PYTHONPATH=os.pathsep.join(paths))
+
+
+@contextmanager
+def cpu_hog(max_s: float) -> Iterator[subprocess.Popen[bytes]]:
+    """One busy loop at normal priority for at most ``max_s`` seconds (stopped on exit)."""
+    proc = subprocess.Popen([sys.executable, "-c", _HOG.format(s=max_s)])
+    try:
+        yield proc
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def _cpu_cores(run: dict[str, Any]) -> float | None:
+    cpu = run.get("cpu_percent")
+    return sum(cpu.values()) / 100.0 if cpu else None
+
+
+def verdict(run: dict[str, Any], loaded: bool) -> list[str]:
+    """What a run missed of its scenario's targets (empty: it met them all)."""
+    miss = []
+    if run.get("error"):
+        return [f"failed: {run['error']}"[:200]]
+    late = run.get("late_fraction")
+    if late is None or late > (LOADED if loaded else QUIET)["late_fraction"]:
+        miss.append(f"late {late}")
+    if loaded:
+        settle = run.get("settle_time_s")
+        if not run.get("balanced") or settle is None or settle > LOADED["settle_time_s"]:
+            miss.append(f"balanced {run.get('balanced')}, settle {settle}")
+        return miss
+    p99 = run.get("latency_p99_us")
+    if p99 is None or p99 > QUIET["latency_p99_us"]:
+        miss.append(f"p99 {p99}")
+    cores = _cpu_cores(run)
+    if cores is None or cores > QUIET["cpu_cores"]:
+        miss.append(f"cpu {cores}")
+    expected = run.get("expected_samples") or 0
+    if run.get("min_control_topic_count", 0) < expected:
+        miss.append(f"control samples {run.get('min_control_topic_count')} < {expected}")
+    return miss
+
+
+def headroom(
+    out: Path,
+    variants: Sequence[Variant],
+    targets: Sequence[tuple[str, ...]] = (("sim",), ("rig", "--emulate")),
+    repeats: int = 3,
+    duration_s: float = 10.0,
+    steal_limit: float = 0.01,
+    max_reruns: int = 2,
+    say: Any = print,
+) -> dict[str, Any]:
+    """Every target x variant x {quiet, loaded}, ``repeats`` judged runs each; medians and
+    the count of runs that met the targets."""
+    res: dict[str, Any] = {"targets": {"quiet": QUIET, "loaded": LOADED}, "cases": {}}
+    for i in range(repeats):
+        for target in targets:
+            for v in variants:
+                for loaded in (False, True):
+                    key = f"{' '.join(target)} | {v.label} | {'loaded' if loaded else 'quiet'}"
+                    case = res["cases"].setdefault(key, {"runs": [], "steal_phase_runs": []})
+                    for attempt in range(max_reruns + 1):
+                        name = f"headroom_{'_'.join(target)}_{v.label}_{int(loaded)}_{i}_{attempt}"
+                        args = [*target, *v.args]
+                        if loaded:
+                            with cpu_hog(duration_s + 300):
+                                run = launch_runs(out, args, name, 1, duration_s, v.env())["runs"][
+                                    0
+                                ]
+                        else:
+                            run = launch_runs(out, args, name, 1, duration_s, v.env())["runs"][0]
+                        run["cpu_cores"] = _cpu_cores(run)
+                        run["missed"] = verdict(run, loaded)
+                        steal = run.get("steal_fraction")
+                        say(f"{key} #{i}: late {run.get('late_fraction')}, p99 "
+                            f"{_r(run.get('latency_p99_us'))} us, cpu {_r(run['cpu_cores'])}, "
+                            f"settle {run.get('settle_time_s')}, steal {_r(steal)}")  # fmt: skip
+                        if steal is not None and steal > steal_limit and attempt < max_reruns:
+                            case["steal_phase_runs"].append(run)
+                            continue
+                        case["runs"].append(run)
+                        break
+    for case in res["cases"].values():
+        runs = case["runs"]
+        case["met"] = f"{sum(not r['missed'] for r in runs)} of {len(runs)}"
+        for k in (
+            "late_fraction",
+            "latency_p99_us",
+            "cpu_cores",
+            "settle_time_s",
+            "steal_fraction",
+        ):
+            vals = [r[k] for r in runs if isinstance(r.get(k), int | float)]
+            case[f"{k}_median"] = statistics.median(vals) if vals else None
+    return res
+
+
+def _r(x: Any) -> Any:
+    return round(x, 4) if isinstance(x, float) else x
