@@ -208,7 +208,7 @@ def test_can_hub_relays_between_two_python_can_clients(tmp_path):
 
 
 def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
-    """Six processes: emulated rig serving its bus, driver, servo, balancer, recorder.
+    """The emulated rig serving its bus, the container (driver, servo, balancer), recorder.
     Balance depends on this machine's timing (README); checked here: the graph comes up in
     the right order, every cycle's frames arrive and become samples, none is rejected."""
     out = tmp_path / "rig"
@@ -236,6 +236,5 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
     assert (out / "time_response.png").is_file()  # a launched run writes its figures too
     for log in (out / "logs").glob("*.log"):  # the emulator stops first: no traceback anywhere
         assert "Traceback" not in log.read_text(), log.name
-    assert "valve disabled" in (out / "logs" / "can_driver.log").read_text() or (
-        "setpoint watchdog holds it safe" in (out / "logs" / "can_driver.log").read_text()
-    )
+    driver_log = (out / "logs" / "control.log").read_text()  # the container's
+    assert "valve disabled" in driver_log or ("setpoint watchdog holds it safe" in driver_log)

@@ -146,6 +146,31 @@ def test_container_rejects_unknown_nodes_by_name():
     assert "Traceback" not in res.stderr
 
 
+def test_container_param_goes_to_the_nodes_that_have_it():
+    res = subprocess.run(
+        [
+            str(BIN / "hydro_container"),
+            "plant_sim",
+            "force_servo",
+            "--ros-args",
+            "-p",
+            "seed:=3",
+            "-p",
+            "kp_1_s:=20.0",
+            "-p",
+            "sead:=3",
+        ],
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    # seed (plant) and kp_1_s (servo) were accepted: only the misspelt key is named
+    assert res.returncode == 2
+    assert "has parameter(s) ['sead']" in res.stderr
+    assert "Traceback" not in res.stderr
+
+
 def test_launch_sim_container_balances_and_records_every_sample(tmp_path):
     out = tmp_path / "run"
     res = subprocess.run(

@@ -64,7 +64,20 @@ def open_bus(p: Mapping[str, Any]) -> can.BusABC:
     if iface == "virtual":
         kw = {"preserve_timestamps": True, "receive_own_messages": False}
     elif iface == "socketcand":
+        _probe_tcp(p["can_host"], int(p["can_port"]))
         kw = {"host": p["can_host"], "port": int(p["can_port"]), "tcp_tune": True}
     elif iface in ("pcan", "kvaser", "vector", "slcan"):
         kw = {"bitrate": int(p["can_bitrate"])}
     return can.Bus(interface=iface, channel=p["can_channel"], **kw)
+
+
+def _probe_tcp(host: str, port: int, timeout_s: float = 0.2) -> None:
+    """Fail at once when no socketcand server listens at ``host:port``: python-can's
+    client retries the connection for 10 s, which would stall the node's loop (and in a
+    container the servo's) on every reconnect attempt."""
+    import socket
+
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as exc:
+        raise can.CanError(f"no socketcand server at {host}:{port}: {exc}") from exc

@@ -4,7 +4,8 @@ As a ROS 2 component container: one DDS participant, one real-time loop, and the
 messages to each other handed over in the process (no CDR, no DDS on the control path),
 while every topic is still published on DDS for the recorder, the viewer and ros2cli.
 Each node keeps its ``NAME`` and its params-file section; ``-r __node:=NAME`` names the
-process (its log lines, its stats file), ``-p KEY:=VALUE`` applies to every node. The
+process (its log lines, its stats file), ``-p KEY:=VALUE`` applies to every node that has
+the parameter. The
 container always runs on hydro's DDS transport (rclpy has no in-process delivery);
 ``ros2 node list`` still shows each node. List the valve side (the clock) first.
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 
 from hydro_model.paramspec import ParamError
 
@@ -50,10 +52,16 @@ def run_container(argv: Sequence[str]) -> int:
             raise ParamError(f"unknown node(s) {unknown}; installed: {', '.join(known)}")
         if len(set(names)) != len(names):
             raise ParamError(f"each node once: {names}")
+        # -p KEY:=VALUE goes to the nodes that have KEY; a key none of them has is an error
+        specs = {name: {sp.name for sp in known[name].SPECS} for name in names}
+        stray = sorted(k for k in ros.params if not any(k in sp for sp in specs.values()))
+        if stray:
+            raise ParamError(f"-p: no node of {names} has parameter(s) {stray}")
         nodes: list[Node] = []
         for name in names:
             cls = known[name]
-            nodes.append(cls(resolve_params(cls, ros, node_fqn(name, ros.namespace))))
+            own = replace(ros, params={k: v for k, v in ros.params.items() if k in specs[name]})
+            nodes.append(cls(resolve_params(cls, own, node_fqn(name, ros.namespace))))
     except (ParamError, ValueError, FileNotFoundError) as exc:
         print(f"hydro_container: {exc}", file=sys.stderr)
         return 2

@@ -91,12 +91,19 @@ class _Pub:
 
     def publish(self, msg: Any) -> None:
         """Queue ``msg`` for the process's own subscribers and for DDS: both go out once the
-        publishing tick or callback has returned, the process's own first."""
+        publishing tick or callback has returned, the process's own first. Off the loop's
+        thread (the CAN driver's receive thread) a message nobody in the process reads is
+        written to DDS at once; one with local subscribers wakes the loop, which hands it
+        to them first and writes it after."""
         t = self._transport
+        on_loop = threading.get_ident() == t._loop_thread
+        if not (on_loop or self._local):
+            self.write(msg)
+            return
         if self._local:
             t._pending.append((self._local, msg))
         t._outbox.append((self, msg))
-        if threading.get_ident() != t._loop_thread:
+        if not on_loop:
             t._wake()
 
     def write(self, msg: Any) -> None:
