@@ -184,7 +184,7 @@ def _launch_and_interrupt(out: Path, after: str | None) -> subprocess.CompletedP
     return subprocess.CompletedProcess(proc.args, proc.returncode, "".join(seen) + rest)
 
 
-@pytest.mark.parametrize("after", ["all 4 nodes running", None])
+@pytest.mark.parametrize("after", ["all 2 processes running (4 nodes)", None])
 def test_ctrl_c_says_interrupted_and_exits_130(after, tmp_path):
     res = _launch_and_interrupt(tmp_path / "run", after)
     text = " ".join(res.stdout.split())

@@ -158,7 +158,17 @@ def test_replay_reaches_a_plain_subscriber_in_order_at_rate(tmp_path):
 def test_launch_kill_one_node_stops_all_and_names_it(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        [str(BIN / "hydro"), "launch", "sim", "--duration", "60", "--out", str(out), "--json"],
+        [
+            str(BIN / "hydro"),
+            "launch",
+            "sim",
+            "--no-container",
+            "--duration",
+            "60",
+            "--out",
+            str(out),
+            "--json",
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -362,7 +362,7 @@ def _type_hashes(info: str) -> list[str]:
 def test_mixed_graph_plant_on_dds_controllers_on_rclpy(env, tmp_path):
     proc = _launch_hydro(env, tmp_path / "mixed", "mixed", 12.0)
     try:
-        proc.wait_for("all 4 nodes running", 120)
+        proc.wait_for(r"processes running \(4 nodes\)", 120)
         time.sleep(2.0)
         info = _ros2(env, "topic", "info", "-v", "/rig/pressure/cap")
     finally:
@@ -388,7 +388,7 @@ def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
 
     proc = _launch_hydro(env, tmp_path / "dds", "dds", 40.0)
     try:
-        proc.wait_for("all 4 nodes running", 120)
+        proc.wait_for(r"processes running \(4 nodes\)", 120)
         nodes = _ros2(env, "node", "list")
         assert set(nodes.stdout.split()) >= {"/plant_sim", "/force_servo", "/balancer", "/recorder"}
         _clean(nodes.stderr)

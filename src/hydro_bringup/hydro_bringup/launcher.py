@@ -173,6 +173,7 @@ def launch(
     code, message = 0, "finished"
     t_start = time.monotonic()
     clock = clock or nodes[-1][0]
+    n_nodes = sum(max(1, len(exe.split()) - 1) for _, exe, _ in nodes)  # a container: its nodes
     await_line = dict(await_line or {})
     try:
         for name, exe, wait in nodes:
@@ -236,7 +237,7 @@ def launch(
             )
             stop["failed"] = True
         elif not stop["flag"]:
-            say(f"all {len(procs)} nodes running")
+            say(f"all {len(procs)} processes running ({n_nodes} nodes)")
         for p in procs:
             p.cpu_at_start = _cpu(p)
             p.rss_start_mb = _rss_mb(p)
