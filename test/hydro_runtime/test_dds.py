@@ -191,8 +191,12 @@ def test_launch_kill_one_node_stops_all_and_names_it(tmp_path):
         t_kill = time.monotonic()
         stdout, stderr = proc.communicate(timeout=30)
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        if proc.poll() is None:  # SIGTERM: the launcher stops its nodes (a kill orphans them)
+            proc.terminate()
+            try:
+                proc.communicate(timeout=60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
     assert proc.returncode != 0
     assert "force_servo" in stderr and "-9" in stderr
     summary = json.loads(stdout)
@@ -253,7 +257,7 @@ def test_launch_sigterm_stops_all_and_finalises_the_bag(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    log = out / "logs" / "plant_sim.log"
+    log = out / "logs" / "control.log"  # the container (plant, servo, balancer) is the clock
     end = time.time() + 60
     while time.time() < end and not (log.is_file() and b"ready" in log.read_bytes()):
         time.sleep(0.1)
