@@ -387,9 +387,14 @@ def bench_headroom(out: Path, code: Sequence[Path] = (), repeats: int = 3) -> di
 
     variants = [Variant(f"code@{c.resolve().name}", (), c.resolve()) for c in code]
     variants += [Variant("processes", ("--no-container",)), Variant("container", ("--container",))]
+    from .headroom import markdown
+
     d = out / "headroom"
     shutil.rmtree(d, ignore_errors=True)
-    return headroom(d, variants, repeats=repeats, say=lambda t: print(t, flush=True))
+    res = headroom(d, variants, repeats=repeats, say=lambda t: print(t, flush=True))
+    (out / "headroom.md").write_text(markdown(res))
+    print(markdown(res))
+    return res
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -459,6 +464,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     table.add_column("figure")
     table.add_column("value", justify="right")
     for name, vals in results.items():
+        if name == "headroom":  # its own table (OUT/headroom.md), printed above
+            continue
         if isinstance(vals, dict):
             for k, v in vals.items():
                 table.add_row(f"{name}.{k}", f"{v:.4g}" if isinstance(v, float) else str(v))

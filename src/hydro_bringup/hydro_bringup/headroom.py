@@ -5,8 +5,10 @@ For every repeat, each variant (a layout of this code, or another checkout of th
 ``--headroom-code``) runs once quiet and once loaded, so that all of them see the same phase of
 the machine. The hog is one busy loop at normal priority (one core's worth of work), started
 before the run and stopped after it, bounded in time. A run whose steal time exceeds
-``steal_limit`` of the machine's CPU time is rerun (up to ``max_reruns`` times) and kept apart,
-not judged: the verdicts are about the code, not the hypervisor's hour.
+``steal_limit`` of the machine's CPU time is rerun (up to ``max_reruns`` times) and kept
+apart, never judged (a case can so end with fewer judged runs than asked): the verdicts are
+about the code, not the hypervisor's hour. The quiet targets (:data:`QUIET`) are the SIL
+graph's; the emulated rig is judged by :data:`LOADED` in both.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from typing import Any
 
 from .bench_runs import launch_runs
 
-__all__ = ["LOADED", "QUIET", "Variant", "cpu_hog", "headroom", "verdict"]
+__all__ = ["LOADED", "QUIET", "Variant", "cpu_hog", "headroom", "markdown", "verdict"]
 
 #: the issue's targets: a quiet machine (steal under 1 %) and one with a CPU hog beside it
 QUIET = {"latency_p99_us": 500.0, "late_fraction": 0.001, "cpu_cores": 0.6}
@@ -120,19 +122,23 @@ def headroom(
                         else:
                             run = launch_runs(out, args, name, 1, duration_s, v.env())["runs"][0]
                         run["cpu_cores"] = _cpu_cores(run)
-                        run["missed"] = verdict(run, loaded)
+                        # the quiet targets are the SIL graph's; the emulated rig (whose
+                        # emulator alone takes 0.4 core) is judged by the loaded ones
+                        run["missed"] = verdict(run, loaded or target[0] != "sim")
                         steal = run.get("steal_fraction")
                         say(f"{key} #{i}: late {run.get('late_fraction')}, p99 "
                             f"{_r(run.get('latency_p99_us'))} us, cpu {_r(run['cpu_cores'])}, "
                             f"settle {run.get('settle_time_s')}, steal {_r(steal)}")  # fmt: skip
-                        if steal is not None and steal > steal_limit and attempt < max_reruns:
-                            case["steal_phase_runs"].append(run)
+                        if steal is not None and steal > steal_limit:
+                            case["steal_phase_runs"].append(run)  # rerun, never judged
                             continue
                         case["runs"].append(run)
                         break
     for case in res["cases"].values():
         runs = case["runs"]
         case["met"] = f"{sum(not r['missed'] for r in runs)} of {len(runs)}"
+        if len(runs) < repeats:
+            case["met"] += f" judged ({repeats - len(runs)} lost to steal)"
         for k in (
             "late_fraction",
             "latency_p99_us",
@@ -147,3 +153,34 @@ def headroom(
 
 def _r(x: Any) -> Any:
     return round(x, 4) if isinstance(x, float) else x
+
+
+def markdown(res: dict[str, Any]) -> str:
+    """The cases as a markdown table: every judged run's figures, and the verdict."""
+
+    def fmt(x: Any, nd: int = 0) -> str:
+        if x is None:
+            return "-"
+        return f"{x:.{nd}f}" if isinstance(x, float) else str(x)
+
+    lines = [
+        "| graph | layout | load | met | late [%] per run | p99 [us] per run | CPU [cores] "
+        "per run | settle [s] per run | steal [%] per run | steal-phase reruns |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key, case in res["cases"].items():
+        runs = case["runs"]
+
+        def col(k: str, scale: float = 1.0, nd: int = 0, runs: list[Any] = runs) -> str:
+            return " / ".join(
+                fmt(r.get(k) * scale if isinstance(r.get(k), int | float) else None, nd)
+                for r in runs
+            )
+
+        graph, layout, load = (part.strip() for part in key.split("|"))
+        lines.append(
+            f"| {graph} | {layout} | {load} | {case['met']} | {col('late_fraction', 100, 2)} | "
+            f"{col('latency_p99_us')} | {col('cpu_cores', 1, 2)} | {col('settle_time_s', 1, 2)} "
+            f"| {col('steal_fraction', 100, 2)} | {len(case['steal_phase_runs'])} |"
+        )
+    return "\n".join(lines) + "\n"
