@@ -415,7 +415,7 @@ class DdsTransport:
         self._loop_thread = threading.get_ident()
         members = self.members
         # what exists now (modules, types, parameters) lives as long as the process: out of
-        # the collector's sight, a full collection no longer walks it (pauses of 3-7 ms)
+        # the collector's sight, a full collection no longer walks it (docs/realtime.md)
         gc.collect()
         gc.freeze()
         start = time.monotonic_ns()
