@@ -133,42 +133,27 @@ def test_container_delivers_in_process_once_and_still_on_dds():
     assert len(seen[B.name]) == n
 
 
-def test_container_rejects_unknown_nodes_by_name():
+def _refused(*args: str) -> str:
+    """``hydro_container ARGS``: must exit 2 without a traceback; its stderr."""
     res = subprocess.run(
-        [str(BIN / "hydro_container"), "plant_sim", "force_sevro"],
-        env=ENV,
-        capture_output=True,
-        text=True,
-        timeout=60,
+        [str(BIN / "hydro_container"), *args], env=ENV, capture_output=True, text=True, timeout=60
     )
     assert res.returncode == 2
-    assert "unknown node(s) ['force_sevro']" in res.stderr
     assert "Traceback" not in res.stderr
+    return res.stderr
+
+
+def test_container_rejects_unknown_nodes_by_name():
+    assert "unknown node(s) ['force_sevro']" in _refused("plant_sim", "force_sevro")
 
 
 def test_container_param_goes_to_the_nodes_that_have_it():
-    res = subprocess.run(
-        [
-            str(BIN / "hydro_container"),
-            "plant_sim",
-            "force_servo",
-            "--ros-args",
-            "-p",
-            "seed:=3",
-            "-p",
-            "kp_1_s:=20.0",
-            "-p",
-            "sead:=3",
-        ],
-        env=ENV,
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    err = _refused(
+        "plant_sim", "force_servo", "--ros-args", "-p", "seed:=3", "-p", "kp_1_s:=20.0",
+        "-p", "sead:=3",
+    )  # fmt: skip
     # seed (plant) and kp_1_s (servo) were accepted: only the misspelt key is named
-    assert res.returncode == 2
-    assert "has parameter(s) ['sead']" in res.stderr
-    assert "Traceback" not in res.stderr
+    assert "has parameter(s) ['sead']" in err
 
 
 def test_launch_sim_container_balances_and_records_every_sample(tmp_path):
