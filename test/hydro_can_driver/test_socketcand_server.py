@@ -238,3 +238,19 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
         assert "Traceback" not in log.read_text(), log.name
     driver_log = (out / "logs" / "control.log").read_text()  # the container's
     assert "valve disabled" in driver_log or ("setpoint watchdog holds it safe" in driver_log)
+
+
+def test_opening_socketcand_without_a_server_fails_at_once():
+    """python-can's socketcand client retries a refused connection for 10 s; the driver's
+    reopen (every reconnect_period_s, in the node's loop) must not stall that long."""
+    from hydro_bringup.launcher import free_port
+    from hydro_can_driver.bus import open_bus
+
+    port = free_port()  # nothing listens there
+    t0 = time.monotonic()
+    with pytest.raises(can.CanError, match=f"no socketcand server at 127.0.0.1:{port}"):
+        open_bus(
+            {"can_interface": "socketcand", "can_channel": "vcan0", "can_host": "127.0.0.1",
+             "can_port": port, "can_bitrate": 1_000_000}
+        )  # fmt: skip
+    assert time.monotonic() - t0 < 1.0
