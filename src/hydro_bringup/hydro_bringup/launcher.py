@@ -1,4 +1,5 @@
-"""``hydro launch``: every node in its own process over DDS, a recorder, one supervisor.
+"""``hydro launch``: the node processes over DDS (one per node, or a container), a recorder,
+one supervisor.
 
 The supervisor writes one params file for the run (the rig's plus the run's overrides),
 starts the recorder and controllers first and the plant (or CAN driver) last, once every

@@ -1,4 +1,5 @@
-"""``hydro launch sim|rig``: every node its own process, the run's verdict and figures."""
+"""``hydro launch sim|rig``: the graph's processes (a container or one per node), the run's
+verdict and figures."""
 
 from __future__ import annotations
 

@@ -1,8 +1,9 @@
 """Real-time faults (``hydro faults --realtime``): the servo's process killed or frozen while
 the DDS graph balances, judged from the bag alone.
 
-Each run starts ``hydro launch sim`` (every node its own process), waits until the graph has
-balanced for a while, then either SIGKILLs the servo or freezes it for ``freeze_ms``
+Each run starts the ``hydro launch sim`` graph with every node its own process (as
+``--no-container``: the servo is killed or frozen alone), waits until the graph has balanced
+for a while, then either SIGKILLs the servo or freezes it for ``freeze_ms``
 (SIGSTOP, SIGCONT). From the bag: the last command the plant got before it went safe (the
 plant's diagnostics say when, stamped with its tick time), the time from that command's
 measurement to the safe state, and after a freeze, when the plant was back on fresh commands.
