@@ -5,9 +5,8 @@ messages to each other handed over in the process (no CDR, no DDS on the control
 while every topic is still published on DDS for the recorder, the viewer and ros2cli.
 Each node keeps its ``NAME`` and its params-file section; ``-r __node:=NAME`` names the
 process (its log lines, its stats file), ``-p KEY:=VALUE`` applies to every node that has
-the parameter. The
-container always runs on hydro's DDS transport (rclpy has no in-process delivery);
-``ros2 node list`` still shows each node. List the valve side (the clock) first.
+the parameter. The container always runs on hydro's DDS transport (rclpy has no in-process
+delivery); ``ros2 node list`` still shows each node. List the valve side (the clock) first.
 
     hydro_container plant_sim force_servo balancer --ros-args --params-file config/rig.yaml
 """

@@ -213,7 +213,7 @@ class DdsTransport:
             raise ValueError("a transport needs at least one node")
         if node_name is not None and len(nodes) > 1:
             raise ValueError("node_name renames a single node; a container keeps the NAMEs")
-        names = [node_name or nodes[0].NAME] if node_name else [n.NAME for n in nodes]
+        names = [node_name] if node_name else [n.NAME for n in nodes]
         if len(set(names)) != len(names):
             raise ValueError(f"node names in one process must differ: {names}")
         apply_default_config()
@@ -313,7 +313,8 @@ class DdsTransport:
     ) -> DataReader:
         qos = dds_qos(topic.qos.for_reader(depth, best_effort), topic.msgtype)
         r = DataReader(self.dp, self._topic(topic), Qos(*qos, _IGNORE_LOCAL))
-        self._decoders[topic.msgtype] = decoder_for(topic.msgtype)
+        if not raw:  # a raw reader forwards the bytes: no decoder to generate
+            self._decoders[topic.msgtype] = decoder_for(topic.msgtype)
         if wake:
             self._conditions.append(ReadCondition(r, _MASK))
             self.waitset.attach(self._conditions[-1])
@@ -399,8 +400,7 @@ class DdsTransport:
                 else:
                     callback(decoders[topic.msgtype](data))
                 self._flush()
-        if self._pending or self._outbox:
-            self._flush()
+        self._flush()  # what another thread published meanwhile
         return n
 
     def stop(self, *_: Any) -> None:
