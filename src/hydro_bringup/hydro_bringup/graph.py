@@ -9,6 +9,8 @@ recorder listen, and the bag holds every sample.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 __all__ = [
     "CONTAINER",
     "CONTAINER_WAIT",
@@ -19,6 +21,7 @@ __all__ = [
     "VALVE_SIDE_WAIT",
     "VIEWER",
     "contained",
+    "held_nodes",
     "waits",
 ]
 
@@ -61,8 +64,14 @@ CONTAINER_WAIT = (
 _CONTAINED = ("force_servo", "balancer")
 
 
-def contained(graph: tuple[tuple[str, str, str], ...] | list[tuple[str, str, str]]
-              ) -> list[tuple[str, str, str]]:  # fmt: skip
+def held_nodes(entry: tuple[str, str, str]) -> list[str]:
+    """The nodes a graph entry's process runs: a container's arguments, else the entry's
+    own name."""
+    name, exe, _ = entry
+    return exe.split()[1:] or [name]
+
+
+def contained(graph: Sequence[tuple[str, str, str]]) -> list[tuple[str, str, str]]:
     """``graph`` (its valve side last) with the valve side, servo and balancer in one
     :data:`CONTAINER` process, the valve side first (it is the clock); the recorder, viewer
     and emulated rig stay processes of their own. The executable field carries the

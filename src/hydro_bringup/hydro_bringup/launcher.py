@@ -25,7 +25,7 @@ from typing import Any
 import psutil
 import yaml
 
-from .graph import EMULATOR, RIG_GRAPH, SIM_GRAPH
+from .graph import EMULATOR, RIG_GRAPH, SIM_GRAPH, held_nodes
 from .setups import load_setup
 
 __all__ = [
@@ -174,7 +174,7 @@ def launch(
     code, message = 0, "finished"
     t_start = time.monotonic()
     clock = clock or nodes[-1][0]
-    n_nodes = sum(max(1, len(exe.split()) - 1) for _, exe, _ in nodes)  # a container: its nodes
+    n_nodes = sum(len(held_nodes(entry)) for entry in nodes)
     await_line = dict(await_line or {})
     try:
         for name, exe, wait in nodes:

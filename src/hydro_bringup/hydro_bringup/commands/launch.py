@@ -72,10 +72,12 @@ def _processes(
 
 def _names(graph: Sequence[tuple[str, str, str]]) -> list[str]:
     """Each process of ``graph`` and, after a container, the nodes it holds."""
+    from ..graph import held_nodes
+
     out = []
-    for name, exe, _ in graph:
-        out.append(name)
-        out += exe.split()[1:]
+    for entry in graph:
+        held = held_nodes(entry)
+        out += [entry[0]] if held == [entry[0]] else [entry[0], *held]
     return out
 
 
@@ -152,11 +154,9 @@ def _report_launch(
     if args.json:
         print(json.dumps(summary))
     else:
-        how = (
-            "valve side, servo, balancer in one process"
-            if args.container
-            else ("one process per node")
-        )
+        how = "valve side, servo, balancer in one process"
+        if not args.container:
+            how = "one process per node"
         print_summary(summary, f"hydro launch {args.target} (DDS, {how})")
         table = Table(title="timing")
         for col in ("node", "period jitter p99 \\[us]", "cpu \\[%]"):
