@@ -99,6 +99,12 @@ def _truth(text: str) -> bool:
     raise ValueError(f"expected true or false, got {text!r}")
 
 
+def _params_files(context: LaunchContext) -> list[Any]:
+    """``params_file``, then ``overlay`` if given."""
+    overlay = value(context, "overlay")
+    return [value(context, "params_file"), *([overlay] if overlay else [])]
+
+
 def node_action(
     context: LaunchContext,
     name: str,
@@ -109,9 +115,7 @@ def node_action(
 ) -> Node:
     """One hydro node on rclpy (``transport``: or hydro's DDS transport, which ros2cli
     sees as well): the params file(s), then ``params`` (which win)."""
-    files: list[Any] = [value(context, "params_file")]
-    if value(context, "overlay"):
-        files.append(value(context, "overlay"))
+    files = _params_files(context)
     env = {"HYDRO_TRANSPORT": transport, "HYDRO_WAIT": waits(wait, record)}
     if name == "recorder":
         env["HYDRO_NICE"] = "10"  # the recorder may lag (deep queues); the control loop may not
@@ -144,7 +148,7 @@ def controller_nodes(context: LaunchContext) -> tuple[list[Node], dict[str, Any]
     nodes = [
         node_action(context, name, wait, per_node[name], record)
         for name, _, wait in CONTROLLERS
-        if (record or name != "recorder") and not (contain and name != "recorder")
+        if (record if name == "recorder" else not contain)
     ]
     if _truth(value(context, "view")):  # first: it waits for no one, nobody waits for it
         view = {"port": int(value(context, "view_port"))}
@@ -171,15 +175,12 @@ def valve_side(context: LaunchContext, name: str, params: dict[str, Any], record
         "w", prefix="hydro_container_", suffix=".yaml", delete=False
     ) as fh:
         yaml.safe_dump({k: {"ros__parameters": v} for k, v in members.items() if v}, fh)
-    files: list[Any] = [value(context, "params_file")]
-    if value(context, "overlay"):
-        files.append(value(context, "overlay"))
     return Node(
         package="hydro_runtime",
         executable="hydro_container",
         name=CONTAINER,
         arguments=list(members),
-        parameters=[*files, Path(fh.name)],
+        parameters=[*_params_files(context), Path(fh.name)],
         additional_env={"HYDRO_TRANSPORT": "dds", "HYDRO_WAIT": waits(CONTAINER_WAIT, record)},
         output="screen",
     )
