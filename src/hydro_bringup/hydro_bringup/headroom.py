@@ -18,7 +18,7 @@ import statistics
 import subprocess
 import sys
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -114,12 +114,7 @@ def headroom(
                     for attempt in range(max_reruns + 1):
                         name = f"headroom_{'_'.join(target)}_{v.label}_{int(loaded)}_{i}_{attempt}"
                         args = [*target, *v.args]
-                        if loaded:
-                            with cpu_hog(duration_s + 300):
-                                run = launch_runs(out, args, name, 1, duration_s, v.env())["runs"][
-                                    0
-                                ]
-                        else:
+                        with cpu_hog(duration_s + 300) if loaded else nullcontext():
                             run = launch_runs(out, args, name, 1, duration_s, v.env())["runs"][0]
                         run["cpu_cores"] = _cpu_cores(run)
                         # the quiet targets are the SIL graph's; the emulated rig (whose
