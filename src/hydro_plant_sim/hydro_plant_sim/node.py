@@ -1,7 +1,10 @@
 """The SIL plant node: publishes what the rig's sensors would, applies valve commands.
 
 Each tick it first integrates the interval just ended with the spool position the
-:class:`~hydro_runtime.safety.ValveGuard` allows, then publishes sample ``k``. This is the
+:class:`~hydro_runtime.safety.ValveGuard` allows, then publishes sample ``k``. The
+integration is done ahead, as soon as a command for the interval is taken, and adopted by
+the tick when the guard then allows that same command (else redone): the tick itself only
+publishes, and the sample leaves at its stamp, as a real sensor's would. This is the
 node the CAN driver replaces on the rig: same topics in and out.
 """
 
@@ -20,7 +23,7 @@ from hydro_runtime.sensor_topics import SensorPublisher
 from hydro_runtime.stats import Histogram
 
 from .params import PLANT_SPECS, PlantParams
-from .plant import HydraulicPlant, Measurement
+from .plant import Ahead, HydraulicPlant, Measurement
 
 __all__ = ["PlantNode", "main"]
 
@@ -53,6 +56,7 @@ class PlantNode(Node):
         self.late_ticks = 0
         self.ticks = 0
         self._cmd_this_tick = False
+        self._ahead: Ahead | None = None  # the coming tick, integrated when its command came
         self._latency = Histogram()  # sample stamp -> command arrival, system clock [ns]
 
     def setup(self, ctx: Context) -> None:
@@ -69,9 +73,11 @@ class PlantNode(Node):
             self.guard.stop(msg.header.frame_id or "no position")
             return
         mono, now = self.ctx.monotonic_ns(), self.ctx.now_ns()
-        self.guard.command(float(msg.position[0]), stamp, mono, now)
+        taken = self.guard.command(float(msg.position[0]), stamp, mono, now)
         self._latency.add(now - stamp)
         self._cmd_this_tick = True
+        if taken and self._started:
+            self._ahead = self.plant.step_ahead(self.guard.held_m)
 
     def _on_estop(self, msg: Any) -> None:
         self.guard.estop(bool(msg.data))
@@ -88,7 +94,8 @@ class PlantNode(Node):
         if self._started:
             if not self._cmd_this_tick:
                 self.late_ticks += 1
-            self.plant.step(self.guard.output(now, self.ctx.now_ns()))
+            self.plant.step(self.guard.output(now, self.ctx.now_ns()), self._ahead)
+        self._ahead = None
         self._started = True
         self._cmd_this_tick = False
         self.ticks += 1

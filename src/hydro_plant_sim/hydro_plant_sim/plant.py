@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -13,7 +14,7 @@ from hydro_model.cylinder import edge_gains
 from . import dynamics as dyn
 from .params import PlantParams
 
-__all__ = ["HydraulicPlant", "Measurement", "TrueState"]
+__all__ = ["Ahead", "HydraulicPlant", "Measurement", "TrueState"]
 
 
 @dataclass(frozen=True)
@@ -27,6 +28,14 @@ class Measurement:
     joint_rad: float
     pendulum_rad: float
     spool_m: float
+
+
+class Ahead(NamedTuple):
+    """A tick integrated ahead (:meth:`HydraulicPlant.step_ahead`)."""
+
+    u_cmd_m: float
+    from_tick: int
+    x: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -189,11 +198,24 @@ class HydraulicPlant:
         self.t_s = 0.0
         self.ticks = 0
 
-    def step(self, u_cmd_m: float) -> None:
-        """Advance one tick with spool command ``u_cmd_m`` held constant."""
+    def step_ahead(self, u_cmd_m: float) -> Ahead:
+        """The state one tick on with ``u_cmd_m`` held, without advancing: integrated as
+        soon as the command is known, adopted by :meth:`step` if it gets the same command."""
         if not math.isfinite(u_cmd_m):
             raise ValueError(f"spool command must be finite, got {u_cmd_m!r}")
-        dyn.rk4_tick(self.x, u_cmd_m, self.prm, self.locked, self.tick_s, self.params.substeps)
+        x = self.x.copy()
+        dyn.rk4_tick(x, u_cmd_m, self.prm, self.locked, self.tick_s, self.params.substeps)
+        return Ahead(u_cmd_m, self.ticks, x)
+
+    def step(self, u_cmd_m: float, ahead: Ahead | None = None) -> None:
+        """Advance one tick with spool command ``u_cmd_m`` held constant; ``ahead`` (from
+        :meth:`step_ahead` on this state): taken as the result when made with ``u_cmd_m``."""
+        if not math.isfinite(u_cmd_m):
+            raise ValueError(f"spool command must be finite, got {u_cmd_m!r}")
+        if ahead is not None and ahead.u_cmd_m == u_cmd_m and ahead.from_tick == self.ticks:
+            self.x = ahead.x
+        else:
+            dyn.rk4_tick(self.x, u_cmd_m, self.prm, self.locked, self.tick_s, self.params.substeps)
         self.ticks += 1
         self.t_s = self.ticks * self.tick_s
 

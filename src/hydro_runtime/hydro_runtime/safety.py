@@ -139,6 +139,12 @@ class ValveGuard:
         """The latched e-stop or fault (``""`` when none)."""
         return self._latched
 
+    @property
+    def held_m(self) -> float:
+        """The spool position [m] :meth:`output` gives while nothing changes and the
+        command stays fresh (no side effects: for work done ahead of the cycle)."""
+        return self.safe_m if self._latched or self._u is None else self._u
+
     def output(self, mono_ns: int, stamp_now_ns: int) -> float:
         """The spool position to apply now [m]."""
         if self._latched:
