@@ -87,6 +87,8 @@ plant_sim:
     initial_rod_pressure_pa: 3.7e+6      # [paper] p-(0)
     rt_priority: 30                     # [assumed] SCHED_FIFO on real-time transports: the
                                         #   sensor-to-valve chain (plant, servo) first
+    cpu_wakeup_latency_us: 0            # [assumed] idle CPUs poll, not halt, while the node
+                                        #   runs: its tick wakes on time (docs/realtime.md)
 
 force_servo:
   ros__parameters:
@@ -101,6 +103,7 @@ force_servo:
     input_timeout_s: 0.005         # [assumed] 5 ms without a complete sample set -> stop
     enable_after_s: 0.0            # experiments set 0.1 s (the paper: control from t = 0.1 s)
     rt_priority: 30                # [assumed] in the sensor-to-valve chain (see plant_sim)
+    cpu_wakeup_latency_us: 0       # [assumed] as plant_sim
 
 balancer:
   ros__parameters:
@@ -122,6 +125,7 @@ balancer:
                                    #   priority) beside three SCHED_FIFO 30 processes on two
                                    #   cores it starves and F^d goes stale (emulated rig under
                                    #   rclpy: 1013 of 10 000 samples, not balanced)
+    cpu_wakeup_latency_us: 0       # [assumed] as plant_sim
 
 force_step:
   ros__parameters:
@@ -177,6 +181,7 @@ can_driver:
     arm_pressure_window_pa: [1.0e+5, 7.5e+6]  # [assumed] arming needs both port pressures in
                                    #   here: pressure on the lines, no sensor at full scale
     rt_priority: 30                # [assumed] in the sensor-to-valve chain
+    cpu_wakeup_latency_us: 0       # [assumed] as plant_sim
 
 rig_emulator:
   ros__parameters:
@@ -184,3 +189,4 @@ rig_emulator:
     can_channel: vcan0
     jitter_us: 0.0                 # [assumed] real-time runs set 50 us of send jitter
     rt_priority: 30                # [assumed] it stands in for the rig's hardware
+    cpu_wakeup_latency_us: 0       # [assumed] as plant_sim

@@ -18,4 +18,14 @@ COMMON_SPECS: tuple[ParamSpec, ...] = (
         99,
         default=0,
     ),
+    ParamSpec(
+        "cpu_wakeup_latency_us",
+        "int",
+        "us",
+        "on real-time transports, keep idle CPUs in states they leave within this time "
+        "(Linux PM QoS, /dev/cpu_dma_latency; 0: poll instead of halting; -1: no request)",
+        -1,
+        1_000_000,
+        default=-1,
+    ),
 )

@@ -26,7 +26,7 @@ from .entry import RosArgs, parse_wait_spec, resolve_params, write_stats
 from .loop_stats import LoopStats
 from .node import Node
 from .params_file import node_fqn
-from .process_policy import apply_process_policy
+from .process_policy import apply_process_policy, process_settings
 from .topics import Topic
 
 __all__ = ["RclpyContext", "run_rclpy"]
@@ -154,7 +154,7 @@ def run_rclpy(cls: type[Node], ros_args: RosArgs, argv: Sequence[str]) -> int:
         print(f"{name}: {exc}", file=sys.stderr)
         return 2
     # before the middleware starts, so that its threads inherit the policy
-    apply_process_policy(name, int(params.get("rt_priority", 0)))
+    apply_process_policy(name, *process_settings([params]))
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor

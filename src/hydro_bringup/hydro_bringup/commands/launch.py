@@ -104,8 +104,10 @@ def _transports(choice: str) -> str | dict[str, str]:
 
 
 def _no_rt(args: argparse.Namespace, graph: Sequence[tuple[str, str, str]]) -> dict[str, Any]:
-    """``--no-rt``: every node of the graph at rt_priority 0."""
-    return {name: {"rt_priority": 0} for name, *_ in graph} if args.no_rt else {}
+    """``--no-rt``: every node of the graph at rt_priority 0, without a CPU wake-up latency
+    request."""
+    off = {"rt_priority": 0, "cpu_wakeup_latency_us": -1}
+    return {name: dict(off) for name, *_ in graph} if args.no_rt else {}
 
 
 def _report_launch(
@@ -370,7 +372,8 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--no-rt",
         action="store_true",
-        help="normal scheduling for every node (default: each node's rt_priority parameter)",
+        help="normal scheduling for every node, no CPU wake-up latency request (default: each "
+        "node's rt_priority and cpu_wakeup_latency_us parameters)",
     )
     p.add_argument(
         "--transport",

@@ -45,7 +45,7 @@ from cyclonedds.util import duration
 from ..cdr import decoder_for, encoder_for
 from ..loop_stats import LoopStats
 from ..node import Node
-from ..process_policy import apply_process_policy
+from ..process_policy import apply_process_policy, process_settings
 from ..topics import Qos as RosQos
 from ..topics import Topic
 from .config import apply_default_config
@@ -218,9 +218,7 @@ class DdsTransport:
             raise ValueError(f"node names in one process must differ: {names}")
         apply_default_config()
         # before the participant exists, so that Cyclone's receive threads inherit it
-        apply_process_policy(
-            process_name or names[0], max(int(n.params.get("rt_priority", 0)) for n in nodes)
-        )
+        apply_process_policy(process_name or names[0], *process_settings(n.params for n in nodes))
         self.remaps = dict(remaps or {})
         self.dp = DomainParticipant(domain_id)
         self.waitset = WaitSet(self.dp)
