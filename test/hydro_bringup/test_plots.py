@@ -121,3 +121,18 @@ def test_no_code_names_in_the_phase_figure():
     for ax in fig.axes:
         text += [ax.get_xlabel(), ax.get_ylabel(), ax.get_title()]
     assert not [t for t in text if "_" in t], text
+
+
+def test_a_run_with_no_force_reference_still_draws():
+    """No F^d ever arrived and every force is NaN (a run that never got going): the figure is
+    drawn with its default force axis instead of failing."""
+    import dataclasses
+
+    import matplotlib.pyplot as plt
+
+    s = _series()
+    s = dataclasses.replace(s, force_n=np.full(N, np.nan), ref_t_s=np.empty(0), ref_n=np.empty(0))
+    fig = time_figure(s, "Pendulum", {})
+    fig.canvas.draw()
+    assert any(ax.get_ylabel() == "force [N]" for ax in fig.axes)
+    plt.close(fig)

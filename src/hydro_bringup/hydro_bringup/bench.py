@@ -382,7 +382,7 @@ def bench_commissioning(out: Path) -> dict[str, Any]:
 def bench_headroom(out: Path, code: Sequence[Path] = (), repeats: int = 3) -> dict[str, Any]:
     """Real-time headroom (:mod:`.headroom`): ``hydro launch sim`` and ``rig --emulate``,
     one process per node and in the container, quiet and beside a CPU hog; ``code``: other
-    checkouts run one process per node beside them."""
+    checkouts run beside them in their default layout."""
     from .headroom import Variant, headroom
 
     variants = [Variant(f"code@{c.resolve().name}", (), c.resolve()) for c in code]
@@ -423,7 +423,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="append",
         default=[],
         help="headroom: also run the graph from this checkout of the code (its src/ packages), "
-        "one process per node: before/after figures of a change on the same machine phase",
+        "in that code's default layout: before/after figures of a change on the same machine "
+        "phase",
     )
     parser.add_argument("--headroom-repeats", type=int, default=3, help="headroom: judged runs")
     parser.add_argument(

@@ -133,7 +133,8 @@ def _wrap_deg(rad: np.ndarray) -> np.ndarray:
 def _robust_limits(*arrays: np.ndarray, pad: float = 0.15) -> tuple[float, float] | None:
     """y-limits from the 1st-99th percentiles of the data (a saturated outlier does not
     flatten the range that matters)."""
-    data = np.concatenate([a[np.isfinite(a)] for a in arrays if a.size])
+    parts = [a[np.isfinite(a)] for a in arrays if a.size]
+    data = np.concatenate(parts) if parts else np.empty(0)
     if data.size == 0:
         return None
     lo, hi = np.percentile(data, [1, 99])
