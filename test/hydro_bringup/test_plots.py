@@ -123,15 +123,26 @@ def test_no_code_names_in_the_phase_figure():
     assert not [t for t in text if "_" in t], text
 
 
-def test_a_run_with_no_force_reference_still_draws():
-    """No F^d ever arrived and every force is NaN (a run that never got going): the figure is
-    drawn with its default force axis instead of failing."""
+def test_a_run_that_ended_before_control_started_still_draws():
+    """No sample after the control start and no F^d (a run that never got going): the
+    figure is drawn with its default force axis instead of failing."""
     import dataclasses
 
     import matplotlib.pyplot as plt
 
     s = _series()
-    s = dataclasses.replace(s, force_n=np.full(N, np.nan), ref_t_s=np.empty(0), ref_n=np.empty(0))
+    n = 50  # 50 ms: the control starts at 0.1 s
+    s = dataclasses.replace(
+        s,
+        **{f: getattr(s, f)[:n] for f in ("t_s", "cap_pa", "rod_pa", "force_n", "piston_m",
+                                           "joint_rad", "pendulum_rad", "spool_m")},
+        ref_t_s=np.empty(0),
+        ref_n=np.empty(0),
+        cmd_t_s=np.empty(0),
+        cmd_m=np.empty(0),
+        stop_t_s=np.empty(0),
+        stop_commands=0,
+    )  # fmt: skip
     fig = time_figure(s, "Pendulum", {})
     fig.canvas.draw()
     assert any(ax.get_ylabel() == "force [N]" for ax in fig.axes)
