@@ -5,25 +5,22 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
 
 from hydro_bringup.cli import main
+from hydro_bringup.experiments.dask_cluster import dask_command, local_dask_cluster
 from hydro_bringup.experiments.sweep import (
     METRICS,
     load_rows,
     load_spec,
     plan_runs,
+    rows_agree,
     run_one,
     run_sweep,
 )
-from hydro_bringup.launcher import free_port
 
 REPO = Path(__file__).resolve().parents[2]
 SPEC = """
@@ -134,61 +131,32 @@ def _metrics(rows):
 
 
 def test_dask_scheduler_and_two_workers_give_the_local_metrics(spec_file, tmp_path):
-    dask = shutil.which("dask", path=str(Path(sys.executable).parent))
-    if dask is None:
+    if dask_command() is None:
         pytest.skip("the dask command is not installed in this environment")
     spec = load_spec(spec_file)
-    port = free_port()
-    addr = f"tcp://127.0.0.1:{port}"
-    procs = [
-        subprocess.Popen(
-            [
-                dask,
-                "scheduler",
-                "--host",
-                "127.0.0.1",
-                "--port",
-                str(port),
-                "--dashboard-address",
-                ":0",
-                "--no-show",
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-    ]
-    try:
-        time.sleep(2.0)
-        for _ in range(2):
-            procs.append(
-                subprocess.Popen(
-                    [
-                        dask,
-                        "worker",
-                        addr,
-                        "--nthreads",
-                        "1",
-                        "--nworkers",
-                        "1",
-                        "--no-dashboard",
-                        "--host",
-                        "127.0.0.1",
-                    ],
-                    stdout=subprocess.DEVNULL,
-                    stderr=subprocess.DEVNULL,
-                )
-            )
-        from dask.distributed import Client
-
-        with Client(addr, timeout="30s") as c:
-            c.wait_for_workers(2, timeout=60)
+    with local_dask_cluster(workers=2) as addr:
         res = run_sweep(spec, tmp_path / "dask", scheduler=addr)
-        assert res["ran"] == 6 and res["failed"] == 0
-        local = run_sweep(spec, tmp_path / "local", workers=2)
-        assert local["ran"] == 6
-        assert _metrics(load_rows(tmp_path / "dask")) == _metrics(load_rows(tmp_path / "local"))
-    finally:
-        for p in procs[::-1]:
-            p.terminate()
-        for p in procs:
-            p.wait(timeout=30)
+    assert res["ran"] == 6 and res["failed"] == 0
+    local = run_sweep(spec, tmp_path / "local", workers=2)
+    assert local["ran"] == 6
+    assert _metrics(load_rows(tmp_path / "dask")) == _metrics(load_rows(tmp_path / "local"))
+    agree = rows_agree(load_rows(tmp_path / "dask"), load_rows(tmp_path / "local"))
+    assert agree == {"common": 6, "identical": 6, "differing": []}
+
+
+def test_rows_agree_names_the_runs_whose_metrics_differ():
+    base = {k: 1.0 for k in METRICS}
+    a = [
+        {"run_id": "r1", **base, "error": ""},
+        {"run_id": "r2", **base, "balanced": math.nan, "error": ""},
+        {"run_id": "r3", **base, "error": ""},
+    ]
+    b = [
+        {"run_id": "r1", **base, "error": ""},
+        {"run_id": "r2", **base, "balanced": math.nan, "error": ""},  # NaN equals NaN here
+        {"run_id": "r3", **base, "settle_time_s": 1.5, "error": ""},
+        {"run_id": "r4", **base, "error": ""},
+    ]
+    assert rows_agree(a, b) == {"common": 3, "identical": 2, "differing": ["r3"]}
+    b[0] = {**b[0], "error": "TimeoutError"}
+    assert rows_agree(a, b)["differing"] == ["r1", "r3"]

@@ -15,6 +15,8 @@
   and perturbed plant, lockstep and emulated CAN rig in real time (docs/commissioning.md)
 * headroom: ``hydro launch sim`` and ``rig --emulate``, one process per node and in the
   container, quiet and beside a CPU hog, 3 judged runs each (runs in a steal phase rerun)
+* sweep: the shipped robustness spec in full on two local processes, then through a Dask
+  scheduler and two workers on 127.0.0.1: wall time of each, identical metrics per run id
 * transports: ``hydro launch sim --transport dds|rclpy`` alternately, three runs each, in one
   bench run (needs ROS 2 at /opt/ros/jazzy; it is sourced for the runs)
 
@@ -78,6 +80,36 @@ def bench_lockstep(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dic
         "sweep_runs": sw["ran"],
         "duration_s": duration_s,
     }
+
+
+def bench_sweep(out: Path, workers: int = 2) -> dict[str, Any]:
+    """The shipped robustness spec in full, on ``workers`` local processes and again through a
+    Dask scheduler and ``workers`` Dask workers started on 127.0.0.1: wall time of each, and
+    whether both give the same metrics for the same run ids."""
+    from .experiments.dask_cluster import local_dask_cluster
+    from .experiments.sweep import load_rows, load_spec, rows_agree, run_sweep
+    from .setups import find_config
+
+    spec = load_spec(find_config("sweeps/robustness.yaml"))
+    res: dict[str, Any] = {"spec": spec.name}
+    dirs = {"local": out / "sweep_local", "dask": out / "sweep_dask"}
+    for d in dirs.values():
+        shutil.rmtree(d, ignore_errors=True)
+    say = lambda t: print(t, flush=True)  # noqa: E731
+    say(f"sweep {spec.name}: {workers} local processes")
+    local = run_sweep(spec, dirs["local"], workers=workers)
+    with local_dask_cluster(workers) as addr:
+        say(f"sweep {spec.name}: Dask scheduler {addr}, {workers} workers")
+        dask = run_sweep(spec, dirs["dask"], scheduler=addr)
+    for name, r in (("local", local), ("dask", dask)):
+        res[f"{name}_runs"] = r["ran"]
+        res[f"{name}_failed"] = r["failed"]
+        res[f"{name}_wall_s"] = r["wall_s"]
+    agree = rows_agree(load_rows(dirs["local"]), load_rows(dirs["dask"]))
+    res["run_ids_in_both"] = agree["common"]
+    res["identical_metrics"] = agree["identical"]
+    res["differing_run_ids"] = agree["differing"][:20]
+    return res
 
 
 def bench_can(out: Path, ticks: int = 10_000) -> dict[str, Any]:
@@ -414,6 +446,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "commissioning",
             "view",
             "headroom",
+            "sweep",
         ),
         default=None,
     )
@@ -455,6 +488,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "view": bench_view,
         "soak": lambda o: bench_soak(o, args.soak_s, args.soak_parallel, args.soak_graphs),
         "headroom": lambda o: bench_headroom(o, args.headroom_code, args.headroom_repeats),
+        "sweep": bench_sweep,
     }
     for name, fn in benches.items():
         if args.only and args.only != name:

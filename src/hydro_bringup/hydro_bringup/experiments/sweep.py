@@ -34,6 +34,7 @@ __all__ = [
     "load_rows",
     "load_spec",
     "plan_runs",
+    "rows_agree",
     "run_one",
     "run_sweep",
     "uniform_link",
@@ -339,6 +340,22 @@ def load_rows(out: str | Path) -> list[dict[str, Any]]:
         for row in pq.read_table(part).to_pylist():
             rows[row["run_id"]] = row
     return [rows[k] for k in sorted(rows)]
+
+
+def rows_agree(a: Sequence[dict[str, Any]], b: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Compare two sweeps' rows run id by run id: ``common`` ids, how many have
+    ``identical`` metrics (NaN equal to NaN) and error texts, the ``differing`` ids."""
+
+    def key(row: dict[str, Any]) -> tuple[Any, ...]:
+        vals = tuple(None if math.isnan(v := float(row[k])) else v for k in METRICS)
+        return (*vals, row["error"])
+
+    by_a = {r["run_id"]: key(r) for r in a}
+    by_b = {r["run_id"]: key(r) for r in b}
+    common = sorted(by_a.keys() & by_b.keys())
+    differing = [k for k in common if by_a[k] != by_b[k]]
+    return {"common": len(common), "identical": len(common) - len(differing),
+            "differing": differing}  # fmt: skip
 
 
 def _write_part(out: Path, rows: Sequence[dict[str, Any]]) -> None:
