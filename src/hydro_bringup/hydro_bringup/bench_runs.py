@@ -77,6 +77,8 @@ def launch_runs(
                 "latency_max_us": s.get("latency_max_us"),
                 "min_control_topic_count": min(counts.values()) if counts else 0,
                 "expected_samples": s.get("expected_samples"),
+                "plant_ticks": s.get("plant_ticks"),
+                "control_lost": s.get("control_lost"),
                 "cpu_percent": s.get("cpu_percent"),
                 "rss_mb": s.get("rss_mb"),
                 "rss_trace_mb": s.get("rss_trace_mb"),

@@ -71,12 +71,18 @@ def held_nodes(entry: tuple[str, str, str]) -> list[str]:
     return exe.split()[1:] or [name]
 
 
-def contained(graph: Sequence[tuple[str, str, str]]) -> list[tuple[str, str, str]]:
-    """``graph`` (its valve side last) with the valve side, servo and balancer in one
-    :data:`CONTAINER` process, the valve side first (it is the clock); the recorder, viewer
-    and emulated rig stay processes of their own. The executable field carries the
-    container's arguments: ``hydro_container plant_sim force_servo balancer``."""
+def contained(
+    graph: Sequence[tuple[str, str, str]],
+    members: Sequence[str] = _CONTAINED,
+    wait: str = CONTAINER_WAIT,
+) -> list[tuple[str, str, str]]:
+    """``graph`` (its valve side last) with the valve side and the ``members`` it has (the
+    servo and the balancer) in one :data:`CONTAINER` process, the valve side first (it is
+    the clock); the recorder, viewer and emulated rig stay processes of their own. The
+    executable field carries the container's arguments: ``hydro_container plant_sim
+    force_servo balancer``; ``wait``: the container's peer waits (the processes outside that
+    read or write what it holds)."""
     *rest, (valve, _, _) = graph
-    members = [valve, *(n for n, *_ in rest if n in _CONTAINED)]
-    kept = [entry for entry in rest if entry[0] not in _CONTAINED]
-    return [*kept, (CONTAINER, " ".join(["hydro_container", *members]), CONTAINER_WAIT)]
+    held = [valve, *(n for n, *_ in rest if n in members)]
+    kept = [entry for entry in rest if entry[0] not in members]
+    return [*kept, (CONTAINER, " ".join(["hydro_container", *held]), wait)]

@@ -87,7 +87,13 @@ def verdict(run: dict[str, Any], loaded: bool) -> list[str]:
     if cores is None or cores > QUIET["cpu_cores"]:
         miss.append(f"cpu {cores}")
     expected = run.get("expected_samples") or 0
-    if run.get("min_control_topic_count", 0) < expected:
+    if (run.get("plant_ticks") or 0) < expected:
+        miss.append(f"valve side sampled {run.get('plant_ticks')} < {expected}")
+    lost = run.get("control_lost")
+    if lost:  # published by a node, missing in the bag
+        miss.append(f"control messages lost {lost}")
+    elif lost is None and run.get("min_control_topic_count", 0) < expected:
+        # code that does not report its publications: every topic should hold every sample
         miss.append(f"control samples {run.get('min_control_topic_count')} < {expected}")
     return miss
 

@@ -91,6 +91,7 @@ class BalancerNode(Node):
         self._rod = float("nan")
         self._reported = False
         self.dropped = 0
+        self.published = 0  # F^d messages
         self._delay: deque[tuple[int, float]] = deque()
 
     def setup(self, ctx: Context) -> None:
@@ -117,6 +118,7 @@ class BalancerNode(Node):
         self._delay.append((m.stamp_ns(msg), f))
         if len(self._delay) > self.params["reference_delay_samples"]:
             self._pub.publish(m.wrench_x(*self._delay.popleft()))
+            self.published += 1
 
     def tick(self) -> None:
         assert self.ctx is not None
@@ -137,7 +139,11 @@ class BalancerNode(Node):
             )
 
     def summary(self) -> dict[str, Any]:
-        return {"balancer_gave_up": self.balancer.gave_up, "balancer_dropped": self.dropped}
+        return {
+            "balancer_gave_up": self.balancer.gave_up,
+            "balancer_dropped": self.dropped,
+            "balancer_published": self.published,
+        }
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -36,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
             args.params,
             say=lambda t: console.print(t),
             valve=valve,
+            container=args.container,
         )
         return _said(args, res)
     with progress() as prog:
@@ -271,6 +272,13 @@ def register(
     )
     p.add_argument("--emulate", action="store_true", help="the CAN path (emulated rig)")
     p.add_argument("--free", action="store_true", help="piston free (default: locked)")
+    p.add_argument(
+        "--no-container",
+        dest="container",
+        action="store_false",
+        help="--graph dds|rig: every node its own process (default: the valve side, the "
+        "experiment node and the controllers in one process, as hydro launch)",
+    )
     p.add_argument("--out", required=True, help="output directory (bag, experiment.json)")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     p.add_argument(

@@ -138,6 +138,7 @@ def _report_launch(
     summary["rss_mb"] = res.rss_mb
     summary["rss_trace_mb"] = res.rss_trace_mb
     summary["plant_ticks"] = plant.get("plant_ticks", plant.get("ticks"))
+    summary["control_lost"] = control_lost(res.stats, timing_node, summary.get("message_counts"))
     summary["expected_samples"] = (
         round(args.duration * load_setup(args.params).rate_hz) if args.duration else None
     )
@@ -197,6 +198,7 @@ _LAUNCH_KEYS = (
     "cpu_percent",
     "rss_mb",
     "plant_ticks",
+    "control_lost",
     "expected_samples",
     "exit_message",
     "realtime_factor",
@@ -231,9 +233,39 @@ def _realtime_lines(
     return out
 
 
+def control_lost(
+    stats: dict[str, dict[str, Any]], valve_side: str, counts: dict[str, int] | None
+) -> dict[str, int]:
+    """Control-topic messages the nodes published (their own counts) that the bag lacks,
+    per topic (empty: every one recorded). A sample the servo skipped as too old is late,
+    not lost: it was never published."""
+    from hydro_runtime import topics as T
+
+    published: dict[str, int] = {}
+    ticks = stats.get(valve_side, {}).get("plant_ticks")
+    if ticks is not None:
+        for t in (T.CAP_PRESSURE, T.ROD_PRESSURE, T.JOINT_STATES):
+            published[t.name] = int(ticks)
+    servo = stats.get("force_servo", {})
+    if "servo_commands" in servo:
+        published[T.VALVE_COMMAND.name] = servo["servo_commands"] + servo.get("servo_stops", 0)
+    if "balancer_published" in stats.get("balancer", {}):
+        published[T.FORCE_REF.name] = stats["balancer"]["balancer_published"]
+    counts = counts or {}
+    return {t: n - counts.get(t, 0) for t, n in published.items() if n > counts.get(t, 0)}
+
+
 def _launch_warnings(res: Any, summary: dict[str, Any]) -> list[str]:
-    """Real-time shortfalls past the target but not past the failure limit."""
-    return _realtime_lines(res, summary, REALTIME_WARN_FRACTION, REALTIME_FAIL_FRACTION)
+    """Real-time shortfalls past the target but not past the failure limit; control
+    messages the recorder lost."""
+    out = _realtime_lines(res, summary, REALTIME_WARN_FRACTION, REALTIME_FAIL_FRACTION)
+    lost = summary.get("control_lost") or {}
+    if lost:
+        out.append(
+            "published but not in the bag: "
+            + ", ".join(f"{n} of {t}" for t, n in sorted(lost.items()))
+        )
+    return out
 
 
 def _launch_problems(res: Any, summary: dict[str, Any]) -> list[str]:

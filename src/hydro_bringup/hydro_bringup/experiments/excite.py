@@ -13,9 +13,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hydro_runtime import topics as T
 from hydro_runtime.lockstep import LockstepGraph
 from hydro_runtime.recorder_node import RecorderNode
 
+from ..graph import contained
 from ..setups import NODE_CLASSES, load_setup
 from .runs import CONTROL_START_S, _merge, lockstep_can, run_metadata
 
@@ -183,9 +185,14 @@ def run_experiment(
     return ExcitationResult(out, bag, report)
 
 
-def graph_of(mode: str, valve_side: tuple[str, str]) -> list[tuple[str, str, str]]:
+def graph_of(
+    mode: str, valve_side: tuple[str, str], container: bool = False
+) -> list[tuple[str, str, str]]:
     """The launched graph of an experiment: recorder, experiment node, (force mode) the
-    servo, then the valve side (the clock), with the start-up waits of :mod:`..graph`."""
+    servo, then the valve side (the clock), with the start-up waits of :mod:`..graph`.
+
+    ``container``: the valve side, the experiment node and the controllers in one process
+    (as ``hydro launch``): it waits for the recorder on each topic it writes."""
     readers = {"force": 3, "watch": 4}.get(mode, 2)  # recorder + experiment (+ controllers)
     nodes = [("recorder", "recorder", "")]
     if mode == "watch":
@@ -209,7 +216,14 @@ def graph_of(mode: str, valve_side: tuple[str, str]) -> list[tuple[str, str, str
         + ["r:/valve/command=1"]
     )
     nodes.append((valve_side[0], valve_side[1], wait))
-    return nodes
+    if not container:
+        return nodes
+    written = [T.CAP_PRESSURE, T.ROD_PRESSURE, T.JOINT_STATES, T.VALVE_COMMAND]
+    if mode in ("force", "watch"):
+        written.append(T.FORCE_REF)
+    return contained(
+        nodes, ("experiment", "force_servo", "balancer"), ";".join(f"w:{t.name}=1" for t in written)
+    )
 
 
 def run_experiment_dds(
@@ -220,11 +234,13 @@ def run_experiment_dds(
     params: Any = None,
     say: Callable[[str], None] = print,
     valve: str = "plant",
+    container: bool = True,
 ) -> ExcitationResult:
-    """Experiment ``name`` in real time: every node its own process on DDS (``hydro
-    launch``). ``valve``: ``plant`` (the SIL plant node), ``rig`` (the CAN driver on the
-    configured bus: hardware) or ``rig-emulated`` (the driver on the emulated rig's bus,
-    socketcand over loopback TCP)."""
+    """Experiment ``name`` in real time on DDS (``hydro launch``). ``valve``: ``plant`` (the
+    SIL plant node), ``rig`` (the CAN driver on the configured bus: hardware) or
+    ``rig-emulated`` (the driver on the emulated rig's bus, socketcand over loopback TCP).
+    ``container``: the valve side, the experiment node and the controllers in one process
+    (in-process delivery, as ``hydro launch``); else every node its own process."""
     from ..graph import EMULATOR
     from ..launcher import emulated_rig, launch
 
@@ -234,7 +250,7 @@ def run_experiment_dds(
     ov = _merge(experiment_overrides(name, locked), overrides or {})
     side = ("plant_sim", "plant_sim") if valve == "plant" else ("can_driver", "can_driver")
     clock = None
-    graph = graph_of(ov["experiment"]["mode"], side)
+    graph = graph_of(ov["experiment"]["mode"], side, container)
     if valve == "rig-emulated":
         ov, port = emulated_rig(ov)
         say(f"CAN bus: socketcand on 127.0.0.1:{port}")
