@@ -160,3 +160,21 @@ def test_rows_agree_names_the_runs_whose_metrics_differ():
     assert rows_agree(a, b) == {"common": 3, "identical": 2, "differing": ["r3"]}
     b[0] = {**b[0], "error": "TimeoutError"}
     assert rows_agree(a, b)["differing"] == ["r1", "r3"]
+
+
+def test_a_run_kept_in_memory_leaves_no_messages_for_the_cyclic_collector():
+    """The graph is a reference cycle that holds the run's messages: they must go when the run
+    ends, not at a full collection later (one every few runs of a sweep, about a second)."""
+    import gc
+
+    from hydro_bringup.experiments.runs import run_pendulum
+
+    gc.collect()
+    gc.disable()
+    try:
+        res = run_pendulum(None, duration_s=2.0, record=False)
+        unreachable = gc.collect()
+    finally:
+        gc.enable()
+    assert res.summary["balanced"] in (True, False)
+    assert unreachable < 20_000  # 2 s: 10 000 messages of ~10 objects each were left before

@@ -147,17 +147,23 @@ def _run(
     if collect:
         gc.disable()
     try:
-        graph.run(duration_s, progress)
+        try:
+            graph.run(duration_s, progress)
+        finally:
+            # the real-time factor includes finishing the bag (the recorder's share)
+            graph.shutdown()
+            rtf = graph.ticks * graph.tick_ns / 1e9 / (time.perf_counter() - t0)
+            if recorder is not None and recorder.writer is not None:
+                set_custom(bag, {"realtime_factor": repr(rtf)})
+        series = series_from_messages(kept, custom) if recorder is None else None
     finally:
+        # the graph (nodes, contexts, taps) is a reference cycle that holds the kept
+        # messages: emptied here they go at once, not at a later full collection (measured
+        # in a sweep: one every few runs, 0.5-1.2 s each)
+        kept.clear()
         if collect:
             gc.enable()
-        # the real-time factor includes finishing the bag (the recorder's share)
-        graph.shutdown()
-        rtf = graph.ticks * graph.tick_ns / 1e9 / (time.perf_counter() - t0)
-        if recorder is not None and recorder.writer is not None:
-            set_custom(bag, {"realtime_factor": repr(rtf)})
     if recorder is None:
-        series = series_from_messages(kept, custom)
         if series is None:
             raise RuntimeError(f"{experiment}: the run produced no complete sensor sample")
         summary = summarize(bag, rtf, series, with_stats=False)
