@@ -131,3 +131,24 @@ def test_proposed_i_removes_the_step_error_the_leak_leaves_and_balances(runs, tm
     )
     pend = run_pendulum(tmp_path / "pendulum", "proposed_i").summary
     assert pend["balanced"] is True and pend["settle_time_s"] <= 2.0
+
+
+def test_the_same_seed_gives_the_same_bag_bytes(tmp_path):
+    """Two recorded runs of one spec: every message of every topic byte for byte the same
+    (read back with the mcap library), but the recorder's bag_path parameter."""
+    from mcap.reader import make_reader
+
+    def messages(out):
+        run_step(out, "proposed", duration_s=0.3)
+        got = []
+        for f in sorted((out / "bag").glob("*.mcap")):
+            with open(f, "rb") as fh:
+                for _, channel, msg in make_reader(fh).iter_messages():
+                    data = msg.data
+                    if channel.topic == T.PARAMETERS.name and b"bag_path" in data:
+                        data = data.replace(str(out).encode(), b"OUT")
+                    got.append((channel.topic, msg.log_time, data))
+        return got
+
+    a, b = messages(tmp_path / "a"), messages(tmp_path / "b")
+    assert len(a) > 5 * 300 and a == b
