@@ -12,7 +12,7 @@ process lives): an idle CPU then stays in idle states it can leave within that t
 polls instead of halting), so a tick that sleeps until its deadline wakes without the exit
 from a deep idle state (on a virtual machine: without giving the physical CPU back). The
 price is power (on a virtual machine, the host's CPU time); the graph's own CPU time does
-not change.
+not rise (measured: it fell, its code running on warm caches; docs/realtime.md).
 """
 
 from __future__ import annotations
