@@ -16,6 +16,7 @@ __all__ = [
     "JOINT_STATES",
     "PARAMETERS",
     "ROD_PRESSURE",
+    "SENSOR_TOPICS",
     "TOPICS",
     "VALVE_COMMAND",
     "VIEW_CASIMIR",
@@ -118,7 +119,9 @@ PARAMETERS = Topic(
 
 JOINT_NAMES = ("piston", "joint", "pendulum", "valve_spool")
 
-CONTROL_TOPICS = (CAP_PRESSURE, ROD_PRESSURE, JOINT_STATES, FORCE_REF, VALVE_COMMAND)
+#: one sensor sample: the valve side publishes these three per tick, with one stamp
+SENSOR_TOPICS = (CAP_PRESSURE, ROD_PRESSURE, JOINT_STATES)
+CONTROL_TOPICS = (*SENSOR_TOPICS, FORCE_REF, VALVE_COMMAND)
 TOPICS = (*CONTROL_TOPICS, DIAGNOSTICS, ESTOP, ESTOP_RESET, ARM, PARAMETERS)
 
 # derived signals the viewer computes and serves to Foxglove only (not published on DDS)

@@ -244,7 +244,7 @@ def control_lost(
     published: dict[str, int] = {}
     ticks = stats.get(valve_side, {}).get("plant_ticks")
     if ticks is not None:
-        for t in (T.CAP_PRESSURE, T.ROD_PRESSURE, T.JOINT_STATES):
+        for t in T.SENSOR_TOPICS:
             published[t.name] = int(ticks)
     servo = stats.get("force_servo", {})
     if "servo_commands" in servo:

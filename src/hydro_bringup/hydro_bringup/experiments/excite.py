@@ -208,17 +208,11 @@ def graph_of(
         ]
     else:
         nodes.append(("experiment", "experiment", "w:/valve/command=2;r:/rig/joint_states=1"))
-    wait = ";".join(
-        [
-            f"w:{t}={readers}"
-            for t in ("/rig/pressure/cap", "/rig/pressure/rod", "/rig/joint_states")
-        ]
-        + ["r:/valve/command=1"]
-    )
+    wait = ";".join([f"w:{t.name}={readers}" for t in T.SENSOR_TOPICS] + ["r:/valve/command=1"])
     nodes.append((valve_side[0], valve_side[1], wait))
     if not container:
         return nodes
-    written = [T.CAP_PRESSURE, T.ROD_PRESSURE, T.JOINT_STATES, T.VALVE_COMMAND]
+    written = [*T.SENSOR_TOPICS, T.VALVE_COMMAND]
     if mode in ("force", "watch"):
         written.append(T.FORCE_REF)
     return contained(

@@ -69,10 +69,7 @@ class FoxgloveView:
         }
         self._last: dict[str, int] = {}
         self.logged: dict[str, int] = dict.fromkeys(self.channels, 0)
-        self._decode = {
-            t.name: decoder_for(t.msgtype)
-            for t in (T.CAP_PRESSURE, T.ROD_PRESSURE, T.JOINT_STATES, T.FORCE_REF)
-        }
+        self._decode = {t.name: decoder_for(t.msgtype) for t in (*T.SENSOR_TOPICS, T.FORCE_REF)}
         self._encode = encoder_for(_WRENCH)
         self._samples = SampleAssembler()
         self._refs: OrderedDict[int, float] = OrderedDict()  # F^d by sample stamp, recent
