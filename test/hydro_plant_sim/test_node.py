@@ -77,15 +77,21 @@ def rk4_calls(monkeypatch):
     return calls
 
 
+def _reference_plant(node) -> HydraulicPlant:
+    """A plant like the node's, stepped the plain way (integrating in the tick)."""
+    pp = node.plant_params
+    ref = HydraulicPlant(pp, node.nominal, node.plant.chain, tick_s=1e-3)
+    ref.reset(joint_rad=pp.initial_joint_rad, pendulum_rad=pp.initial_pendulum_rad)
+    return ref
+
+
 def _command(ctx, stamp_ns: int, u_m: float) -> None:
     ctx.send(T.VALVE_COMMAND, m.joint_state(stamp_ns, ("valve_spool",), (u_m,)))
 
 
 def test_tick_adopts_the_state_integrated_when_the_command_came(node_and_ctx, rk4_calls):
     node, ctx = node_and_ctx
-    ref = HydraulicPlant(node.plant_params, node.nominal, node.plant.chain, tick_s=1e-3)
-    ref.reset(joint_rad=node.plant_params.initial_joint_rad,
-              pendulum_rad=node.plant_params.initial_pendulum_rad)  # fmt: skip
+    ref = _reference_plant(node)
     node.tick()  # sample 0: nothing to integrate yet
     spools = 2e-5 * np.sin(np.arange(50) / 5.0)
     for k, u in enumerate(spools):
@@ -105,9 +111,7 @@ def test_what_arrives_after_the_command_still_decides_the_interval(node_and_ctx,
     """A newer command replaces the one integrated ahead; an e-stop after the command, or a
     command gone stale by the tick, makes the tick integrate the safe spool instead."""
     node, ctx = node_and_ctx
-    ref = HydraulicPlant(node.plant_params, node.nominal, node.plant.chain, tick_s=1e-3)
-    ref.reset(joint_rad=node.plant_params.initial_joint_rad,
-              pendulum_rad=node.plant_params.initial_pendulum_rad)  # fmt: skip
+    ref = _reference_plant(node)
     safe = node.plant_params.safe_spool_m
     node.tick()
     applied = []

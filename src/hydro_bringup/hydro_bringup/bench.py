@@ -95,11 +95,10 @@ def bench_sweep(out: Path, workers: int = 2) -> dict[str, Any]:
     dirs = {"local": out / "sweep_local", "dask": out / "sweep_dask"}
     for d in dirs.values():
         shutil.rmtree(d, ignore_errors=True)
-    say = lambda t: print(t, flush=True)  # noqa: E731
-    say(f"sweep {spec.name}: {workers} local processes")
+    print(f"sweep {spec.name}: {workers} local processes", flush=True)
     local = run_sweep(spec, dirs["local"], workers=workers)
     with local_dask_cluster(workers) as addr:
-        say(f"sweep {spec.name}: Dask scheduler {addr}, {workers} workers")
+        print(f"sweep {spec.name}: Dask scheduler {addr}, {workers} workers", flush=True)
         dask = run_sweep(spec, dirs["dask"], scheduler=addr)
     for name, r in (("local", local), ("dask", dask)):
         res[f"{name}_runs"] = r["ran"]
