@@ -1,4 +1,6 @@
-"""Identification of the SIL plant (issue acceptance: u1 within 30 %, u3 within 15 %)."""
+"""``hydro identify``: the built-in chirp (the plant's calibration against Table II), the
+fit from experiment bags, and ``--sim`` (the chirp experiment on the SIL graph, then the fit
+of its bag)."""
 
 from __future__ import annotations
 
@@ -15,9 +17,20 @@ def ident(tmp_path_factory):
     return out
 
 
-def test_identify_sim_json(ident, capsys, nominal):
-    assert main(["identify", "--sim", "--json", "--out", str(ident)]) == 0
-    result = json.loads(capsys.readouterr().out)
+@pytest.fixture(scope="module")
+def builtin(ident):
+    """`hydro identify --sim --builtin --json` on the configured plant."""
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(["identify", "--sim", "--builtin", "--json", "--out", str(ident / "b")]) == 0
+    return json.loads(buf.getvalue()), ident / "b"
+
+
+def test_identify_builtin_json(builtin, nominal):
+    result, out = builtin
     for key in ("u1", "u2", "u3", "sample_rate_hz"):
         assert key in result
     assert result["sample_rate_hz"] == 1000.0
@@ -26,11 +39,12 @@ def test_identify_sim_json(ident, capsys, nominal):
     # u2's zero lies at 2 kHz, above the 500 Hz Nyquist frequency: the fit ends on its
     # lower bound (README, "Plant model"); a plant change that resolves it must say so there
     assert result["u2"] == pytest.approx(1e-4, rel=1e-3)
-    assert (ident / "identify_bode.png").stat().st_size > 10_000
+    assert (out / "identify_bode.png").stat().st_size > 10_000
 
 
 def test_identify_table_output(ident, capsys):
-    assert main(["identify", "--sim", "--duration", "20", "--out", str(ident / "t")]) == 0
+    args = ["identify", "--sim", "--builtin", "--duration", "20", "--out", str(ident / "t")]
+    assert main(args) == 0
     out = capsys.readouterr().out
     assert "Table II" in out and "u3" in out
 
@@ -40,6 +54,7 @@ def test_uncalibrated_hose_misses_table2(ident, capsys, nominal):
     args = [
         "identify",
         "--sim",
+        "--builtin",
         "--json",
         "--out",
         str(ident / "raw"),
@@ -76,10 +91,11 @@ def chirp_bag(tmp_path_factory):
     return run_experiment(tmp_path_factory.mktemp("exp") / "chirp", "chirp", True).bag
 
 
-def test_fit_from_the_experiment_bag_matches_the_built_in_chirp(chirp_bag, ident, capsys):
-    """u1 and u3 from the bag alone within 10 % of `hydro identify --sim` (same plant)."""
-    assert main(["identify", "--sim", "--json", "--out", str(ident / "sim")]) == 0
-    sim = json.loads(capsys.readouterr().out)
+def test_fit_from_the_experiment_bag_matches_the_built_in_chirp(
+    chirp_bag, builtin, ident, capsys
+):
+    """u1 and u3 from the bag alone within 10 % of the built-in chirp (same plant)."""
+    sim = builtin[0]
     overlay = ident / "fit.yaml"
     report = ident / "report"
     args = ["identify", str(chirp_bag), "--out", str(overlay), "--report", str(report), "--json"]
@@ -92,6 +108,54 @@ def test_fit_from_the_experiment_bag_matches_the_built_in_chirp(chirp_bag, ident
     assert bag["mean_coherence_in_band"] > 0.95 and bag["nrmse_time"] > 0.8
     assert (report / "identify_bode.png").stat().st_size > 10_000
     assert "95 % interval" in (report / "identify.md").read_text()
+
+
+def test_identify_sim_runs_the_chirp_experiment_then_fits_its_bag(builtin, tmp_path, capsys):
+    """`--sim` is `hydro experiment chirp` on the SIL graph, then `hydro identify` on its bag:
+    the same figures as fitting that bag by hand, within 10 % of the built-in chirp."""
+    import yaml
+    from mcap.reader import make_reader
+
+    from hydro_runtime.topics import VALVE_COMMAND
+
+    out = tmp_path / "sim"
+    assert main(["identify", "--sim", "--duration", "20", "--json", "--out", str(out)]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    bag = out / "chirp" / "bag"
+    assert sim["bags"] == [str(bag)] and sim["locked"] == [True]
+    exp = json.loads((out / "chirp" / "experiment.json").read_text())
+    assert exp["experiment"] == "chirp" and exp["excitation_s"] == 20.0 and exp["finished"]
+    n = 0
+    for split in bag.glob("*.mcap"):  # the recorder splits the bag by size
+        with split.open("rb") as f:
+            n += sum(1 for _ in make_reader(f).iter_messages(topics=[VALVE_COMMAND.name]))
+    assert n >= 20_000  # a command per sample of the 20 s chirp, read by the mcap library
+    again = tmp_path / "again.yaml"
+    assert main(["identify", str(bag), "--out", str(again), "--json"]) == 0
+    by_hand = json.loads(capsys.readouterr().out)
+    for key in ("u1", "u2", "u3", "mean_coherence_in_band", "nrmse_time"):
+        assert sim[key] == pytest.approx(by_hand[key], rel=1e-12), key
+    assert yaml.safe_load((out / "fit.yaml").read_text()) == yaml.safe_load(again.read_text())
+    ref = builtin[0]
+    assert sim["u1"] == pytest.approx(ref["u1"], rel=0.10)
+    assert sim["u3"] == pytest.approx(ref["u3"], rel=0.10)
+    assert (out / "identify_bode.png").stat().st_size > 10_000
+    assert "95 % interval" in (out / "identify.md").read_text()
+
+
+def test_identify_sim_refuses_what_it_cannot_do(tmp_path, capsys):
+    out = tmp_path / "x"
+    # the graph runs at its own rate_hz: --rate-hz belongs to the built-in chirp
+    assert main(["identify", "--sim", "--rate-hz", "10000", "--out", str(out)]) == 2
+    assert "--builtin" in capsys.readouterr().err
+    assert main(["identify", "--sim", "some/bag", "--out", str(out)]) == 2
+    assert "not both" in capsys.readouterr().err
+    assert main(["identify", "--out", str(out)]) == 2
+    assert not out.exists()  # nothing written by a refused command
+    out.mkdir()
+    (out / "keep.txt").write_text("x")
+    assert main(["identify", "--sim", "--out", str(out)]) == 2  # not empty, no --overwrite
+    assert (out / "keep.txt").read_text() == "x"
 
 
 def test_the_overlay_holds_only_the_identified_keys_and_loads_as_params(chirp_bag, ident):

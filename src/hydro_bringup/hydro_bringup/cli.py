@@ -18,9 +18,8 @@ from hydro_model import ParamError
 from hydro_pendulum.balancer import BALANCER_LAWS
 from hydro_servo.servo import SERVO_KINDS
 
-from .commands import estop, experiment, faults, launch, sweep, view
+from .commands import estop, experiment, faults, identify, launch, sweep, view
 from .commands.common import _add_setup_args, _fmt, _fresh_out, _overrides, _positive, print_summary
-from .experiments.identify import IdentSettings
 from .setups import load_setup
 from .ui import console
 from .ui import progress as _progress
@@ -34,77 +33,6 @@ def cmd_params_check(args: argparse.Namespace) -> int:
     names = ", ".join(str(p) for p in setup.paths)
     extra = f" with {len(args.set)} --set override(s)" if args.set else ""
     console.print(f"[green]ok[/green] {names}{extra}: {len(setup.values)} nodes valid")
-    return 0
-
-
-# --- hydro identify --------------------------------------------------------------------
-def cmd_identify(args: argparse.Namespace) -> int:
-    from .experiments.identify import identify
-    from .plots import factor_bode
-
-    if args.bags:
-        return experiment.identify_bags(args)
-    if not args.sim:
-        console.print(
-            "[red]give the bags to fit (BAG ...), or --sim to identify the SIL plant[/red]"
-        )
-        return 2
-    setup = load_setup(args.params, _overrides(args.set))
-    nom = setup.nominal
-    settings = IdentSettings(
-        rate_hz=args.rate_hz or setup.rate_hz,
-        duration_s=args.duration,
-        band_hz=(args.band_hz[0], args.band_hz[1]),
-    )
-    with _progress() as prog:
-        task = prog.add_task("chirp on the SIL plant", total=1.0)
-        fit, (f, h, coh) = identify(
-            nom, setup.plant, setup.chain, settings, lambda x: prog.update(task, completed=x)
-        )
-    out = Path(args.out)
-    png = factor_bode(
-        out / "identify_bode.png",
-        f,
-        h,
-        coh,
-        fit,
-        (nom.u1_s, nom.u2, nom.u3),
-        settings.f_stop_hz,
-        f"v -> C_f uncertainty factor, fitted at {fit.rate_hz:g} Hz",
-    )
-    result = {
-        **fit.as_dict(),
-        "table2": {"u1": nom.u1_s, "u2": nom.u2, "u3": nom.u3},
-        "u1_rel_error": fit.u1 / nom.u1_s - 1.0,
-        "u2_rel_error": fit.u2 / nom.u2 - 1.0,
-        "u3_rel_error": fit.u3 / nom.u3 - 1.0,
-        "sample_rate_hz": fit.rate_hz,
-        "figure": str(png),
-    }
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "identify.json").write_text(json.dumps(result, indent=2) + "\n")
-    if args.json:
-        print(json.dumps(result))
-        return 0
-    table = Table(
-        title=f"uncertainty factor, eq. (8): SIL fit at {fit.rate_hz:g} Hz, "
-        f"band {settings.band_hz[0]:g}-{settings.band_hz[1]:g} Hz"
-    )
-    for col in ("", "Table II", "SIL fit", "error"):
-        table.add_column(col, justify="right")
-    for name, t2, val in (
-        ("u1 [s]", nom.u1_s, fit.u1),
-        ("u2", nom.u2, fit.u2),
-        ("u3", nom.u3, fit.u3),
-    ):
-        table.add_row(name, f"{t2:.3g}", f"{val:.3g}", f"{100 * (val / t2 - 1):+.0f} %")
-    table.add_row("leak [1/s]", "-", f"{fit.leak_rate_1_s:.3g}", "")
-    Console().print(table)
-    console.print(
-        f"u2: the zero 1/(u1 u2) lies above the {fit.rate_hz / 2:g} Hz Nyquist "
-        "frequency and is not resolved at this rate"
-    )
-    console.print(f"figure: {png}\njson:   {out / 'identify.json'}")
     return 0
 
 
@@ -344,29 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_setup_args(pc)
     pc.set_defaults(func=cmd_params_check)
 
-    p = sub.add_parser("identify", help="fit the uncertainty factor of eq. (8)")
-    p.add_argument("bags", nargs="*", help="bags of `hydro experiment` runs to fit from")
-    p.add_argument("--sim", action="store_true", help="identify the SIL plant (built-in chirp)")
-    p.add_argument("--json", action="store_true", help="print one JSON object only")
-    p.add_argument(
-        "--out",
-        default="runs/identify",
-        help="--sim: directory for figure and JSON; with bags: the overlay FILE.yaml",
-    )
-    p.add_argument("--report", default=None, help="with bags: Bode figure and markdown here")
-    p.add_argument("--overwrite", action="store_true", help="replace --out / --report")
-    p.add_argument("--rate-hz", type=float, default=None, help="sample rate (default rate_hz)")
-    p.add_argument("--duration", type=_positive, default=40.0, help="chirp length [s]")
-    p.add_argument(
-        "--band-hz",
-        type=float,
-        nargs=2,
-        default=IdentSettings.band_hz,
-        metavar=("LO", "HI"),
-        help="fitted band [Hz] (default: 1 20, below the hose modes)",
-    )
-    _add_setup_args(p)
-    p.set_defaults(func=cmd_identify)
+    identify.register(sub)
 
     p = sub.add_parser("sim", help="the paper's experiments on the SIL plant (lockstep)")
     ssub = p.add_subparsers(dest="sim_command", required=True)
