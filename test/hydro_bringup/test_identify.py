@@ -91,9 +91,7 @@ def chirp_bag(tmp_path_factory):
     return run_experiment(tmp_path_factory.mktemp("exp") / "chirp", "chirp", True).bag
 
 
-def test_fit_from_the_experiment_bag_matches_the_built_in_chirp(
-    chirp_bag, builtin, ident, capsys
-):
+def test_fit_from_the_experiment_bag_matches_the_built_in_chirp(chirp_bag, builtin, ident, capsys):
     """u1 and u3 from the bag alone within 10 % of the built-in chirp (same plant)."""
     sim = builtin[0]
     overlay = ident / "fit.yaml"
@@ -262,3 +260,36 @@ def test_identify_without_an_excitation_bag_says_why(tmp_path, capsys):
     capsys.readouterr()
     assert main(["identify", str(run / "bag"), "--out", str(tmp_path / "f.yaml")]) == 1
     assert "cannot identify" in capsys.readouterr().err
+
+
+def test_real_time_stamp_jitter_does_not_bias_the_fit(chirp_bag, balance_bag, monkeypatch):
+    """In real time a late cycle is followed by catching up: one long interval, then many a
+    little short. The median interval is then short (2 % here) while the plant advanced one
+    tick per sample; the fit's sample period comes from the span, so b, Cc and eq. (8) are
+    the same as from the even stamps."""
+    import dataclasses
+
+    import numpy as np
+
+    from hydro_bringup.experiments import fit_bag
+
+    even = fit_bag.fit_bags([chirp_bag, balance_bag])
+    load = fit_bag.load_series
+
+    def late(t_s):  # 2 ms late every 0.1 s, caught up evenly over the next 100 samples
+        return t_s + 2e-3 * (1.0 - np.mod(np.round(t_s * 1e3), 100.0) / 100.0)
+
+    def jittered(bag):
+        s = load(bag)
+        return dataclasses.replace(s, t_s=late(s.t_s), cmd_t_s=late(s.cmd_t_s))
+
+    monkeypatch.setattr(fit_bag, "load_series", jittered)
+    s = jittered(chirp_bag)
+    assert np.median(np.diff(s.t_s)) < 0.985e-3  # the median would be 2 % short
+    got = fit_bag.fit_bags([chirp_bag, balance_bag])
+    for key in ("cap_bulk_modulus_pa", "rod_bulk_modulus_pa", "cap_flow_gain", "rod_flow_gain"):
+        assert getattr(got.identified, key) == pytest.approx(
+            getattr(even.identified, key), rel=1e-3
+        ), key
+    assert got.fit.u1 == pytest.approx(even.fit.u1, rel=1e-2)
+    assert got.fit.u3 == pytest.approx(even.fit.u3, rel=1e-3)

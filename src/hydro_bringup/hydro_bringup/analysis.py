@@ -23,12 +23,23 @@ __all__ = [
     "load_series",
     "pendulum_metrics",
     "recorded_nominal",
+    "sample_period_s",
     "series_from_messages",
     "step_metrics",
     "summarize",
 ]
 
 SETTLE_DEG = 1.0
+
+
+def sample_period_s(t_s: np.ndarray) -> float:
+    """The mean interval of the stamps ``t_s`` [s]: span over count. In real time the stamps
+    jitter and come in bursts after a late cycle (a short interval after each long one), so
+    their median is biased short (0.1-0.6 % on the emulated rig) while the plant still
+    advanced one tick per sample; the mean is not. 1.0 for fewer than two stamps."""
+    if t_s.size < 2 or not t_s[-1] > t_s[0]:
+        return 1.0
+    return float(t_s[-1] - t_s[0]) / (t_s.size - 1)
 
 
 @dataclass(frozen=True)
@@ -57,7 +68,7 @@ class RunSeries:
         """Time derivative, smoothed by a zero-phase first-order filter pair."""
         from scipy.signal import butter, filtfilt
 
-        dt = float(np.median(np.diff(self.t_s))) if self.t_s.size > 1 else 1.0
+        dt = sample_period_s(self.t_s)
         d = np.gradient(x, dt)
         if d.size < 20:
             return d

@@ -38,7 +38,14 @@ from hydro_model.chamber_fit import (
 )
 from hydro_model.identification import FactorFit, fit_uncertainty_factor
 
-from ..analysis import NOMINAL_FROM, RunSeries, load_series, node_parameters, recorded_nominal
+from ..analysis import (
+    NOMINAL_FROM,
+    RunSeries,
+    load_series,
+    node_parameters,
+    recorded_nominal,
+    sample_period_s,
+)
 
 __all__ = [
     "LOCKED_TOLERANCE_M",
@@ -94,7 +101,7 @@ def _nominal_of(bag: Path, params: dict[str, dict[str, Any]]) -> NominalParams:
 def _chamber_records(
     s: RunSeries, nom: NominalParams, locked: bool, cutoff_hz: float
 ) -> tuple[ChamberRecord, ChamberRecord]:
-    rate = 1.0 / float(np.median(np.diff(s.t_s)))
+    rate = 1.0 / sample_period_s(s.t_s)
     return chamber_records(
         nom, s.piston_m, s.cap_pa, s.rod_pa, s.spool_m, rate, cutoff_hz, locked=locked
     )
@@ -120,7 +127,7 @@ def excitation_record(
     # a sample without a command of its own (real time: the node missed it) had the last
     # command on the valve, for up to command_timeout_s; past that the valve went safe
     valve = next((params[n] for n in _VALVE_SIDE if n in params), {})
-    period_s = float(np.median(np.diff(s.t_s)))
+    period_s = sample_period_s(s.t_s)
     hold = max(1, round(float(valve.get("command_timeout_s", 0.005)) / period_s))
     u_all = np.full(keys.size, np.nan)
     last, age = np.nan, hold + 1
@@ -148,7 +155,7 @@ def excitation_record(
     )
     if u.size < 1000:
         raise ValueError(f"{bag}: only {u.size} commanded samples in a row; excite longer")
-    dt_s = float(np.median(np.diff(s.t_s[sl])))
+    dt_s = sample_period_s(s.t_s[sl])
     return g * u, y, 1.0 / dt_s, nom
 
 
