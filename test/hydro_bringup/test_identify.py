@@ -264,9 +264,10 @@ def test_identify_without_an_excitation_bag_says_why(tmp_path, capsys):
 
 def test_real_time_stamp_jitter_does_not_bias_the_fit(chirp_bag, balance_bag, monkeypatch):
     """In real time a late cycle is followed by catching up: one long interval, then many a
-    little short. The median interval is then short (2 % here) while the plant advanced one
-    tick per sample; the fit's sample period comes from the span, so b, Cc and eq. (8) are
-    the same as from the even stamps."""
+    little short, so the median interval is short (2 % here); after a long stall the
+    emulated rig skips cycles, so the stamps' span is long. The plant advanced one cycle per
+    sample throughout: the fit's sample period is the valve side's cycle, and b, Cc and
+    eq. (8) are the same as from the even stamps; the skipped cycles are reported."""
     import dataclasses
 
     import numpy as np
@@ -276,8 +277,10 @@ def test_real_time_stamp_jitter_does_not_bias_the_fit(chirp_bag, balance_bag, mo
     even = fit_bag.fit_bags([chirp_bag, balance_bag])
     load = fit_bag.load_series
 
-    def late(t_s):  # 2 ms late every 0.1 s, caught up evenly over the next 100 samples
-        return t_s + 2e-3 * (1.0 - np.mod(np.round(t_s * 1e3), 100.0) / 100.0)
+    def late(t_s):
+        # 2 ms late every 0.1 s, caught up evenly over the next 100 samples; after 5 s a
+        # 27 ms stall the valve side did not catch up (the emulated rig skips those cycles)
+        return t_s + 2e-3 * (1.0 - np.mod(np.round(t_s * 1e3), 100.0) / 100.0) + 27e-3 * (t_s > 5.0)
 
     def jittered(bag):
         s = load(bag)
@@ -293,3 +296,5 @@ def test_real_time_stamp_jitter_does_not_bias_the_fit(chirp_bag, balance_bag, mo
         ), key
     assert got.fit.u1 == pytest.approx(even.fit.u1, rel=1e-2)
     assert got.fit.u3 == pytest.approx(even.fit.u3, rel=1e-3)
+    assert any("skipped cycles" in n for n in got.notes)
+    assert not any("skipped cycles" in n for n in even.notes)

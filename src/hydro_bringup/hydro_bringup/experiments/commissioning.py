@@ -101,6 +101,10 @@ def commissioning_study(
             rt_summary, _ = _identify(rt, bags)
             case["rig_identified"] = rt_summary["identified"]
             case["rig_errors"] = _errors(rt_summary["identified"], truth)
+            # the line: each parameter within twice its lockstep error
+            case["rig_within_twice_lockstep"] = {
+                k: abs(e) <= 2.0 * abs(case["errors"][k]) for k, e in case["rig_errors"].items()
+            }
             case["rig_u1_against_identified"] = rt_summary.get("u1")
             case["rig_u3_against_identified"] = rt_summary.get("u3")
         case["u1_against_identified"] = summary.get("u1")

@@ -57,6 +57,7 @@ __all__ = [
     "fit_summary",
     "overlay_entries",
     "overlay_text",
+    "sample_period",
 ]
 
 #: a bag whose piston moved less than this [m] is a locked-piston bag
@@ -98,12 +99,25 @@ def _nominal_of(bag: Path, params: dict[str, dict[str, Any]]) -> NominalParams:
     return nom
 
 
+def sample_period(s: RunSeries, params: dict[str, dict[str, Any]]) -> float:
+    """The time between two samples [s]: one cycle of the valve side (``1 / rate_hz`` as
+    recorded), the time base of the physics. Real-time stamps say when a sample was sent,
+    not when it was taken: they jitter and come in bursts after a late cycle (their median
+    interval is short by 0.1-0.6 % on the emulated rig), and they jump over cycles the
+    emulated rig skipped after a stall (its plant paused; their span is then long). Without
+    a recorded rate: the mean interval of the stamps."""
+    for node in _VALVE_SIDE:
+        rate = params.get(node, {}).get("rate_hz")
+        if rate:
+            return 1.0 / float(rate)
+    return sample_period_s(s.t_s)
+
+
 def _chamber_records(
-    s: RunSeries, nom: NominalParams, locked: bool, cutoff_hz: float
+    s: RunSeries, nom: NominalParams, locked: bool, cutoff_hz: float, period_s: float
 ) -> tuple[ChamberRecord, ChamberRecord]:
-    rate = 1.0 / sample_period_s(s.t_s)
     return chamber_records(
-        nom, s.piston_m, s.cap_pa, s.rod_pa, s.spool_m, rate, cutoff_hz, locked=locked
+        nom, s.piston_m, s.cap_pa, s.rod_pa, s.spool_m, 1.0 / period_s, cutoff_hz, locked=locked
     )
 
 
@@ -127,7 +141,7 @@ def excitation_record(
     # a sample without a command of its own (real time: the node missed it) had the last
     # command on the valve, for up to command_timeout_s; past that the valve went safe
     valve = next((params[n] for n in _VALVE_SIDE if n in params), {})
-    period_s = sample_period_s(s.t_s)
+    period_s = sample_period(s, params)
     hold = max(1, round(float(valve.get("command_timeout_s", 0.005)) / period_s))
     u_all = np.full(keys.size, np.nan)
     last, age = np.nan, hold + 1
@@ -155,8 +169,7 @@ def excitation_record(
     )
     if u.size < 1000:
         raise ValueError(f"{bag}: only {u.size} commanded samples in a row; excite longer")
-    dt_s = sample_period_s(s.t_s[sl])
-    return g * u, y, 1.0 / dt_s, nom
+    return g * u, y, 1.0 / period_s, nom
 
 
 def fit_bags(
@@ -176,7 +189,10 @@ def fit_bags(
     nom = _nominal_of(paths[0], recorded[0])
     series = [load_series(b) for b in paths]
     locked = tuple(bool(np.ptp(s.piston_m) < LOCKED_TOLERANCE_M) for s in series)
-    recs = [_chamber_records(s, nom, lk, cutoff_hz) for s, lk in zip(series, locked, strict=True)]
+    recs = [
+        _chamber_records(s, nom, lk, cutoff_hz, sample_period(s, prm))
+        for s, lk, prm in zip(series, locked, recorded, strict=True)
+    ]
     cap = fit_chamber([r[0] for r in recs])
     rod = fit_chamber([r[1] for r in recs])
     flow = flow_gains(nom.flow_gain_reading, cap, rod)
@@ -190,6 +206,14 @@ def fit_bags(
             rod_flow_gain=flow.rod_flow_gain,
         )
     notes: list[str] = []
+    for bag, srs, prm in zip(paths, series, recorded, strict=True):
+        cycles = round((srs.t_s[-1] - srs.t_s[0]) / sample_period(srs, prm)) + 1
+        if abs(cycles - srs.t_s.size) > max(10, srs.t_s.size // 1000):
+            notes.append(
+                f"{bag}: the stamps span {cycles} cycles for {srs.t_s.size} samples (the valve "
+                "side skipped cycles after a stall, or samples were lost); the fit takes the "
+                "samples as consecutive cycles"
+            )
     if flow is None:
         notes.append(
             "b+- and Cc+- not separated: every bag has a locked piston, which fixes only the "
