@@ -11,7 +11,7 @@ emulated CAN rig in real time (``--graph rig --emulate``).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -55,12 +55,23 @@ def _identify(out: Path, bags: list[Path]) -> tuple[dict[str, Any], Path]:
     return fit_summary(fit), overlay
 
 
+def _lockstep_pair(d: Path, plant: Mapping[str, Any]) -> dict[str, Any]:
+    """A locked chirp and the balance experiment in lockstep, fitted together."""
+    ov = {"plant_sim": dict(plant)}
+    chirp = run_experiment(d / "chirp", "chirp", True, ov).bag
+    bal = run_experiment(d / "balance", "balance", False, ov).bag
+    return fit_summary(fit_bags([chirp, bal]))
+
+
 def commissioning_study(
     out: Path,
     say: Callable[[str], None] = print,
     realtime: bool = True,
+    other_seeds: Sequence[int] = (2, 3),
 ) -> dict[str, Any]:
-    """Run the study into ``out``; returns the figures (JSON-ready)."""
+    """Run the study into ``out``; returns the figures (JSON-ready). ``other_seeds``: the
+    lockstep pair again with these sensor-noise seeds of the plant, for the spread of the
+    lockstep errors (the real-time runs use the configured seed)."""
     out = Path(out)
     base = load_setup(None)
     res: dict[str, Any] = {}
@@ -107,6 +118,19 @@ def commissioning_study(
             }
             case["rig_u1_against_identified"] = rt_summary.get("u1")
             case["rig_u3_against_identified"] = rt_summary.get("u3")
+        seed = int(base.values["plant_sim"]["seed"])
+        by_seed = {seed: case["errors"]}
+        for other in other_seeds:
+            say(f"{name}: the lockstep pair with sensor-noise seed {other}")
+            fit = _lockstep_pair(d / f"seed{other}", {**plant, "seed": other})
+            by_seed[other] = _errors(fit["identified"], truth)
+        case["errors_by_seed"] = by_seed
+        envelope = {k: max(abs(e[k]) for e in by_seed.values()) for k in case["errors"]}
+        case["lockstep_error_envelope"] = envelope
+        if realtime:
+            case["rig_within_twice_lockstep_envelope"] = {
+                k: abs(e) <= 2.0 * envelope[k] for k, e in case["rig_errors"].items()
+            }
         case["u1_against_identified"] = summary.get("u1")
         res[name] = case
     return res
