@@ -232,16 +232,16 @@ def test_help_shows_the_defaults(command, capsys):
 def test_delay_margin_prints_a_table_and_counts_its_runs(tmp_path, capsys, monkeypatch):
     from rich.progress import MofNCompleteColumn
 
-    from hydro_bringup import cli
+    from hydro_bringup.commands import results
 
     bars = []
-    real = cli._progress
+    real = results.progress
 
     def spy(count=False):
         bars.append(real(count))
         return bars[-1]
 
-    monkeypatch.setattr(cli, "_progress", spy)
+    monkeypatch.setattr(results, "progress", spy)
     out = tmp_path / "dm"
     args = ["delay-margin", "--max-delay", "1", "--duration", "0.3", "--out", str(out)]
     assert main(args) == 0

@@ -1,5 +1,5 @@
 """What the ``hydro`` commands share: the parameter arguments, argument types, the output
-directory rule and the summary table."""
+directory rule, the summary table and the damaged-bag line."""
 
 from __future__ import annotations
 
@@ -10,10 +10,11 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from ..setups import parse_set_args
-from ..ui import cell
+from ..ui import cell, console
 
 __all__ = [
     "_add_setup_args",
@@ -22,6 +23,7 @@ __all__ = [
     "_overrides",
     "_positive",
     "print_summary",
+    "say_damaged",
 ]
 
 _SUMMARY_ORDER = (
@@ -107,3 +109,13 @@ def print_summary(summary: dict[str, Any], title: str) -> None:
         if key in summary:
             table.add_row(key, _fmt(summary[key]))
     Console().print(table)
+
+
+def say_damaged(damaged: Sequence[Any]) -> None:
+    """One line per bag file that did not read to its end."""
+    for d in damaged:
+        console.print(
+            f"[yellow]damaged bag file {escape(d.path)}: {escape(d.reason)}; "
+            f"{d.messages_read} of its messages used, the other files read on[/yellow]",
+            soft_wrap=True,  # one line: rich would break the path itself at the width
+        )

@@ -1,0 +1,35 @@
+"""``hydro params check``: validate the layered parameter files."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from ..setups import load_setup
+from ..ui import console
+from .common import (
+    _add_setup_args,
+    _overrides,
+)
+
+__all__ = ["register"]
+
+
+def cmd_params_check(args: argparse.Namespace) -> int:
+    files = [args.file] if args.file else args.params
+    setup = load_setup(files, _overrides(args.set))
+    names = ", ".join(str(p) for p in setup.paths)
+    extra = f" with {len(args.set)} --set override(s)" if args.set else ""
+    console.print(f"[green]ok[/green] {names}{extra}: {len(setup.values)} nodes valid")
+    return 0
+
+
+def register(sub: Any) -> None:
+    """``hydro params check`` on the subcommand parser ``sub``."""
+    p = sub.add_parser("params", help="parameter files")
+    psub = p.add_subparsers(dest="params_command", required=True)
+    pc = psub.add_parser("check", help="validate a params file (every node section)")
+    pc.add_argument("file", nargs="?", type=Path, default=None)
+    _add_setup_args(pc)
+    pc.set_defaults(func=cmd_params_check)
