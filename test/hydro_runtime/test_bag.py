@@ -143,3 +143,40 @@ def test_truncated_file_is_named_and_the_rest_is_read(tmp_path):
     assert got[:1000] == [1e6 + k for k in range(1000)]
     assert got[-1000:] == [1e6 + k for k in range(2000, 3000)]
     assert 1000 + damaged[0].messages_read == len(got) - 1000  # the readable part of file 1
+
+
+def test_topic_reads_through_the_index_agree_with_the_stream(tmp_path):
+    """A read of some topics seeks through each file's chunk index; it yields what the whole
+    stream holds of those topics, in recorded order."""
+    bag = tmp_path / "b"
+    w = BagWriter(bag, T.TOPICS, split_period_s=1.0)
+    _fill(w, 2500)
+    w.close()
+    topic = T.FORCE_REF.name
+    stream = [(x.topic, x.t_ns, x.data) for x in read_bag(bag) if x.topic == topic]
+    indexed = [(x.topic, x.t_ns, x.data) for x in read_bag(bag, [topic])]
+    assert len(indexed) == 2500 and indexed == stream
+
+
+def test_a_garbled_chunk_is_named_and_what_came_before_is_kept(tmp_path):
+    bag = tmp_path / "g"
+    w = BagWriter(bag, T.TOPICS, split_period_s=1.0)
+    _fill(w, 3000)
+    w.close()
+    files = sorted(bag.glob("*.mcap"), key=lambda p: int(p.stem.split("_")[-1]))
+    with files[1].open("rb") as f:
+        chunks = sorted(
+            make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset
+        )
+    assert len(chunks) > 2
+    c = chunks[len(chunks) // 2]
+    data = bytearray(files[1].read_bytes())
+    mid = c.chunk_start_offset + c.chunk_length // 2
+    data[mid : mid + 64] = b"\xff" * 64  # a chunk of the middle file garbled, its index intact
+    files[1].write_bytes(bytes(data))
+    damaged = []
+    got = [x.msg.fluid_pressure for x in read_bag(bag, [T.CAP_PRESSURE.name], damaged)]
+    assert [Path(d.path).name for d in damaged] == [files[1].name]
+    assert got[:1000] == [1e6 + k for k in range(1000)]
+    assert got[-1000:] == [1e6 + k for k in range(2000, 3000)]
+    assert 0 < damaged[0].messages_read < 1000 and len(got) == 2000 + damaged[0].messages_read

@@ -506,12 +506,70 @@ def bag_files(directory: str | Path) -> list[Path]:
     return [directory / name for name in info["relative_file_paths"]]
 
 
+def _read_indexed(
+    path: Path, topics: Sequence[str], damaged: list[DamagedFile] | None, decode: bool
+) -> Iterator[BagMessage] | None:
+    """The messages of ``topics`` through the file's chunk index: only the chunks that hold
+    them are read, one after the other in file order (the recorded order). None if the file
+    has no usable index (truncated: no summary)."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.reader import make_reader
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import breakup_chunk
+
+    f = path.open("rb")
+    try:
+        summary = make_reader(f).get_summary()
+    except Exception:  # no footer or summary: the stream reader reads what is there
+        summary = None
+    if summary is None or not summary.chunk_indexes:
+        f.close()
+        return None
+    wanted = {cid: ch for cid, ch in summary.channels.items() if ch.topic in topics}
+    chunks = sorted(
+        (
+            c
+            for c in summary.chunk_indexes
+            # without message indexes a chunk cannot say which channels it holds
+            if not c.message_index_offsets or wanted.keys() & c.message_index_offsets.keys()
+        ),
+        key=lambda c: c.chunk_start_offset,
+    )
+
+    def messages() -> Iterator[BagMessage]:
+        n = 0
+        try:
+            with f:
+                for c in chunks:
+                    f.seek(c.chunk_start_offset + 1 + 8)  # past the opcode and the length
+                    for rec in breakup_chunk(Chunk.read(ReadDataStream(f))):
+                        if not isinstance(rec, Message) or rec.channel_id not in wanted:
+                            continue
+                        ch = wanted[rec.channel_id]
+                        msgtype = summary.schemas[ch.schema_id].name if ch.schema_id else ""
+                        raw = bytes(rec.data)
+                        msg = deserialize(raw, msgtype) if decode else None
+                        n += 1
+                        yield BagMessage(ch.topic, msgtype, rec.log_time, raw, msg)
+        except Exception as exc:  # a garbled chunk: keep what came before, name the file
+            if damaged is None:
+                raise
+            damaged.append(DamagedFile(str(path), n, f"{type(exc).__name__}: {exc}"))
+
+    return messages()
+
+
 def _read_file(
     path: Path, topics: Sequence[str] | None, damaged: list[DamagedFile] | None, decode: bool
 ) -> Iterator[BagMessage]:
     from mcap.records import Channel, Message, Schema
     from mcap.stream_reader import StreamReader
 
+    if topics is not None:
+        indexed = _read_indexed(path, topics, damaged, decode)
+        if indexed is not None:
+            yield from indexed
+            return
     types: dict[int, str] = {}
     channels: dict[int, tuple[str, str]] = {}
     n = 0
