@@ -114,10 +114,15 @@ class Proc:
         self._fh.close()
         return self.output
 
-    def stop(self, timeout: float = 30.0) -> str:
-        """SIGINT (as Ctrl-C), then its whole output."""
+    def stop(self, timeout: float = 30.0, group: bool = False) -> str:
+        """SIGINT (as Ctrl-C), then its whole output. ``group``: to the whole process group,
+        as a terminal does: ``ros2 run`` leaves the signal to its child, which gets it from
+        the terminal."""
         if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
+            if group:
+                os.killpg(self.proc.pid, signal.SIGINT)
+            else:
+                self.proc.send_signal(signal.SIGINT)
         return self.wait(timeout)
 
 
@@ -219,7 +224,7 @@ def test_ros2_run_takes_p_and_shows_parameters(env, tmp_path):
         ).stdout
         assert "Read only: true" in desc and "[Pa]" in desc
     finally:
-        out = proc.stop()
+        out = proc.stop(group=True)
     _clean(out)
 
 
