@@ -149,6 +149,8 @@ def test_identify_sim_refuses_what_it_cannot_do(tmp_path, capsys):
     assert main(["identify", "--sim", "some/bag", "--out", str(out)]) == 2
     assert "not both" in capsys.readouterr().err
     assert main(["identify", "--out", str(out)]) == 2
+    assert main(["identify", "--sim", "--builtin", "--balance", "--out", str(out)]) == 2
+    assert "--balance" in capsys.readouterr().err
     assert not out.exists()  # nothing written by a refused command
     out.mkdir()
     (out / "keep.txt").write_text("x")

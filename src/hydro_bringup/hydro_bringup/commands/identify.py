@@ -27,6 +27,9 @@ def run(args: argparse.Namespace) -> int:
     if args.bags and args.sim:
         console.print("[red]give bags to fit or --sim, not both[/red]")
         return 2
+    if args.balance and (args.builtin or not args.sim):
+        console.print("[red]--balance runs the balance experiment of --sim (not --builtin)[/red]")
+        return 2
     if args.bags:
         return identify_bags(args)
     if not args.sim:
