@@ -97,6 +97,9 @@ def test_pendulum_balanced_through_the_can_path(tmp_path):
     assert s["balanced"] is True and s["settle_time_s"] <= 2.0
     assert s["samples"] == 10_000 and s["rejected_frames"] == {}
     assert s["frames_rx"] == 30_000
+    # in lockstep every cycle's setpoint is the command of the sample before, on time
+    assert s["emulator_cycles_without_new_setpoint"] == 0
+    assert s["emulator_cycles_with_several_setpoints"] == 0
 
 
 def test_silent_sensor_gives_safe_setpoint_within_5ms_and_names_it():

@@ -198,8 +198,15 @@ def series_from_messages(
     pos = np.array([js[s] for s in stamps])
     a_cap = float(custom.get("cap_area_m2", "nan"))
     a_rod = float(custom.get("rod_area_m2", "nan"))
-    ref_a = np.array(ref, dtype=np.float64) if ref else np.zeros((0, 2))
-    cmd_a = np.array(cmd, dtype=np.float64) if cmd else np.zeros((0, 2))
+
+    def since_t0(pairs: list[tuple[int, float]]) -> tuple[np.ndarray, np.ndarray]:
+        # the stamps stay integers until t0 is off: an epoch stamp in float64 is only good
+        # to 256 ns, and a command would no longer find its sample (real-time bags)
+        st = np.array([p[0] for p in pairs], dtype=np.int64)
+        return (st - t0) / 1e9, np.array([p[1] for p in pairs], dtype=np.float64)
+
+    ref_t, ref_v = since_t0(ref)
+    cmd_t, cmd_v = since_t0(cmd)
     return RunSeries(
         t,
         pc,
@@ -209,10 +216,10 @@ def series_from_messages(
         pos[:, 1],
         pos[:, 2],
         pos[:, 3],
-        (ref_a[:, 0] - t0) / 1e9,
-        ref_a[:, 1],
-        (cmd_a[:, 0] - t0) / 1e9,
-        cmd_a[:, 1],
+        ref_t,
+        ref_v,
+        cmd_t,
+        cmd_v,
         custom,
         counts,
         damaged if damaged is not None else [],

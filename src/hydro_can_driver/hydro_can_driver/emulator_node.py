@@ -93,6 +93,10 @@ class RigEmulatorNode(Node):
         self.silence: set[str] = set()
         self._rng = random.Random(pp.seed)
         self._started = False
+        self._setpoints = 0
+        #: cycles by the setpoint frames that came since the last: none (the previous one
+        #: held: the controller's command missed the cycle), one, several (one never applied)
+        self.setpoint_arrivals = [0, 0, 0]
         self.ticks = 0
         self.frames_tx = 0
 
@@ -118,6 +122,7 @@ class RigEmulatorNode(Node):
     def _apply(self, frame: can.Message, now_ns: int) -> None:
         if frame.arbitration_id != self._ids["ValveSetpoint"]:
             return
+        self._setpoints += 1
         dec = self.codec.decode(frame.arbitration_id, frame.data)
         if dec is not None:
             u = dec.values["Setpoint"] / 100.0 * self.guard.limit_m
@@ -140,9 +145,12 @@ class RigEmulatorNode(Node):
     def tick(self) -> None:
         assert self.ctx is not None and self.bus is not None
         now = self.ctx.monotonic_ns()
+        self._setpoints = 0
         while (frame := self.bus.recv(timeout=0.0)) is not None:
             self._apply(frame, now)
         if self._started:
+            # how this cycle's setpoint came: none new, one, several
+            self.setpoint_arrivals[min(self._setpoints, 2)] += 1
             self.plant.step(self.guard.output(now, 0))
         self._started = True
         meas = self.plant.measure()
@@ -193,6 +201,8 @@ class RigEmulatorNode(Node):
             "emulator_ticks": self.ticks,
             "emulator_frames_tx": self.frames_tx,
             "emulator_safe_cycles": self.guard.safe_cycles,
+            "emulator_cycles_without_new_setpoint": self.setpoint_arrivals[0],
+            "emulator_cycles_with_several_setpoints": self.setpoint_arrivals[2],
         }
 
 
