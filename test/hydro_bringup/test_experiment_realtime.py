@@ -40,7 +40,8 @@ def test_a_real_time_chirp_on_the_emulated_rig_fits_as_in_lockstep(tmp_path, cap
     got, ref = fits["rt"], fits["ls"]
     assert got["mean_coherence_in_band"] > 0.95
     assert got["u3"] == pytest.approx(ref["u3"], rel=0.03)
-    assert got["u1"] == pytest.approx(ref["u1"], rel=0.15)
+    # every command on its sample (epoch stamps): u1 as in lockstep, not 3-5 % low
+    assert got["u1"] == pytest.approx(ref["u1"], rel=0.03)
     for side in ("cap", "rod"):  # b K per edge: a locked bag's products
         p_rt = got["chambers"][side]["products_bK_a_bK_b_bG"]
         p_ls = ref["chambers"][side]["products_bK_a_bK_b_bG"]
