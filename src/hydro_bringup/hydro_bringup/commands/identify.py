@@ -87,11 +87,15 @@ def _sim(args: argparse.Namespace) -> int:
     except ValueError as exc:
         console.print(f"[red]cannot identify: {escape(str(exc))}[/red]")
         return 1
+    fit = result.fit
+    if fit is None:  # the chirp's bag held no excitation to fit: say why
+        for note in result.notes:
+            console.print(f"[red]{escape(note)}[/red]")
+        return 1
     overlay = out / "fit.yaml"
     overlay.write_text(overlay_text(result))
     summary = fit_summary(result)
     nom = result.nominal
-    fit = result.fit
     summary.update(
         {
             "u1_rel_error": fit.u1 / nom.u1_s - 1.0,
