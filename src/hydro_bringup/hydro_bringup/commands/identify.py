@@ -98,16 +98,23 @@ def _sim(args: argparse.Namespace) -> int:
     nom = result.nominal
     summary.update(
         {
-            "u1_rel_error": fit.u1 / nom.u1_s - 1.0,
-            "u2_rel_error": fit.u2 / nom.u2 - 1.0,
-            "u3_rel_error": fit.u3 / nom.u3 - 1.0,
-            "sample_rate_hz": fit.rate_hz,
+            **_against_table2(fit, nom),
             "overlay": str(overlay),
             "figure": str(out / "identify_bode.png"),
         }
     )
     summary["report"] = _report(out, result, summary)
     return _said(args, result, summary, overlay)
+
+
+def _against_table2(fit: Any, nom: Any) -> dict[str, float]:
+    """The fitted u1..u3 of eq. (8) relative to the nominal (Table II) ones, and the rate."""
+    return {
+        "u1_rel_error": fit.u1 / nom.u1_s - 1.0,
+        "u2_rel_error": fit.u2 / nom.u2 - 1.0,
+        "u3_rel_error": fit.u3 / nom.u3 - 1.0,
+        "sample_rate_hz": fit.rate_hz,
+    }
 
 
 def identify_bags(args: argparse.Namespace) -> int:
@@ -327,10 +334,7 @@ def _builtin(args: argparse.Namespace) -> int:
     result = {
         **fit.as_dict(),
         "table2": {"u1": nom.u1_s, "u2": nom.u2, "u3": nom.u3},
-        "u1_rel_error": fit.u1 / nom.u1_s - 1.0,
-        "u2_rel_error": fit.u2 / nom.u2 - 1.0,
-        "u3_rel_error": fit.u3 / nom.u3 - 1.0,
-        "sample_rate_hz": fit.rate_hz,
+        **_against_table2(fit, nom),
         "figure": str(png),
     }
     (out / "identify.json").write_text(json.dumps(result, indent=2) + "\n")
