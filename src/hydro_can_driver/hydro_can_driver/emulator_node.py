@@ -93,7 +93,6 @@ class RigEmulatorNode(Node):
         self.silence: set[str] = set()
         self._rng = random.Random(pp.seed)
         self._started = False
-        self._setpoints = 0
         #: cycles by the setpoint frames that came since the last: none (the previous one
         #: held: the controller's command missed the cycle), one, several (one never applied)
         self.setpoint_arrivals = [0, 0, 0]
@@ -119,14 +118,15 @@ class RigEmulatorNode(Node):
                 return
         raise TimeoutError(f"no ValveSetpoint frame from the driver within {timeout_s:g} s")
 
-    def _apply(self, frame: can.Message, now_ns: int) -> None:
+    def _apply(self, frame: can.Message, now_ns: int) -> bool:
+        """Take a ValveSetpoint frame (others are ignored); True if it was one."""
         if frame.arbitration_id != self._ids["ValveSetpoint"]:
-            return
-        self._setpoints += 1
+            return False
         dec = self.codec.decode(frame.arbitration_id, frame.data)
         if dec is not None:
             u = dec.values["Setpoint"] / 100.0 * self.guard.limit_m
             self.guard.command(u if dec.values["Enable"] else 0.0, 0, now_ns, 0)
+        return True
 
     def _send(self, name: str, values: dict[str, Any], t_ns: int) -> None:
         assert self.bus is not None
@@ -145,12 +145,12 @@ class RigEmulatorNode(Node):
     def tick(self) -> None:
         assert self.ctx is not None and self.bus is not None
         now = self.ctx.monotonic_ns()
-        self._setpoints = 0
+        setpoints = 0
         while (frame := self.bus.recv(timeout=0.0)) is not None:
-            self._apply(frame, now)
+            setpoints += self._apply(frame, now)
         if self._started:
             # how this cycle's setpoint came: none new, one, several
-            self.setpoint_arrivals[min(self._setpoints, 2)] += 1
+            self.setpoint_arrivals[min(setpoints, 2)] += 1
             self.plant.step(self.guard.output(now, 0))
         self._started = True
         meas = self.plant.measure()
