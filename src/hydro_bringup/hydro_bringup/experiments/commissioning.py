@@ -42,6 +42,11 @@ def _errors(identified: Mapping[str, float], truth: Mapping[str, float]) -> dict
     return {k: identified[k] / truth[k] - 1.0 for k in _KEYS if k in identified}
 
 
+def _within_twice(errors: Mapping[str, float], bound: Mapping[str, float]) -> dict[str, bool]:
+    """Per parameter: ``|error| <= 2 bound``."""
+    return {k: abs(e) <= 2.0 * bound[k] for k, e in errors.items()}
+
+
 def _pendulum(out: Path, plant: Mapping[str, Any], params: Any) -> dict[str, Any]:
     res = run_pendulum(out, overrides={"plant_sim": dict(plant)}, params=params)
     s = res.summary
@@ -112,10 +117,6 @@ def commissioning_study(
             rt_summary, _ = _identify(rt, bags)
             case["rig_identified"] = rt_summary["identified"]
             case["rig_errors"] = _errors(rt_summary["identified"], truth)
-            # the issue's line: each parameter within twice its lockstep error
-            case["rig_within_twice_lockstep"] = {
-                k: abs(e) <= 2.0 * abs(case["errors"][k]) for k, e in case["rig_errors"].items()
-            }
             case["rig_u1_against_identified"] = rt_summary.get("u1")
             case["rig_u3_against_identified"] = rt_summary.get("u3")
         seed = int(base.values["plant_sim"]["seed"])
@@ -128,9 +129,11 @@ def commissioning_study(
         envelope = {k: max(abs(e[k]) for e in by_seed.values()) for k in case["errors"]}
         case["lockstep_error_envelope"] = envelope
         if realtime:
-            case["rig_within_twice_lockstep_envelope"] = {
-                k: abs(e) <= 2.0 * envelope[k] for k, e in case["rig_errors"].items()
-            }
+            # the issue's line: each parameter within twice its lockstep error (of the
+            # configured seed, and of the worst seed)
+            seed_errors = {k: abs(e) for k, e in case["errors"].items()}
+            case["rig_within_twice_lockstep"] = _within_twice(case["rig_errors"], seed_errors)
+            case["rig_within_twice_lockstep_envelope"] = _within_twice(case["rig_errors"], envelope)
         case["u1_against_identified"] = summary.get("u1")
         res[name] = case
     return res
