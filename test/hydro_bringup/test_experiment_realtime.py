@@ -1,7 +1,11 @@
 """``hydro experiment --graph rig --emulate``: the identification experiment in real time on
 the emulated CAN rig (the driver on socketcand over loopback TCP, real Cyclone DDS, the valve
 side, the experiment node and the controllers in one container process), fitted from its bag
-as the lockstep bag of the same experiment is."""
+as the lockstep bag of the same experiment is.
+
+On any machine: the graph comes up, runs the chirp to its end, every sample the driver
+published is in the bag and the fit takes every command at its own sample. Where the run
+kept real time (its own timing figures): the fit agrees with lockstep."""
 
 from __future__ import annotations
 
@@ -11,6 +15,8 @@ import pytest
 
 from hydro_bringup.cli import main
 
+from ..realtime import require_on_time, require_recorded
+
 
 def _json(capsys) -> dict:
     return json.loads(capsys.readouterr().out.splitlines()[0])
@@ -19,28 +25,37 @@ def _json(capsys) -> dict:
 def test_a_real_time_chirp_on_the_emulated_rig_fits_as_in_lockstep(tmp_path, capsys):
     from mcap.reader import make_reader
 
-    from hydro_runtime.topics import CAP_PRESSURE
+    from hydro_runtime.topics import CAP_PRESSURE, VALVE_COMMAND
 
     args = ["experiment", "chirp", "--excitation-s", "10", "--json"]
     rt, ls = tmp_path / "rt", tmp_path / "ls"
     assert main([*args, "--graph", "rig", "--emulate", "--out", str(rt)]) == 0
     rep = _json(capsys)
     assert rep["graph"] == "rig (emulated CAN)" and rep["finished"] and not rep["aborted"]
+    assert rep["exit_message"] == "finished"
     assert main([*args, "--out", str(ls)]) == 0
     capsys.readouterr()
-    n = 0
+    counts = {CAP_PRESSURE.name: 0, VALVE_COMMAND.name: 0}
     for split in (rt / "bag").glob("*.mcap"):  # read back by the mcap library
         with split.open("rb") as f:
-            n += sum(1 for _ in make_reader(f).iter_messages(topics=[CAP_PRESSURE.name]))
-    assert n >= 10_000  # a sample every 1 ms through the chirp
+            for _, channel, _ in make_reader(f).iter_messages(topics=list(counts)):
+                counts[channel.topic] += 1
+    driver = json.loads((rt / "stats" / "can_driver.json").read_text())
     fits = {}
     for name, d in (("rt", rt), ("ls", ls)):
         assert main(["identify", str(d / "bag"), "--out", str(d / "fit.yaml"), "--json"]) == 0
         fits[name] = _json(capsys)
     got, ref = fits["rt"], fits["ls"]
+    # every command on its own sample, also with epoch stamps (float64 holds them to 256 ns
+    # only: computed through it, a tenth of the commands missed their sample)
+    match = got["commands"][0]
+    assert match["commands"] > 10_000 and match["on_own_sample"] == match["commands"]
+    assert ref["commands"][0]["on_own_sample"] == ref["commands"][0]["commands"]
+    require_recorded(rep, "every published sample in the bag")
+    assert counts[CAP_PRESSURE.name] == driver["samples"] > 10_000
+    require_on_time(rep, "the fit against lockstep")
     assert got["mean_coherence_in_band"] > 0.95
     assert got["u3"] == pytest.approx(ref["u3"], rel=0.03)
-    # every command on its sample (epoch stamps): u1 as in lockstep, not 3-5 % low
     assert got["u1"] == pytest.approx(ref["u1"], rel=0.03)
     for side in ("cap", "rod"):  # b K per edge: a locked bag's products
         p_rt = got["chambers"][side]["products_bK_a_bK_b_bG"]

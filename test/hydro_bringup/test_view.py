@@ -6,6 +6,7 @@ parses the ros2msg text)."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import signal
@@ -22,10 +23,14 @@ pytest.importorskip("foxglove")
 websockets = pytest.importorskip("websockets.sync.client")
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
+from websockets.exceptions import ConnectionClosedError  # noqa: E402
 
 from hydro_bringup.launcher import free_port  # noqa: E402
+from hydro_bringup.timing import timing_figures  # noqa: E402
 from hydro_runtime.bag import read_bag  # noqa: E402
 from hydro_runtime.messages import stamp_ns  # noqa: E402
+
+from ..realtime import require_on_time, require_recorded  # noqa: E402
 
 BIN = Path(sys.executable).parent
 #: the protocol's name, and the name foxglove-sdk >= 0.30 serves the same protocol under
@@ -58,20 +63,36 @@ class SpecClient:
             "subscriptions": [{"id": i, "channelId": c["id"]} for i, c in self.subs.items()],
         }))  # fmt: skip
         self.received: dict[str, list[bytes]] = {t: [] for t in topics}
+        self.error: BaseException | None = None
         self._thread = threading.Thread(target=self._pump, daemon=True)
         self._thread.start()
 
     def _pump(self) -> None:
+        """Collect message data until the server closes the connection (cleanly: the
+        iteration ends; abruptly: ConnectionClosedError); anything else is kept and raised
+        by :meth:`decoded`."""
         try:
             for frame in self.ws:
                 if isinstance(frame, bytes) and frame[0] == 0x01:
                     sub_id, _log_time = struct.unpack_from("<IQ", frame, 1)
                     self.received[self.subs[sub_id]["topic"]].append(frame[13:])
-        except Exception:
+        except ConnectionClosedError:
             return
+        except BaseException as exc:  # raised in the test's thread by decoded()
+            self.error = exc
+
+    def wait_for_data(self, topic: str, timeout_s: float) -> None:
+        """Until the first message of ``topic`` arrives."""
+        end = time.monotonic() + timeout_s
+        while not self.received[topic]:
+            assert time.monotonic() < end, f"no {topic} within {timeout_s:g} s"
+            assert self.error is None, self.error
+            time.sleep(0.05)
 
     def decoded(self, topic: str) -> list:
         """Every payload of ``topic`` decoded with the advertised schema."""
+        if self.error is not None:
+            raise self.error
         ch = self.channels[topic]
         assert ch["encoding"] == "cdr" and ch["schemaEncoding"] == "ros2msg"
         store = get_typestore(Stores.EMPTY)
@@ -80,17 +101,20 @@ class SpecClient:
 
 
 def test_launch_sim_view_serves_95_percent_of_the_full_rate_topics(tmp_path):
+    """On any machine: the run finishes and the viewer serves the rig's messages, decoded
+    with the schemas it advertised. Where the recorder and the viewer kept up: 95 % of what
+    the bag holds of a 5 s window reached the client."""
     port = free_port()
     out = tmp_path / "run"
     topics = ["/rig/pressure/cap", "/rig/joint_states"]
     proc = subprocess.Popen(
         [str(BIN / "hydro"), "launch", "sim", "--view", "--view-port", str(port),
-         "--duration", "12", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+         "--duration", "12", "--json", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, start_new_session=True,
     )  # fmt: skip
     try:
         client = SpecClient(f"ws://127.0.0.1:{port}", topics)
-        assert proc.wait(timeout=180) == 0, proc.stdout.read()
+        stdout, _ = proc.communicate(timeout=180)
         time.sleep(0.5)
     finally:
         if proc.poll() is None:  # the launcher stops its whole graph on SIGINT
@@ -99,6 +123,16 @@ def test_launch_sim_view_serves_95_percent_of_the_full_rate_topics(tmp_path):
                 proc.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
+    summary = json.loads(stdout.strip().splitlines()[-1])
+    assert proc.returncode in (0, 1) and summary["exit_message"] == "finished", summary
+    # the decoded payloads are the rig's messages, not just bytes
+    cap = client.decoded("/rig/pressure/cap")
+    assert cap and 1e5 < cap[len(cap) // 2].fluid_pressure < 7e6
+    js = client.decoded("/rig/joint_states")
+    assert js and len(js[len(js) // 2].position) == 4  # piston, joint, pendulum, spool
+    require_on_time(summary, "the full-rate share of the bag")
+    require_recorded(summary, "the full-rate share of the bag")
+    require_recorded(summary, "the full-rate share of the bag", "viewer")
     recorded: dict[str, list[int]] = {t: [] for t in topics}
     for rec in read_bag(out / "bag", topics):
         recorded[rec.topic].append(stamp_ns(rec.msg))
@@ -110,11 +144,6 @@ def test_launch_sim_view_serves_95_percent_of_the_full_rate_topics(tmp_path):
         assert len(want) > 4500  # full rate: 1 kHz
         seen = sum(s in got for s in want)
         assert seen >= 0.95 * len(want), f"{topic}: {seen} of {len(want)}"
-    # the decoded payloads are the rig's messages, not just bytes
-    cap = client.decoded("/rig/pressure/cap")
-    assert 1e5 < cap[len(cap) // 2].fluid_pressure < 7e6
-    js = client.decoded("/rig/joint_states")
-    assert len(js[len(js) // 2].position) == 4  # piston, joint, pendulum, spool
 
 
 def test_replay_view_streams_a_bag_at_its_recorded_rate(tmp_path):
@@ -167,25 +196,30 @@ def test_the_shipped_layout_plots_only_topics_the_viewer_serves():
 
 
 def test_hydro_view_joins_a_running_graph_and_stops_on_ctrl_c(tmp_path):
+    """On any machine: the viewer joins, serves both topics decimated to at most the asked
+    rate (by the samples' stamps), stops on Ctrl-C and the graph runs on. Where the graph
+    and the viewer kept time: the full asked rate."""
     port = free_port()
     graph = subprocess.Popen(
-        [str(BIN / "hydro"), "launch", "sim", "--duration", "15", "--out", str(tmp_path / "g")],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+        [str(BIN / "hydro"), "launch", "sim", "--duration", "15", "--json",
+         "--out", str(tmp_path / "g")],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, start_new_session=True,
     )  # fmt: skip
     viewer = subprocess.Popen(
         [str(BIN / "hydro"), "view", "--port", str(port), "--max-rate-hz", "100"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+        env=dict(os.environ, HYDRO_STATS_FILE=str(tmp_path / "viewer.json")),
     )  # fmt: skip
     try:
         client = SpecClient(f"ws://127.0.0.1:{port}", ["/rig/pressure/cap", "/view/casimir"])
+        client.wait_for_data("/rig/pressure/cap", 120.0)  # the graph is up and running
         time.sleep(6.0)
         caps = client.decoded("/rig/pressure/cap")
-        # decimated to 100 Hz: a few hundred in 6 s, not the 1 kHz the graph publishes
-        assert 200 < len(caps) < 900, len(caps)
-        assert len(client.decoded("/view/casimir")) > 100
+        casimir = client.decoded("/view/casimir")
         viewer.send_signal(signal.SIGINT)
         assert viewer.wait(timeout=30) in (0, 130)
         assert graph.poll() is None  # the graph runs on without its viewer
+        summary = json.loads(graph.communicate(timeout=120)[0].strip().splitlines()[-1])
     finally:
         for p in (viewer, graph):
             if p.poll() is None:
@@ -194,3 +228,17 @@ def test_hydro_view_joins_a_running_graph_and_stops_on_ctrl_c(tmp_path):
                     p.wait(timeout=30)
                 except subprocess.TimeoutExpired:
                     os.killpg(p.pid, signal.SIGKILL)
+    for served in (caps, casimir):
+        stamps = sorted(stamp_ns(m) for m in served)
+        assert stamps, "nothing served"
+        gaps = [b - a for a, b in itertools.pairwise(stamps)]
+        assert min(gaps, default=10_000_000) >= 10_000_000  # at most 100 Hz, by the stamps
+    viewer_stats = json.loads((tmp_path / "viewer.json").read_text())
+    require_on_time(summary, "the viewer's full rate")
+    require_recorded({"timing": timing_figures({"viewer": viewer_stats})}, "the viewer's rate",
+                     "viewer")  # fmt: skip
+    for served in (caps, casimir):
+        stamps = sorted(stamp_ns(m) for m in served)
+        span_s = (stamps[-1] - stamps[0]) / 1e9
+        # 100 Hz over the span the client saw (a sample a 10 ms step of the 1 kHz stamps)
+        assert span_s > 3.0 and len(stamps) >= 0.95 * 100 * span_s, (len(stamps), span_s)

@@ -329,9 +329,14 @@ def summarize(
     if with_stats:
         import json
 
-        for node, stats in node_stats(bag).items():
+        from .timing import off_time, timing_figures
+
+        stats = node_stats(bag)
+        for node, figures in stats.items():
             if node != "recorder":
-                out.update({k: v for k, v in stats.items() if k != "loop"})
+                out.update({k: v for k, v in figures.items() if k != "loop"})
+        out["timing"] = timing_figures(stats)
+        out["off_time"] = off_time(out["timing"])
         if "launch_summary" in c:  # figures of the live run (CPU, timing), kept at its end
             out.update(json.loads(c["launch_summary"]))
     return out

@@ -279,6 +279,7 @@ def _spin(
             now = time.monotonic_ns()
             if now >= deadline:
                 late = now - deadline
+                stats.late(late)
                 if late > 100 * period_ns:
                     skipped = late // period_ns
                     stats.skipped += int(skipped)

@@ -103,6 +103,7 @@ class ServoNode(Node):
         self.enable_ns = round(p["enable_after_s"] * 1e9)
         self._samples = SampleAssembler()
         self.skipped_stale_ref = 0
+        self.ref_late = 0  # commands computed with an F^d more than one sample old
         self._ref: tuple[int, float] | None = None
         self._last_cmd_mono = 0
         self._enabled = False  # filters initialised
@@ -222,6 +223,8 @@ class ServoNode(Node):
         elif ref_ok:
             assert self._ref is not None
             f_ref = self._ref[1]
+            if 2 * (stamp - self._ref[0]) > 3 * self.period_ns:
+                self.ref_late += 1  # older than the one sample the DDS path allows for
             if not self._ref_seen and self._hold is not None:
                 # the balancer takes over from the held force without a jump
                 self._blend = (self._hold[0], stamp)
@@ -314,6 +317,7 @@ class ServoNode(Node):
             "servo_dropped_non_finite": self.dropped,
             "servo_skipped_incomplete": self._samples.skipped_incomplete,
             "servo_skipped_stale_ref": self.skipped_stale_ref,
+            "servo_ref_late": self.ref_late,
             "servo_hold_samples": self.hold_samples,
             "servo_compute_age_p50_us": age["servo_compute_age_p50_us"],
             "servo_compute_age_p99_us": age["servo_compute_age_p99_us"],

@@ -119,6 +119,7 @@ def _report_launch(
 ) -> int:
     from ..analysis import load_series
     from ..plots import run_figures
+    from ..timing import off_time, timing_figures
 
     summary: dict[str, Any] = {}
     series = None
@@ -144,6 +145,8 @@ def _report_launch(
     )
     summary["exit_message"] = res.message
     summary["realtime_factor"] = 1.0
+    summary["timing"] = timing_figures(res.stats)
+    summary["off_time"] = off_time(summary["timing"])
     problems = _launch_problems(res, summary)
     summary["problems"] = problems
     summary["warnings"] = _launch_warnings(res, summary)
@@ -183,6 +186,13 @@ def _report_launch(
         console.print(f"[yellow]warning: {escape(line)}[/yellow]")
     for line in problems:
         console.print(f"[red]{escape(line)}[/red]")
+    if summary["off_time"]:
+        console.print(
+            "[yellow]this run did not keep real time ("
+            + escape("; ".join(summary["off_time"]))
+            + "): its control outcome says more about this machine than about the code"
+            "[/yellow]"
+        )
     if res.exit_code:
         return int(res.exit_code)
     return 1 if problems else 0
@@ -205,6 +215,8 @@ _LAUNCH_KEYS = (
     "problems",
     "warnings",
     "rss_trace_mb",
+    "timing",
+    "off_time",
 )
 
 #: a real-time shortfall (late cycles, stale F^d) above this fraction of the run fails it

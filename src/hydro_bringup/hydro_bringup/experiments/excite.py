@@ -237,6 +237,7 @@ def run_experiment_dds(
     (in-process delivery, as ``hydro launch``); else every node its own process."""
     from ..graph import EMULATOR
     from ..launcher import emulated_rig, launch
+    from ..timing import off_time, timing_figures
 
     if valve not in ("plant", "rig", "rig-emulated"):
         raise ValueError(f"valve '{valve}': plant, rig or rig-emulated")
@@ -275,5 +276,7 @@ def run_experiment_dds(
     stats = res.stats.get("experiment", {})
     report = _report(name, setup, graph_name[valve], stats, res.exit_code == 130, res.bag)
     report["exit_message"] = res.message
+    report["timing"] = timing_figures(res.stats)
+    report["off_time"] = off_time(report["timing"])
     (out / "experiment.json").write_text(json.dumps(report, indent=2) + "\n")
     return ExcitationResult(out, res.bag, report)

@@ -52,6 +52,7 @@ __all__ = [
     "OVERLAY_NODES",
     "BagFit",
     "chamber_model",
+    "command_match",
     "excitation_record",
     "fit_bags",
     "fit_summary",
@@ -90,6 +91,7 @@ class BagFit:
     locked: tuple[bool, ...] = ()  # per bag
     notes: tuple[str, ...] = ()  # bags or fits left out, and why
     records: tuple[tuple[ChamberRecord, ChamberRecord], ...] = ()  # per bag: cap, rod
+    commands: tuple[dict[str, int], ...] = ()  # per bag: :func:`command_match`
 
 
 def _nominal_of(bag: Path, params: dict[str, dict[str, Any]]) -> NominalParams:
@@ -111,6 +113,22 @@ def sample_period(s: RunSeries, params: dict[str, dict[str, Any]]) -> float:
         if rate:
             return 1.0 / float(rate)
     return sample_period_s(s.t_s)
+
+
+def command_match(s: RunSeries) -> dict[str, int]:
+    """How the bag's spool commands line up with its samples: ``commands``, how many of
+    them carry the stamp of a sample in the bag (``on_own_sample``: the fit takes each of
+    those at its own sample), ``samples``, and the samples without a command of their own
+    (``samples_without_own_command``: the fit holds the previous one for them)."""
+    sample_keys = np.round(s.t_s * 1e6).astype(np.int64)
+    cmd_keys = np.round(s.cmd_t_s * 1e6).astype(np.int64)
+    own = np.isin(cmd_keys, sample_keys)
+    return {
+        "commands": int(cmd_keys.size),
+        "on_own_sample": int(np.count_nonzero(own)),
+        "samples": int(sample_keys.size),
+        "samples_without_own_command": int(np.count_nonzero(~np.isin(sample_keys, cmd_keys))),
+    }
 
 
 def _chamber_records(
@@ -252,6 +270,7 @@ def fit_bags(
         "locked": locked,
         "notes": tuple(notes),
         "records": tuple(recs),
+        "commands": tuple(command_match(s) for s in series),
     }
     if pvy is None or pvv is None or pyy is None:
         empty = np.zeros(0)
@@ -403,6 +422,7 @@ def fit_summary(result: BagFit) -> dict[str, Any]:
     out: dict[str, Any] = {
         "bags": [str(b) for b in result.bags],
         "locked": list(result.locked),
+        "commands": list(result.commands),
         "notes": list(result.notes),
         "table2": {
             "u1": nom.u1_s,

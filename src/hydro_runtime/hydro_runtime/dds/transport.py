@@ -173,6 +173,7 @@ class Member:
     def run_tick(self, now: int, epoch: int) -> None:
         """Run the tick due at :attr:`deadline_ns` (``now``: the monotonic time)."""
         late = now - self.deadline_ns
+        self.stats.late(late)
         if late > _MAX_CATCH_UP * self.period_ns:
             # hopelessly behind (suspended?): skip ahead, count what was lost
             skipped = late // self.period_ns
