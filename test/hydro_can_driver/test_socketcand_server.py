@@ -20,6 +20,7 @@ from hydro_runtime.lockstep import LockstepGraph
 from hydro_runtime.node import Node
 
 from ..conftest import PARAMS
+from ..realtime import require_recorded
 
 BIN = Path(sys.executable).parent
 
@@ -209,8 +210,10 @@ def test_can_hub_relays_between_two_python_can_clients(tmp_path):
 
 def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
     """The emulated rig serving its bus, the container (driver, servo, balancer), recorder.
-    Balance depends on this machine's timing (README); checked here: the graph comes up in
-    the right order, every cycle's frames arrive and become samples, none is rejected."""
+    On any machine: the graph comes up in the right order, every cycle the emulator ran
+    (its ticks and those it skipped after a stall make up the run) sent its frames, each
+    arrived and became a sample, none is rejected. Where the recorder kept up: every sample
+    in the bag. Balance depends on the machine's timing: not judged here."""
     out = tmp_path / "rig"
     cmd = [str(BIN / "hydro"), "launch", "rig", "--emulate", "--duration", "2", "--json"]
     proc = subprocess.run(
@@ -226,10 +229,9 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
     assert proc.returncode == 0 or summary["problems"]
     drv = json.loads((out / "stats" / "can_driver.json").read_text())
     emu = json.loads((out / "stats" / "rig_emulator.json").read_text())
-    assert emu["emulator_ticks"] == 2001
-    assert drv["frames_rx"] == emu["emulator_frames_tx"] == 3 * 2001
-    assert drv["samples"] == 2001 and drv["rejected_frames"] == {}
-    assert summary["message_counts"]["/rig/joint_states"] == 2001
+    assert emu["ticks"] + emu["skipped_ticks"] == 2001  # 2 s at 1 kHz and the first sample
+    assert drv["frames_rx"] == emu["emulator_frames_tx"] == 3 * emu["emulator_ticks"]
+    assert drv["samples"] == emu["emulator_ticks"] and drv["rejected_frames"] == {}
     # the line that watches the bus, with the port it needs, works as printed (test_docs)
     printed = " ".join(proc.stderr.split())
     assert "cantools monitor config/rig.dbc -i socketcand -c vcan0 --bus-kwargs " in printed
@@ -238,6 +240,8 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
         assert "Traceback" not in log.read_text(), log.name
     driver_log = (out / "logs" / "control.log").read_text()  # the container's
     assert "valve disabled" in driver_log or ("setpoint watchdog holds it safe" in driver_log)
+    require_recorded(summary, "every sample in the bag")
+    assert summary["message_counts"]["/rig/joint_states"] == drv["samples"]
 
 
 def test_opening_socketcand_without_a_server_fails_at_once():

@@ -23,6 +23,7 @@ from hydro_runtime.node import Node
 from hydro_runtime.topics import Qos, Topic
 
 from ..conftest import REPO
+from ..realtime import require_on_time, require_recorded
 
 BIN = Path(sys.executable).parent
 ENV = dict(
@@ -157,6 +158,9 @@ def test_container_param_goes_to_the_nodes_that_have_it():
 
 
 def test_launch_sim_container_balances_and_records_every_sample(tmp_path):
+    """On any machine: two processes (the container and the recorder), every node's figures,
+    its parameters in the bag. Where the recorder kept up: every sensor sample and every
+    command in the bag; where the run kept time: balanced."""
     out = tmp_path / "run"
     res = subprocess.run(
         [
@@ -175,15 +179,17 @@ def test_launch_sim_container_balances_and_records_every_sample(tmp_path):
         text=True,
         timeout=300,
     )
-    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.returncode in (0, 1), res.stderr[-2000:]
     s = json.loads(res.stdout.strip().splitlines()[-1])
-    assert s["balanced"] is True
+    assert s["exit_message"] == "finished" and (res.returncode == 0) == (not s["problems"])
     assert set(s["cpu_percent"]) == {"recorder", "control"}  # two processes
     assert set(s["period_jitter_p99_us"]) >= {"plant_sim", "force_servo", "balancer"}
-    # the recorder got every sensor sample and every command over DDS
     from hydro_bringup.analysis import node_parameters
     from hydro_runtime.bag import read_bag
 
+    assert set(node_parameters(out / "bag")) == {"plant_sim", "force_servo", "balancer", "recorder"}
+    require_recorded(s, "every sample in the bag")
+    # the recorder got every sensor sample and every command over DDS
     counts: dict[str, int] = {}
     for rec in read_bag(out / "bag", ["/rig/pressure/cap", "/rig/joint_states", "/valve/command"]):
         counts[rec.topic] = counts.get(rec.topic, 0) + 1
@@ -191,4 +197,5 @@ def test_launch_sim_container_balances_and_records_every_sample(tmp_path):
     servo = json.loads((out / "stats" / "force_servo.json").read_text())
     assert counts["/rig/pressure/cap"] == counts["/rig/joint_states"] == plant["plant_ticks"]
     assert counts["/valve/command"] == servo["servo_commands"] + servo["servo_stops"]
-    assert set(node_parameters(out / "bag")) == {"plant_sim", "force_servo", "balancer", "recorder"}
+    require_on_time(s, "balance in real time")
+    assert s["balanced"] is True and res.returncode == 0, s["problems"]

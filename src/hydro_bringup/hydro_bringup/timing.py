@@ -28,7 +28,7 @@ __all__ = [
 #: alone): the loaded-machine target of the headroom bench (docs/realtime.md)
 OFF_TIME_FRACTION = 0.01
 
-#: an observer (recorder, viewer) whose loop ran later than this [s] may have lost
+#: an observer (recorder, viewer) whose input waited longer than this [s] may have lost
 #: messages: its readers keep 2000 samples of each 1 kHz topic (2 s), half of that is the
 #: margin
 OBSERVER_LAG_LIMIT_S = 1.0
@@ -62,7 +62,8 @@ def timing_figures(stats: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
     * ``setpoint_missed_fraction``: emulated-valve cycles that held the previous setpoint,
     * ``skipped_ticks``: ticks each control node's loop skipped after a stall (> 100
       periods; the observers' stalls are the recorder's lag),
-    * ``observer_lag_max_s``: how late the recorder's (and viewer's) loop ran at worst [s].
+    * ``observer_lag_max_s``: the oldest a control message was when it reached the recorder
+      (the viewer) [s]: how long it waited in the reader's queue.
 
     A figure the run's nodes do not report is left out."""
     out: dict[str, Any] = {}
@@ -82,14 +83,11 @@ def timing_figures(stats: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
     out["skipped_ticks"] = {
         n: _skipped(s) for n, s in stats.items() if _skipped(s) and n not in OBSERVERS
     }
-    lags = {}
-    for node in OBSERVERS:
-        lag_us = _loop(stats.get(node, {}), "late_max_us")
-        if lag_us is None:  # statistics of a run before the loops kept the stall
-            lag_us = _loop(stats.get(node, {}), "period_jitter_max_us")
-        if lag_us is not None:
-            lags[node] = float(lag_us) / 1e6
-    out["observer_lag_max_s"] = lags
+    out["observer_lag_max_s"] = {
+        node: float(stats[node][f"{node}_input_age_max_us"]) / 1e6
+        for node in OBSERVERS
+        if f"{node}_input_age_max_us" in stats.get(node, {})
+    }
     return out
 
 
@@ -115,9 +113,11 @@ def off_time(figures: Mapping[str, Any], limit: float = OFF_TIME_FRACTION) -> li
 
 def observer_off_time(figures: Mapping[str, Any], node: str = "recorder") -> list[str]:
     """Why an observer (the recorder: the bag; the viewer: its clients) may lack messages
-    through no fault of the code: its loop ran more than :data:`OBSERVER_LAG_LIMIT_S` late
-    (starved of CPU). Empty: it kept up, and it has every message published."""
+    through no fault of the code: a control message waited longer than
+    :data:`OBSERVER_LAG_LIMIT_S` in its queue (it was starved of CPU). Empty: it kept up,
+    and it has every message published."""
     lag = (figures.get("observer_lag_max_s") or {}).get(node)
     if lag is not None and lag > OBSERVER_LAG_LIMIT_S:
-        return [f"the {node}'s loop ran up to {lag:.2f} s late (limit {OBSERVER_LAG_LIMIT_S:g} s)"]
+        limit = OBSERVER_LAG_LIMIT_S
+        return [f"a control message waited {lag:.2f} s for the {node} (limit {limit:g} s)"]
     return []

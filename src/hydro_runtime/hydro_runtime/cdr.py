@@ -28,7 +28,7 @@ from .messages import (
     typestore,
 )
 
-__all__ = ["decoder_for", "encoder_for"]
+__all__ = ["decoder_for", "encoder_for", "opens_with_stamp", "stamp_of"]
 
 _ENCAP = b"\x00\x01\x00\x00"
 _STAMP = struct.Struct("<iI")
@@ -193,3 +193,19 @@ def decoder_for(msgtype: str) -> Callable[[bytes], Any]:
         return fast
     typestore().get_msgdef(msgtype)  # generated now, not at the first message
     return lambda data: deserialize(data, msgtype)
+
+
+@lru_cache(maxsize=64)
+def opens_with_stamp(msgtype: str) -> bool:
+    """True when ``msgtype``'s first field is a header or a time: its CDR bytes then open
+    with the stamp (:func:`stamp_of`)."""
+    from .messages import msgdef
+
+    fields = msgdef(msgtype).split()
+    return bool(fields) and fields[0] in ("std_msgs/Header", "builtin_interfaces/Time")
+
+
+def stamp_of(data: bytes | memoryview) -> int:
+    """The stamp [ns] the CDR bytes of a message that :func:`opens_with_stamp` open with."""
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    return int(sec) * 1_000_000_000 + int(nanosec)

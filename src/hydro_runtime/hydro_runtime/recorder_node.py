@@ -9,10 +9,15 @@ from typing import Any
 from hydro_model.paramspec import ParamSpec
 
 from .bag import BackgroundBagWriter, BagWriter, ThreadedBagWriter
-from .cdr import encoder_for
+from .cdr import encoder_for, stamp_of
 from .common import COMMON_SPECS
+from .messages import stamp_ns
 from .node import Context, Node
-from .topics import TOPICS, Topic
+from .topics import CONTROL_TOPICS, TOPICS, Topic
+
+#: the topics whose stamp is the sample's: a message's age at the recorder is how long it
+#: waited (latched topics can be old when they reach a late reader, and do not count)
+_AGED = frozenset(t.name for t in CONTROL_TOPICS)
 
 __all__ = ["RecorderNode", "main"]
 
@@ -54,6 +59,9 @@ class RecorderNode(Node):
             raise ValueError("recorder: parameter 'bag_path' must name the bag directory")
         self.topics = list(topics)
         self.writer: BagWriter | BackgroundBagWriter | ThreadedBagWriter | None = None
+        #: the oldest a control message was when it reached the writer [ns]: past the
+        #: readers' queue (2000 samples, 2 s at 1 kHz) the bag has lost messages
+        self.input_age_max_ns = 0
 
     def setup(self, ctx: Context) -> None:
         raw = getattr(ctx, "subscribe_raw", None)
@@ -82,8 +90,13 @@ class RecorderNode(Node):
     def _raw_writer(self, name: str) -> Callable[[bytes, int], None]:
         writer = self.writer
         assert writer is not None
+        aged = name in _AGED
 
         def on_raw(data: bytes, t_ns: int) -> None:
+            if aged:
+                age = t_ns - stamp_of(data)
+                if age > self.input_age_max_ns:
+                    self.input_age_max_ns = age
             writer.write(name, t_ns, bytes(data))
 
         return on_raw
@@ -92,9 +105,13 @@ class RecorderNode(Node):
         writer = self.writer
         assert writer is not None
         name, encode = topic.name, encoder_for(topic.msgtype)
+        aged = name in _AGED
 
         def on_msg(msg: Any) -> None:
-            writer.write(name, ctx.now_ns(), encode(msg))
+            t_ns = ctx.now_ns()
+            if aged:
+                self.input_age_max_ns = max(self.input_age_max_ns, t_ns - stamp_ns(msg))
+            writer.write(name, t_ns, encode(msg))
 
         return on_msg
 
@@ -114,7 +131,10 @@ class RecorderNode(Node):
             self.writer.close()
 
     def summary(self) -> dict[str, Any]:
-        return {"bag_message_counts": self.writer.counts if self.writer else {}}
+        return {
+            "bag_message_counts": self.writer.counts if self.writer else {},
+            "recorder_input_age_max_us": self.input_age_max_ns / 1e3,
+        }
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -31,7 +31,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return _replay_view(args, bag, damaged)
     with progress() as prog:
         task = prog.add_task(f"replaying {bag} at x{args.rate:g}", total=1.0)
-        n = replay(
+        res = replay(
             bag,
             args.rate,
             args.topics or None,
@@ -40,7 +40,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
             int(os.environ.get("ROS_DOMAIN_ID", "0")),
             damaged,
         )
-    console.print(f"published {n} messages")
+    console.print(
+        f"published {res.sent} messages in {res.wall_s:.2f} s, at most "
+        f"{1e3 * res.late_max_s:.1f} ms behind the recorded timing"
+    )
     say_damaged(damaged)
     return 1 if damaged else 0
 

@@ -9,7 +9,6 @@ Used by the viewer node (a live graph over DDS) and by ``hydro replay BAG --view
 from __future__ import annotations
 
 import math
-import struct
 from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
@@ -17,26 +16,13 @@ from typing import Any
 from hydro_model import NominalParams, casimir, driving_force
 from hydro_runtime import messages as m
 from hydro_runtime import topics as T
-from hydro_runtime.cdr import decoder_for, encoder_for
+from hydro_runtime.cdr import decoder_for, encoder_for, opens_with_stamp, stamp_of
 from hydro_runtime.sensor_topics import SampleAssembler
 from hydro_runtime.topics import Topic
 
 __all__ = ["FoxgloveView"]
 
 _WRENCH = "geometry_msgs/msg/WrenchStamped"
-_STAMP = struct.Struct("<iI")  # builtin_interfaces/Time after the 4-byte CDR header
-
-
-def _starts_with_stamp(msgtype: str) -> bool:
-    """True when the message's first field is a header or a time (its CDR opens with it)."""
-    fields = m.msgdef(msgtype).split()
-    return bool(fields) and fields[0] in ("std_msgs/Header", "builtin_interfaces/Time")
-
-
-def _stamp_of(data: bytes) -> int:
-    """The time [ns] a stamped message's CDR bytes open with (its header stamp)."""
-    sec, nanosec = _STAMP.unpack_from(data, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 class FoxgloveView:
@@ -84,7 +70,7 @@ class FoxgloveView:
             for t in wanted
         }
         self._last: dict[str, int] = {}
-        self._stamped = {t.name for t in wanted if _starts_with_stamp(t.msgtype)}
+        self._stamped = {t.name for t in wanted if opens_with_stamp(t.msgtype)}
         self.logged: dict[str, int] = dict.fromkeys(self.channels, 0)
         self._decode = {t.name: decoder_for(t.msgtype) for t in (*T.SENSOR_TOPICS, T.FORCE_REF)}
         self._encode = encoder_for(_WRENCH)
@@ -102,7 +88,7 @@ class FoxgloveView:
         if ch is None:
             return
         if self.min_gap_ns:
-            when = _stamp_of(data) if topic in self._stamped else t_ns
+            when = stamp_of(data) if topic in self._stamped else t_ns
             last = self._last.get(topic)
             if last is not None and 0 <= when - last < self.min_gap_ns:
                 return

@@ -13,9 +13,10 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from hydro_model import NOMINAL_SPECS, NominalParams, ParamSpec
+from hydro_runtime.cdr import stamp_of
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
-from hydro_runtime.topics import TOPICS
+from hydro_runtime.topics import CONTROL_TOPICS, TOPICS
 
 from .core import FoxgloveView
 
@@ -43,6 +44,9 @@ class ViewerNode(Node):
     def __init__(self, params: Mapping[str, Any]) -> None:
         super().__init__(params)
         self.view: FoxgloveView | None = None
+        #: the oldest a control message was when it reached the viewer [ns] (its stamp is
+        #: the sample's): past its readers' queue (2 s at 1 kHz) messages were lost
+        self.input_age_max_ns = 0
 
     def setup(self, ctx: Context) -> None:
         p = self.params
@@ -63,8 +67,13 @@ class ViewerNode(Node):
     def _forward(self, name: str) -> Callable[[bytes, int], None]:
         view = self.view
         assert view is not None
+        aged = name in {t.name for t in CONTROL_TOPICS}
 
         def on_raw(data: bytes, t_ns: int) -> None:
+            if aged:
+                age = t_ns - stamp_of(data)
+                if age > self.input_age_max_ns:
+                    self.input_age_max_ns = age
             view.log(name, bytes(data), t_ns)
 
         return on_raw
@@ -77,7 +86,10 @@ class ViewerNode(Node):
             self.view.stop()
 
     def summary(self) -> dict[str, Any]:
-        return {"viewer_logged": dict(self.view.logged) if self.view else {}}
+        return {
+            "viewer_logged": dict(self.view.logged) if self.view else {},
+            "viewer_input_age_max_us": self.input_age_max_ns / 1e3,
+        }
 
 
 def main(argv: Sequence[str] | None = None) -> int:

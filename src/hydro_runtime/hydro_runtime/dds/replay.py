@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -18,7 +19,16 @@ from .config import apply_default_config
 from .idl import dds_topic_name, idl_type
 from .transport import dds_qos
 
-__all__ = ["replay"]
+__all__ = ["Replayed", "replay"]
+
+
+@dataclass(frozen=True)
+class Replayed:
+    """What a replay sent, and how closely it kept the recorded timing."""
+
+    sent: int
+    late_max_s: float  # the latest write behind its recorded time (scaled by the rate)
+    wall_s: float
 
 
 def replay(
@@ -29,8 +39,9 @@ def replay(
     progress: Callable[[float], None] | None = None,
     domain_id: int = 0,
     damaged: list[DamagedFile] | None = None,
-) -> int:
-    """Publish every message of ``bag`` (or of ``topics``); returns how many were sent.
+) -> Replayed:
+    """Publish every message of ``bag`` (or of ``topics``); returns how many were sent and
+    how late the latest write was.
 
     ``rate`` scales time (2.0 plays twice as fast). With ``wait_for_readers_s``, each
     writer first waits up to that long for a matching reader. With ``damaged``, a file of
@@ -64,19 +75,22 @@ def replay(
         time.sleep(0.01)
     total = sum(n for _, n in conns.values()) or 1
     sent = 0
+    late_max = 0.0
     t_bag0: int | None = None
-    t_wall0 = time.monotonic_ns()
+    t_start = t_wall0 = time.monotonic_ns()
     for rec in read_bag(bag, list(conns), damaged):
-        if t_bag0 is None:
-            t_bag0 = rec.t_ns
+        if t_bag0 is None:  # the clock starts with the first message in hand
+            t_bag0, t_wall0 = rec.t_ns, time.monotonic_ns()
         due = t_wall0 + (rec.t_ns - t_bag0) / rate
         wait = due - time.monotonic_ns()
         if wait > 0:
             time.sleep(wait / 1e9)
+        else:
+            late_max = max(late_max, -wait)
         raw = rec.data
         pad = -len(raw) % 4
         ddspy_write(writers[rec.topic]._ref, raw + b"\0" * pad if pad else raw)
         sent += 1
         if progress is not None and sent % 500 == 0:
             progress(sent / total)
-    return sent
+    return Replayed(sent, late_max / 1e9, (time.monotonic_ns() - t_start) / 1e9)
