@@ -5,14 +5,22 @@ still misses fails."""
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from hydro_bringup.timing import observer_off_time, off_time, timing_figures
 
-__all__ = ["require_on_time", "require_recorded", "timing_of"]
+__all__ = ["read_stats", "require_on_time", "require_recorded", "timing_of"]
+
+
+def read_stats(folder: Path) -> dict[str, dict[str, Any]]:
+    """The nodes' statistics files of a run (``DIR/NAME.json``: ``hydro launch``'s
+    ``OUT/stats``, ``stats_dir:=`` of the ROS 2 launch files)."""
+    return {f.stem: json.loads(f.read_text()) for f in sorted(Path(folder).glob("*.json"))}
 
 
 def timing_of(run: Mapping[str, Any]) -> dict[str, Any]:
@@ -26,7 +34,9 @@ def timing_of(run: Mapping[str, Any]) -> dict[str, Any]:
 def require_on_time(run: Mapping[str, Any], what: str) -> None:
     """Skip, naming the figures, unless ``run`` kept real time; ``what``: what is then not
     judged."""
-    reasons = off_time(timing_of(run))
+    figures = timing_of(run)
+    assert "late_fraction" in figures, f"no valve-side timing figures in the run: {figures}"
+    reasons = off_time(figures)
     if reasons:
         pytest.skip(f"{what}: not judged, the run did not keep real time ({'; '.join(reasons)})")
 

@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from ..conftest import PARAMS, REPO
+from ..realtime import read_stats, require_on_time, require_recorded
 
 ROS_SETUP = Path("/opt/ros/jazzy/setup.bash")
 VENV_BIN = Path(sys.executable).parent
@@ -253,6 +254,8 @@ def test_unknown_p_key_is_a_clear_error_on_both_transports(env, transport):
 
 
 def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
+    """On any machine: four clean exits, the arguments win and the bag records them. Where
+    the run kept time (its nodes' statistics): the conventional servo balanced."""
     bag = tmp_path / "sim_bag"
     proc = Proc(
         [
@@ -263,6 +266,7 @@ def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
             "servo:=conventional",
             "record:=true",
             f"bag:={bag}",
+            f"stats_dir:={tmp_path / 'stats'}",
         ],
         env,
         tmp_path / "launch.log",
@@ -274,7 +278,6 @@ def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
     assert out.count("process has finished cleanly") == 4, out[-3000:]
     summary = _analyze(bag, tmp_path / "analysis", env)
     assert summary["servo"] == "conventional"
-    assert summary["balanced"] is True, summary
 
     from hydro_bringup.analysis import node_parameters
 
@@ -283,17 +286,23 @@ def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
     assert params["force_servo"]["servo"] == "conventional"
     assert params["recorder"]["bag_path"] == str(bag)
     assert params["plant_sim"]["initial_pendulum_rad"] == pytest.approx(-0.2792526803190927)
+    stats = read_stats(tmp_path / "stats")
+    assert set(stats) == {"plant_sim", "force_servo", "balancer", "recorder"}
+    require_on_time(stats, "balance under ros2 launch")
+    assert summary["balanced"] is True, summary
 
 
 def test_sim_launch_container_one_process_every_node_seen_by_ros2cli(env, tmp_path):
     """container:=true: the plant, servo and balancer in one process; ros2cli lists each
-    node, and the recorder (a process of its own, on rclpy) records every sample."""
+    node, and the recorder (a process of its own, on rclpy) records every sample (where it
+    kept up); balanced where the run kept time."""
     bag = tmp_path / "sim_bag"
     proc = Proc(
-        ["ros2", "launch", "hydro_bringup", "sim.launch.py", "container:=true", f"bag:={bag}"],
+        ["ros2", "launch", "hydro_bringup", "sim.launch.py", "container:=true", f"bag:={bag}",
+         f"stats_dir:={tmp_path / 'stats'}"],
         env,
         tmp_path / "launch.log",
-    )
+    )  # fmt: skip
     proc.wait_for("control: ready", 90)
     nodes = _ros2(env, "node", "list")
     time.sleep(10.0)
@@ -302,23 +311,30 @@ def test_sim_launch_container_one_process_every_node_seen_by_ros2cli(env, tmp_pa
     assert set(nodes.stdout.split()) >= {"/plant_sim", "/force_servo", "/balancer", "/recorder"}
     assert out.count("process has finished cleanly") == 2, out[-3000:]  # container, recorder
     summary = _analyze(bag, tmp_path / "analysis", env)
-    assert summary["balanced"] is True, summary
 
     from hydro_bringup.analysis import node_parameters
 
     params = node_parameters(bag)
     assert set(params) == {"plant_sim", "force_servo", "balancer", "recorder"}
     assert params["force_servo"]["enable_after_s"] == pytest.approx(0.1)  # the launch file's
-    assert summary["samples"] > 0.95 * 1000 * summary["duration_s"]
+    stats = read_stats(tmp_path / "stats")
+    require_recorded(stats, "every sample in the bag")
+    assert summary["samples"] == stats["plant_sim"]["plant_ticks"]
+    require_on_time(stats, "balance in the container")
+    assert summary["balanced"] is True, summary
 
 
 def test_rig_launch_emulated_runs_the_can_path(env, tmp_path):
+    """On any machine: five clean exits, the emulated rig on its bus, every sample the
+    driver published in the bag (where the recorder kept up). Balanced where the run kept
+    time."""
     bag = tmp_path / "rig_bag"
     proc = Proc(
-        ["ros2", "launch", "hydro_bringup", "rig.launch.py", "emulate:=true", f"bag:={bag}"],
+        ["ros2", "launch", "hydro_bringup", "rig.launch.py", "emulate:=true", f"bag:={bag}",
+         f"stats_dir:={tmp_path / 'stats'}"],
         env,
         tmp_path / "launch.log",
-    )
+    )  # fmt: skip
     proc.wait_for("can_driver: ready", 90)
     time.sleep(15.0)
     out = proc.stop()
@@ -330,30 +346,26 @@ def test_rig_launch_emulated_runs_the_can_path(env, tmp_path):
     params = node_parameters(bag)
     assert params["can_driver"]["can_interface"] == "socketcand"
     assert params["rig_emulator"]["can_interface"] == "socketcand_server"
-    assert summary["samples"] > 0.9 * 1000 * summary["duration_s"]
+    stats = read_stats(tmp_path / "stats")
+    assert stats["can_driver"]["samples"] > 1000 and stats["can_driver"]["rejected_frames"] == {}
+    require_recorded(stats, "every sample in the bag")
+    assert summary["samples"] == stats["can_driver"]["samples"]
     # the driver, servo, balancer and recorder on rclpy; the emulated rig (the hardware's
     # stand-in) on hydro's DDS transport: under rclpy its clock jittered by 28-33 ms
+    require_on_time(stats, "balance on the emulated rig under ros2 launch")
     assert summary["balanced"], summary.get("problems")
 
 
-def _launch_hydro(env, out: Path, transport: str, duration: float) -> Proc:
+def _launch_hydro(env, out: Path, transport: str, duration: float | None) -> Proc:
+    """``hydro launch sim`` on ``transport`` for ``duration`` [s] (None: until stopped)."""
     out.mkdir()
+    run_for = ["--duration", str(duration)] if duration is not None else []
     return Proc(
-        [
-            str(VENV_BIN / "hydro"),
-            "launch",
-            "sim",
-            "--transport",
-            transport,
-            "--duration",
-            str(duration),
-            "--out",
-            str(out),
-            "--json",
-        ],
+        [str(VENV_BIN / "hydro"), "launch", "sim", "--transport", transport, *run_for,
+         "--out", str(out), "--json"],
         env,
         out / "console.log",
-    )
+    )  # fmt: skip
 
 
 def _ros2(env, *args: str) -> subprocess.CompletedProcess[str]:
@@ -365,6 +377,9 @@ def _type_hashes(info: str) -> list[str]:
 
 
 def test_mixed_graph_plant_on_dds_controllers_on_rclpy(env, tmp_path):
+    """One type hash across the DDS publisher and the rclpy and DDS subscribers, always.
+    Every sample and command in the bag where the recorder kept up, balanced where the run
+    kept time."""
     proc = _launch_hydro(env, tmp_path / "mixed", "mixed", 12.0)
     try:
         proc.wait_for(r"processes running \(4 nodes\)", 120)
@@ -372,26 +387,31 @@ def test_mixed_graph_plant_on_dds_controllers_on_rclpy(env, tmp_path):
         info = _ros2(env, "topic", "info", "-v", "/rig/pressure/cap")
     finally:
         out = proc.wait(120)
-    assert proc.proc.returncode == 0, out[-3000:]
+    assert proc.proc.returncode in (0, 1), out[-3000:]
     # one DDS publisher (plant), rclpy and DDS subscribers (servo, recorder): one valid hash
     hashes = _type_hashes(info.stdout)
     assert len(hashes) >= 3 and len(set(hashes)) == 1 and hashes[0].startswith("RIHS01_")
     _clean(info.stderr)
     # stdout and stderr share the log: the JSON line, then any warnings
     summary = json.loads(next(ln for ln in out.splitlines()[::-1] if ln.startswith("{")))
-    assert summary["balanced"] is True, summary
-    expected = summary["expected_samples"]
+    assert summary["exit_message"] == "finished"
+    assert (proc.proc.returncode == 0) == (not summary["problems"])
+    require_recorded(summary, "every sample in the bag")
     counts = summary["message_counts"]
     for topic in ("/rig/pressure/cap", "/rig/pressure/rod", "/rig/joint_states"):
-        assert counts[topic] == summary["plant_ticks"] >= expected, counts
-    for topic in ("/servo/force_ref", "/valve/command"):
-        assert counts[topic] >= 0.99 * expected, counts
+        assert counts[topic] == summary["plant_ticks"], counts
+    assert summary["control_lost"] == {}
+    require_on_time(summary, "balance on the mixed graph")
+    assert summary["plant_ticks"] >= summary["expected_samples"]
+    assert summary["balanced"] is True, summary
 
 
 def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
     from hydro_runtime.topics import ARM, ESTOP, ESTOP_RESET, TOPICS
 
-    proc = _launch_hydro(env, tmp_path / "dds", "dds", 40.0)
+    # until stopped: on a slow machine each ros2cli call takes seconds, a fixed duration
+    # could end the graph before the last topic is echoed
+    proc = _launch_hydro(env, tmp_path / "dds", "dds", None)
     try:
         proc.wait_for(r"processes running \(4 nodes\)", 120)
         nodes = _ros2(env, "node", "list")
@@ -413,24 +433,35 @@ def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
 
 
 def test_sim_launch_view_serves_foxglove_from_rclpy(env, tmp_path):
-    """``view:=true``: the viewer runs as a ROS 2 node (rclpy) and serves the topics."""
+    """``view:=true``: the viewer runs as a ROS 2 node (rclpy) and serves the topics, on any
+    machine; every sample of 4 s where the graph kept time and the viewer kept up."""
     from hydro_bringup.launcher import free_port
+    from hydro_runtime.messages import stamp_ns
     from test.hydro_bringup.test_view import SpecClient
 
     port = free_port()
     proc = Proc(
         ["ros2", "launch", "hydro_bringup", "sim.launch.py", "record:=false", "view:=true",
-         f"view_port:={port}"],
+         f"view_port:={port}", f"stats_dir:={tmp_path / 'stats'}"],
         env,
         tmp_path / "launch.log",
     )  # fmt: skip
     try:
         proc.wait_for("viewer: serving", 90)
         client = SpecClient(f"ws://127.0.0.1:{port}", ["/rig/pressure/cap", "/view/casimir"])
+        client.wait_for_data("/rig/pressure/cap", 90.0)
         time.sleep(4.0)
         caps = client.decoded("/rig/pressure/cap")
-        assert len(caps) > 1000 and 1e5 < caps[-1].fluid_pressure < 7e6
-        assert len(client.decoded("/view/casimir")) > 1000
+        casimir = client.decoded("/view/casimir")
     finally:
         out = proc.stop()
     _clean(out)
+    assert caps and 1e5 < caps[-1].fluid_pressure < 7e6
+    assert casimir
+    stats = read_stats(tmp_path / "stats")
+    require_on_time(stats, "the viewer's full rate")
+    require_recorded(stats, "the viewer's full rate", "viewer")
+    for served in (caps, casimir):  # 1 kHz (a slow test client may see the SDK drop some)
+        stamps = sorted(stamp_ns(m) for m in served)
+        span_s = (stamps[-1] - stamps[0]) / 1e9
+        assert span_s > 3.0 and len(stamps) > 0.75 * 1000 * span_s, (len(stamps), span_s)

@@ -83,6 +83,12 @@ def common_arguments(graph: str) -> list[DeclareLaunchArgument]:
             default_value="-16.0",
             description="initial pendulum angle [deg] of the simulated or emulated plant",
         ),
+        DeclareLaunchArgument(
+            "stats_dir",
+            default_value="",
+            description="write each node's timing figures and counters to DIR/NAME.json "
+            "when it ends (as hydro launch does; empty: none)",
+        ),
     ]
 
 
@@ -105,6 +111,16 @@ def _params_files(context: LaunchContext) -> list[Any]:
     return [value(context, "params_file"), *([overlay] if overlay else [])]
 
 
+def _stats(context: LaunchContext, name: str) -> dict[str, str]:
+    """``stats_dir:=DIR``: the node writes its figures to ``DIR/name.json`` (a container:
+    one file per node it holds, beside that)."""
+    folder = value(context, "stats_dir")
+    if not folder:
+        return {}
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    return {"HYDRO_STATS_FILE": str(Path(folder).absolute() / f"{name}.json")}
+
+
 def node_action(
     context: LaunchContext,
     name: str,
@@ -116,7 +132,7 @@ def node_action(
     """One hydro node on rclpy (``transport``: or hydro's DDS transport, which ros2cli
     sees as well): the params file(s), then ``params`` (which win)."""
     files = _params_files(context)
-    env = {"HYDRO_TRANSPORT": transport, "HYDRO_WAIT": waits(wait, record)}
+    env = {"HYDRO_TRANSPORT": transport, "HYDRO_WAIT": waits(wait, record), **_stats(context, name)}
     if name == "recorder":
         env["HYDRO_NICE"] = "10"  # the recorder may lag (deep queues); the control loop may not
     return Node(
@@ -181,6 +197,10 @@ def valve_side(context: LaunchContext, name: str, params: dict[str, Any], record
         name=CONTAINER,
         arguments=list(members),
         parameters=[*_params_files(context), Path(fh.name)],
-        additional_env={"HYDRO_TRANSPORT": "dds", "HYDRO_WAIT": waits(CONTAINER_WAIT, record)},
+        additional_env={
+            "HYDRO_TRANSPORT": "dds",
+            "HYDRO_WAIT": waits(CONTAINER_WAIT, record),
+            **_stats(context, CONTAINER),
+        },
         output="screen",
     )

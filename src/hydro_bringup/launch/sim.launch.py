@@ -3,7 +3,8 @@
     ros2 launch hydro_bringup sim.launch.py servo:=conventional record:=true bag:=runs/sim1
 
 Arguments (`ros2 launch hydro_bringup sim.launch.py --show-args`): servo, params_file,
-overlay, record, bag, view, view_port, container, theta0. They win over the params files.
+overlay, record, bag, view, view_port, container, theta0, stats_dir. They win over the params
+files.
 """
 
 from launch import LaunchDescription
