@@ -70,6 +70,7 @@ def test_analyze_writes_only_into_a_fresh_directory(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out.splitlines()[-1])["experiment"] == "step"
 
 
+@pytest.mark.realtime
 def test_launch_rig_without_a_can_device_fails_and_says_why(tmp_path):
     proc = subprocess.run(
         [str(BIN / "hydro"), "launch", "rig", "--duration", "1", "--out", str(tmp_path / "r")],
@@ -137,6 +138,7 @@ def test_a_run_that_did_not_balance_fails_and_says_why(summary, stats, line):
     assert any(p.startswith(line) for p in _launch_problems(res, {**base, **summary}))
 
 
+@pytest.mark.realtime
 def test_a_graph_that_never_gets_ready_is_not_reported_running(tmp_path):
     from hydro_bringup.launcher import launch
 
@@ -184,6 +186,7 @@ def _launch_and_interrupt(out: Path, after: str | None) -> subprocess.CompletedP
     return subprocess.CompletedProcess(proc.args, proc.returncode, "".join(seen) + rest)
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("after", ["all 2 processes running (4 nodes)", None])
 def test_ctrl_c_says_interrupted_and_exits_130(after, tmp_path):
     res = _launch_and_interrupt(tmp_path / "run", after)
@@ -197,6 +200,7 @@ def test_ctrl_c_says_interrupted_and_exits_130(after, tmp_path):
         assert sum(1 for _ in read_bag(tmp_path / "run" / "bag", ["/rig/joint_states"])) > 100
 
 
+@pytest.mark.realtime
 def test_replay_names_a_truncated_file_and_plays_the_rest(tmp_path):
     import os
 

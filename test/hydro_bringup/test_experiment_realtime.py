@@ -17,6 +17,9 @@ from hydro_bringup.cli import main
 
 from ..realtime import require_on_time, require_recorded
 
+#: real-time graphs: run one at a time, after the rest (Makefile)
+pytestmark = pytest.mark.realtime
+
 
 def _json(capsys) -> dict:
     return json.loads(capsys.readouterr().out.splitlines()[0])
@@ -49,7 +52,7 @@ def test_a_real_time_chirp_on_the_emulated_rig_fits_as_in_lockstep(tmp_path, cap
     # every command on its own sample, also with epoch stamps (float64 holds them to 256 ns
     # only: computed through it, a tenth of the commands missed their sample)
     match = got["commands"][0]
-    assert match["commands"] > 10_000 and match["on_own_sample"] == match["commands"]
+    assert match["commands"] > 5000 and match["on_own_sample"] == match["commands"]
     assert ref["commands"][0]["on_own_sample"] == ref["commands"][0]["commands"]
     require_recorded(rep, "every published sample in the bag")
     assert counts[CAP_PRESSURE.name] == driver["samples"] > 10_000

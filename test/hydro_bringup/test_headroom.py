@@ -62,3 +62,26 @@ def test_a_run_of_code_that_reports_no_publications_is_judged_by_its_bag_counts(
     old = _quiet_run(control_lost=None, min_control_topic_count=9998)
     assert verdict(old, loaded=False) == ["control samples 9998 < 10000"]
     assert verdict({**old, "min_control_topic_count": 10000}, loaded=False) == []
+
+
+def test_a_loaded_run_keeps_late_within_1_percent_and_balances_within_2_s():
+    assert verdict(_quiet_run(late_fraction=0.01, settle_time_s=2.0), loaded=True) == []
+    assert verdict(_quiet_run(late_fraction=0.0101), loaded=True) == ["late 0.0101"]
+    assert verdict(_quiet_run(late_fraction=None), loaded=True) == ["late None"]
+    for missed in ({"balanced": False}, {"settle_time_s": 2.01}, {"settle_time_s": None}):
+        assert verdict(_quiet_run(**missed), loaded=True) == [
+            f"balanced {missed.get('balanced', True)}, settle {missed.get('settle_time_s', 1.0)}"
+        ]
+    # under load the quiet targets (p99, CPU, every sample) do not apply
+    busy = _quiet_run(latency_p99_us=2000.0, cpu_percent={"control": 90.0}, plant_ticks=9000)
+    assert verdict(busy, loaded=True) == []
+    assert len(verdict(busy, loaded=False)) == 3
+
+
+def test_the_emulated_rig_is_judged_by_the_loaded_targets_even_when_quiet():
+    from hydro_bringup.headroom import judged_loaded
+
+    assert judged_loaded(("sim",), loaded=False) is False
+    assert judged_loaded(("sim",), loaded=True) is True
+    assert judged_loaded(("rig", "--emulate"), loaded=False) is True
+    assert judged_loaded(("rig", "--emulate"), loaded=True) is True

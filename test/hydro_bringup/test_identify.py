@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from hydro_bringup.cli import main
+from hydro_model.identification import factor_response
 
 
 @pytest.fixture(scope="module")
@@ -34,8 +36,9 @@ def test_identify_builtin_json(builtin, nominal):
     for key in ("u1", "u2", "u3", "sample_rate_hz"):
         assert key in result
     assert result["sample_rate_hz"] == 1000.0
-    assert result["u1"] == pytest.approx(nominal.u1_s, rel=0.30)
-    assert result["u3"] == pytest.approx(nominal.u3, rel=0.15)
+    # the calibrated plant matches Table II to a few per cent (docs/results.md: +0 %, +0 %)
+    assert result["u1"] == pytest.approx(nominal.u1_s, rel=0.03)
+    assert result["u3"] == pytest.approx(nominal.u3, rel=0.03)
     # u2's zero lies at 2 kHz, above the 500 Hz Nyquist frequency: the fit ends on its
     # lower bound (README, "Plant model"); a plant change that resolves it must say so there
     assert result["u2"] == pytest.approx(1e-4, rel=1e-3)
@@ -43,10 +46,20 @@ def test_identify_builtin_json(builtin, nominal):
 
 
 def test_identify_table_output(ident, capsys):
+    """The printed table gives the fitted figures the JSON holds, beside Table II's."""
     args = ["identify", "--sim", "--builtin", "--duration", "20", "--out", str(ident / "t")]
-    assert main(args) == 0
-    out = capsys.readouterr().out
-    assert "Table II" in out and "u3" in out
+    assert main([*args, "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert main([*args, "--overwrite"]) == 0
+    rows = {}
+    for line in capsys.readouterr().out.splitlines():
+        cells = [c.strip() for c in line.split("\u2502") if c.strip()]
+        if len(cells) >= 3 and cells[0] in ("u1 [s]", "u3"):
+            rows[cells[0]] = cells
+    # three significant digits, as printed
+    assert float(rows["u1 [s]"][1]) == pytest.approx(result["table2"]["u1"], rel=6e-3)
+    assert float(rows["u1 [s]"][2]) == pytest.approx(result["u1"], rel=6e-3)
+    assert float(rows["u3"][2]) == pytest.approx(result["u3"], rel=6e-3)
 
 
 def test_uncalibrated_hose_misses_table2(ident, capsys, nominal):
@@ -81,6 +94,41 @@ def test_fitter_recovers_a_known_factor_where_it_is_resolvable(u2):
     assert fit.u1 == pytest.approx(2.7e-3, rel=1e-3)
     assert fit.u2 == pytest.approx(u2, rel=1e-2)
     assert fit.u3 == pytest.approx(1.3, rel=1e-3)
+
+
+def _response_of(bag):
+    """The bag's ``v -> C_f`` increment response, estimated here: the mcap library reads the
+    samples and commands, the nominal model (Table II, as recorded) gives ``C_f`` (eq. 5)
+    and ``v = g_f u`` (eq. 6), Welch's method the spectra."""
+    import scipy.signal as sg
+    from mcap.reader import make_reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from hydro_bringup.setups import load_setup
+    from hydro_model import casimir, input_gain
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    by_topic = {"/rig/pressure/cap": {}, "/rig/pressure/rod": {}, "/rig/joint_states": {},
+                "/valve/command": {}}  # fmt: skip
+    for f in bag.glob("*.mcap"):
+        with f.open("rb") as fh:
+            for schema, channel, msg in make_reader(fh).iter_messages(topics=list(by_topic)):
+                m = store.deserialize_cdr(msg.data, schema.name)
+                st = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                value = m.fluid_pressure if schema.name.endswith("FluidPressure") else m.position
+                by_topic[channel.topic][st] = value
+    cap, rod, js, cmd = by_topic.values()
+    stamps = sorted(set(cap) & set(rod) & set(js) & {s for s, u in cmd.items() if len(u)})
+    nom = load_setup(None).nominal
+    x = [js[s][0] for s in stamps]
+    y = np.array([casimir(nom, xi, cap[s], rod[s]) for xi, s in zip(x, stamps, strict=True)])
+    u = np.array([cmd[s][0] for s in stamps])
+    g = [input_gain(nom, xi, cap[s], rod[s], 1.0 if ui >= 0 else -1.0, 1e5)
+         for xi, s, ui in zip(x, stamps, u, strict=True)]  # fmt: skip
+    v = np.array(g) * u
+    f_hz, pvy = sg.csd(v[:-1], np.diff(y), fs=1000.0, nperseg=4096)
+    _, pvv = sg.welch(v[:-1], fs=1000.0, nperseg=4096)
+    return f_hz, pvy / pvv
 
 
 @pytest.fixture(scope="module")
@@ -128,12 +176,16 @@ def test_identify_sim_runs_the_chirp_experiment_then_fits_its_bag(builtin, tmp_p
         with split.open("rb") as f:
             n += sum(1 for _ in make_reader(f).iter_messages(topics=[VALVE_COMMAND.name]))
     assert n >= 20_000  # a command per sample of the 20 s chirp, read by the mcap library
-    again = tmp_path / "again.yaml"
-    assert main(["identify", str(bag), "--out", str(again), "--json"]) == 0
-    by_hand = json.loads(capsys.readouterr().out)
-    for key in ("u1", "u2", "u3", "mean_coherence_in_band", "nrmse_time"):
-        assert sim[key] == pytest.approx(by_hand[key], rel=1e-12), key
-    assert yaml.safe_load((out / "fit.yaml").read_text()) == yaml.safe_load(again.read_text())
+    # the fitted factor describes that bag: its v -> C_f response, estimated here from the
+    # bag alone (mcap reader, Welch), within 10 % over 2-10 Hz (the first-order factor with
+    # a leak pole misses the SIL's magnitude by up to 9 % at 2 Hz: docs/commissioning.md)
+    f_hz, h = _response_of(bag)
+    band = (f_hz >= 2.0) & (f_hz <= 10.0)
+    model = factor_response(f_hz[band], sim["u1"], sim["u2"], sim["u3"], sim["leak_rate_1_s"],
+                            sim["rate_hz"])  # fmt: skip
+    assert np.abs(h[band]) == pytest.approx(np.abs(model), rel=0.10)
+    overlay = yaml.safe_load((out / "fit.yaml").read_text())["force_servo"]["ros__parameters"]
+    assert overlay["u3"] == pytest.approx(sim["u3"], rel=1e-5)
     ref = builtin[0]
     assert sim["u1"] == pytest.approx(ref["u1"], rel=0.10)
     assert sim["u3"] == pytest.approx(ref["u3"], rel=0.10)

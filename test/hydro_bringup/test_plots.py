@@ -20,7 +20,8 @@ def _series(**custom_extra: str) -> RunSeries:
     theta = np.where(t < 2.5, 0.05 * np.sin(5 * t), np.radians(-300.0))  # fell and unwrapped
     cmd_t = t.copy()
     keep = np.ones(N, dtype=bool)
-    keep[1000:1010] = False  # ten samples without a command
+    keep[1000:1010] = False  # ten samples the servo skipped: no command, no stop
+    keep[2000:2005] = False  # five explicit stops (commands without a position)
     custom = {
         "experiment": "pendulum",
         "servo": "proposed",
@@ -48,8 +49,8 @@ def _series(**custom_extra: str) -> RunSeries:
         custom=custom,
         counts={},
         damaged=[],
-        stop_commands=10,
-        stop_t_s=t[1000:1010],
+        stop_commands=5,
+        stop_t_s=t[2000:2005],
     )
 
 
@@ -86,7 +87,11 @@ def test_events_and_safe_samples_are_marked(time_fig):
     spool = time_fig.axes[0]
     labels = _labels(spool)
     assert {"control start", "settled", "gave up"} <= set(labels)
-    assert "no command (10 samples: valve safe)" in labels
+    # the skipped samples and the stops, each at its own instant
+    assert "no command (15 samples: valve safe)" in labels
+    marks = next(ln for ln in spool.lines if ln.get_label().startswith("no command"))
+    want = np.concatenate([np.arange(1000, 1010), np.arange(2000, 2005)]) / 1000.0
+    assert np.array_equal(np.asarray(marks.get_xdata()), want)
 
 
 def test_legends_sit_outside_the_data(time_fig):

@@ -12,6 +12,7 @@ import pytest
 
 from hydro_bringup.cli import main
 from hydro_bringup.experiments.dask_cluster import dask_command, local_dask_cluster
+from hydro_bringup.experiments.runs import run_pendulum
 from hydro_bringup.experiments.sweep import (
     METRICS,
     load_rows,
@@ -107,12 +108,24 @@ def test_sweep_rows_resume_and_report(spec_file, tmp_path, capsys):
     assert sorted(r["run_id"] for r in rows) == sorted(
         p.run_id for p in plan_runs(load_spec(spec_file))
     )
-    assert all(r["balanced"] in (0.0, 1.0) for r in rows)
+    # a row is the run of its drawn plant: the same figures as that plant run directly
+    for r in (rows[0], next(r for r in rows if r["servo"] != rows[0]["servo"])):
+        plant = {k.split("__", 1)[1]: v for k, v in r.items() if k.startswith("plant_sim__")}
+        ov = {"plant_sim": {**plant, "seed": r["seed"]}}
+        direct = run_pendulum(None, r["servo"], duration_s=3.0, record=False, overrides=ov).summary
+        assert r["balanced"] == float(direct["balanced"]), r["run_id"]
+        settle = direct["settle_time_s"]
+        assert r["settle_time_s"] == pytest.approx(settle or math.nan, nan_ok=True), r["run_id"]
+        assert r["oscillations"] == direct["oscillations"], r["run_id"]
     assert main(["sweep-report", str(out)]) == 0
     report = (out / "report" / "report.md").read_text()
-    assert "| proposed |" in report and "hose_length_m" in report
+    for servo in ("proposed", "proposed_i"):  # the report's balanced share is the rows'
+        share = sum(r["balanced"] == 1.0 for r in rows if r["servo"] == servo) / 3
+        assert f"| {servo} | 3 | 0 | {share:.1%} |" in report, report
+    assert "hose_length_m" in report
     assert (out / "report" / "sweep_parameters.png").stat().st_size > 10_000
-    assert any(p.name.startswith("map_") for p in (out / "report").iterdir())
+    pair = "plant_sim__hose_length_m__vs__plant_sim__valve_flow_gain_scale"
+    assert (out / "report" / f"map_{pair}.png").stat().st_size > 10_000  # the spec's map
 
 
 def test_a_failed_or_hung_run_is_a_row_not_the_end_of_the_sweep(spec_file, tmp_path):
@@ -167,8 +180,6 @@ def test_a_run_kept_in_memory_leaves_no_messages_for_the_cyclic_collector():
     ends, not at a full collection later (one every few runs of a sweep, about a second)."""
     import gc
 
-    from hydro_bringup.experiments.runs import run_pendulum
-
     gc.collect()
     gc.disable()
     try:
@@ -176,5 +187,5 @@ def test_a_run_kept_in_memory_leaves_no_messages_for_the_cyclic_collector():
         unreachable = gc.collect()
     finally:
         gc.enable()
-    assert res.summary["balanced"] in (True, False)
+    assert res.summary["samples"] == 2000  # the run's whole 2 s reached its summary
     assert unreachable < 20_000  # 2 s: 10 000 messages of ~10 objects each were left before

@@ -32,6 +32,9 @@ from hydro_runtime.messages import stamp_ns  # noqa: E402
 
 from ..realtime import require_on_time, require_recorded  # noqa: E402
 
+#: real-time graphs: run one at a time, after the rest (Makefile)
+pytestmark = pytest.mark.realtime
+
 BIN = Path(sys.executable).parent
 #: the protocol's name, and the name foxglove-sdk >= 0.30 serves the same protocol under
 SUBPROTOCOLS = ["foxglove.websocket.v1", "foxglove.sdk.v1"]

@@ -22,6 +22,9 @@ from hydro_runtime.node import Node
 from ..conftest import PARAMS
 from ..realtime import require_recorded
 
+#: real-time graphs: run one at a time, after the rest (Makefile)
+pytestmark = pytest.mark.realtime
+
 BIN = Path(sys.executable).parent
 
 

@@ -17,7 +17,7 @@ from rosbags.rosbag2 import Reader
 
 from hydro_runtime import messages as m
 from hydro_runtime import topics as T
-from hydro_runtime.bag import BackgroundBagWriter, BagWriter, read_bag
+from hydro_runtime.bag import BackgroundBagWriter, BagWriter, DamagedBagError, read_bag
 
 
 def _fill(writer, n):
@@ -68,6 +68,7 @@ def test_background_writer_writes_the_same_messages(tmp_path):
     assert ra == rb and len(ra) == 600
 
 
+@pytest.mark.realtime
 def test_killed_recorder_loses_at_most_one_split_period(tmp_path):
     """kill -9 of a writer at 1 kHz in real time: what survives is in order, ungarbled, and
     short of what was written by at most rate x (split_period_s + 0.1 s)."""
@@ -115,6 +116,7 @@ def test_files_split_on_message_time_whatever_the_rate(tmp_path):
     assert all(f["duration"]["nanoseconds"] < 1_000_000_000 for f in meta["files"])
 
 
+@pytest.mark.realtime
 def test_wall_clock_guard_splits_a_slow_topic(tmp_path):
     bag = tmp_path / "slow"
     w = BagWriter(bag, T.TOPICS, split_period_s=0.1)
@@ -135,8 +137,9 @@ def test_truncated_file_is_named_and_the_rest_is_read(tmp_path):
     assert len(files) == 3
     data = files[1].read_bytes()
     files[1].write_bytes(data[: len(data) // 2])  # the middle file cut in half
-    with pytest.raises(Exception):  # noqa: B017 - without `damaged`, any read error raises
+    with pytest.raises(DamagedBagError, match=files[1].name) as err:  # without `damaged`
         list(read_bag(bag))
+    assert err.value.path == str(files[1]) and 0 < err.value.messages_read < 2000
     damaged = []
     got = [x.msg.fluid_pressure for x in read_bag(bag, [T.CAP_PRESSURE.name], damaged)]
     assert [Path(d.path).name for d in damaged] == [files[1].name]

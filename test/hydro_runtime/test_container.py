@@ -10,6 +10,7 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
@@ -24,6 +25,9 @@ from hydro_runtime.topics import Qos, Topic
 
 from ..conftest import REPO
 from ..realtime import require_on_time, require_recorded
+
+#: real-time graphs: run one at a time, after the rest (Makefile)
+pytestmark = pytest.mark.realtime
 
 BIN = Path(sys.executable).parent
 ENV = dict(

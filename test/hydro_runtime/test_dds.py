@@ -16,6 +16,9 @@ import pytest
 
 from ..conftest import REPO
 
+#: real-time graphs: run one at a time, after the rest (Makefile)
+pytestmark = pytest.mark.realtime
+
 BIN = Path(sys.executable).parent
 ENV = dict(
     os.environ, HYDRO_TRANSPORT="dds", CYCLONEDDS_URI=(REPO / "config" / "cyclonedds.xml").as_uri()

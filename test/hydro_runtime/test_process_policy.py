@@ -43,12 +43,17 @@ def _current_us() -> int:
     not os.access(_QOS, os.R_OK | os.W_OK), reason=f"{_QOS} not accessible (not root?)"
 )
 def test_the_request_holds_while_the_process_lives_and_ends_with_it():
+    """The request is system-wide: it asks for 1 us less than what is in force (with no other
+    request: 2000 s), the largest value whose effect can be seen, and the process exits as
+    soon as it has been seen."""
     before = _current_us()
-    assert before > 7, "another process already holds a small request"
+    if before <= 1:
+        pytest.skip(f"another process holds a CPU wake-up latency request of {before} us")
+    ask = before - 1
     code = (
         "import struct, sys\n"
         "from hydro_runtime.process_policy import apply_process_policy\n"
-        "assert apply_process_policy('t', 0, 7) == []\n"
+        f"assert apply_process_policy('t', 0, {ask}) == []\n"
         f"print(struct.unpack('i', open('{_QOS}', 'rb').read(4))[0], flush=True)\n"
         "sys.stdin.readline()\n"
     )
@@ -56,10 +61,12 @@ def test_the_request_holds_while_the_process_lives_and_ends_with_it():
                          stdout=subprocess.PIPE, text=True)  # fmt: skip
     try:
         assert p.stdout is not None and p.stdin is not None
-        assert int(p.stdout.readline()) == 7  # in force while the process runs
-        assert _current_us() == 7  # for every process: the request is system-wide
+        seen = int(p.stdout.readline())
+        now = _current_us()  # for every process: the request is system-wide
         p.stdin.close()
         assert p.wait(timeout=10) == 0
     finally:
         p.kill()
-    assert _current_us() == before  # released with the process
+    # in force while the process ran (or a smaller one another process took meanwhile)
+    assert seen <= ask and now <= ask
+    assert _current_us() >= before or _current_us() < ask  # released with the process

@@ -24,9 +24,12 @@ from ..realtime import read_stats, require_on_time, require_recorded
 ROS_SETUP = Path("/opt/ros/jazzy/setup.bash")
 VENV_BIN = Path(sys.executable).parent
 
-pytestmark = pytest.mark.skipif(
-    not ROS_SETUP.is_file(), reason="ROS 2 Jazzy not installed at /opt/ros/jazzy"
-)
+pytestmark = [
+    pytest.mark.realtime,
+    pytest.mark.skipif(
+        not ROS_SETUP.is_file(), reason="ROS 2 Jazzy not installed at /opt/ros/jazzy"
+    ),
+]
 
 
 def _sourced(*scripts: Path) -> dict[str, str]:

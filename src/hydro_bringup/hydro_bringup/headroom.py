@@ -25,7 +25,16 @@ from typing import Any
 
 from .bench_runs import launch_runs
 
-__all__ = ["LOADED", "QUIET", "Variant", "cpu_hog", "headroom", "markdown", "verdict"]
+__all__ = [
+    "LOADED",
+    "QUIET",
+    "Variant",
+    "cpu_hog",
+    "headroom",
+    "judged_loaded",
+    "markdown",
+    "verdict",
+]
 
 #: the issue's targets: a quiet machine (steal under 1 %) and one with a CPU hog beside it
 QUIET = {"latency_p99_us": 500.0, "late_fraction": 0.001, "cpu_cores": 0.6}
@@ -65,6 +74,13 @@ def cpu_hog(max_s: float) -> Iterator[subprocess.Popen[bytes]]:
 def _cpu_cores(run: dict[str, Any]) -> float | None:
     cpu = run.get("cpu_percent")
     return sum(cpu.values()) / 100.0 if cpu else None
+
+
+def judged_loaded(target: Sequence[str], loaded: bool) -> bool:
+    """Whether a run of ``hydro launch TARGET`` is judged by the loaded targets: every run
+    beside the hog, and every run of the emulated rig (its emulator alone takes 0.4 core:
+    the quiet targets are the SIL graph's)."""
+    return loaded or target[0] != "sim"
 
 
 def verdict(run: dict[str, Any], loaded: bool) -> list[str]:
@@ -123,9 +139,7 @@ def headroom(
                         with cpu_hog(duration_s + 300) if loaded else nullcontext():
                             run = launch_runs(out, args, name, 1, duration_s, v.env())["runs"][0]
                         run["cpu_cores"] = _cpu_cores(run)
-                        # the quiet targets are the SIL graph's; the emulated rig (whose
-                        # emulator alone takes 0.4 core) is judged by the loaded ones
-                        run["missed"] = verdict(run, loaded or target[0] != "sim")
+                        run["missed"] = verdict(run, judged_loaded(target, loaded))
                         steal = run.get("steal_fraction")
                         say(f"{key} #{i}: late {run.get('late_fraction')}, p99 "
                             f"{_r(run.get('latency_p99_us'))} us, cpu {_r(run['cpu_cores'])}, "

@@ -36,6 +36,7 @@ __all__ = [
     "BackgroundBagWriter",
     "BagMessage",
     "BagWriter",
+    "DamagedBagError",
     "DamagedFile",
     "ThreadedBagWriter",
     "bag_files",
@@ -498,6 +499,18 @@ class DamagedFile:
     reason: str
 
 
+class DamagedBagError(ValueError):
+    """A file of a bag does not read to its end (truncated, garbled): raised by
+    :func:`read_bag` without ``damaged``, naming the file and how many of its messages
+    were read."""
+
+    def __init__(self, path: str, messages_read: int, reason: str) -> None:
+        super().__init__(f"{path}: damaged after {messages_read} messages ({reason})")
+        self.path = path
+        self.messages_read = messages_read
+        self.reason = reason
+
+
 def bag_files(directory: str | Path) -> list[Path]:
     """The MCAP files ``metadata.yaml`` lists, in order."""
     directory = Path(directory)
@@ -552,9 +565,10 @@ def _read_indexed(
                         n += 1
                         yield BagMessage(ch.topic, msgtype, rec.log_time, raw, msg)
         except Exception as exc:  # a garbled chunk: keep what came before, name the file
+            reason = f"{type(exc).__name__}: {exc}"
             if damaged is None:
-                raise
-            damaged.append(DamagedFile(str(path), n, f"{type(exc).__name__}: {exc}"))
+                raise DamagedBagError(str(path), n, reason) from exc
+            damaged.append(DamagedFile(str(path), n, reason))
 
     return messages()
 
@@ -589,9 +603,10 @@ def _read_file(
                     msg = deserialize(raw, msgtype) if decode else None
                     yield BagMessage(topic, msgtype, rec.log_time, raw, msg)
     except Exception as exc:  # truncated, garbled: keep what came before, name the file
+        reason = f"{type(exc).__name__}: {exc}"
         if damaged is None:
-            raise
-        damaged.append(DamagedFile(str(path), n, f"{type(exc).__name__}: {exc}"))
+            raise DamagedBagError(str(path), n, reason) from exc
+        damaged.append(DamagedFile(str(path), n, reason))
 
 
 def read_bag(
@@ -602,8 +617,9 @@ def read_bag(
 ) -> Iterator[BagMessage]:
     """Every message of a rosbag2 bag (file after file, each in recorded order).
 
-    A file that does not read to its end (truncated, garbled) raises, or with ``damaged``
-    given is recorded there, its readable part kept and the other files read on.
+    A file that does not read to its end (truncated, garbled) raises
+    :class:`DamagedBagError`, or with ``damaged`` given is recorded there, its readable
+    part kept and the other files read on.
     ``decode=False``: the raw CDR only (``msg`` is None), for a caller that forwards bytes.
     """
     for path in bag_files(directory):

@@ -213,7 +213,7 @@ def _factor_table(result: Any) -> Table:
         table.add_column(col, justify="right")
     ci = fit.ci95 or ((None, None),) * 3
     for (name, t2, val), (lo, hi) in zip(
-        (("u1 [s]", nom.u1_s, fit.u1), ("u2", nom.u2, fit.u2), ("u3", nom.u3, fit.u3)),
+        (("u1 \\[s]", nom.u1_s, fit.u1), ("u2", nom.u2, fit.u2), ("u3", nom.u3, fit.u3)),
         ci,
         strict=True,
     ):
@@ -348,12 +348,12 @@ def _builtin(args: argparse.Namespace) -> int:
     for col in ("", "Table II", "SIL fit", "error"):
         table.add_column(col, justify="right")
     for name, t2, val in (
-        ("u1 [s]", nom.u1_s, fit.u1),
+        ("u1 \\[s]", nom.u1_s, fit.u1),
         ("u2", nom.u2, fit.u2),
         ("u3", nom.u3, fit.u3),
     ):
         table.add_row(name, f"{t2:.3g}", f"{val:.3g}", f"{100 * (val / t2 - 1):+.0f} %")
-    table.add_row("leak [1/s]", "-", f"{fit.leak_rate_1_s:.3g}", "")
+    table.add_row("leak \\[1/s]", "-", f"{fit.leak_rate_1_s:.3g}", "")
     Console().print(table)
     console.print(
         f"u2: the zero 1/(u1 u2) lies above the {fit.rate_hz / 2:g} Hz Nyquist "
