@@ -112,7 +112,7 @@ def test_launch_sim_view_serves_95_percent_of_the_full_rate_topics(tmp_path):
     topics = ["/rig/pressure/cap", "/rig/joint_states"]
     proc = subprocess.Popen(
         [str(BIN / "hydro"), "launch", "sim", "--view", "--view-port", str(port),
-         "--duration", "12", "--json", "--out", str(out)],
+         "--duration", "9", "--json", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, start_new_session=True,
     )  # fmt: skip
     try:
@@ -139,7 +139,7 @@ def test_launch_sim_view_serves_95_percent_of_the_full_rate_topics(tmp_path):
     recorded: dict[str, list[int]] = {t: [] for t in topics}
     for rec in read_bag(out / "bag", topics):
         recorded[rec.topic].append(stamp_ns(rec.msg))
-    t0 = min(recorded["/rig/pressure/cap"]) + 3_000_000_000  # a 5 s window inside the run
+    t0 = min(recorded["/rig/pressure/cap"]) + 2_000_000_000  # a 5 s window inside the run
     window = (t0, t0 + 5_000_000_000)
     for topic in topics:
         got = {stamp_ns(m) for m in client.decoded(topic)}

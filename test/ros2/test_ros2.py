@@ -178,19 +178,27 @@ RUNS = {
 }
 
 
-@pytest.mark.parametrize(("pkg", "exe"), sorted(RUNS))
-def test_ros2_run_every_console_script(env, tmp_path, pkg, exe):
-    extra = [a.format(tmp=tmp_path) for a in RUNS[(pkg, exe)]]
-    res = subprocess.run(
-        ["ros2", "run", pkg, exe, "--ros-args", "--params-file", str(PARAMS), *extra],
-        env={**env, "HYDRO_DURATION_S": "1.5"},
-        capture_output=True,
-        text=True,
-        timeout=90,
-    )
-    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
-    assert f"{exe}: ready" in res.stdout
-    _clean(res.stdout + res.stderr)
+def test_ros2_run_every_console_script(env, tmp_path):
+    """Each console script under ``ros2 run``, all at once, each in a DDS domain of its own:
+    ready, a clean exit after its duration, nothing alarming in its output."""
+    procs = {}
+    for i, (pkg, exe) in enumerate(sorted(RUNS)):
+        extra = [a.format(tmp=tmp_path) for a in RUNS[(pkg, exe)]]
+        procs[exe] = subprocess.Popen(
+            ["ros2", "run", pkg, exe, "--ros-args", "--params-file", str(PARAMS), *extra],
+            env={**env, "HYDRO_DURATION_S": "1.5", "ROS_DOMAIN_ID": str(60 + i)},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+    for exe, proc in procs.items():
+        try:
+            stdout, stderr = proc.communicate(timeout=180)
+        finally:
+            proc.kill()
+        assert proc.returncode == 0, exe + stdout[-2000:] + stderr[-2000:]
+        assert f"{exe}: ready" in stdout
+        _clean(stdout + stderr)
 
 
 def test_ros2_run_takes_p_and_shows_parameters(env, tmp_path):
@@ -275,7 +283,7 @@ def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
         tmp_path / "launch.log",
     )
     proc.wait_for("plant_sim: ready", 90)
-    time.sleep(15.0)
+    time.sleep(8.0)  # the catch takes about a second, balanced needs a second more
     out = proc.stop()
     _clean(out)
     assert out.count("process has finished cleanly") == 4, out[-3000:]
@@ -308,7 +316,7 @@ def test_sim_launch_container_one_process_every_node_seen_by_ros2cli(env, tmp_pa
     )  # fmt: skip
     proc.wait_for("control: ready", 90)
     nodes = _ros2(env, "node", "list")
-    time.sleep(10.0)
+    time.sleep(6.0)
     out = proc.stop()
     _clean(out)
     assert set(nodes.stdout.split()) >= {"/plant_sim", "/force_servo", "/balancer", "/recorder"}
@@ -339,7 +347,7 @@ def test_rig_launch_emulated_runs_the_can_path(env, tmp_path):
         tmp_path / "launch.log",
     )  # fmt: skip
     proc.wait_for("can_driver: ready", 90)
-    time.sleep(15.0)
+    time.sleep(8.0)
     out = proc.stop()
     assert out.count("process has finished cleanly") == 5, out[-3000:]
     summary = _analyze(bag, tmp_path / "analysis", env)
@@ -383,7 +391,7 @@ def test_mixed_graph_plant_on_dds_controllers_on_rclpy(env, tmp_path):
     """One type hash across the DDS publisher and the rclpy and DDS subscribers, always.
     Every sample and command in the bag where the recorder kept up, balanced where the run
     kept time."""
-    proc = _launch_hydro(env, tmp_path / "mixed", "mixed", 12.0)
+    proc = _launch_hydro(env, tmp_path / "mixed", "mixed", 8.0)
     try:
         proc.wait_for(r"processes running \(4 nodes\)", 120)
         time.sleep(2.0)
