@@ -11,7 +11,7 @@ PKGS   := hydro_model hydro_runtime hydro_plant_sim hydro_servo hydro_pendulum h
 SETUPS := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
 OUT    ?= runs
 
-.PHONY: demo test lint bench results clean venv
+.PHONY: demo test lint bench results docs-data clean venv
 
 venv: $(STAMP)
 
@@ -39,6 +39,11 @@ bench: $(STAMP)
 
 results: $(STAMP)
 	$(VENV)/bin/hydro results --out $(OUT)/results
+
+# every run behind docs/data (hours: the soak alone takes an hour), published, then the
+# pages' figures rendered from it; `python -m hydro_bringup.docs_data run NAME` makes one
+docs-data: $(STAMP)
+	$(PY) -m hydro_bringup.docs_data run --out $(OUT)/docs-data
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

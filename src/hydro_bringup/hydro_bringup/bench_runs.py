@@ -91,6 +91,7 @@ def launch_runs(
                 "wall_s": wall,
                 "error": s.get("error"),
                 "problems": s.get("problems"),
+                "off_time": s.get("off_time"),
             }
         )
     return {"runs": runs, "balanced": sum(bool(r["balanced"]) for r in runs)}

@@ -17,7 +17,16 @@ import numpy as np
 from ..ui import cell
 from .runs import run_pendulum, run_step
 
-__all__ = ["PAPER", "ResultsReport", "delay_margin", "k_theta_sweep", "run_results"]
+__all__ = [
+    "PAPER",
+    "ResultsReport",
+    "comparison_markdown",
+    "delay_margin",
+    "delay_markdown",
+    "k_theta_markdown",
+    "k_theta_sweep",
+    "run_results",
+]
 
 # what the paper reports (experiment, Sec. IV-B)
 PAPER: dict[str, dict[str, Any]] = {
@@ -142,7 +151,9 @@ def _cell(v: Any) -> str:
     return cell(v, 3)
 
 
-def _markdown(summaries: dict[str, dict[str, Any]], sweep: list[dict[str, Any]]) -> str:
+def comparison_markdown(summaries: dict[str, dict[str, Any]]) -> str:
+    """The paper against the SIL: each experiment's figures beside the paper's (the
+    real-time factor, a figure of the machine, is the benchmarks')."""
     lines = ["| experiment | servo | figure | paper | SIL |", "|---|---|---|---|---|"]
     keys = {
         "step": ("steady_state_error_n", "steady_state_error_rel", "rise_time_s", "overshoot_rel"),
@@ -153,7 +164,6 @@ def _markdown(summaries: dict[str, dict[str, Any]], sweep: list[dict[str, Any]])
             "max_abs_theta_deg_last_1s",
             "max_abs_joint_deg",
             "spool_command_std_m_second_half",
-            "realtime_factor",
         ),
     }
     for name, s in summaries.items():
@@ -162,8 +172,12 @@ def _markdown(summaries: dict[str, dict[str, Any]], sweep: list[dict[str, Any]])
             lines.append(
                 f"| {exp} | {servo} | `{k}` | {_cell(PAPER[name].get(k))} | {_cell(s.get(k))} |"
             )
-    lines += [
-        "",
+    return "\n".join(lines) + "\n"
+
+
+def k_theta_markdown(sweep: list[dict[str, Any]]) -> str:
+    """The paper's balancer law over K_theta."""
+    lines = [
         "| law | K_theta [N/deg] | balanced | settle [s] | max abs theta last 1 s "
         "[deg] | max abs joint [deg] | gave up |",
         "|---|---|---|---|---|---|---|",
@@ -207,7 +221,9 @@ def run_results(
     gains = sweep_gains if sweep_gains is not None else list(np.geomspace(0.5, 64, 8))
     sweep = k_theta_sweep(out / "sweep", [float(round(g, 3)) for g in gains], progress=progress)
     delays = delay_margin(out / "delay", progress=progress)
-    md = _markdown(summaries, sweep) + "\n" + delay_markdown(delays)
+    md = "\n".join(
+        (comparison_markdown(summaries), k_theta_markdown(sweep), delay_markdown(delays))
+    )
     (out / "results.md").write_text(md)
     (out / "results.json").write_text(
         json.dumps({"runs": summaries, "sweep": sweep, "delay_margin": delays}, indent=2) + "\n"

@@ -7,6 +7,7 @@ dot, balanced or not), step-error distributions; and ``report.md`` with the tabl
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -257,9 +258,14 @@ def sweep_report(sweep_dir: str | Path) -> dict[str, Any]:
     if errors:
         md += ["", "Failed runs' errors:", ""] + [f"- {e}" for e in errors[:10]]
     (out / "report.md").write_text("\n".join(md) + "\n")
-    return {
+    result = {
+        "spec": spec["name"],
+        "experiment": spec["experiment"],
+        "runs": len(rows),
         "servos": table,
         "thirds": thirds,
         "figures": [str(p) for p in figures],
         "report": str(out / "report.md"),
     }
+    (out / "report.json").write_text(json.dumps(result, indent=2, allow_nan=True) + "\n")
+    return result
