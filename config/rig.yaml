@@ -34,6 +34,12 @@
     spool_limit_m: 1.0e-3          # [assumed] +-1 mm spool travel: with Cc of Table II this is
                                    #   ~30 l/min at 3.5 MPa drop, a typical servo valve size
 
+    # --- CANopen node ids (the CAN driver and the emulated rig) ---------------------------
+    valve_node_id: 1               # [assumed] servo valve, CiA 408
+    pressure_node_id: 2            # [assumed] pressure transmitters, CiA 404
+    position_node_id: 3            # [assumed] position sensors, CiA 404
+    master_node_id: 100            # [assumed] the CAN driver's heartbeat
+
     # --- safety, for whichever node drives the valve (plant_sim or can_driver) --------
     safe_spool_m: 0.0              # [assumed] centred spool blocks both ports
     command_timeout_s: 0.005       # [assumed] 5 missed ticks at 1 kHz -> safe state
@@ -172,11 +178,20 @@ can_driver:
     can_interface: socketcan       # [assumed] the rig PC: SocketCAN on can0 at 1 Mbit/s
     can_channel: can0
     can_bitrate: 1000000
-    sensor_timeout_s: 0.003        # [assumed] 3 missed frames at 1 kHz -> device lost, valve safe
+    valve_eds: ""                  # "": config/canopen/valve_cia408.eds; a vendor's EDS here
+    pressure_eds: ""               # "": config/canopen/pressure_cia404.eds
+    position_eds: ""               # "": config/canopen/position_cia404.eds
+    pdo_period_s: 0.001            # [assumed] every device's TPDO each 1 ms cycle
+    setpoint_timeout_s: 0.005      # [assumed] the valve's own setpoint deadline: 5 missed
+                                   #   cycles -> its fault reaction, whatever the PC does
+    heartbeat_period_s: 0.01       # [assumed] heartbeats every 10 ms, the driver's and the devices'
+    heartbeat_timeout_s: 0.05      # [assumed] 5 missed heartbeats -> that node is lost
+    valve_fault_reaction: disabled # [assumed] the valve's fault reaction: its fail-safe spool
+    valve_control_mode: 2          # CiA 408: spool position, closed loop
+    valve_extra_sdo: []            # a vendor valve's own objects, e.g. ["0x2830:0=1"]
+    sensor_timeout_s: 0.003        # [assumed] 3 missed PDOs at 1 kHz -> device silent, valve safe
     reconnect_period_s: 0.5
-    stamp_source: receive          # [assumed] stamps from the driver's clock on receipt: one
-                                   #   clock with the servo's freshness checks
-    rx_thread: true                # [assumed] a sample is published as its last frame arrives
+    rx_thread: true                # [assumed] a sample is published as its last PDO arrives
     arm_on_start: false            # the valve stays disabled until `hydro arm` (/rig/arm)
     arm_pressure_window_pa: [1.0e+5, 7.5e+6]  # [assumed] arming needs both port pressures in
                                    #   here: pressure on the lines, no sensor at full scale

@@ -3,7 +3,7 @@
 <package format="3">
   <name>hydro_can_driver</name>
   <version>0.1.0</version>
-  <description>CAN driver for valve and sensors (DBC via cantools, python-can), and a device emulator.</description>
+  <description>CANopen master for the rig's valve and sensors (canopen on python-can), and the emulated CANopen devices.</description>
   <maintainer email="rig@hydro.invalid">hydro rig engineers</maintainer>
   <license>Apache-2.0</license>
 
@@ -16,7 +16,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
 
-  <!-- from PyPI, not rosdep: cantools (pinned in requirements.txt) -->
+  <!-- from PyPI, not rosdep: canopen, cantools (pinned in requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 

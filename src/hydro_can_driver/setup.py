@@ -17,7 +17,7 @@ setup(
     zip_safe=False,
     maintainer="hydro rig engineers",
     maintainer_email="rig@hydro.invalid",
-    description="CAN driver for valve and sensors (DBC via cantools, python-can), and a device emulator.",
+    description="CANopen master for the rig's valve and sensors (canopen on python-can), and the emulated CANopen devices.",
     license="Apache-2.0",
     entry_points={
         "hydro.nodes": [

@@ -80,7 +80,9 @@ def test_launch_rig_without_a_can_device_fails_and_says_why(tmp_path):
     )
     assert proc.returncode == 1
     text = " ".join(proc.stderr.split())
-    assert "no samples from the CAN bus: bus error: cannot open bus" in text
+    # at start, naming interface and channel, not after the run's duration
+    assert "exited with code 1 during start-up" in text
+    assert "cannot open the CAN bus socketcan:can0" in text
 
 
 def test_analyze_names_a_truncated_file_and_uses_the_rest(tmp_path, capsys):

@@ -28,6 +28,8 @@ def _json(capsys) -> dict:
 def test_a_real_time_chirp_on_the_emulated_rig_fits_as_in_lockstep(tmp_path, capsys):
     from mcap.reader import make_reader
 
+    from hydro_bringup.analysis import load_series
+    from hydro_bringup.experiments.fit_bag import command_match
     from hydro_runtime.topics import CAP_PRESSURE, VALVE_COMMAND
 
     args = ["experiment", "chirp", "--excitation-s", "10", "--json"]
@@ -44,19 +46,27 @@ def test_a_real_time_chirp_on_the_emulated_rig_fits_as_in_lockstep(tmp_path, cap
             for _, channel, _ in make_reader(f).iter_messages(topics=list(counts)):
                 counts[channel.topic] += 1
     driver = json.loads((rt / "stats" / "can_driver.json").read_text())
+    # every command on its own sample, also with epoch stamps (float64 holds them to 256 ns
+    # only; computed through it, a tenth of the commands missed their sample). A recorder
+    # starved of CPU loses messages: a command may then miss its sample, but never more
+    # commands than samples are missing
+    match = command_match(load_series(rt / "bag"))
+    lost_samples = driver["samples"] - counts[CAP_PRESSURE.name]
+    assert match["commands"] > 5000 and 0 <= lost_samples
+    assert match["commands"] - match["on_own_sample"] <= lost_samples
+    ref_match = command_match(load_series(ls / "bag"))
+    assert ref_match["on_own_sample"] == ref_match["commands"]
+    require_recorded(rep, "every published sample in the bag")
+    assert counts[CAP_PRESSURE.name] == driver["samples"] > 10_000
+    assert match["on_own_sample"] == match["commands"]
+    # the fit needs the excitation as planned: a run off time excites what it could
+    require_on_time(rep, "the fit against lockstep")
     fits = {}
     for name, d in (("rt", rt), ("ls", ls)):
         assert main(["identify", str(d / "bag"), "--out", str(d / "fit.yaml"), "--json"]) == 0
         fits[name] = _json(capsys)
     got, ref = fits["rt"], fits["ls"]
-    # every command on its own sample, also with epoch stamps (float64 holds them to 256 ns
-    # only: computed through it, a tenth of the commands missed their sample)
-    match = got["commands"][0]
-    assert match["commands"] > 5000 and match["on_own_sample"] == match["commands"]
-    assert ref["commands"][0]["on_own_sample"] == ref["commands"][0]["commands"]
-    require_recorded(rep, "every published sample in the bag")
-    assert counts[CAP_PRESSURE.name] == driver["samples"] > 10_000
-    require_on_time(rep, "the fit against lockstep")
+    assert got["commands"][0] == match
     assert got["mean_coherence_in_band"] > 0.95
     assert got["u3"] == pytest.approx(ref["u3"], rel=0.03)
     assert got["u1"] == pytest.approx(ref["u1"], rel=0.03)

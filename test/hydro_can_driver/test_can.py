@@ -1,4 +1,5 @@
-"""CAN driver end to end against frames: emulated rig, faults, DBC validation, bus errors."""
+"""The CANopen path end to end in lockstep: the CAN driver (the master) against the emulated
+rig's devices on python-can's virtual bus, watched by a listener on that bus."""
 
 from __future__ import annotations
 
@@ -9,7 +10,15 @@ import pytest
 
 from hydro_bringup.experiments.runs import run_pendulum
 from hydro_bringup.setups import NODE_CLASSES, load_setup
-from hydro_can_driver.codec import FrameCodec
+from hydro_can_driver.cia import (
+    EMCY_HEARTBEAT,
+    EMCY_RPDO_TIMEOUT,
+    SPOOL_FULL_SCALE,
+    ValveState,
+    state_of,
+)
+from hydro_can_driver.master import BringUpError
+from hydro_can_driver.pdo import PdoCodec, mapping_words
 from hydro_runtime import messages as m
 from hydro_runtime import topics as T
 from hydro_runtime.lockstep import LockstepGraph
@@ -17,48 +26,34 @@ from hydro_runtime.node import Node
 
 from ..conftest import PARAMS
 
+MS = 1_000_000
+
 
 def _channel():
     return f"test-{uuid.uuid4().hex[:8]}"
 
 
-def _nodes(channel, lock=True, **driver):
-    bus = {"can_interface": "virtual", "can_channel": channel}
-    s = load_setup(
-        PARAMS,
-        {
-            "rig_emulator": {**bus, "lock_piston": lock},
-            "can_driver": {
-                **bus,
-                "stamp_source": "receive",
-                "rx_thread": False,
-                "arm_on_start": True,
-                **driver,
-            },
-        },
-    )
-    return (
-        NODE_CLASSES["rig_emulator"](s.values["rig_emulator"]),
-        NODE_CLASSES["can_driver"](s.values["can_driver"]),
-    )
-
-
 class Probe(Node):
-    """Commands the valve every tick, sniffs the bus, keeps diagnostics and samples."""
+    """Commands the valve every tick (``command`` [m], None: never), keeps diagnostics and
+    the samples it saw, and reads the bus through its own listener."""
 
     NAME = "probe"
     SPECS = ()
 
-    def __init__(self, channel, command=3e-4):
+    def __init__(self, sniffer, command=2e-5):
         super().__init__({"rate_hz": 1000.0})
-        self.sniffer = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
+        self.sniffer = sniffer
         self.command = command
         self.frames = []  # (sim time ns, frame)
         self.diag = []
         self.samples = []
+        self.stamp_offset_ns = 0  # a command's stamp off its sample's (future stamps)
 
     def setup(self, ctx):
         self._pub = ctx.publisher(T.VALVE_COMMAND)
+        self._estop = ctx.publisher(T.ESTOP)
+        self._reset = ctx.publisher(T.ESTOP_RESET)
+        self._arm = ctx.publisher(T.ARM)
         ctx.subscribe(
             T.DIAGNOSTICS,
             lambda msg: self.diag.extend((self.ctx.now_ns(), s.message) for s in msg.status),
@@ -68,206 +63,303 @@ class Probe(Node):
     def shutdown(self):
         self.sniffer.shutdown()
 
-    def tick(self):
+    def drain(self):
         while (f := self.sniffer.recv(timeout=0.0)) is not None:
             self.frames.append((self.ctx.now_ns(), f))
+
+    def tick(self):
+        self.drain()
         if self.command is not None:
-            self._pub.publish(m.joint_state(self.ctx.now_ns(), ["valve_spool"], [self.command]))
+            t = self.ctx.now_ns() + self.stamp_offset_ns
+            self._pub.publish(m.joint_state(t, ["valve_spool"], [self.command]))
+
+    def texts(self, since_ns=0):
+        return [text for t, text in self.diag if t >= since_ns]
 
 
-def test_codec_roundtrip_and_validation():
-    c = FrameCodec()
-    data = c.encode(
-        "Pressures", {"CapPressure": 2.9e6, "RodPressure": 3.7e6, "Status": 0, "Counter": 7}
+def _rig(lock=True, command=2e-5, extra_nodes=(), **driver):
+    """Emulated rig, driver and probe on a fresh virtual bus; the listener joins first, so
+    it sees the bring-up too."""
+    ch = _channel()
+    bus = {"can_interface": "virtual", "can_channel": ch}
+    s = load_setup(
+        PARAMS,
+        {
+            "rig_emulator": {**bus, "lock_piston": lock},
+            "can_driver": {**bus, "rx_thread": False, "arm_on_start": True, **driver},
+        },
     )
-    dec = c.decode(c.frame_id("Pressures"), data)
-    assert dec.values["CapPressure"] == 2.9e6 and dec.values["Counter"] == 7
-    assert c.decode(c.frame_id("Pressures"), data[:5]) is None
-    assert c.decode(c.frame_id("Pressures"), b"\xff" * 8) is None  # 16.7 MPa > 10 MPa
-    assert c.decode(0x7AB, b"\x00") is None
-    reasons = " | ".join(c.rejected)
-    assert "wrong length 5" in reasons and "CapPressure" in reasons and "unknown id" in reasons
-    sp = c.decode(c.frame_id("ValveSetpoint"), c.encode_setpoint(0.5e-3, 1e-3, 3))
-    assert sp.values["Setpoint"] == pytest.approx(50.0, abs=0.01)  # CiA 408: 8192 counts
+    sniffer = can.Bus(interface="virtual", channel=ch)
+    emu = NODE_CLASSES["rig_emulator"](s.values["rig_emulator"])
+    drv = NODE_CLASSES["can_driver"](s.values["can_driver"])
+    probe = Probe(sniffer, command)
+    graph = LockstepGraph([emu, drv, probe, *extra_nodes])
+    return emu, drv, probe, graph
 
 
-def test_pendulum_balanced_through_the_can_path(tmp_path):
+def _setpoints(probe, since_ns=0, valve=1):
+    """(time, control word, setpoint counts) of every setpoint PDO the listener saw."""
+    return [
+        (
+            t,
+            int.from_bytes(f.data[0:2], "little"),
+            int.from_bytes(f.data[2:4], "little", signed=True),
+        )
+        for t, f in probe.frames
+        if f.arbitration_id == 0x200 + valve and t >= since_ns
+    ]
+
+
+def _valve_states(probe, since_ns=0, valve=1):
+    """(time, DSM state) of every valve TPDO the listener saw."""
+    return [
+        (t, state_of(int.from_bytes(f.data[0:2], "little")))
+        for t, f in probe.frames
+        if f.arbitration_id == 0x180 + valve and t >= since_ns
+    ]
+
+
+def test_pdo_codecs_come_from_the_eds_mappings():
+    import canopen
+
+    from hydro_can_driver.devices import default_eds
+
+    od = canopen.import_od(str(default_eds("valve")), 1)
+    tpdo = PdoCodec.from_words(od, mapping_words(od, 0x1A00))
+    assert [(o.index, o.fmt) for o in tpdo.objects] == [(0x6041, "H"), (0x6301, "h")]
+    assert tpdo.decode(tpdo.encode(0x000F, -8192)) == (0x000F, -8192)
+    with pytest.raises(ValueError, match="no such object"):
+        PdoCodec.from_words(od, [0x70000010])
+    with pytest.raises(ValueError, match="16 bit"):
+        PdoCodec.from_words(od, [0x63000008])  # the setpoint is 16 bit, not 8
+    with pytest.raises(ValueError, match="not PDO-mappable"):
+        PdoCodec.from_words(od, [0x10170010])
+
+
+def test_a_bus_listener_sees_bootup_sdo_configuration_nmt_start_active_and_1khz_pdos():
+    _emu, drv, probe, g = _rig()
+    g.run(0.5)
+    frames = [f for _, f in probe.frames]
+    ids = [f.arbitration_id for f in frames]
+    # boot-up (heartbeat state 0) of every device after the driver's reset communication
+    resets = [bytes(f.data) for f in frames if f.arbitration_id == 0x000 and f.data[0] == 0x82]
+    assert sorted(resets) == [bytes([0x82, n]) for n in (1, 2, 3)]
+    boots = {f.arbitration_id for f in frames if 0x700 < f.arbitration_id < 0x780 and
+             f.data[0] == 0x00}  # fmt: skip
+    assert boots == {0x701, 0x702, 0x703}
+    # SDO configuration: requests and answers on each device's channels, before NMT start
+    start = next(i for i, f in enumerate(frames) if f.arbitration_id == 0 and f.data[0] == 0x01)
+    for node in (1, 2, 3):
+        assert ids[:start].count(0x600 + node) == ids[:start].count(0x580 + node) >= 10
+    assert {bytes(f.data) for f in frames if f.arbitration_id == 0 and f.data[0] == 0x01} == {
+        bytes([0x01, n]) for n in (1, 2, 3)
+    }
+    # the state machine walked to ACTIVE through the control word, seen in the status word
+    words = [w for _, w, _ in _setpoints(probe)]
+    assert words[: words.index(0x7)] == sorted(words[: words.index(0x7)])  # D, D H, D H M
+    states = [s for _, s in _valve_states(probe)]
+    assert ValveState.ACTIVE in states and drv.armed
+    assert states.index(ValveState.HOLD) < states.index(ValveState.ACTIVE)
+    # 1 kHz PDOs: each device's TPDO every cycle, the setpoint PDO once a cycle
+    for cob in (0x181, 0x182, 0x183, 0x201):
+        assert abs(ids.count(cob) - 500) <= 2, hex(cob)
+    # and the driver's heartbeat every 10 ms, which the valve watches
+    assert abs(ids.count(0x764) - 50) <= 2
+    g.shutdown()
+
+
+def test_the_committed_dbc_is_the_one_the_configuration_generates(tmp_path):
+    from hydro_can_driver.dbc import main as dbc_main
+
+    out = PARAMS.parent / "rig.dbc"
+    generated = tmp_path / "rig.dbc"
+    assert dbc_main(["--params", str(PARAMS), "--out", str(generated)]) == 0
+    assert generated.read_text() == out.read_text(), (
+        "run: python -m hydro_can_driver.dbc --out config/rig.dbc"
+    )
+
+
+def test_cantools_decodes_the_wire_as_the_driver_publishes_it():
+    """Real PDOs off the bus, decoded by cantools with config/rig.dbc, against the samples
+    and commands the driver handled: the database and the driver agree on layout and
+    scale."""
+    import cantools
+
+    db = cantools.database.load_file(str(PARAMS.parent / "rig.dbc"))
+    _emu, drv, probe, g = _rig(command=3e-5)
+    g.run(0.3)
+    g.shutdown()
+    frames = [f for _, f in probe.frames]
+
+    def decoded(name):
+        frame_id = db.get_message_by_name(name).frame_id
+        return [db.decode_message(frame_id, f.data) for f in frames if f.arbitration_id == frame_id]
+
+    caps = [p["CapPressure"] for p in decoded("PressureSensorsTpdo1")]
+    # every published cap pressure is one that went over the wire, in order
+    assert probe.samples and probe.samples == caps[-len(probe.samples) :]
+    active = [s for s in decoded("ValveRpdo1") if s["ControlWord"] == 0x7]
+    assert active, "the valve never went ACTIVE"
+    expected_pct = 100.0 * 3e-5 / drv.limit_m
+    assert active[-1]["SpoolSetpoint"] == pytest.approx(expected_pct, abs=100.0 / SPOOL_FULL_SCALE)
+    spool = decoded("ValveTpdo1")[-1]
+    assert spool["SpoolActual"] == pytest.approx(100.0 * drv._spool_m / drv.limit_m, abs=0.01)
+
+
+def test_pendulum_balanced_through_the_canopen_path(tmp_path):
     r = run_pendulum(tmp_path / "can", via_can=True)
     s = r.summary
     assert s["balanced"] is True and s["settle_time_s"] <= 2.0
     assert s["samples"] == 10_000 and s["rejected_frames"] == {}
-    assert s["frames_rx"] == 30_000
+    assert s["armed"] is True and s["emulator_valve_state"] == "ACTIVE"
     # in lockstep every cycle's setpoint is the command of the sample before, on time
     assert s["emulator_cycles_without_new_setpoint"] == 0
     assert s["emulator_cycles_with_several_setpoints"] == 0
 
 
+def test_a_configuration_the_valve_does_not_take_stops_bringup_naming_it():
+    # a consumer heartbeat time under the valve's 2 ms minimum: stored as 2 ms, read back
+    with pytest.raises(BringUpError) as err:
+        _rig(heartbeat_timeout_s=0.001)
+    text = str(err.value)
+    assert "valve (node 1): object 0x1016:01 'Consumer heartbeat time 1'" in text
+    assert "written 0x640001" in text and "read back 0x640002" in text
+    # a value the valve refuses (SDO abort), an object its dictionary does not have
+    with pytest.raises(BringUpError, match=r"0x1400:05 .*refused the value 0xFDE8"):
+        _rig(valve_extra_sdo=["0x1400:5=65000"])  # a deadline over its 60 s maximum
+    with pytest.raises(BringUpError, match=r"0x1400:05 .*cannot hold 0x11170"):
+        _rig(valve_extra_sdo=["0x1400:5=70000"])  # more than its 16 bit
+    with pytest.raises(BringUpError, match=r"0x2999:00 .*not in its object dictionary"):
+        _rig(valve_extra_sdo=["0x2999:0=1"])
+
+
+def test_a_device_that_never_boots_stops_bringup_naming_it():
+    ch = _channel()
+    driver = {"can_interface": "virtual", "can_channel": ch, "rx_thread": False}
+    s = load_setup(PARAMS, {"can_driver": {**driver, "bootup_timeout_s": 0.2}})
+    drv = NODE_CLASSES["can_driver"](s.values["can_driver"])
+    with pytest.raises(BringUpError, match=r"valve \(node 1\): no boot-up message within 0.2 s"):
+        LockstepGraph([drv])
+
+
 def test_silent_sensor_gives_safe_setpoint_within_5ms_and_names_it():
-    ch = _channel()
-    emu, drv = _nodes(ch)
-    probe = Probe(ch)
-    g = LockstepGraph([emu, drv, probe])
+    emu, _drv, probe, g = _rig()
     g.run(0.2)
-    setpoint_id = drv.codec.frame_id("ValveSetpoint")
-    live = [f for t, f in probe.frames if f.arbitration_id == setpoint_id]
-    assert drv.codec.decode(setpoint_id, live[-1].data).values["Setpoint"] > 20  # 3e-4 m = 30 %
+    assert _setpoints(probe)[-1][2] == round(2e-5 / 1e-3 * SPOOL_FULL_SCALE)
     t_stop = g.t_ns
-    emu.silence = {"Pressures"}
+    emu.silence = {"pressure sensors"}
     g.run(0.02)
-    safe = [
-        t
-        for t, f in probe.frames
-        if t > t_stop
-        and f.arbitration_id == setpoint_id
-        and drv.codec.decode(setpoint_id, f.data).values["Setpoint"] == 0.0
-    ]
-    assert safe and safe[0] - t_stop <= 5_000_000
-    assert any("pressure sensors" in text and t > t_stop for t, text in probe.diag)
+    safe = [t for t, _, counts in _setpoints(probe, t_stop) if counts == 0]
+    assert safe and safe[0] - t_stop <= 5 * MS
+    assert any("pressure sensors" in text for text in probe.texts(t_stop))
+    emu.silence = set()
+    g.run(0.02)  # silence is transient: back without a reset
+    assert _setpoints(probe)[-1][2] > 0
     g.shutdown()
 
 
-def test_bad_frames_are_counted_and_never_published():
+def test_the_valve_goes_fail_safe_by_itself_when_the_setpoints_stop():
+    """The driver's loop stops (here: it is taken out of the graph), its last setpoint PDO
+    stays: the valve's own deadline (setpoint_timeout_s, 5 ms) trips it to FAULT_DISABLED,
+    its fail-safe spool, with an EMCY; whatever the PC does."""
     ch = _channel()
-    _, drv = _nodes(ch)
-    probe = Probe(ch, command=None)
-    g = LockstepGraph([drv, probe])
-    inject = can.Bus(interface="virtual", channel=ch)
-    c = drv.codec
-
-    def sample(k, pressures=None):
-        inject.send(
-            can.Message(
-                arbitration_id=c.frame_id("Pressures"),
-                is_extended_id=False,
-                data=pressures
-                or c.encode(
-                    "Pressures",
-                    {"CapPressure": 1e6 + k, "RodPressure": 2e6, "Status": 0, "Counter": k},
-                ),
-            )
-        )
-        inject.send(
-            can.Message(
-                arbitration_id=c.frame_id("Positions"),
-                is_extended_id=False,
-                data=c.encode(
-                    "Positions", {"Piston": 0.0, "Joint": 0.0, "Pendulum": 0.0, "Counter": k}
-                ),
-            )
-        )
-
-    sample(1)
-    g.run(0.001)
-    good = c.encode(
-        "Pressures", {"CapPressure": 1e6, "RodPressure": 2e6, "Status": 0, "Counter": 2}
-    )
-    sample(2, good[:6])  # wrong length
-    g.run(0.001)
-    sample(3, b"\xff\xff\xff" + good[3:7] + b"\x03")  # cap pressure out of range
-    g.run(0.001)
-    assert probe.samples == [1e6 + 1]
-    assert sum(drv.codec.rejected.values()) == 2
-    inject.shutdown()
-    g.shutdown()
-
-
-def test_bus_error_safe_state_retry_no_crash(monkeypatch):
-    ch = _channel()
-    emu, drv = _nodes(ch)
-    probe = Probe(ch)
+    bus = {"can_interface": "virtual", "can_channel": ch}
+    driver = {**bus, "rx_thread": False, "arm_on_start": True}
+    s = load_setup(PARAMS, {"rig_emulator": {**bus, "lock_piston": True}, "can_driver": driver})
+    emu = NODE_CLASSES["rig_emulator"](s.values["rig_emulator"])
+    drv = NODE_CLASSES["can_driver"](s.values["can_driver"])
+    sniffer = can.Bus(interface="virtual", channel=ch)
+    probe = Probe(sniffer)
     g = LockstepGraph([emu, drv, probe])
-    g.run(0.05)
-    real_send = drv.bus.send
-    calls = {"n": 0}
+    g.run(0.1)
+    assert emu.valve.state == ValveState.ACTIVE
+    g.nodes.remove(drv)  # the driver is gone
+    t_gone = g.t_ns
+    ticks = [n.tick for n in g.nodes]
+    for _ in range(20):
+        g.t_ns = g.ticks * g.tick_ns
+        for tick in ticks:
+            tick()
+        g.ticks += 1
+    faulted = [t for t, st in _valve_states(probe, t_gone) if st == ValveState.FAULT_DISABLED]
+    assert faulted and faulted[0] - t_gone <= 7 * MS  # the 5 ms deadline + a cycle or two
+    emcy = [f for _, f in probe.frames if f.arbitration_id == 0x81]
+    assert int.from_bytes(emcy[-1].data[:2], "little") == EMCY_RPDO_TIMEOUT
+    assert emu.valve.spool_setpoint() == emu.valve.get(0x2840)  # the fail-safe position
+    assert emu.valve.get(0x1003, 1) == EMCY_RPDO_TIMEOUT  # in its error history
+    for node in (emu, drv, probe):
+        node.shutdown()
 
-    def failing(msg, timeout=None):
-        calls["n"] += 1
-        raise can.CanOperationError("transmit buffer full (injected)")
 
-    monkeypatch.setattr(drv.bus, "send", failing)
-    g.run(0.01)
-    assert calls["n"] >= 1 and drv.stats["bus_errors"] >= 1
-    assert any("bus error" in text for _, text in probe.diag)
-    del real_send
-    g.run(0.6)  # reconnect_period_s = 0.5: the driver reopens the bus ...
-    assert drv.stats["reconnects"] >= 1
-    setpoint_id = drv.codec.frame_id("ValveSetpoint")
-
-    def last_setpoint():
-        recent = [
-            f
-            for t, f in probe.frames
-            if t > g.t_ns - 20_000_000 and f.arbitration_id == setpoint_id
-        ]
-        assert recent
-        return drv.codec.decode(setpoint_id, recent[-1].data).values
-
-    # ... but the reopened bus stays safe (valve disabled) until a deliberate reset
-    sp = last_setpoint()
-    assert sp["Enable"] == 0.0 and sp["Setpoint"] == 0.0
-    assert "reset needed" in drv.guard.latched
-    assert any("reset needed" in text for _, text in probe.diag)
-    drv._on_reset(m.empty_msg())
-    g.run(0.05)
-    sp = last_setpoint()
-    assert sp["Enable"] == 1.0 and sp["Setpoint"] > 20
+def test_a_lost_driver_heartbeat_trips_the_valve_and_the_driver_reports_it():
+    _emu, drv, probe, g = _rig()
+    g.run(0.1)
+    drv.master.send_heartbeat = lambda: None  # the heartbeat stops, the setpoints go on
+    t0 = g.t_ns
+    g.run(0.1)
+    last_beat = max(t for t, f in probe.frames if f.arbitration_id == 0x764)
+    states = _valve_states(probe, t0)
+    faulted = [t for t, st in states if st == ValveState.FAULT_DISABLED]
+    # the valve's consumer time is 50 ms (heartbeat_timeout_s), checked once a cycle
+    assert faulted and 50 * MS < faulted[0] - last_beat <= 52 * MS
+    codes = [int.from_bytes(f.data[:2], "little") for t, f in probe.frames
+             if f.arbitration_id == 0x81 and t >= t0]  # fmt: skip
+    assert EMCY_HEARTBEAT in codes
+    assert "valve EMCY 0x8130 (heartbeat lost)" in drv.guard.latched and not drv.armed
+    assert [w for _, w, _ in _setpoints(probe, faulted[0] + 2 * MS)] == [0x1] * len(
+        _setpoints(probe, faulted[0] + 2 * MS)
+    )  # the driver left ACTIVE: DISABLED only
     g.shutdown()
 
 
-class Arm(Node):
-    """Publishes /rig/arm at the given times."""
-
-    NAME = "arm"
-    SPECS = ()
-
-    def __init__(self, times):
-        super().__init__({"rate_hz": 1000.0})
-        self.times = set(times)
-
-    def setup(self, ctx):
-        self._pub = ctx.publisher(T.ARM)
-
-    def tick(self):
-        if self.ctx.now_ns() in self.times:
-            self._pub.publish(m.empty_msg())
-
-
-def _setpoints(probe, drv, since_ns=0):
-    sid = drv.codec.frame_id("ValveSetpoint")
-    return [
-        drv.codec.decode(sid, f.data).values
-        for t, f in probe.frames
-        if f.arbitration_id == sid and t >= since_ns
-    ]
+def test_after_a_valve_fault_a_reset_clears_it_and_a_new_arm_restarts():
+    emu, drv, probe, g = _rig()
+    g.run(0.1)
+    emu.inject_valve_fault(0xFF10)
+    g.run(0.01)
+    assert emu.valve.state == ValveState.FAULT_DISABLED and not drv.armed
+    assert "EMCY 0xFF10" in drv.guard.latched
+    probe._reset.publish(m.empty_msg())  # refused while the fault's cause is there
+    g.run(0.01)
+    assert emu.valve.state == ValveState.FAULT_DISABLED
+    emu.inject_valve_fault(None)
+    probe._reset.publish(m.empty_msg())
+    g.run(0.01)
+    assert not drv.guard.latched and emu.valve.state == ValveState.DISABLED
+    assert not drv.armed  # a reset leaves the valve disarmed
+    t_arm = g.t_ns
+    probe._arm.publish(m.empty_msg())
+    g.run(0.02)
+    assert drv.armed and emu.valve.state == ValveState.ACTIVE
+    assert _setpoints(probe, t_arm)[-1][2] > 0
+    g.shutdown()
 
 
 def test_valve_disabled_until_armed_with_pressures_in_the_window():
-    ch = _channel()
-    emu, drv = _nodes(ch, arm_on_start=False)
-    probe = Probe(ch)
-    g = LockstepGraph([emu, drv, probe, Arm([100_000_000])])
+    _emu, drv, probe, g = _rig(arm_on_start=False)
     g.run(0.1)
-    before = _setpoints(probe, drv)
-    assert before and all(sp["Enable"] == 0 and sp["Setpoint"] == 0 for sp in before)
-    assert any("waiting for `hydro arm`" in text for _, text in probe.diag)
+    before = _setpoints(probe)
+    assert before and all(w == 0x1 and counts == 0 for _, w, counts in before)
+    assert any("waiting for `hydro arm`" in text for text in probe.texts())
+    t_arm = g.t_ns
+    probe._arm.publish(m.empty_msg())
     g.run(0.05)
-    after = _setpoints(probe, drv, 102_000_000)
-    assert drv.armed and all(sp["Enable"] == 1 for sp in after)
-    assert after[-1]["Setpoint"] > 20  # the probe's 3e-4 m command = 30 %
-    drv.shutdown()  # every exit path: a last, disabled setpoint
-    g.run(0.001)
-    assert _setpoints(probe, drv)[-1]["Enable"] == 0
-    assert any("valve disabled at its safe setpoint" in text for _, text in probe.diag)
+    assert drv.armed and _setpoints(probe, t_arm + 10 * MS)[-1][1] == 0x7
+    drv.shutdown()  # every exit path: a last, disabled setpoint PDO, devices pre-operational
+    probe.drain()
+    assert _setpoints(probe)[-1][1] == 0x1
+    assert probe.frames[-1][1].arbitration_id == 0 and probe.frames[-1][1].data[0] == 0x80
     g.shutdown()
 
 
-def test_arming_refused_with_pressures_outside_the_window():
-    ch = _channel()
-    emu, drv = _nodes(ch, arm_on_start=False, arm_pressure_window_pa=[8.0e6, 9.0e6])
-    probe = Probe(ch)
-    g = LockstepGraph([emu, drv, probe, Arm([50_000_000])])
-    g.run(0.1)
+def test_an_arm_request_refused_is_not_kept_pending():
+    _emu, drv, probe, g = _rig(arm_on_start=False, arm_pressure_window_pa=[8.0e6, 9.0e6])
+    g.run(0.05)
+    probe._arm.publish(m.empty_msg())
+    g.run(0.05)
     assert not drv.armed and "outside [8e+06, 9e+06] Pa" in drv.arm_refused
-    assert all(sp["Enable"] == 0 for sp in _setpoints(probe, drv))
-    assert any("arming: pressures" in text for _, text in probe.diag)
+    drv.params["arm_pressure_window_pa"] = [1e5, 9e6]  # the checks would pass now
+    g.run(0.05)
+    assert not drv.armed  # one-shot: no new request, no arming
+    assert all(w == 0x1 for _, w, _ in _setpoints(probe))
     g.shutdown()

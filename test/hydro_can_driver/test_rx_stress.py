@@ -1,5 +1,6 @@
 """The driver's receive path under load: python-can's Notifier thread at the rig's frame rate
-(plus garbled frames of ever new kinds) while the node thread ticks, commands and reports."""
+(the emulated devices on a thread of their own, plus a garbled PDO and an extended-id frame
+a cycle) while the node thread ticks, commands and reports."""
 
 from __future__ import annotations
 
@@ -11,18 +12,16 @@ import uuid
 import can
 
 from hydro_bringup.setups import NODE_CLASSES, load_setup
-from hydro_can_driver.codec import FrameCodec
 from hydro_runtime import messages as m
 
 from ..conftest import PARAMS
 
 
 class RealTimeContext:
-    """The node contract on the system clocks, recording what the driver publishes."""
+    """The node contract on the system clocks, recording what a node publishes."""
 
     def __init__(self) -> None:
         self.published: dict[str, list] = {}
-        self.callbacks: dict[str, list] = {}
         self.lock = threading.Lock()
 
     def now_ns(self) -> int:
@@ -41,37 +40,25 @@ class RealTimeContext:
 
         return Pub()
 
-    def subscribe(self, topic, callback, wake=True):
-        self.callbacks.setdefault(topic.name, []).append(callback)
+    def subscribe(self, topic, callback, wake=True, on_malformed=None):
+        pass
 
     def log(self, level, text):
         pass
 
 
-def _device(channel: str, stop: threading.Event, sent: dict[str, int]) -> None:
-    """The rig's three frames every millisecond, and a garbled one."""
-    codec = FrameCodec()
+def _devices(emu, channel: str, stop: threading.Event, sent: dict[str, int]) -> None:
+    """The emulated rig's cycle every millisecond, and two frames the driver must reject."""
     bus = can.Bus(interface="virtual", channel=channel)
-    ids = {n: codec.frame_id(n) for n in ("ValveActual", "Pressures", "Positions")}
     k = 0
     t0 = time.monotonic_ns()
     while not stop.is_set():
-        c = k % 256
-        frames = [
-            ("ValveActual", {"SpoolActual": 1.0, "Status": 0, "ErrorCode": 0, "Counter": c}),
-            (
-                "Pressures",
-                {"CapPressure": 2e6 + k, "RodPressure": 3e6, "Status": 0, "Counter": c},
-            ),
-            ("Positions", {"Piston": 0.0, "Joint": 0.1, "Pendulum": -0.2, "Counter": c}),
-        ]
-        for name, values in frames:
-            bus.send(can.Message(arbitration_id=ids[name], data=codec.encode(name, values)))
-        # a garbled frame every cycle: wrong lengths of known ids and unknown ids, so the
-        # reject counter gains new keys from this thread while the node thread reads it
-        name = ("ValveActual", "Pressures", "Positions")[k % 3]
-        bus.send(can.Message(arbitration_id=ids[name], data=bytes(1 + k % 4)))  # all too short
-        sent["garbled"] += 1
+        emu.tick()
+        # a pressure PDO of the wrong length, and an extended-id frame with the position
+        # PDO's id (never to be read as one): the reject counter gains keys meanwhile
+        bus.send(can.Message(arbitration_id=0x182, data=bytes(1 + k % 4), is_extended_id=False))
+        bus.send(can.Message(arbitration_id=0x183, data=bytes(8), is_extended_id=True))
+        sent["garbled"] += 2
         sent["cycles"] += 1
         k += 1
         due = t0 + k * 1_000_000
@@ -82,50 +69,63 @@ def _device(channel: str, stop: threading.Event, sent: dict[str, int]) -> None:
 
 def _one_run(duration_s: float = 0.25) -> None:
     channel = f"stress-{uuid.uuid4().hex[:8]}"
+    bus = {"can_interface": "virtual", "can_channel": channel}
     values = load_setup(
         PARAMS,
         {
+            "rig_emulator": {**bus, "lock_piston": True},
+            # the test's loop, not a 1 kHz one, sends the setpoints: the valve's deadline
+            # is set long enough for it
             "can_driver": {
-                "can_interface": "virtual",
-                "can_channel": channel,
-                "stamp_source": "receive",
+                **bus,
                 "rx_thread": True,
-            }
+                "arm_on_start": True,
+                "setpoint_timeout_s": 0.1,
+            },
         },
-    ).values["can_driver"]
-    drv = NODE_CLASSES["can_driver"](values)
+    ).values
+    emu = NODE_CLASSES["rig_emulator"](values["rig_emulator"])
+    emu.attach(RealTimeContext())  # it answers the bring-up on its thread until it ticks
+    drv = NODE_CLASSES["can_driver"](values["can_driver"])
     ctx = RealTimeContext()
-    drv.attach(ctx)
+    drv.attach(ctx)  # bring-up
     stop = threading.Event()
     sent = {"cycles": 0, "garbled": 0}
-    dev = threading.Thread(target=_device, args=(channel, stop, sent))
+    dev = threading.Thread(target=_devices, args=(emu, channel, stop, sent))
     dev.start()
     end = time.monotonic() + duration_s
-    cmd = m.joint_state(time.time_ns(), ["valve_spool"], [1e-4])
     try:
         while time.monotonic() < end:
             drv.tick()
-            cmd = m.joint_state(time.time_ns(), ["valve_spool"], [1e-4])
-            drv._on_command(cmd)
+            drv._on_command(m.joint_state(time.time_ns(), ["valve_spool"], [1e-5]))
             drv._report(m.OK, f"report {time.monotonic_ns()}")  # iterates the reject counter
             drv.summary()
             time.sleep(0.001)
     finally:
         stop.set()
         dev.join()
-        # every frame sent is handled before the driver stops (4 a cycle)
+        cycles = sent["cycles"]
+        # every frame the devices sent is handled before the driver stops (3 PDOs a cycle
+        # and the heartbeats), the garbled ones too
         until = time.monotonic() + 5.0
-        while drv.stats["frames_rx"] < 4 * sent["cycles"] and time.monotonic() < until:
+        while time.monotonic() < until and sum(drv.rejected.values()) < sent["garbled"]:
             time.sleep(0.005)
         drv.shutdown()
-    assert drv._notifier is None  # stopped cleanly
-    assert drv.stats["frames_rx"] == 4 * sent["cycles"]
-    samples = [x for x in ctx.published.get("/rig/pressure/cap", [])]
-    assert len(samples) >= 0.95 * sent["cycles"] - 5, (len(samples), sent)
+        emu.shutdown()
+    assert not drv.master.listening  # stopped cleanly
+    samples = ctx.published.get("/rig/pressure/cap", [])
+    # a sample of every cycle in which both sensors sent their PDO (a device sends on its
+    # event timer: a tick that catches up after a late one sends none)
+    pdos = min(dev.tpdo_tx for dev in emu.sensors)
+    assert pdos >= 0.5 * cycles and len(samples) >= 0.95 * pdos - 5, (len(samples), pdos, sent)
     stamps = [m.stamp_ns(x) for x in samples]
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
-    assert sum(drv.codec.rejected.values()) == sent["garbled"]
+    assert sum(drv.rejected.values()) == sent["garbled"]
+    assert set(drv.rejected) == {"extended-id frame"} | {
+        f"pressure sensors TPDO1: {n} bytes, not 8" for n in range(1, 5)
+    }
     assert drv.stats["bus_errors"] == 0
+    assert drv.was_armed, (drv.arm_refused, drv.guard.latched, drv.target, drv._status)
 
 
 def test_notifier_path_under_load_20_times_in_a_row():

@@ -13,6 +13,7 @@ import can
 import pytest
 
 from hydro_bringup.setups import load_setup
+from hydro_can_driver.emulator_node import RigEmulatorNode
 from hydro_can_driver.node import CanDriverNode
 from hydro_can_driver.socketcand_server import SocketcandServerBus
 from hydro_runtime import topics as T
@@ -97,6 +98,27 @@ def test_frames_both_ways_and_between_clients(server):
         b.shutdown()
 
 
+def test_a_frame_sent_while_a_client_joins_reaches_it(server):
+    """A boot-up sent right after a client's ``< rawmode >`` (the device answering the
+    reset a master sends the moment it connects) is held until the client reads frames,
+    not dropped."""
+    holder: dict[str, can.BusABC] = {}
+    t = threading.Thread(target=lambda: holder.setdefault("bus", _client(server.address[1])))
+    t.start()
+    _serve_until(server, lambda: server.clients >= 1)
+    server.send(can.Message(arbitration_id=0x701, data=b"\x00", is_extended_id=False))
+    _serve_until(server, lambda: not t.is_alive())
+    t.join()
+    got: list[can.Message] = []
+    end = time.monotonic() + 2.0
+    while not got and time.monotonic() < end:
+        server.recv(timeout=0.01)  # serve: the held frame goes out after the join delay
+        if (msg := holder["bus"].recv(timeout=0.01)) is not None:
+            got.append(msg)
+    holder["bus"].shutdown()
+    assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(0x701, b"\x00")]
+
+
 def test_malformed_commands_are_counted_and_the_client_leaving_is_noticed(server):
     import socket
 
@@ -113,26 +135,53 @@ def test_malformed_commands_are_counted_and_the_client_leaving_is_noticed(server
     _serve_until(server, lambda: server.dropped_clients == 1)
 
 
-class _Served:
-    """A server bus served by a background thread (the owner side of the emulated rig)."""
+class _Emulated:
+    """The emulated rig serving its bus (``SocketcandServerBus``) on a thread of its own,
+    a cycle a millisecond: the other end of a socketcand link, as in ``hydro launch rig
+    --emulate``."""
 
-    def __init__(self, port: int = 0) -> None:
-        import threading
+    def __init__(self) -> None:
+        s = load_setup(PARAMS, {"rig_emulator": {"lock_piston": True}})
+        self.server = SocketcandServerBus(port=0)
+        self.port = self.server.address[1]
+        self.emu = RigEmulatorNode(s.values["rig_emulator"], bus=self.server)
+        self.graph = LockstepGraph([self.emu])
+        self._stop = threading.Event()
+        self._t: threading.Thread | None = None
+        self.start()
 
-        self.bus = SocketcandServerBus(port=port)
-        self.port = self.bus.address[1]
-        self._stop = False
+    def start(self) -> None:
+        self._stop.clear()
         self._t = threading.Thread(target=self._run, daemon=True)
         self._t.start()
 
     def _run(self) -> None:
-        while not self._stop:
-            self.bus.recv(timeout=0.01)
+        while not self._stop.is_set():
+            self.graph.run(0.001)
+            time.sleep(0.001)
+
+    def pause(self) -> None:
+        self._stop.set()
+        assert self._t is not None
+        self._t.join()
+
+    def drop_server(self) -> None:
+        """The server goes away (the socketcand daemon stops); the devices stay as they are."""
+        self.pause()
+        self.server.shutdown()
+
+    def serve_again(self) -> None:
+        """A server on the same port, in front of the same devices."""
+        self.server = SocketcandServerBus(port=self.port)
+        self.emu.bus = self.server
+        self.emu.network.bus = self.server
+        self.start()
 
     def close(self) -> None:
-        self._stop = True
-        self._t.join()
-        self.bus.shutdown()
+        if not self._stop.is_set():
+            self.pause()
+        self.graph.shutdown()
+        self.server.shutdown()
 
 
 class _Diagnostics(Node):
@@ -151,43 +200,56 @@ class _Diagnostics(Node):
 
 
 def test_driver_survives_its_bus_going_away_and_reconnects():
-    """The emulated rig (the server) stops: the driver's socket breaks (an OSError, not a
-    CanError); it goes safe, says so, and reopens the bus once the server is back."""
-    served = _Served()
+    """The socketcand server stops: the driver's socket breaks (an OSError, not a
+    CanError); it goes safe, says so, and reopens the bus once the server is back; the
+    devices' PDOs reach it again, and the latch it set stays until a reset."""
+    rig = _Emulated()
     s = load_setup(
         PARAMS,
         {
             "can_driver": {
                 "can_interface": "socketcand",
                 "can_channel": "vcan0",
-                "can_port": served.port,
+                "can_port": rig.port,
                 "reconnect_period_s": 0.05,
+                "arm_on_start": False,
             }
         },
     )
     drv = CanDriverNode(s.values["can_driver"])
     diag = _Diagnostics()
-    g = LockstepGraph([drv, diag])
+    g = LockstepGraph([drv, diag])  # setup: the bring-up over TCP, the emulator answering
     try:
-        g.run(0.01)
-        assert drv.stats["frames_tx"] >= 5 and drv.stats["bus_errors"] == 0
-        served.close()
-        for _ in range(200):  # the peer is gone: the next sends fail
+        end = time.monotonic() + 30  # the rig running: the devices took NMT start
+        while drv.stats["samples"] == 0 and time.monotonic() < end:
+            g.run(0.001)
+            time.sleep(0.001)
+        assert drv.stats["samples"] > 0 and drv.stats["bus_errors"] == 0
+        rig.drop_server()
+        for _ in range(2000):  # the peer is gone: the next sends or reads fail
             g.run(0.001)
             if drv.stats["bus_errors"]:
                 break
         g.run(0.002)
         assert drv.stats["bus_errors"] >= 1 and drv.bus is None
         assert any(text.startswith("bus error") for text in diag.texts), diag.texts
-        served = _Served(port=served.port)
-        g.run(0.2)  # reconnect_period_s = 0.05 in lockstep time
+        rig.serve_again()
+        for _ in range(200):  # reconnect_period_s = 0.05 in lockstep time
+            g.run(0.01)
+            if drv.bus is not None:
+                break
         assert drv.stats["reconnects"] >= 1 and drv.bus is not None
-        before = drv.stats["frames_tx"]
-        g.run(0.01)
-        assert drv.stats["frames_tx"] > before  # setpoints flow again
+        tx, samples = drv.stats["frames_tx"], drv.stats["samples"]
+        end = time.monotonic() + 10
+        while drv.stats["samples"] <= samples and time.monotonic() < end:
+            g.run(0.001)
+            time.sleep(0.001)
+        assert drv.stats["frames_tx"] > tx  # setpoints flow again
+        assert drv.stats["samples"] > samples  # and the devices' PDOs arrive
+        assert drv.guard.latched.startswith("bus failed"), drv.guard.latched
     finally:
         g.shutdown()
-        served.close()
+        rig.close()
 
 
 def test_can_hub_relays_between_two_python_can_clients(tmp_path):
@@ -214,9 +276,9 @@ def test_can_hub_relays_between_two_python_can_clients(tmp_path):
 def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
     """The emulated rig serving its bus, the container (driver, servo, balancer), recorder.
     On any machine: the graph comes up in the right order, every cycle the emulator ran
-    (its ticks and those it skipped after a stall make up the run) sent its frames, each
-    arrived and became a sample, none is rejected. Where the recorder kept up: every sample
-    in the bag. Balance depends on the machine's timing: not judged here."""
+    (its ticks and those it skipped after a stall make up the run) sent its three PDOs,
+    each arrived, each cycle's became a sample, none is rejected. Where the recorder kept
+    up: every sample in the bag. Balance depends on the machine's timing: not judged here."""
     out = tmp_path / "rig"
     cmd = [str(BIN / "hydro"), "launch", "rig", "--emulate", "--duration", "2", "--json"]
     proc = subprocess.run(
@@ -233,7 +295,8 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
     drv = json.loads((out / "stats" / "can_driver.json").read_text())
     emu = json.loads((out / "stats" / "rig_emulator.json").read_text())
     assert emu["ticks"] + emu["skipped_ticks"] == 2001  # 2 s at 1 kHz and the first sample
-    assert drv["frames_rx"] == emu["emulator_frames_tx"] == 3 * emu["emulator_ticks"]
+    # each of the three devices sends its TPDO every cycle; each one arrives
+    assert drv["pdos_rx"] == emu["emulator_pdos_tx"] == 3 * emu["emulator_ticks"]
     assert drv["samples"] == emu["emulator_ticks"] and drv["rejected_frames"] == {}
     # the line that watches the bus, with the port it needs, works as printed (test_docs)
     printed = " ".join(proc.stderr.split())
@@ -242,7 +305,10 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
     for log in (out / "logs").glob("*.log"):  # the emulator stops first: no traceback anywhere
         assert "Traceback" not in log.read_text(), log.name
     driver_log = (out / "logs" / "control.log").read_text()  # the container's
-    assert "valve disabled" in driver_log or ("setpoint watchdog holds it safe" in driver_log)
+    # it stops last: its bus gone with the emulator, or (a late stop) it disables the valve
+    assert "the valve's own watchdogs hold it safe" in driver_log or (
+        "valve disabled" in driver_log
+    )
     require_recorded(summary, "every sample in the bag")
     assert summary["message_counts"]["/rig/joint_states"] == drv["samples"]
 

@@ -45,7 +45,7 @@ class _Ctx:
 
         return _P()
 
-    def subscribe(self, topic, callback, wake: bool = True) -> None:
+    def subscribe(self, topic, callback, wake: bool = True, on_malformed=None) -> None:
         self.subs[topic.name].append(callback)
 
     def log(self, level: str, text: str) -> None:

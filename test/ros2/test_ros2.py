@@ -7,6 +7,7 @@ project's .venv first on PATH, as the README's ROS 2 section says.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -80,6 +81,23 @@ def _clean(text: str) -> None:
         assert bad not in text, f"{bad!r} in output:\n{text[-4000:]}"
 
 
+#: every Proc started and not yet reaped: killed with its process group after each test
+_LIVE: list[Proc] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_orphans():
+    """A test that fails half-way leaves no graph running into the next (its nodes would
+    publish into the next test's domain: a bag of one test holding another's parameters)."""
+    yield
+    while _LIVE:
+        p = _LIVE.pop()
+        if p.proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.proc.pid, signal.SIGKILL)
+            p.proc.wait()
+
+
 class Proc:
     """A process whose output goes to a file, so it can be read while it runs."""
 
@@ -91,6 +109,7 @@ class Proc:
         self.proc = subprocess.Popen(
             args, env=env, stdout=self._fh, stderr=subprocess.STDOUT, start_new_session=True
         )
+        _LIVE.append(self)
 
     @property
     def output(self) -> str:
@@ -173,14 +192,23 @@ RUNS = {
     ("hydro_servo", "force_servo"): [],
     ("hydro_pendulum", "balancer"): [],
     ("hydro_runtime", "recorder"): ["-p", "bag_path:={tmp}/bag"],
-    ("hydro_can_driver", "can_driver"): ["-p", "can_interface:=virtual"],
+    ("hydro_can_driver", "can_driver"): [
+        "-p",
+        "can_interface:=virtual",
+        "-p",
+        "bootup_timeout_s:=1.0",
+    ],
     ("hydro_can_driver", "rig_emulator"): ["-p", "can_interface:=virtual"],
 }
+#: alone on a bus of its own, a CANopen master finds no device: it must say so and exit 1
+#: (the rig launch test runs it against the emulated devices)
+REFUSES = {"can_driver": "valve (node 1): no boot-up message within 1 s of NMT reset"}
 
 
 def test_ros2_run_every_console_script(env, tmp_path):
     """Each console script under ``ros2 run``, all at once, each in a DDS domain of its own:
-    ready, a clean exit after its duration, nothing alarming in its output."""
+    ready, a clean exit after its duration, nothing alarming in its output; the CAN driver
+    without devices: a clear refusal."""
     procs = {}
     for i, (pkg, exe) in enumerate(sorted(RUNS)):
         extra = [a.format(tmp=tmp_path) for a in RUNS[(pkg, exe)]]
@@ -196,6 +224,10 @@ def test_ros2_run_every_console_script(env, tmp_path):
             stdout, stderr = proc.communicate(timeout=180)
         finally:
             proc.kill()
+        if exe in REFUSES:
+            assert proc.returncode == 1, exe + stdout[-2000:] + stderr[-2000:]
+            assert REFUSES[exe] in stdout + stderr and "Traceback" not in stdout + stderr
+            continue
         assert proc.returncode == 0, exe + stdout[-2000:] + stderr[-2000:]
         assert f"{exe}: ready" in stdout
         _clean(stdout + stderr)

@@ -114,74 +114,73 @@ def bench_sweep(out: Path, workers: int = 2) -> dict[str, Any]:
 def bench_can(out: Path, ticks: int = 10_000) -> dict[str, Any]:
     """CAN driver throughput: CPU time of its cycles at the rig's frame pattern.
 
-    Per 1 ms cycle the rig sends ValveActual, Pressures and Positions and the driver sends
-    one setpoint; the driver's share is measured with ``time.process_time`` around its tick
-    and its command callback only (frame generation is not counted).
+    The driver (the CANopen master) against the emulated rig's devices on python-can's
+    virtual bus, in lockstep; after bring-up, per 1 ms cycle the devices send three TPDOs
+    and the driver one setpoint PDO (and its heartbeat every 10 ms). Only the driver's tick
+    and its command callback are measured with ``time.process_time`` (the devices and the
+    command source are not counted).
     """
     import uuid
-
-    import can
 
     from hydro_runtime import messages as m
     from hydro_runtime import topics as T
     from hydro_runtime.lockstep import LockstepGraph
+    from hydro_runtime.node import Node
 
     from .setups import NODE_CLASSES, load_setup
 
     channel = f"bench-{uuid.uuid4().hex[:8]}"
+    bus = {"can_interface": "virtual", "can_channel": channel}
     setup = load_setup(
         None,
         {
-            "can_driver": {
-                "can_interface": "virtual",
-                "can_channel": channel,
-                "stamp_source": "receive",
-                "rx_thread": False,
-                "arm_on_start": True,
-            }
+            "rig_emulator": {**bus, "lock_piston": True},
+            "can_driver": {**bus, "rx_thread": False, "arm_on_start": True},
         },
     )
+    emu = NODE_CLASSES["rig_emulator"](setup.values["rig_emulator"])
     drv = NODE_CLASSES["can_driver"](setup.values["can_driver"])
-    graph = LockstepGraph([drv])
-    rig = can.Bus(interface="virtual", channel=channel)
-    c = drv.codec
-    frames = []
-    for k in range(256):
-        frames.append(
-            [
-                can.Message(
-                    arbitration_id=c.frame_id(name),
-                    is_extended_id=False,
-                    data=c.encode(name, values | {"Counter": k}),
-                )
-                for name, values in (
-                    ("ValveActual", {"SpoolActual": 1.0, "Status": 0, "ErrorCode": 0}),
-                    ("Pressures", {"CapPressure": 3e6, "RodPressure": 3.5e6, "Status": 0}),
-                    ("Positions", {"Piston": 0.001, "Joint": 0.01, "Pendulum": 0.02}),
-                )
-            ]
-        )
-    cmd = m.joint_state(0, ["valve_spool"], [2e-4])
-    cpu = 0.0
-    for k in range(ticks):
-        for f in frames[k % 256]:
-            rig.send(f)
-        t0 = time.process_time()
-        graph.t_ns = k * 1_000_000
-        drv.tick()
-        drv._on_command(cmd)
-        cpu += time.process_time() - t0
-        while rig.recv(timeout=0.0) is not None:
-            pass
-    rig.shutdown()
+    cpu = [0.0]
+
+    def timed(fn: Any) -> Any:
+        def wrapper(*args: Any) -> Any:
+            t0 = time.process_time()
+            try:
+                return fn(*args)
+            finally:
+                cpu[0] += time.process_time() - t0
+
+        return wrapper
+
+    class _Commands(Node):
+        NAME = "bench_commands"
+        SPECS = ()
+
+        def setup(self, ctx: Any) -> None:
+            self._pub = ctx.publisher(T.VALVE_COMMAND)
+
+        def tick(self) -> None:
+            self._pub.publish(m.joint_state(self.ctx.now_ns(), ["valve_spool"], [2e-5]))
+
+    drv._on_command = timed(drv._on_command)  # type: ignore[method-assign]
+    graph = LockstepGraph([emu, drv, _Commands({"rate_hz": 1000.0})])
+    graph.run(0.5)  # bring-up: boot-up, SDO configuration, NMT start, arming
+    if not drv.armed:
+        graph.shutdown()
+        raise RuntimeError("bench can: the driver did not arm on the emulated rig")
+    before = {k: drv.stats[k] for k in ("pdos_rx", "frames_rx", "frames_tx", "samples")}
+    cpu[0] = 0.0
+    drv.tick = timed(drv.tick)  # type: ignore[method-assign]
+    graph.run(ticks * 1e-3)
     graph.shutdown()
-    handled = drv.stats["frames_rx"] + drv.stats["frames_tx"]
+    diff = {k: drv.stats[k] - v for k, v in before.items()}
+    handled = diff["pdos_rx"] + diff["frames_rx"] + diff["frames_tx"]
     return {
         "frames_handled": handled,
-        "frames_per_s_one_core": handled / cpu,
-        "cpu_share_at_rig_rate": cpu / (ticks * 1e-3),
+        "frames_per_s_one_core": handled / cpu[0],
+        "cpu_share_at_rig_rate": cpu[0] / (ticks * 1e-3),
         "rig_frame_rate_per_s": handled / (ticks * 1e-3),
-        "samples_published": drv.stats["samples"],
+        "samples_published": diff["samples"],
         "topic_names": [T.CAP_PRESSURE.name, T.ROD_PRESSURE.name, T.JOINT_STATES.name],
     }
 

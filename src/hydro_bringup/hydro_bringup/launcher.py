@@ -121,6 +121,18 @@ def _write_params(path: Path, values: Mapping[str, Mapping[str, Any]]) -> None:
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
 
 
+def _start_error(p: NodeProc) -> str:
+    """The reason a node gave for not starting (its log's last ``cannot start`` line)."""
+    if p.log is None:
+        return ""
+    try:
+        lines = p.log.read_text(errors="replace").splitlines()
+    except OSError:
+        return ""
+    said = [ln.split("cannot start:", 1)[1].strip() for ln in lines if "cannot start:" in ln]
+    return said[-1] if said else ""
+
+
 def launch(
     out: Path,
     nodes: Sequence[tuple[str, str, str]],
@@ -229,6 +241,9 @@ def launch(
         if dead is not None:
             rc = dead.proc.returncode if dead.proc else -1
             code, message = 1, f"node '{dead.name}' exited with code {rc} during start-up"
+            why = _start_error(dead)
+            if why:
+                message += f": {why}"
             stop["failed"] = True
         elif not _ready(last) and not stop["flag"]:
             code = 1

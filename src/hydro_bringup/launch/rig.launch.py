@@ -8,12 +8,13 @@ theta0, stats_dir, can_interface, can_channel, emulate, arm, can_port, jitter_us
 disabled; it is enabled once every device is alive, the pressures are in their window and the
 operator arms it (`hydro arm`, or arm:=true; the emulated rig arms itself). They win over the
 params files. With emulate:=true the emulated rig serves its CAN bus over loopback TCP
-(socketcand protocol) and the driver connects with python-can's socketcand client, as under
-`hydro launch rig --emulate`.
+(socketcand protocol) and the driver, started once the emulated devices serve their bus,
+connects with python-can's socketcand client, as under `hydro launch rig --emulate`.
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessIO
 
 from hydro_bringup.graph import EMULATOR
 from hydro_bringup.ros_launch import (
@@ -40,9 +41,19 @@ def _nodes(context):
         # the emulated rig stands in for the hardware, not for a ROS node: it runs on hydro's
         # DDS transport (under rclpy its 1 kHz clock jittered by 28-33 ms p99 on a 2-core
         # machine and the pendulum fell; on DDS 0.5 ms, balanced: docs/ros2.md)
-        nodes.insert(
-            0, node_action(context, EMULATOR[0], EMULATOR[2], emulator, record, transport="dds")
-        )
+        emu = node_action(context, EMULATOR[0], EMULATOR[2], emulator, record, transport="dds")
+        # the driver brings the devices up at its start: it starts once they are on the bus
+        driver_action = valve_side(context, "can_driver", driver, record)
+        started: list[bool] = []
+
+        def on_output(event):
+            if not started and b"serving the CAN bus" in event.text:
+                started.append(True)
+                return [driver_action]
+            return None
+
+        handler = OnProcessIO(target_action=emu, on_stdout=on_output, on_stderr=on_output)
+        return [emu, RegisterEventHandler(handler), *nodes]
     else:
         driver = {
             "can_interface": value(context, "can_interface"),

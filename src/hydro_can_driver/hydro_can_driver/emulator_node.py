@@ -1,40 +1,51 @@
-"""The emulated rig: the SIL plant behind the rig's CAN database.
+"""The emulated rig: the SIL plant behind the rig's three CANopen devices.
 
-It applies ValveSetpoint frames (with the valve electronics' own watchdog: a setpoint older
-than ``command_timeout_s`` centres the spool) and sends ValveActual, Pressures and Positions
-frames every cycle, as the devices would on a SYNC: one after the other, ``jitter_us`` (a
-random delay per cycle, real-time runs) after the sample. Across processes it serves its bus
-itself (``can_interface: socketcand_server``), and with ``wait_for_driver_s`` its clock starts
-with the driver's first setpoint frame. Fault injection for tests: :attr:`silence` names
-frames to stop.
+The valve (CiA 408), the pressure transmitters and the position sensors (CiA 404) are
+CANopen slaves on one bus (:mod:`.emulated`): boot-up, an SDO server on their EDS, NMT,
+heartbeats, TPDOs on the event timer the driver configured, EMCY; the valve's state machine,
+setpoint deadline, heartbeat consumer and fault reaction decide the spool setpoint the
+plant gets. Each tick: the frames that came are handled, the plant integrates the interval
+with the valve's spool setpoint, and the devices send what is due (``jitter_us``: a random
+delay first, real-time runs). Across processes it serves its bus itself (``can_interface:
+socketcand_server``); with ``wait_for_driver_s`` its clock starts once the driver has
+brought the devices up (NMT start) and sent its first setpoint (its cycle runs). Fault
+injection for tests and the campaign: :attr:`silence` names devices to mute,
+:meth:`inject_valve_fault` makes the valve trip.
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
 import random
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import can
+import canopen
 
 from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, ChainParams, NominalParams, ParamSpec
 from hydro_plant_sim.params import PLANT_SPECS, PlantParams
-from hydro_plant_sim.plant import HydraulicPlant, Measurement
+from hydro_plant_sim.plant import HydraulicPlant
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
-from hydro_runtime.safety import ValveGuard
 
 from .bus import BUS_SPECS, open_bus
-from .codec import FrameCodec
+from .cia import ENCODER_RAD, SPOOL_FULL_SCALE, heartbeat_id
+from .devices import CANOPEN_SPECS, default_eds
+from .emulated import EmulatedDevice, EmulatedValve
 from .socketcand_server import SocketcandServerBus
 
 __all__ = ["RigEmulatorNode", "main"]
 
+_I32 = 2**31 - 1
+_I16 = 2**15 - 1
+
 
 class RigEmulatorNode(Node):
-    """Valve, pressure sensors and encoders as CAN devices, on the SIL plant."""
+    """Valve, pressure transmitters and encoders as CANopen devices, on the SIL plant."""
 
     NAME = "rig_emulator"
     PARAM_SECTIONS = ("plant_sim",)
@@ -44,12 +55,12 @@ class RigEmulatorNode(Node):
         *MECHANISM_SPECS,
         *PLANT_SPECS,
         *BUS_SPECS,
-        ParamSpec("dbc_path", "str", "", "CAN database (default: config/rig.dbc)", default=""),
+        *CANOPEN_SPECS,
         ParamSpec(
             "jitter_us",
             "float",
             "us",
-            "random delay of each frame (real time only)",
+            "random delay of each cycle's frames (real time only)",
             0.0,
             1000.0,
             default=0.0,
@@ -58,8 +69,8 @@ class RigEmulatorNode(Node):
             "wait_for_driver_s",
             "float",
             "s",
-            "before the first cycle, wait this long for the driver's first setpoint frame "
-            "(0: start at once)",
+            "before the first cycle, wait this long for the driver to bring the devices up "
+            "(NMT start; 0: start at once and answer the bring-up meanwhile, lockstep)",
             0.0,
             600.0,
             default=0.0,
@@ -71,6 +82,7 @@ class RigEmulatorNode(Node):
         p = self.params
         self.nominal = NominalParams.from_values(p)
         pp = PlantParams.from_values(p)
+        self.limit_m = pp.spool_limit_m
         self.plant = HydraulicPlant(
             pp,
             self.nominal,
@@ -79,120 +91,155 @@ class RigEmulatorNode(Node):
             locked=pp.lock_piston,
         )
         self.plant.reset(joint_rad=pp.initial_joint_rad, pendulum_rad=pp.initial_pendulum_rad)
-        # the valve electronics' setpoint watchdog: arrival only
-        self.guard = ValveGuard(
-            pp.spool_limit_m, pp.safe_spool_m, round(pp.command_timeout_s * 1e9), False
-        )
-        self.codec = FrameCodec(p["dbc_path"] or None)
         self.bus = bus
         self._own_bus = bus is None
-        self._ids = {
-            n: self.codec.frame_id(n)
-            for n in ("ValveSetpoint", "ValveActual", "Pressures", "Positions")
-        }
-        self.silence: set[str] = set()
         self._rng = random.Random(pp.seed)
-        self._started = False
-        #: cycles by the setpoint frames that came since the last: none (the previous one
-        #: held: the controller's command missed the cycle), one, several (one never applied)
-        self.setpoint_arrivals = [0, 0, 0]
         self.ticks = 0
         self.frames_tx = 0
+        self.rpdos_this_tick = 0
+        #: cycles by the setpoint PDOs that came since the last: none (the previous one
+        #: held), one, several (one never applied)
+        self.setpoint_arrivals = [0, 0, 0]
+        self._helper: threading.Thread | None = None
+        self._helper_stop = threading.Event()
+        self._lock = threading.Lock()
+
+    # --- the devices ---------------------------------------------------------------------
+    def _send(self, cob_id: int, data: bytes) -> None:
+        assert self.bus is not None
+        self.bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
+        self.frames_tx += 1
 
     def setup(self, ctx: Context) -> None:
+        p = self.params
         if self.bus is None:
-            self.bus = open_bus(self.params)
+            self.bus = open_bus(p)
         if isinstance(self.bus, SocketcandServerBus):
             host, port = self.bus.address
             ctx.log("info", f"serving the CAN bus (socketcand) on {host}:{port}")
-        if self.params["wait_for_driver_s"] > 0:
-            self._wait_for_setpoint(self.params["wait_for_driver_s"])
-
-    def _wait_for_setpoint(self, timeout_s: float) -> None:
-        assert self.bus is not None and self.ctx is not None
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            frame = self.bus.recv(timeout=0.05)
-            if frame is not None and frame.arbitration_id == self._ids["ValveSetpoint"]:
-                self._apply(frame, self.ctx.monotonic_ns())
-                return
-        raise TimeoutError(f"no ValveSetpoint frame from the driver within {timeout_s:g} s")
-
-    def _apply(self, frame: can.Message, now_ns: int) -> bool:
-        """Take a ValveSetpoint frame (others are ignored); True if it was one."""
-        if frame.arbitration_id != self._ids["ValveSetpoint"]:
-            return False
-        dec = self.codec.decode(frame.arbitration_id, frame.data)
-        if dec is not None:
-            u = dec.values["Setpoint"] / 100.0 * self.guard.limit_m
-            self.guard.command(u if dec.values["Enable"] else 0.0, 0, now_ns, 0)
-        return True
-
-    def _send(self, name: str, values: dict[str, Any], t_ns: int) -> None:
-        assert self.bus is not None
-        if name in self.silence:
-            return
-        self.bus.send(
-            can.Message(
-                arbitration_id=self._ids[name],
-                timestamp=t_ns / 1e9,
-                data=self.codec.encode(name, values),
-                is_extended_id=False,
-            )
+        self.network = canopen.Network(self.bus)
+        self.valve = EmulatedValve(
+            "valve", p["valve_node_id"], default_eds("valve"), self.network, self._send
         )
-        self.frames_tx += 1
+        self.sensors = [
+            EmulatedDevice(role, p[key], default_eds(role), self.network, self._send)
+            for role, key in (
+                ("pressure sensors", "pressure_node_id"),
+                ("position sensors", "position_node_id"),
+            )
+        ]
+        self.devices = [self.valve, *self.sensors]
+        master = int(p["master_node_id"])
+        self.network.subscribe(heartbeat_id(master), self._master_heartbeat)
+        self.network.subscribe(0x200 + p["valve_node_id"], self._count_rpdo)
+        self.silence: set[str] = set()
+        if p["wait_for_driver_s"] > 0:
+            self._wait_for_driver(p["wait_for_driver_s"])
+        else:  # lockstep: the driver's bring-up runs before the first tick; answer it
+            self._helper = threading.Thread(target=self._serve, name="bring-up", daemon=True)
+            self._helper.start()
 
+    def _master_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        del can_id, data, timestamp
+        assert self.ctx is not None
+        self.valve.producer_heartbeat(int(self.params["master_node_id"]), self._now())
+
+    def _count_rpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        del can_id, data, timestamp
+        self.rpdos_this_tick += 1
+
+    def _now(self) -> int:
+        """The devices' clock: the tick's scheduled time (evenly spaced in real time, a
+        cycle a tick; the simulated time in lockstep); during a lockstep bring-up the
+        system's monotonic clock."""
+        assert self.ctx is not None
+        return self.ctx.now_ns() if self._helper is None else time.monotonic_ns()
+
+    def _poll(self) -> None:
+        """Every frame that came: to the devices' services (SDO, NMT, RPDO, heartbeats)."""
+        assert self.bus is not None
+        while (frame := self.bus.recv(timeout=0.0)) is not None:
+            if frame.is_error_frame or frame.is_extended_id or frame.is_remote_frame:
+                continue
+            self.network.notify(frame.arbitration_id, frame.data, frame.timestamp)
+
+    def _service(self, now_ns: int) -> None:
+        """Boot-ups and heartbeats while the plant waits (no PDO before its first sample)."""
+        for dev in self.devices:
+            dev.tick(now_ns, pdo=False)
+
+    def _serve(self) -> None:
+        """The lockstep bring-up: answer the driver on a thread until the first tick."""
+        while not self._helper_stop.is_set():
+            with self._lock:
+                self._poll()
+                self._service(time.monotonic_ns())
+            time.sleep(0.0005)
+
+    def _wait_for_driver(self, timeout_s: float) -> None:
+        """Answer the driver's bring-up until its cycle runs: every device operational and
+        the valve's first setpoint PDO in (the driver sends it from its first tick, after
+        its peers have matched; a clock started before would run the plant unrecorded)."""
+        end = time.monotonic() + timeout_s
+        while not (all(d.operational for d in self.devices) and self.rpdos_this_tick > 0):
+            if time.monotonic() > end:
+                up = all(d.operational for d in self.devices)
+                raise TimeoutError(
+                    f"the driver did not bring the devices up within {timeout_s:g} s"
+                    if not up
+                    else f"the driver brought the devices up but sent no setpoint within "
+                    f"{timeout_s:g} s (its cycle never started)"
+                )
+            self._poll()
+            self._service(time.monotonic_ns())
+            time.sleep(0.0005)
+
+    def inject_valve_fault(self, code: int | None) -> None:
+        """Hold an EMCY code active in the valve (None: clear it)."""
+        self.valve.injected = code
+
+    # --- the cycle -----------------------------------------------------------------------
     def tick(self) -> None:
         assert self.ctx is not None and self.bus is not None
-        now = self.ctx.monotonic_ns()
-        setpoints = 0
-        while (frame := self.bus.recv(timeout=0.0)) is not None:
-            setpoints += self._apply(frame, now)
-        if self._started:
-            # how this cycle's setpoint came: none new, one, several
-            self.setpoint_arrivals[min(setpoints, 2)] += 1
-            self.plant.step(self.guard.output(now, 0))
-        self._started = True
+        if self._helper is not None:
+            self._helper_stop.set()
+            self._helper.join()
+            self._helper = None
+            for dev in self.devices:
+                dev.retime(self._now())
+        now = self._now()
+        self.rpdos_this_tick = 0
+        self._poll()
+        if self.ticks:
+            self.setpoint_arrivals[min(self.rpdos_this_tick, 2)] += 1
+        self.valve.update(now)
+        if self.ticks:
+            u = self.valve.spool_setpoint() / SPOOL_FULL_SCALE * self.limit_m
+            self.plant.step(u)
         meas = self.plant.measure()
-        t = self.ctx.now_ns()
-        k = self.ticks % 256
-        spool_pct = max(-100.0, min(100.0, 100.0 * meas.spool_m / self.guard.limit_m))
-        status = 0 if self.guard.reason == "ok" else 1
+        for dev in self.devices:
+            dev.silent = dev.role in self.silence
+        actual = round(meas.spool_m / self.limit_m * SPOOL_FULL_SCALE)
+        self.valve.report(max(-SPOOL_FULL_SCALE, min(SPOOL_FULL_SCALE, actual)))
+        pressure, position = self.sensors
+        for sub, value in ((1, meas.cap_pressure_pa), (2, meas.rod_pressure_pa)):
+            pressure.set(0x9130, sub, int(max(-_I32, min(_I32, round(value)))))
+        position.set(0x9130, 1, int(max(-_I32, min(_I32, round(meas.piston_m * 1e6)))))
+        for sub, angle in ((2, meas.joint_rad), (3, meas.pendulum_rad)):
+            counts = round(angle / ENCODER_RAD) if math.isfinite(angle) else _I16
+            position.set(0x7130, sub, int(max(-_I16, min(_I16, counts))))
         jitter = self.params["jitter_us"]
         if jitter > 0:
             time.sleep(self._rng.uniform(0.0, jitter) * 1e-6)
         with getattr(self.bus, "batch", contextlib.nullcontext)():
-            self._send_cycle(t, k, spool_pct, status, meas)
+            for dev in self.devices:
+                dev.tick(now)
         self.ticks += 1
 
-    def _send_cycle(self, t: int, k: int, spool_pct: float, status: int, meas: Measurement) -> None:
-        self._send(
-            "ValveActual",
-            {"SpoolActual": spool_pct, "Status": status, "ErrorCode": 0, "Counter": k},
-            t,
-        )
-        self._send(
-            "Pressures",
-            {
-                "CapPressure": min(max(meas.cap_pressure_pa, 0.0), 1e7),
-                "RodPressure": min(max(meas.rod_pressure_pa, 0.0), 1e7),
-                "Status": 0,
-                "Counter": k,
-            },
-            t,
-        )
-        self._send(
-            "Positions",
-            {
-                "Piston": meas.piston_m,
-                "Joint": meas.joint_rad,
-                "Pendulum": max(-12.5, min(12.5, meas.pendulum_rad)),
-                "Counter": k,
-            },
-            t,
-        )
-
     def shutdown(self) -> None:
+        if self._helper is not None:
+            self._helper_stop.set()
+            self._helper.join()
         if self.bus is not None and self._own_bus:
             self.bus.shutdown()
 
@@ -200,7 +247,9 @@ class RigEmulatorNode(Node):
         return {
             "emulator_ticks": self.ticks,
             "emulator_frames_tx": self.frames_tx,
-            "emulator_safe_cycles": self.guard.safe_cycles,
+            "emulator_pdos_tx": sum(d.tpdo_tx for d in self.devices),
+            "emulator_valve_state": self.valve.state.name,
+            "emulator_valve_faults": self.valve.faults,
             "emulator_cycles_without_new_setpoint": self.setpoint_arrivals[0],
             "emulator_cycles_with_several_setpoints": self.setpoint_arrivals[2],
         }

@@ -1,90 +1,203 @@
-"""The CAN driver node: the rig's sensors and valve behind the same topics as the SIL plant.
+"""The CAN driver: the valve side's CANopen back end, on the rig's valve and sensors.
 
-Each cycle it reads every frame waiting on the bus, validates it against the DBC (length,
-ranges; see :mod:`hydro_can_driver.codec`) and publishes a sample once the Pressures and
-Positions frames with the same counter are in. Valve commands are sent as CiA 408 setpoint
-frames as they arrive and at least once a cycle; the :class:`ValveGuard` decides what may
-be sent. A silent device, an error frame or a bus error (``CanOperationError``) puts the valve
-in its safe state and is reported on ``/diagnostics`` naming the device; after a bus error
-the driver reopens the bus every ``reconnect_period_s``.
+At start it brings the devices up (:class:`~.master.CanopenMaster`: reset, boot-up,
+configuration by SDO read back, NMT start) and fails naming the device, the object and the
+values when a device does not take its configuration. Then every cycle: the devices' TPDOs
+become a sensor sample as soon as a pressure and a position PDO have both come since the
+last one (on the receive thread with ``rx_thread``), the valve's setpoint PDO (control word
+0x6040 and spool setpoint 0x6300) goes out at most once a cycle, on the first command of the
+cycle or as the cycle's keep-alive, and the driver's heartbeat goes out on its period from
+the tick (a frozen loop stops it: the valve's own watchdogs then act).
 
-Latched until an e-stop reset (``/rig/estop_reset``): a valve fault (ValveActual status
-"fault" or a non-zero error code, a ValveEmcy with a non-zero code), bus-off, and a bus that
-failed after it had been open (the reopened bus stays safe). While latched the setpoint frame
-carries Enable = 0 and the safe setpoint.
+Arming is the CiA 408 state machine: a granted ``/rig/arm`` walks the valve DISABLED ->
+HOLD -> ACTIVE through the control word, each step checked in the status word; disarming,
+the e-stop and every latched fault leave ACTIVE for DISABLED (the valve's fail-safe spool).
+A latched fault (the valve reporting FAULT or an EMCY, the envelope below, a lost heartbeat,
+bus-off, a failed bus, a setpoint PDO from another sender) needs a deliberate reset
+(``/rig/estop_reset``), which also resets the valve's fault, and then a new arm.
 
-With ``rx_thread`` frames are handled on python-can's Notifier thread as they arrive; one
-lock serialises that thread with the node's (commands, ticks, reports), and the Notifier
-path stamps with the system clocks, not the node's tick clock.
+The envelope, checked every cycle while armed: both pressures in ``envelope_pressure_pa``,
+the piston within ``envelope_stroke_m``, the valve's status and warning bits, a PDO that
+stops changing (``frozen_pdo_cycles``), the spool following its setpoint
+(``following_error``), a sustained oscillation of the force or the pendulum angle; and an
+optional slew limit on the setpoint. Freshness is judged on the node's monotonic clock.
 """
 
 from __future__ import annotations
 
+import math
 import threading
-import time
+from collections import Counter, deque
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import can
 
 from hydro_model import ParamSpec
-from hydro_model.nominal import SPOOL_LIMIT_SPEC
+from hydro_model.nominal import NOMINAL_SPECS, SPOOL_LIMIT_SPEC
 from hydro_runtime import messages as m
-from hydro_runtime import topics as T
 from hydro_runtime.common import COMMON_SPECS
-from hydro_runtime.node import Context, Node
-from hydro_runtime.safety import SAFETY_SPECS, ValveGuard
-from hydro_runtime.sensor_topics import SensorPublisher
-from hydro_runtime.stats import Histogram
+from hydro_runtime.safety import SAFETY_SPECS
+from hydro_runtime.valve_side import ValveSide
 
 from .bus import BUS_SPECS, open_bus
-from .codec import FrameCodec
+from .cia import (
+    ENCODER_RAD,
+    SPOOL_FULL_SCALE,
+    SW_CONTROL_DEVIATION,
+    Nmt,
+    ValveState,
+    control_word,
+    rpdo1_id,
+    state_of,
+    tpdo1_id,
+)
+from .devices import DRIVER_CANOPEN_SPECS, rig_devices
+from .master import BringUpError, CanopenMaster
 
 __all__ = ["DEVICES", "CanDriverNode", "main"]
 
-
-VALVE_FAULT = 2  # ValveActual Status "fault" (config/rig.dbc)
+#: the devices whose TPDO proves them alive
+DEVICES = ("valve", "pressure sensors", "position sensors")
 #: SocketCAN error-frame classes (linux/can/error.h)
 CAN_ERR_CRTL, CAN_ERR_BUSOFF = 0x04, 0x40
 CAN_ERR_CRTL_RX_PASSIVE, CAN_ERR_CRTL_TX_PASSIVE = 0x10, 0x20
+#: 14-bit encoders: 2 pi / 16384 rad per count
+#: the piston areas (Table II): the envelope judges the driving force's oscillation
+AREA_SPECS = tuple(s for s in NOMINAL_SPECS if s.name in ("cap_area_m2", "rod_area_m2"))
 
-#: device -> the frame that proves it alive
-DEVICES = {"valve": "ValveActual", "pressure sensors": "Pressures", "position sensors": "Positions"}
+ENVELOPE_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "envelope_pressure_pa",
+        "float_list",
+        "Pa",
+        "armed: both port pressures stay in [low, high], else the safe state latches",
+        0.0,
+        1e8,
+        default=[2.0e5, 7.2e6],
+    ),
+    ParamSpec(
+        "envelope_stroke_m",
+        "float",
+        "m",
+        "armed: |piston| stays within this",
+        1e-4,
+        1.0,
+        default=0.036,
+    ),
+    ParamSpec(
+        "frozen_pdo_cycles",
+        "int",
+        "",
+        "a valve or pressure PDO whose data does not change "
+        "for this many cycles is a frozen device (0: off)",
+        0,
+        100_000,
+        default=50,
+    ),
+    ParamSpec(
+        "following_error",
+        "float",
+        "",
+        "armed: |spool actual - setpoint| above this share of the travel ...",
+        0.01,
+        2.0,
+        default=0.3,
+    ),
+    ParamSpec(
+        "following_error_s",
+        "float",
+        "s",
+        "... for this long latches the safe state",
+        1e-3,
+        10.0,
+        default=0.02,
+    ),
+    ParamSpec(
+        "max_spool_rate_m_s",
+        "float",
+        "m/s",
+        "slew limit on the setpoint (0: none)",
+        0.0,
+        100.0,
+        default=0.0,
+    ),
+    ParamSpec(
+        "oscillation_force_n",
+        "float",
+        "N",
+        "a force swinging by more than this either side of its mean ...",
+        1.0,
+        1e6,
+        default=800.0,
+    ),
+    ParamSpec(
+        "oscillation_angle_deg",
+        "float",
+        "deg",
+        "... or the pendulum by more than this ...",
+        0.01,
+        180.0,
+        default=1.5,
+    ),
+    ParamSpec(
+        "oscillation_s",
+        "float",
+        "s",
+        "... with 10 swings or more within this window is a "
+        "sustained oscillation: the safe state latches (0: off)",
+        0.0,
+        600.0,
+        default=6.0,
+    ),
+)
 
 
-class _RxListener(can.Listener):
-    """The driver on python-can's Notifier thread. A receive error (the peer gone, the bus
-    down) ends the thread quietly: the node thread sees ``Notifier.exception`` at its next
-    tick, goes safe and reopens the bus, and nothing prints a traceback."""
+class _Swings:
+    """Counts a signal's swings past +-``amplitude`` around its slow mean within a window."""
 
-    def __init__(self, driver: CanDriverNode) -> None:
-        self.driver = driver
+    def __init__(self, amplitude: float, window_ns: int, rate_hz: float) -> None:
+        self.amplitude = amplitude
+        self.window_ns = window_ns
+        self._mean: float | None = None
+        self._alpha = 1.0 / max(1.0, 2.0 * rate_hz)  # a 2 s mean
+        self._side = 0
+        self.swings: deque[int] = deque()
 
-    def on_message_received(self, msg: can.Message) -> None:
-        self.driver._on_frame(msg)
+    def add(self, t_ns: int, x: float) -> int:
+        """Take a sample; the swings within the window so far."""
+        if not math.isfinite(x):
+            return len(self.swings)
+        self._mean = x if self._mean is None else self._mean + self._alpha * (x - self._mean)
+        dev = x - self._mean
+        side = 1 if dev > self.amplitude else -1 if dev < -self.amplitude else 0
+        if side and side != self._side:
+            if self._side:
+                self.swings.append(t_ns)
+            self._side = side
+        while self.swings and t_ns - self.swings[0] > self.window_ns:
+            self.swings.popleft()
+        return len(self.swings)
 
-    def on_error(self, exc: Exception) -> bool:
-        notifier = self.driver._notifier
-        if notifier is not None:
-            notifier._stopped = True  # no retry loop on a dead socket: the node reopens it
-        return True
 
-
-class CanDriverNode(Node):
-    """python-can + cantools driver publishing the plant's topics."""
+class CanDriverNode(ValveSide):
+    """The rig's CANopen master behind the valve side's topics."""
 
     NAME = "can_driver"
+    ARMS = True
     SPECS = (
         *COMMON_SPECS,
         *BUS_SPECS,
         *SAFETY_SPECS,
         SPOOL_LIMIT_SPEC,
-        ParamSpec("dbc_path", "str", "", "CAN database (default: config/rig.dbc)", default=""),
+        *DRIVER_CANOPEN_SPECS,
+        *ENVELOPE_SPECS,
+        *AREA_SPECS,
         ParamSpec(
             "sensor_timeout_s",
             "float",
             "s",
-            "a device silent this long is lost",
+            "a device whose PDO has not come this long is silent: the valve safe until it is back",
             1e-4,
             10.0,
             default=0.003,
@@ -99,19 +212,11 @@ class CanDriverNode(Node):
             default=0.5,
         ),
         ParamSpec(
-            "stamp_source",
-            "str",
-            "",
-            "'frame': frame timestamps; 'receive': the node clock when read (lockstep)",
-            choices=("frame", "receive"),
-            default="frame",
-        ),
-        ParamSpec(
             "arm_on_start",
             "bool",
             "",
-            "enable the valve as soon as the arming checks pass (the emulated rig); else wait "
-            "for the operator's /rig/arm (`hydro arm`)",
+            "arm once, as soon as the arming checks pass after the start (the emulated rig; a "
+            "latch first cancels it); else on the operator's /rig/arm (`hydro arm`)",
             default=False,
         ),
         ParamSpec(
@@ -127,286 +232,480 @@ class CanDriverNode(Node):
             "rx_thread",
             "bool",
             "",
-            "receive in a python-can Notifier thread (real "
-            "time: a sample is published as its last frame arrives); else every tick",
+            "receive on a python-can Notifier thread (real time: a "
+            "sample is published as its last PDO arrives); else every tick",
             default=False,
         ),
     )
 
     def __init__(self, params: Mapping[str, Any], bus: can.BusABC | None = None) -> None:
-        super().__init__(params)
+        limit = float(params["spool_limit_m"])
+        super().__init__(params, limit)
         p = self.params
-        self.codec = FrameCodec(p["dbc_path"] or None)
-        self.limit = p["spool_limit_m"]
-        self.guard = ValveGuard(self.limit, p["safe_spool_m"], round(p["command_timeout_s"] * 1e9))
-        self.timeout_ns = round(p["sensor_timeout_s"] * 1e9)
+        self.devices = rig_devices(p)
         self.bus = bus
         self._bus_given = bus is not None
-        self._setpoint_id = self.codec.frame_id("ValveSetpoint")
-        self._last_rx: dict[str, int] = {}
-        self._pending: dict[int, dict[str, Any]] = {}  # counter -> frames of one sample
+        self.master: CanopenMaster | None = None
+        self.timeout_ns = round(p["sensor_timeout_s"] * 1e9)
+        self.hb_period_ns = round(p["heartbeat_period_s"] * 1e9)
+        self.hb_timeout_ns = round(p["heartbeat_timeout_s"] * 1e9)
+        self.valve_id = int(p["valve_node_id"])
+        self._lock = threading.RLock()  # receive thread vs node thread
+        self._last_pdo: dict[str, int] = {}  # device -> monotonic time of its last TPDO
+        self._last_data: dict[str, tuple[bytes, int]] = {}  # device -> (data, unchanged for)
+        self._pressures: tuple[float, float] | None = None
+        self._positions: tuple[float, float, float] | None = None
+        self._fresh = {"pressure sensors": False, "position sensors": False}
+        self._status = 0
         self._spool_m = 0.0
-        self._counter = 0
         self._sent_this_cycle = False
+        self._setpoint_m = p["safe_spool_m"]
         self._silent: set[str] = set()
-        self._last_error_frame = -(10**18)
         self._bus_error = ""
+        self._was_open = False
         self._next_reconnect = 0
+        self._next_heartbeat = 0
         self._started_ns: int | None = None
-        self.stats = {
-            "frames_rx": 0,
-            "frames_tx": 0,
-            "samples": 0,
-            "error_frames": 0,
-            "bus_errors": 0,
-            "reconnects": 0,
-        }
-        self._last_diag = ""
-        self._last_problem = ""  # the last error reported on /diagnostics
-        self._notifier: can.Notifier | None = None
-        self._latency = Histogram()  # sample stamp -> command arrival [ns]
+        self.rejected: Counter[str] = Counter()  # frames, by message and reason
+        self.stats = Counter(
+            pdos_rx=0,
+            frames_rx=0,
+            frames_tx=0,
+            samples=0,
+            error_frames=0,
+            bus_errors=0,
+            reconnects=0,
+        )
         self._awaiting: int | None = None  # stamp of the sample whose command is due
         self.late = 0
-        self._lock = threading.RLock()  # Notifier thread vs node thread
-        self._arm_wanted = bool(p["arm_on_start"])
-        self.armed = False
+        self.target = ValveState.DISABLED  # what the control word asks for
+        self.armed = False  # the valve is ACTIVE for the servo
         self.was_armed = False
         self.arm_refused = ""
-        self._pressures: tuple[float, float] | None = None
-        self._was_open = False
+        self._arm_once = bool(p["arm_on_start"])
+        self._reset_pending = False
+        self._valve_reset_until: int | None = None  # a valve reset under way, until then
         self.valve_faults = 0
+        self.safe_cycles_disarmed = 0
+        self._last_diag = ""
+        self._last_problem = ""
+        self._deviation_since: int | None = None
+        self._force_swings = _Swings(
+            p["oscillation_force_n"], round(p["oscillation_s"] * 1e9), self.rate_hz
+        )
+        self._angle_swings = _Swings(
+            math.radians(p["oscillation_angle_deg"]), round(p["oscillation_s"] * 1e9), self.rate_hz
+        )
+        self._areas = (float(p["cap_area_m2"]), float(p["rod_area_m2"]))
+        self.emcy_seen = 0
 
-    # --- setup --------------------------------------------------------------------------
-    def setup(self, ctx: Context) -> None:
-        self._sensors = SensorPublisher(ctx)
-        self._pub_diag = ctx.publisher(T.DIAGNOSTICS)
-        ctx.subscribe(T.VALVE_COMMAND, self._on_command)
-        ctx.subscribe(T.ESTOP, self._on_estop)
-        ctx.subscribe(T.ESTOP_RESET, self._on_reset)
-        ctx.subscribe(T.ARM, self._on_arm)
+    # --- setup: open the bus, bring the devices up ---------------------------------------
+    def setup(self, ctx: Any) -> None:
+        super().setup(ctx)
         if self.bus is None:
-            self._open()
-
-    def _open(self) -> None:
-        try:
-            self.bus = open_bus(self.params)
-            self._bus_error = ""
-        except (can.CanError, OSError) as exc:
-            self.bus = None
-            self._fail(f"cannot open bus: {exc}")
-            return
+            try:
+                self.bus = open_bus(self.params)
+            except (can.CanError, OSError) as exc:
+                p = self.params
+                raise RuntimeError(
+                    f"cannot open the CAN bus {p['can_interface']}:{p['can_channel']}: {exc}"
+                ) from exc
         self._was_open = True
-        if self.params["rx_thread"]:
-            self._notifier = can.Notifier(self.bus, [_RxListener(self)], timeout=0.1)
+        self.master = CanopenMaster(
+            self.bus,
+            self.devices,
+            int(self.params["master_node_id"]),
+            ctx.monotonic_ns,
+            float(self.params["sdo_timeout_s"]),
+            self._on_emcy,
+        )
+        self._subscribe()
+        self.master.listen(self._on_other, self._on_receive_error)
+        try:
+            self.master.bring_up(
+                float(self.params["bootup_timeout_s"]), lambda text: ctx.log("info", text)
+            )
+        except BringUpError:
+            self.master.stop_listening()
+            if not self._bus_given:
+                self.bus.shutdown()
+                self.bus = None
+            raise
+        if not self.params["rx_thread"]:
+            self.master.stop_listening()  # lockstep: frames are read in the tick
 
-    def _on_frame(self, frame: can.Message) -> None:
-        """Notifier thread: handle a frame as it arrives (system clocks: the node's clock
-        is its tick's scheduled time while a tick runs)."""
+    def _subscribe(self) -> None:
+        assert self.master is not None
+        for d in self.devices:
+            self.master.subscribe(tpdo1_id(d.node_id), self._pdo(d.role))
+        # the valve's setpoint PDO: only the driver may send it (python-can does not echo
+        # our own frames back)
+        self.master.subscribe(rpdo1_id(self.valve_id), self._foreign_setpoint)
+
+    # --- receive side --------------------------------------------------------------------
+    def _pdo(self, role: str) -> Any:
+        def on_pdo(can_id: int, data: bytearray, timestamp: float) -> None:
+            del can_id, timestamp
+            with self._lock:
+                self._on_pdo(role, bytes(data))
+
+        return on_pdo
+
+    def _on_pdo(self, role: str, data: bytes) -> None:
+        assert self.ctx is not None and self.master is not None
+        self.stats["pdos_rx"] += 1
+        link = self.master.links[role]
+        assert link.tpdo is not None
+        try:
+            raw = link.tpdo.decode(data)
+        except Exception:
+            self.rejected[f"{role} TPDO1: {len(data)} bytes, not {link.tpdo.size}"] += 1
+            return
+        now = self.ctx.monotonic_ns()
+        self._last_pdo[role] = now
+        last, same = self._last_data.get(role, (b"", 0))
+        self._last_data[role] = (data, same + 1 if data == last else 0)
+        if role == "valve":
+            self._status = int(raw[0])
+            self._spool_m = raw[1] / SPOOL_FULL_SCALE * self.limit_m
+            if self._valve_reset_until is not None:
+                self._valve_reset_done(now)
+            self._check_valve_status()
+            return
+        if role == "pressure sensors":
+            cap, rod = (float(x) for x in raw)
+            if not (0.0 <= cap <= 1e8 and 0.0 <= rod <= 1e8):
+                self.rejected["pressure sensors TPDO1: pressure outside 0-100 MPa"] += 1
+                return
+            self._pressures = (cap, rod)
+        else:
+            self._positions = (raw[0] * 1e-6, raw[1] * ENCODER_RAD, raw[2] * ENCODER_RAD)
+        self._fresh[role] = True
+        if all(self._fresh.values()):
+            self._publish(now)
+
+    def _publish(self, now_mono: int) -> None:
+        assert self.ctx is not None and self._pressures and self._positions
+        self._fresh = dict.fromkeys(self._fresh, False)
+        t = self.ctx.now_ns()
+        if self._awaiting is not None:
+            self.late += 1  # the command for the previous sample had not arrived
+        self._awaiting = t
+        cap, rod = self._pressures
+        piston, joint, pendulum = self._positions
+        self.publish_sample(t, cap, rod, (piston, joint, pendulum, self._spool_m))
+        self.stats["samples"] += 1
+        if self.armed and not self.guard.latched:
+            self._envelope(t, cap, rod, piston, pendulum)
+        if self._arm_once:  # arm_on_start: as soon as the checks pass, never past a latch
+            if self.guard.latched:
+                self._arm_once = False
+            elif not self.arm_blocker():
+                self._arm_once = not self.request_arm(quiet=True)
+
+    def _foreign_setpoint(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        del data, timestamp
         with self._lock:
-            self._handle(frame, time.monotonic_ns(), time.time_ns())
+            self.stats["frames_rx"] += 1
+            self._latch(f"a setpoint PDO 0x{can_id:03X} from another sender on the bus")
 
-    def _on_arm(self, msg: Any) -> None:
-        del msg
+    def _on_emcy(self, event: Any) -> None:
+        """A device's emergency message: latched (an error reset, code 0x00xx, is only
+        kept in the master's log)."""
         with self._lock:
-            self._arm_wanted = True
-            self._try_arm()
+            if event.code & 0xFF00 and self.bus is not None:
+                self.emcy_seen += 1
+                if event.role == "valve" and not self.guard.latched:
+                    self.valve_faults += 1
+                self._latch(str(event))
+                self._read_history(event.role)
 
-    def _arm_blocker(self) -> str:
-        """Why the valve may not be enabled yet (``""``: it may)."""
+    def _on_other(self, frame: can.Message) -> None:
+        """Error frames; extended and remote frames are rejected, never read as PDOs."""
+        with self._lock:
+            self.stats["frames_rx"] += 1
+            if frame.is_error_frame:
+                self.stats["error_frames"] += 1
+                self._error_frame(frame)
+            elif frame.is_extended_id:
+                self.rejected["extended-id frame"] += 1
+            else:
+                self.rejected["remote frame"] += 1
+
+    def _on_receive_error(self, exc: Exception) -> None:
+        del exc  # the tick sees the Notifier's exception and reopens the bus
+
+    def _error_frame(self, frame: can.Message) -> None:
+        """SocketCAN error-frame classes: bus-off latches the safe state, error-passive is
+        counted; any error frame makes the bus suspect for ``sensor_timeout_s``."""
+        assert self.ctx is not None
+        self._last_error_frame = self.ctx.monotonic_ns()
+        cls = frame.arbitration_id
+        if cls & CAN_ERR_BUSOFF:
+            self.stats["bus_off"] += 1
+            self._latch("bus-off")
+        ctrl = frame.data[1] if cls & CAN_ERR_CRTL and len(frame.data) > 1 else 0
+        if ctrl & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE):
+            self.stats["error_passive"] += 1
+
+    # --- faults and the envelope ---------------------------------------------------------
+    def _latch(self, why: str) -> None:
+        """Latch the safe state (the valve leaves ACTIVE) until a reset."""
+        if not self.guard.latched:
+            assert self.ctx is not None
+            self.ctx.log("warn", f"{why}: valve safe until a reset")
+        self.guard.fault(f"{why}: reset needed")
+        self._disarm()
+
+    def _disarm(self) -> None:
+        self.armed = False
+        self.target = ValveState.DISABLED
+
+    def _check_valve_status(self) -> None:
+        state = state_of(self._status)
+        if state is not None and state.fault and not self.guard.latched:
+            self.valve_faults += 1  # a fault without an EMCY (or before it)
+            self._latch(f"the valve reports {state.name}")
+            self._read_history("valve")
+        if self.armed and self._status & SW_CONTROL_DEVIATION:
+            self._latch("the valve reports a control deviation")
+
+    def _read_history(self, role: str) -> None:
+        assert self.master is not None
+
+        def done(role: str, codes: list[int]) -> None:
+            if self.ctx is not None:
+                listed = ", ".join(f"0x{c:08X}" for c in codes) or "empty"
+                self.ctx.log("warn", f"{role}: error history (0x1003): {listed}")
+
+        self.master.read_error_history(role, done)
+
+    def _envelope(self, t_ns: int, cap: float, rod: float, piston: float, pend: float) -> None:
+        p = self.params
+        lo, hi = p["envelope_pressure_pa"]
+        if not (lo <= cap <= hi and lo <= rod <= hi):
+            self._latch(f"envelope: pressures {cap:.3g} / {rod:.3g} Pa outside [{lo:g}, {hi:g}]")
+            return
+        if abs(piston) > p["envelope_stroke_m"]:
+            self._latch(
+                f"envelope: piston at {piston * 1e3:.1f} mm, beyond "
+                f"+-{p['envelope_stroke_m'] * 1e3:g} mm"
+            )
+            return
+        frozen = int(p["frozen_pdo_cycles"])
+        for role in ("valve", "pressure sensors"):
+            if frozen and self._last_data.get(role, (b"", 0))[1] >= frozen:
+                self._latch(f"{role}: its PDO has not changed for {frozen} cycles (frozen)")
+                return
+        travel = abs(self._spool_m - self._setpoint_m) / self.limit_m
+        if travel > p["following_error"]:
+            self._deviation_since = self._deviation_since or t_ns
+            if t_ns - self._deviation_since > p["following_error_s"] * 1e9:
+                self._latch(
+                    f"the spool does not follow: {100 * travel:.0f} % of the travel off "
+                    f"for {p['following_error_s'] * 1e3:g} ms"
+                )
+                return
+        else:
+            self._deviation_since = None
+        if p["oscillation_s"] > 0:
+            force = self._areas[0] * cap - self._areas[1] * rod
+            n = max(self._force_swings.add(t_ns, force), self._angle_swings.add(t_ns, pend))
+            if n >= 10:
+                self._latch(f"a sustained oscillation: {n} swings within {p['oscillation_s']:g} s")
+
+    # --- arming: the CiA 408 state machine -----------------------------------------------
+    def arm_blocker(self) -> str:
+        """Why the valve may not be armed now (``""``: it may)."""
         lo, hi = self.params["arm_pressure_window_pa"]
         if self.bus is None or self._bus_error:
             return "no bus"
-        missing = [d for d in DEVICES if d not in self._last_rx] + sorted(self._silent)
+        if self.guard.latched:
+            return f"latched: {self.guard.latched}"
+        state = state_of(self._status)
+        if state is not None and state.fault:
+            return f"the valve reports {state.name}: reset it first (hydro estop --reset)"
+        assert self.ctx is not None
+        now = self.ctx.monotonic_ns()
+        missing = [d for d in DEVICES if now - self._last_pdo.get(d, -(10**18)) > self.timeout_ns]
         if missing:
             return "devices not alive: " + ", ".join(missing)
         if self._pressures is None:
             return "no pressure sample yet"
-        bad = [v for v in self._pressures if not lo <= v <= hi]
-        if bad:
-            cap, rod = self._pressures
+        cap, rod = self._pressures
+        if not (lo <= cap <= hi and lo <= rod <= hi):
             return f"pressures {cap:.3g} / {rod:.3g} Pa outside [{lo:g}, {hi:g}] Pa"
         return ""
 
-    def _try_arm(self) -> None:
-        if self.armed or not self._arm_wanted:
-            return
-        self.arm_refused = self._arm_blocker()
-        if not self.arm_refused:
-            self.armed = self.was_armed = True
-            assert self.ctx is not None
-            self.ctx.log("info", "armed: the valve follows the servo")
-
-    def _on_estop(self, msg: Any) -> None:
-        with self._lock:
-            self.guard.estop(bool(msg.data))
-
-    def _on_reset(self, msg: Any) -> None:
-        del msg
-        with self._lock:
-            refused = self.guard.reset()
-        if refused and self.ctx is not None:
-            self.ctx.log("warn", refused)
-
-    def _fail(self, why: str) -> None:
+    def request_arm(self, quiet: bool = False) -> bool:
+        """One arm request: granted (the walk to ACTIVE starts; True) or refused (said,
+        unless ``quiet``), never kept pending."""
         assert self.ctx is not None
-        if self._was_open:  # a bus that comes back resumes only after a reset
-            self.guard.fault(f"bus failed ({why}): reset needed")
-        self.stats["bus_errors"] += 1
-        self._bus_error = why
-        self._next_reconnect = self.ctx.monotonic_ns() + round(
-            self.params["reconnect_period_s"] * 1e9
+        with self._lock:
+            if self.armed or self.target == ValveState.ACTIVE:
+                return True
+            self.arm_refused = self.arm_blocker()
+            if self.arm_refused:
+                if not quiet:
+                    self.ctx.log("warn", f"arm refused: {self.arm_refused}")
+                return False
+            self.target = ValveState.ACTIVE
+            self.ctx.log("info", "arming: the valve steps DISABLED -> HOLD -> ACTIVE")
+            return True
+
+    def on_guard_change(self) -> None:
+        with self._lock:
+            if self.guard.latched:
+                self._disarm()
+
+    def reset_requested(self) -> None:
+        """A reset: with the valve in a fault state, its own reset first (the control word's
+        R rising); the latch is released once the valve reports it left the fault, and the
+        reset refused if it stays there (its cause is still present)."""
+        assert self.ctx is not None
+        with self._lock:
+            state = state_of(self._status)
+            if not self.guard.estop_held and state is not None and state.fault:
+                self._reset_pending = True
+                self._valve_reset_until = self.ctx.monotonic_ns() + 20 * self.period_ns
+                return
+        super().reset_requested()
+
+    def _valve_reset_done(self, now: int) -> None:
+        """A valve reset under way: the valve left its fault (the latch is released), or it
+        did not within 20 cycles (refused)."""
+        assert self.ctx is not None
+        state = state_of(self._status)
+        if state is not None and not state.fault:
+            self._valve_reset_until = None
+            super().reset_requested()
+        elif now > self._valve_reset_until:
+            self._valve_reset_until = None
+            name = state.name if state is not None else f"status 0x{self._status:04X}"
+            self.ctx.log(
+                "warn", f"reset refused: the valve still reports {name} (its cause is still there)"
+            )
+            self._report(m.ERROR, f"reset refused: the valve still reports {name}")
+
+    def _control_word(self) -> int:
+        """This cycle's control word: the next step towards the target state."""
+        state = state_of(self._status)
+        if self._reset_pending:
+            self._reset_pending = False
+            return control_word(ValveState.DISABLED, reset_fault=True)
+        if self.target != ValveState.ACTIVE:
+            return control_word(ValveState.DISABLED)
+        if state == ValveState.ACTIVE:
+            if not self.armed:
+                self.armed = self.was_armed = True
+                assert self.ctx is not None
+                self.ctx.log("info", "armed: the valve follows the servo")
+            return control_word(ValveState.ACTIVE)
+        if state in (ValveState.HOLD, ValveState.ACTIVE):
+            return control_word(ValveState.ACTIVE)
+        return control_word(
+            ValveState.HOLD if state == ValveState.DISABLED else ValveState.DISABLED
         )
-        if self._notifier is not None:
-            self._notifier.stop()
-            self._notifier = None
-        if self.bus is not None and not self._bus_given:
-            try:
-                self.bus.shutdown()
-            except (can.CanError, OSError):
-                pass
-            self.bus = None
 
-    # --- valve side -----------------------------------------------------------------------
-    def _on_command(self, msg: Any) -> None:
+    # --- the valve's setpoint PDO --------------------------------------------------------
+    def on_command(self, taken: bool) -> None:
         assert self.ctx is not None
-        stamp = m.stamp_ns(msg)
         with self._lock:
-            now = self.ctx.now_ns()
-            if not len(msg.position):  # an explicit stop from the servo
-                self.guard.stop(msg.header.frame_id or "no position")
-            else:
-                self.guard.command(float(msg.position[0]), stamp, self.ctx.monotonic_ns(), now)
-            self._latency.add(now - stamp)
-            if stamp == self._awaiting:
+            if self._awaiting is not None:
                 self._awaiting = None
-            self._send_setpoint()
+            if not self._sent_this_cycle:
+                self._send_setpoint()
+
+    def on_stop(self) -> None:
+        with self._lock:
+            if not self._sent_this_cycle:
+                self._send_setpoint()
 
     def _send_setpoint(self) -> None:
-        assert self.ctx is not None
+        assert self.ctx is not None and self.master is not None
         if self.bus is None:
             return
+        link = self.master.links["valve"]
+        assert link.rpdo is not None
         u = self.guard.output(self.ctx.monotonic_ns(), self.ctx.now_ns())
-        enable = self.armed and not (self._silent or self._bus_error or self.guard.latched)
-        if not enable:
+        ok = self.armed and not (self._silent or self._bus_error or self.guard.latched)
+        if not ok:
             u = self.params["safe_spool_m"]
-        data = self.codec.encode_setpoint(u, self.limit, self._counter, enable)
+            if not self.armed:
+                self.safe_cycles_disarmed += 1
+        rate = self.params["max_spool_rate_m_s"]
+        if rate > 0:
+            step = rate / self.rate_hz
+            u = min(max(u, self._setpoint_m - step), self._setpoint_m + step)
+        self._setpoint_m = u
+        counts = max(
+            -SPOOL_FULL_SCALE, min(SPOOL_FULL_SCALE, round(u / self.limit_m * SPOOL_FULL_SCALE))
+        )
+        word = self._control_word()
         try:
-            self.bus.send(
-                can.Message(arbitration_id=self._setpoint_id, data=data, is_extended_id=False)
-            )
+            self.master.send(rpdo1_id(self.valve_id), link.rpdo.encode(word, counts))
             self.stats["frames_tx"] += 1
             self._sent_this_cycle = True
-        # CanOperationError and friends; OSError: a socket-based interface lost its peer
         except (can.CanError, OSError) as exc:
             self._fail(f"send failed: {exc}")
 
-    # --- sensor side ----------------------------------------------------------------------
-    def _handle(self, frame: can.Message, now_mono: int, now_ns: int) -> None:
-        self.stats["frames_rx"] += 1
-        if frame.is_error_frame:
-            self.stats["error_frames"] += 1
-            self._last_error_frame = now_mono
-            self._error_state(frame)
-            return
-        dec = self.codec.decode(frame.arbitration_id, frame.data)
-        if dec is None:
-            return
-        for device, name in DEVICES.items():
-            if name == dec.name:
-                self._last_rx[device] = now_mono
-        if dec.name == "ValveActual":
-            self._spool_m = dec.values["SpoolActual"] / 100.0 * self.limit
-            status, code = int(dec.values["Status"]), int(dec.values["ErrorCode"])
-            if status == VALVE_FAULT or code:
-                self._valve_fault(f"valve fault: status {status}, error code 0x{code:02x}")
-        elif dec.name == "ValveEmcy":
-            code, register = int(dec.values["ErrorCode"]), int(dec.values["ErrorRegister"])
-            if code:
-                self._valve_fault(f"valve EMCY 0x{code:04x} (error register 0x{register:02x})")
-        elif dec.name in ("Pressures", "Positions"):
-            stamp = (
-                round(frame.timestamp * 1e9) if self.params["stamp_source"] == "frame" else now_ns
-            )
-            part = self._pending.setdefault(int(dec.values["Counter"]), {"stamp": stamp})
-            part[dec.name] = dec.values
-            if "Pressures" in part and "Positions" in part:
-                self._pressures = (
-                    part["Pressures"]["CapPressure"],
-                    part["Pressures"]["RodPressure"],
-                )
-                self._publish(part)
-
-    def _valve_fault(self, why: str) -> None:
-        if not self.guard.latched:
-            self.valve_faults += 1
-        self.guard.fault(f"{why}: reset needed")
-
-    def _error_state(self, frame: can.Message) -> None:
-        """SocketCAN error-frame classes: bus-off latches the safe state, error-passive is
-        counted and reported."""
-        cls = frame.arbitration_id
-        if cls & CAN_ERR_BUSOFF:
-            self.stats["bus_off"] = self.stats.get("bus_off", 0) + 1
-            self.guard.fault("bus-off: reset needed")
-        ctrl = frame.data[1] if cls & CAN_ERR_CRTL and len(frame.data) > 1 else 0
-        if ctrl & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE):
-            self.stats["error_passive"] = self.stats.get("error_passive", 0) + 1
-
-    def _publish(self, part: dict[str, Any]) -> None:
-        counter = int(part["Pressures"]["Counter"])
-        for k in [k for k in self._pending if k == counter or (counter - k) % 256 < 128]:
-            del self._pending[k]
-        t = int(part["stamp"])
-        pr, po = part["Pressures"], part["Positions"]
-        if self._awaiting is not None:
-            self.late += 1  # the command for the previous sample had not arrived
-        self._awaiting = t
-        self._sensors.publish(
-            t,
-            pr["CapPressure"],
-            pr["RodPressure"],
-            (po["Piston"], po["Joint"], po["Pendulum"], self._spool_m),
-        )
-        self.stats["samples"] += 1
-
-    # --- the cycle ------------------------------------------------------------------------
+    # --- the cycle -----------------------------------------------------------------------
     def tick(self) -> None:
         assert self.ctx is not None
         now = self.ctx.monotonic_ns()
         if self._started_ns is None:
             self._started_ns = now
-        if self.bus is None:
-            with self._lock:
-                if self._bus_error and now >= self._next_reconnect:
-                    self.stats["reconnects"] += 1
-                    self._open()
-                self._check(now)
-            return
+            self._next_heartbeat = now
         with self._lock:
-            if self._notifier is None:
+            if self.bus is None:
+                if self._bus_error and now >= self._next_reconnect:
+                    self._reconnect()
+                self._check(now)
+                return
+            assert self.master is not None
+            if not self.master.listening:
                 try:
                     while (frame := self.bus.recv(timeout=0.0)) is not None:
-                        self._handle(frame, now, self.ctx.now_ns())
+                        self.master.feed(frame, self._on_other)
                 except (can.CanError, OSError) as exc:
                     self._fail(f"receive failed: {exc}")
-            elif self._notifier.exception is not None:
-                self._fail(f"receive failed: {self._notifier.exception}")
+                    return
+            elif self.master.receive_error is not None:
+                self._fail(f"receive failed: {self.master.receive_error}")
+                return
             self._check(now)
+            if now >= self._next_heartbeat:
+                self._next_heartbeat += self.hb_period_ns
+                try:
+                    self.master.send_heartbeat()
+                    self.stats["frames_tx"] += 1
+                except (can.CanError, OSError) as exc:
+                    self._fail(f"send failed: {exc}")
+                    return
             if not self._sent_this_cycle:
-                self._send_setpoint()  # keep-alive, or the safe setpoint
+                self._send_setpoint()  # the cycle's keep-alive, or the safe setpoint
             self._sent_this_cycle = False
-            self._counter += 1
 
     def _check(self, now: int) -> None:
+        assert self.ctx is not None and self.master is not None
         grace = self._started_ns is not None and now - self._started_ns < 2 * self.timeout_ns
         silent = (
             set()
             if grace
-            else {d for d in DEVICES if now - self._last_rx.get(d, -(10**18)) > self.timeout_ns}
+            else {d for d in DEVICES if now - self._last_pdo.get(d, -(10**18)) > self.timeout_ns}
         )
-        if now - self._last_error_frame <= self.timeout_ns:
+        if now - getattr(self, "_last_error_frame", -(10**18)) <= self.timeout_ns:
             silent.add("bus (error frames)")
         self._silent = silent
+        lost = [] if grace else self.master.silent(now, self.hb_timeout_ns)
+        if lost and not self.guard.latched:
+            self._latch("heartbeat lost: " + ", ".join(lost))
+        while self.master.emcy[self.emcy_seen :]:
+            ev = self.master.emcy[self.emcy_seen]
+            self.emcy_seen += 1
+            if ev.code & 0xFF00:  # not an error reset
+                self._latch(str(ev))
+                self._read_history(ev.role)
         if self._bus_error:
             why = f"bus error: {self._bus_error}"
         elif self._silent:
@@ -414,20 +713,54 @@ class CanDriverNode(Node):
         elif self.guard.latched:
             why = self.guard.latched
         elif not self.armed:
-            self._try_arm()
             why = (
-                "disarmed: waiting for `hydro arm`"
-                if not self._arm_wanted
-                else f"arming: {self.arm_refused or 'checks pending'}"
+                f"arming: {ValveState(state_of(self._status) or 0).name}"
+                if self.target == ValveState.ACTIVE
+                else f"disarmed ({self.arm_refused or 'waiting for `hydro arm`'})"
             )
-            if self.armed:
-                why = "ok"
+        elif self.guard.last_rejected:
+            why = self.guard.last_rejected
+            self.guard.last_rejected = ""
         else:
             why = "ok"
-        self._report(m.OK if why == "ok" else m.ERROR, why)
+        problem = bool(self._bus_error or self._silent or self.guard.latched)
+        self._report(m.ERROR if problem else m.OK if why == "ok" else m.WARN, why)
+
+    def _fail(self, why: str) -> None:
+        assert self.ctx is not None
+        if self._was_open:  # a bus that comes back resumes only after a reset
+            self._latch(f"bus failed ({why})")
+        self.stats["bus_errors"] += 1
+        self._bus_error = why
+        self._next_reconnect = self.ctx.monotonic_ns() + round(
+            self.params["reconnect_period_s"] * 1e9
+        )
+        if self.master is not None:
+            self.master.stop_listening()
+        if self.bus is not None and not self._bus_given:
+            try:
+                self.bus.shutdown()
+            except (can.CanError, OSError):
+                pass
+            self.bus = None
+
+    def _reconnect(self) -> None:
+        """Reopen the bus (the devices kept their configuration; the latch stays)."""
+        assert self.master is not None
+        self.stats["reconnects"] += 1
+        try:
+            self.bus = open_bus(self.params)
+        except (can.CanError, OSError) as exc:
+            self._fail(f"cannot open bus: {exc}")
+            return
+        self._bus_error = ""
+        self.master.bus = self.bus
+        self.master.network.bus = self.bus
+        if self.params["rx_thread"]:
+            self.master.listen(self._on_other, self._on_receive_error)
 
     def _report(self, level: int, why: str) -> None:
-        with self._lock:  # the reject counter grows on the Notifier thread
+        with self._lock:  # the counters grow on the receive thread
             self._report_locked(level, why)
 
     def _report_locked(self, level: int, why: str) -> None:
@@ -437,51 +770,51 @@ class CanDriverNode(Node):
         self._last_diag = why
         if level == m.ERROR:
             self._last_problem = why
-        rejected = {k: str(v) for k, v in self.codec.rejected.items()}
+        values = {k: str(v) for k, v in self.stats.items()}
+        values.update({f"rejected {k}": str(v) for k, v in self.rejected.items()})
         self._pub_diag.publish(
-            m.diagnostic_array(
-                self.ctx.now_ns(),
-                [
-                    (
-                        level,
-                        "can_driver",
-                        why,
-                        {**{k: str(v) for k, v in self.stats.items()}, **rejected},
-                    )
-                ],
-            )
+            m.diagnostic_array(self.ctx.now_ns(), [(level, "can_driver", why, values)])
         )
 
     def shutdown(self) -> None:
-        """Every exit path: a last setpoint frame with the valve disabled, said on the
-        console and in /diagnostics."""
+        """Every exit path: a last setpoint PDO with the valve DISABLED, then every device
+        to pre-operational (its watchdogs rest), said on the console and /diagnostics."""
         with self._lock:
-            self.armed = False
-            self._arm_wanted = False
+            self._disarm()
             if self.ctx is not None:
-                if self.bus is not None:
+                if self.bus is not None and self.master is not None:
+                    self._sent_this_cycle = False
                     self._send_setpoint()
-                    why = "stopped: valve disabled at its safe setpoint"
+                    try:
+                        self.master.nmt(Nmt.ENTER_PREOPERATIONAL)
+                    except (can.CanError, OSError):
+                        pass
+                    why = "stopped: valve disabled at its fail-safe spool"
                 else:
-                    why = "stopped without a bus: the valve's own setpoint watchdog holds it safe"
+                    why = "stopped without a bus: the valve's own watchdogs hold it safe"
                 self._report(m.WARN, why)
                 self.ctx.log("info", why)
-        if self._notifier is not None:
-            self._notifier.stop()
-            self._notifier = None
+        if self.master is not None:
+            self.master.stop_listening()
         if self.bus is not None and not self._bus_given:
             self.bus.shutdown()
 
     def summary(self) -> dict[str, Any]:
+        with self._lock:
+            return self._summary()
+
+    def _summary(self) -> dict[str, Any]:
         return {
-            **self.stats,
-            "rejected_frames": dict(self.codec.rejected),
+            **dict(self.stats),
+            "rejected_frames": dict(self.rejected),
             "dropped_commands": dict(self.guard.dropped),
+            "malformed_commands": self.malformed,
             "valve_faults": self.valve_faults,
             "armed": self.was_armed,
             "last_problem": self._last_problem,
             "safe_cycles": self.guard.safe_cycles,
-            **self._latency.summary_us("latency"),
+            "safe_cycles_disarmed": self.safe_cycles_disarmed,
+            **self.latency_summary(),
             "late_fraction": self.late / max(1, self.stats["samples"] - 1),
             "plant_ticks": self.stats["samples"],
         }

@@ -33,7 +33,7 @@ STALL_S = 1.0
 #: frames a server-side bus keeps unread, as a controller's receive buffer (oldest dropped)
 RX_QUEUE = 4096
 #: a new raw-mode client gets frames this long after its ``< ok >`` (python-can's client
-#: expects the ``< ok >`` alone in one read)
+#: expects the ``< ok >`` alone in one read); those sent meanwhile are held for it, not lost
 _JOIN_DELAY_S = 0.02
 
 
@@ -44,6 +44,7 @@ class _Client:
     rx: bytes = b""
     tx: bytearray = field(default_factory=bytearray)
     raw_from: float | None = None  # time from which it receives frames (raw mode)
+    held: bytearray = field(default_factory=bytearray)  # frames sent before raw_from
     stalled_since: float | None = None
 
 
@@ -119,9 +120,13 @@ class SocketcandServerBus(can.BusABC):
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
+            now = self._release_held()
             if self._rx:
                 return self._rx.popleft(), False
-            wait = None if deadline is None else max(0.0, deadline - time.monotonic())
+            wait = None if deadline is None else max(0.0, deadline - now)
+            joining = [c.raw_from - now for c in self._clients if c.held and c.raw_from]
+            if joining:
+                wait = min(joining) if wait is None else min(wait, *joining)
             socks = [self._listen, *(c.sock for c in self._clients)]
             wsocks = [c.sock for c in self._clients if c.tx]
             readable, writable, _ = select.select(socks, wsocks, [], wait)
@@ -207,8 +212,21 @@ class SocketcandServerBus(can.BusABC):
     def _broadcast(self, data: bytes, sender: _Client | None) -> None:
         now = time.monotonic()
         for c in list(self._clients):
-            if c is not sender and c.raw_from is not None and now >= c.raw_from:
+            if c is sender or c.raw_from is None:
+                continue
+            if now >= c.raw_from and not c.held:
                 self._write(c, data)
+            else:
+                c.held += data
+
+    def _release_held(self) -> float:
+        """Frames held for a joining client go out once its join delay has passed."""
+        now = time.monotonic()
+        for c in list(self._clients):
+            if c.held and c.raw_from is not None and now >= c.raw_from:
+                data, c.held = bytes(c.held), bytearray()
+                self._write(c, data)
+        return now
 
     def _write(self, c: _Client, data: bytes) -> None:
         c.tx += data

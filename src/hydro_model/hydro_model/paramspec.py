@@ -22,7 +22,7 @@ class ParamError(ValueError):
 class ParamSpec:
     """One declared parameter.
 
-    ``kind`` is one of ``float``, ``int``, ``bool``, ``str``, ``float_list``.
+    ``kind`` is one of ``float``, ``int``, ``bool``, ``str``, ``float_list``, ``str_list``.
     ``lo``/``hi`` bound numbers (inclusive); ``choices`` bound strings.
     """
 
@@ -63,6 +63,10 @@ class ParamSpec:
             if not isinstance(value, list | tuple) or not value:
                 raise ParamError(f"{prefix} must be a non-empty list, got {value!r}")
             return [self._number(v, prefix, float) for v in value]
+        if self.kind == "str_list":
+            if not isinstance(value, list | tuple) or not all(isinstance(v, str) for v in value):
+                raise ParamError(f"{prefix} must be a list of strings, got {value!r}")
+            return list(value)
         if self.kind == "int":
             return self._number(value, prefix, int)
         return self._number(value, prefix, float)

@@ -15,12 +15,8 @@ from typing import Any
 
 from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, ChainParams, NominalParams
 from hydro_runtime import messages as m
-from hydro_runtime import topics as T
 from hydro_runtime.common import COMMON_SPECS
-from hydro_runtime.node import Context, Node
-from hydro_runtime.safety import ValveGuard
-from hydro_runtime.sensor_topics import SensorPublisher
-from hydro_runtime.stats import Histogram
+from hydro_runtime.valve_side import ValveSide
 
 from .params import PLANT_SPECS, PlantParams
 from .plant import Ahead, HydraulicPlant, Measurement
@@ -28,17 +24,18 @@ from .plant import Ahead, HydraulicPlant, Measurement
 __all__ = ["PlantNode", "main"]
 
 
-class PlantNode(Node):
-    """Valve, hoses, cylinder and pendulum in simulation, behind the rig's topics."""
+class PlantNode(ValveSide):
+    """Valve, hoses, cylinder and pendulum in simulation, behind the rig's topics: the
+    valve side's SIL back end."""
 
     NAME = "plant_sim"
     SPECS = (*COMMON_SPECS, *NOMINAL_SPECS, *MECHANISM_SPECS, *PLANT_SPECS)
 
     def __init__(self, params: Mapping[str, Any]) -> None:
-        super().__init__(params)
+        pp = PlantParams.from_values(params)
+        super().__init__(params, pp.spool_limit_m)
         self.nominal = NominalParams.from_values(self.params)
-        self.plant_params = PlantParams.from_values(self.params)
-        pp = self.plant_params
+        self.plant_params = pp
         self.plant = HydraulicPlant(
             pp,
             self.nominal,
@@ -47,9 +44,6 @@ class PlantNode(Node):
             locked=pp.lock_piston,
         )
         self.plant.reset(joint_rad=pp.initial_joint_rad, pendulum_rad=pp.initial_pendulum_rad)
-        self.guard = ValveGuard(
-            pp.spool_limit_m, pp.safe_spool_m, round(pp.command_timeout_s * 1e9)
-        )
         self._started = False
         self._last_reason = ""
         self._diag_every = max(1, round(self.rate_hz))
@@ -57,36 +51,11 @@ class PlantNode(Node):
         self.ticks = 0
         self._cmd_this_tick = False
         self._ahead: Ahead | None = None  # the coming tick, integrated when its command came
-        self._latency = Histogram()  # sample stamp -> command arrival, system clock [ns]
 
-    def setup(self, ctx: Context) -> None:
-        self._sensors = SensorPublisher(ctx)
-        self._pub_diag = ctx.publisher(T.DIAGNOSTICS)
-        ctx.subscribe(T.VALVE_COMMAND, self._on_command)
-        ctx.subscribe(T.ESTOP, self._on_estop)
-        ctx.subscribe(T.ESTOP_RESET, self._on_reset)
-
-    def _on_command(self, msg: Any) -> None:
-        assert self.ctx is not None
-        stamp = m.stamp_ns(msg)
-        if not len(msg.position):  # an explicit stop from the servo
-            self.guard.stop(msg.header.frame_id or "no position")
-            return
-        mono, now = self.ctx.monotonic_ns(), self.ctx.now_ns()
-        taken = self.guard.command(float(msg.position[0]), stamp, mono, now)
-        self._latency.add(now - stamp)
+    def on_command(self, taken: bool) -> None:
         self._cmd_this_tick = True
         if taken and self._started:
             self._ahead = self.plant.step_ahead(self.guard.held_m)
-
-    def _on_estop(self, msg: Any) -> None:
-        self.guard.estop(bool(msg.data))
-
-    def _on_reset(self, msg: Any) -> None:
-        del msg
-        refused = self.guard.reset()
-        if refused and self.ctx is not None:
-            self.ctx.log("warn", refused)
 
     def tick(self) -> None:
         assert self.ctx is not None
@@ -99,14 +68,14 @@ class PlantNode(Node):
         self._started = True
         self._cmd_this_tick = False
         self.ticks += 1
-        self.publish_sample(self.plant.measure(), self.ctx.now_ns())
+        self.publish_measurement(self.plant.measure(), self.ctx.now_ns())
         if self.guard.reason != self._last_reason or self.ticks % self._diag_every == 0:
             self._last_reason = self.guard.reason
             self._publish_diag()
 
-    def publish_sample(self, meas: Measurement, t_ns: int) -> None:
+    def publish_measurement(self, meas: Measurement, t_ns: int) -> None:
         """Publish one sensor sample stamped ``t_ns``."""
-        self._sensors.publish(
+        self.publish_sample(
             t_ns,
             meas.cap_pressure_pa,
             meas.rod_pressure_pa,
@@ -136,7 +105,7 @@ class PlantNode(Node):
 
     def summary(self) -> dict[str, Any]:
         return {
-            **self._latency.summary_us("latency"),
+            **self.latency_summary(),
             "late_fraction": self.late_ticks / max(1, self.ticks - 1),
             "plant_ticks": self.ticks,
             "late_ticks": self.late_ticks,

@@ -28,7 +28,7 @@ from .messages import (
     typestore,
 )
 
-__all__ = ["decoder_for", "encoder_for", "opens_with_stamp", "stamp_of"]
+__all__ = ["decoder_for", "delivering", "encoder_for", "opens_with_stamp", "stamp_of"]
 
 _ENCAP = b"\x00\x01\x00\x00"
 _STAMP = struct.Struct("<iI")
@@ -193,6 +193,25 @@ def decoder_for(msgtype: str) -> Callable[[bytes], Any]:
         return fast
     typestore().get_msgdef(msgtype)  # generated now, not at the first message
     return lambda data: deserialize(data, msgtype)
+
+
+def delivering(
+    msgtype: str, callback: Callable[[Any], None], on_malformed: Callable[[Exception], None]
+) -> Callable[[bytes], None]:
+    """``CDR bytes -> callback(message)``; bytes that do not decode as ``msgtype`` (a
+    malformed or truncated sample) go to ``on_malformed`` instead, never raise. An error
+    in ``callback`` itself is not a malformed sample and propagates."""
+    decode = decoder_for(msgtype)
+
+    def deliver(data: bytes) -> None:
+        try:
+            msg = decode(data)
+        except Exception as exc:  # any decode failure: the bytes are not a msgtype
+            on_malformed(exc)
+            return
+        callback(msg)
+
+    return deliver
 
 
 @lru_cache(maxsize=64)

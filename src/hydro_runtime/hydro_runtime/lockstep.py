@@ -47,8 +47,14 @@ class _Ctx:
             raise TypeError(f"{topic.name}: {topic.msgtype} vs {self._g._types[topic.name]}")
         return _Pub(self._g, topic)
 
-    def subscribe(self, topic: Topic, callback: Callable[[Any], None], wake: bool = True) -> None:
-        del wake  # delivery is synchronous here
+    def subscribe(
+        self,
+        topic: Topic,
+        callback: Callable[[Any], None],
+        wake: bool = True,
+        on_malformed: Callable[[Exception], None] | None = None,
+    ) -> None:
+        del wake, on_malformed  # delivery is synchronous here, of message objects
         self._g._subs[topic.name].append(callback)
 
     def log(self, level: str, text: str) -> None:
@@ -71,8 +77,15 @@ class LockstepGraph:
         self.logs: list[tuple[int, str, str, str]] = []
         self._subs: dict[str, list[Callable[[Any], None]]] = defaultdict(list)
         self._types: dict[str, str] = {}
-        for node in self.nodes:
-            node.attach(_Ctx(self, node))
+        attached: list[Node] = []
+        try:
+            for node in self.nodes:
+                node.attach(_Ctx(self, node))
+                attached.append(node)
+        except BaseException:
+            for node in attached:  # what was set up is released (buses, threads)
+                node.shutdown()
+            raise
         for node in self.nodes:
             node.announce()
         self.wall_s = 0.0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,6 +20,27 @@ class LoopStats:
     skipped: int = 0
     jitter: Histogram = field(default_factory=Histogram)
     late_max_ns: int = 0
+    malformed: dict[str, int] = field(default_factory=dict)  # per topic: samples not decoded
+
+    def malformed_handler(
+        self,
+        topic: str,
+        log: Callable[[str, str], None],
+        on_malformed: Callable[[Exception], None] | None,
+    ) -> Callable[[Exception], None]:
+        """What a transport calls for a sample of ``topic`` that does not decode: counted,
+        logged (the first and every 1000th), then the node's ``on_malformed``."""
+
+        def handle(exc: Exception) -> None:
+            n = self.malformed.get(topic, 0) + 1
+            self.malformed[topic] = n
+            if n == 1 or n % 1000 == 0:
+                log("warn", f"malformed sample on {topic} ({n} so far, dropped): "
+                            f"{type(exc).__name__}: {exc}")  # fmt: skip
+            if on_malformed is not None:
+                on_malformed(exc)
+
+        return handle
 
     def late(self, late_ns: int) -> None:
         """A tick is due ``late_ns`` past its deadline (before the loop skips ahead)."""
@@ -31,5 +53,6 @@ class LoopStats:
             "ticks": self.ticks,
             "skipped_ticks": self.skipped,
             "late_max_us": self.late_max_ns / 1e3,
+            "malformed_samples": dict(self.malformed),
             **self.jitter.summary_us("period_jitter"),
         }

@@ -53,7 +53,7 @@ ParameterEvent = _T["rcl_interfaces/msg/ParameterEvent"]
 Parameter = _T["rcl_interfaces/msg/Parameter"]
 ParameterValue = _T["rcl_interfaces/msg/ParameterValue"]
 #: rcl_interfaces/msg/ParameterType
-_NOT_SET, _BOOL, _INT, _DOUBLE, _STRING, _DOUBLE_ARRAY = 0, 1, 2, 3, 4, 8
+_NOT_SET, _BOOL, _INT, _DOUBLE, _STRING, _DOUBLE_ARRAY, _STRING_ARRAY = 0, 1, 2, 3, 4, 8, 9
 _EMPTY = np.zeros(0)
 _ZERO3 = Vector3(x=0.0, y=0.0, z=0.0)
 
@@ -147,6 +147,8 @@ def _parameter_value(value: Any) -> Any:
         fields.update(type=_DOUBLE, double_value=value)
     elif isinstance(value, str):
         fields.update(type=_STRING, string_value=value)
+    elif isinstance(value, list | tuple) and all(isinstance(v, str) for v in value):
+        fields.update(type=_STRING_ARRAY, string_array_value=list(value))  # or empty
     elif isinstance(value, list | tuple):
         fields.update(type=_DOUBLE_ARRAY, double_array_value=np.asarray(value, dtype=np.float64))
     else:
@@ -179,6 +181,8 @@ def _value_of(v: Any) -> Any:
         return str(v.string_value)
     if kind == _DOUBLE_ARRAY:
         return [float(x) for x in v.double_array_value]
+    if kind == _STRING_ARRAY:
+        return [str(x) for x in v.string_array_value]
     return None
 
 

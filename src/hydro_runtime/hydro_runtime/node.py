@@ -40,15 +40,27 @@ class Context(Protocol):
     def publisher(self, topic: Topic) -> Publisher:
         """Declare a publisher."""
 
-    def subscribe(self, topic: Topic, callback: Callable[[Any], None], wake: bool = True) -> None:
+    def subscribe(
+        self,
+        topic: Topic,
+        callback: Callable[[Any], None],
+        wake: bool = True,
+        on_malformed: Callable[[Exception], None] | None = None,
+    ) -> None:
         """Declare a subscription; ``callback(msg)`` runs in the node's thread.
 
         ``wake=False``: an arrival on this topic alone need not wake the node; it is
         delivered with the next waking topic or tick (a hint for real-time transports).
+        ``on_malformed(error)``: a sample off the wire that does not decode (the transport
+        counts and logs it, and never delivers it); lockstep has no wire.
         """
 
     def log(self, level: str, text: str) -> None:
         """Log a line (``info``, ``warn``, ``error``)."""
+
+
+#: a lingering node's stop: this long without a message [s]
+LINGER_QUIET_S = 0.1
 
 
 class Node(ABC):
@@ -59,6 +71,10 @@ class Node(ABC):
     #: Event-driven nodes (they compute in their callbacks) tick only as a watchdog; a real-time
     #: transport may then call ``tick`` every this many periods instead of every period.
     TICK_DIVIDER: ClassVar[int] = 1
+    #: after a stop, a real-time transport keeps taking this node's messages until none
+    #: came for :data:`LINGER_QUIET_S`, for at most this long [s] (the recorder: what the
+    #: others published as they stopped with it, under Ctrl-C to every process at once)
+    LINGER_S: ClassVar[float] = 0.0
     #: Further params-file sections this node reads before its own (the rig emulator reads
     #: the SIL plant's ``plant_sim`` section: it is that plant behind a CAN bus).
     PARAM_SECTIONS: ClassVar[tuple[str, ...]] = ()

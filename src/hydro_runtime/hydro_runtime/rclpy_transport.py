@@ -21,10 +21,10 @@ from typing import Any
 
 from hydro_model.paramspec import ParamError, ParamSpec
 
-from .cdr import decoder_for, encoder_for
+from .cdr import delivering, encoder_for
 from .entry import RosArgs, parse_wait_spec, resolve_params, write_stats
 from .loop_stats import LoopStats
-from .node import Node
+from .node import LINGER_QUIET_S, Node
 from .params_file import node_fqn
 from .process_policy import apply_process_policy, process_settings
 from .topics import Topic
@@ -73,10 +73,16 @@ class RclpyContext:
         self.subscriptions: dict[str, Any] = {}
         #: (subscription, raw-bytes callback, wakes the loop)
         self.entries: list[tuple[Any, Callable[[bytes], None], bool]] = []
+        self.stats = LoopStats()  # the loop's timing and the samples that did not decode
+        self.received = 0  # messages taken (a lingering stop watches it)
 
     def _add(self, topic: Topic, on_bytes: Callable[[bytes], None], wake: bool, qos: Any) -> None:
+        def counted(data: bytes) -> None:
+            self.received += 1
+            on_bytes(data)
+
         sub = self.ros.create_subscription(
-            _ros_type(topic.msgtype), topic.name, on_bytes, qos, raw=True
+            _ros_type(topic.msgtype), topic.name, counted, qos, raw=True
         )
         self.subscriptions[topic.name] = sub
         self.entries.append((sub, on_bytes, wake))
@@ -95,9 +101,15 @@ class RclpyContext:
         self.publishers[topic.name] = pub
         return pub
 
-    def subscribe(self, topic: Topic, callback: Callable[[Any], None], wake: bool = True) -> None:
-        decode = decoder_for(topic.msgtype)
-        self._add(topic, lambda data: callback(decode(data)), wake, _ros_qos(topic))
+    def subscribe(
+        self,
+        topic: Topic,
+        callback: Callable[[Any], None],
+        wake: bool = True,
+        on_malformed: Callable[[Exception], None] | None = None,
+    ) -> None:
+        bad = self.stats.malformed_handler(topic.name, self.log, on_malformed)
+        self._add(topic, delivering(topic.msgtype, callback, bad), wake, _ros_qos(topic))
 
     def subscribe_raw(
         self,
@@ -117,7 +129,17 @@ class RclpyContext:
         )
 
     def log(self, level: str, text: str) -> None:
-        getattr(self.ros.get_logger(), {"warn": "warning"}.get(level, level))(text)
+        # one call site per severity: rclpy keys a logger's severity by its caller's line
+        # and raises when one line logs at two ("Logger severity cannot be changed")
+        logger = self.ros.get_logger()
+        if level == "error":
+            logger.error(text)
+        elif level == "warn":
+            logger.warning(text)
+        elif level == "debug":
+            logger.debug(text)
+        else:
+            logger.info(text)
 
     def matched(self) -> dict[str, int]:
         """Matched peers per endpoint, as the DDS transport reports them."""
@@ -136,10 +158,15 @@ def _descriptor(spec: ParamSpec) -> Any:
 
 
 def _declare(ros: Any, specs: Sequence[ParamSpec], params: dict[str, Any]) -> None:
+    from rclpy.parameter import Parameter
+
     for spec in specs:
         value = params[spec.name]
         if spec.kind == "float_list":
             value = [float(v) for v in value]
+        elif spec.kind == "str_list" and not value:
+            value = Parameter.Type.STRING_ARRAY  # empty: declared by its type (rclpy would
+            # take an empty list for a byte array)
         ros.declare_parameter(spec.name, value, _descriptor(spec), ignore_override=True)
 
 
@@ -171,7 +198,7 @@ def run_rclpy(cls: type[Node], ros_args: RosArgs, argv: Sequence[str]) -> int:
     ros = rclpy.create_node(cls.NAME)
     code = 0
     ctx = RclpyContext(ros)
-    stats = LoopStats()
+    stats = ctx.stats
     try:
         fqn = ros.get_fully_qualified_name()
         if fqn != node_fqn(name, ros_args.namespace):  # rcl resolved it differently
@@ -219,6 +246,7 @@ def run_rclpy(cls: type[Node], ros_args: RosArgs, argv: Sequence[str]) -> int:
             signal.signal(sig, signal.SIG_IGN)
         try:
             node.publish_stats(stats.summary())
+            _linger(executor, ctx, node.LINGER_S)
             executor.spin_once(timeout_sec=0.05)  # reliable delivery to the recorder
         except Exception as exc:
             print(f"{name}: statistics not published: {exc}", file=sys.stderr)
@@ -226,6 +254,20 @@ def run_rclpy(cls: type[Node], ros_args: RosArgs, argv: Sequence[str]) -> int:
         _finish(ros, node, rclpy)
         write_stats(cls.NAME, stats.summary(), node)
     return code
+
+
+def _linger(executor: Any, ctx: RclpyContext, linger_s: float) -> None:
+    """Take messages until none came for LINGER_QUIET_S, for at most ``linger_s``."""
+    if linger_s <= 0:
+        return
+    now = time.monotonic()
+    end, quiet = now + linger_s, now + LINGER_QUIET_S
+    while now < min(end, quiet):
+        before = ctx.received
+        executor.spin_once(timeout_sec=0.01)
+        now = time.monotonic()
+        if ctx.received != before:
+            quiet = now + LINGER_QUIET_S
 
 
 def _spin(

@@ -27,6 +27,7 @@ class RecorderNode(Node):
 
     NAME = "recorder"
     TICK_DIVIDER = 10  # reads its queues (2000 deep) every 10 ms over DDS
+    LINGER_S = 1.0  # the last samples of the nodes stopping with it
     SPECS = (
         *COMMON_SPECS,
         ParamSpec("bag_path", "str", "", "bag directory to create (must not exist)", default=""),

@@ -62,6 +62,8 @@ class ValveGuard:
         self.safe_cycles = 0
         self.resets = 0
         self.last_stamp_ns = -(2**62)
+        #: the last command dropped for a reason other than its age (for diagnostics)
+        self.last_rejected = ""
 
     @property
     def rejected(self) -> int:
@@ -79,6 +81,8 @@ class ValveGuard:
             why = "out of range"
         elif self.check_stamps and stamp_now_ns - stamp_ns > self.timeout_ns:
             why = "stale stamp"
+        elif self.check_stamps and stamp_ns - stamp_now_ns > self.timeout_ns:
+            why = "future stamp"  # from no sample of this valve side: it would block the rest
         elif self.check_stamps and stamp_ns <= self.last_stamp_ns:
             why = "not newer"
         if why:
@@ -90,6 +94,9 @@ class ValveGuard:
                     if why == "non-finite"
                     else f"rejected command {u_m:.3g} m outside +-{self.limit_m:g} m"
                 )
+            elif why == "future stamp":
+                ahead = (stamp_ns - stamp_now_ns) / 1e9
+                self.last_rejected = f"rejected a command stamped {ahead:.3g} s in the future"
             return False
         self._u = u_m
         self._rx_ns = mono_ns
@@ -133,6 +140,11 @@ class ValveGuard:
         self.reason = "no command since the reset"
         self.last_stamp_ns = -(2**62)
         return ""
+
+    @property
+    def estop_held(self) -> bool:
+        """The newest ``/rig/estop`` is true (a reset is refused)."""
+        return self._estop_active
 
     @property
     def latched(self) -> str:

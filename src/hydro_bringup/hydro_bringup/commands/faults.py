@@ -30,6 +30,14 @@ def run(args: argparse.Namespace) -> int:
             console.print(f"[red]{out} exists; choose another --out or pass --overwrite[/red]")
             return 2
         shutil.rmtree(out)
+    if args.graph == "rig" and not (args.realtime and args.emulate):
+        console.print(
+            "[red]--graph rig runs on the emulated rig in real time: add --realtime --emulate "
+            "(the lockstep campaign's CAN faults: --only CAN)[/red]"
+        )
+        return 2
+    if args.realtime and args.graph == "rig":
+        return _realtime_rig(args, out)
     if args.realtime:
         return _realtime(args, out)
     with progress(count=True) as prog:
@@ -86,7 +94,7 @@ def _realtime(args: argparse.Namespace, out: Path) -> int:
         def tick(i: int, n: int, name: str) -> None:
             prog.update(task, total=n, completed=i, description=name)
 
-        rows = run_realtime_faults(out, args.runs, args.freeze_ms, args.params, tick)
+        rows = run_realtime_faults(out, args.runs, args.freeze_ms or 50.0, args.params, tick)
     if args.json:
         print(json.dumps([asdict(r) for r in rows], indent=2))
     else:
@@ -111,6 +119,54 @@ def _realtime(args: argparse.Namespace, out: Path) -> int:
             )
         print_table(table)
     console.print(f"written: {out / 'faults_realtime.json'}")
+    failed = [r for r in rows if not r.passed]
+    if failed:
+        console.print(f"[red]{len(failed)} of {len(rows)} runs failed[/red]")
+        return 1
+    console.print(f"all {len(rows)} runs within the limits")
+    return 0
+
+
+def _realtime_rig(args: argparse.Namespace, out: Path) -> int:
+    from ..experiments.faults_rig import BACK_WITHIN_MS, run_rig_faults
+
+    only = tuple(filter(None, [args.only])) if args.only else ()
+    freeze = args.freeze_ms if args.freeze_ms is not None else 200.0
+    with progress(count=True) as prog:
+        task = prog.add_task("real-time faults, emulated rig", total=None)
+
+        def tick(i: int, n: int, name: str) -> None:
+            prog.update(task, total=n, completed=i, description=name)
+
+        rows = run_rig_faults(out, args.runs, freeze, args.params, tick, only)
+    if args.json:
+        print(json.dumps([asdict(r) for r in rows], indent=2))
+    else:
+        table = Table(title="real-time faults on the emulated rig, seen on the bus")
+        for col in (
+            "fault",
+            "run",
+            "to safe \\[ms]",
+            "limit \\[ms]",
+            "spool at fail-safe \\[ms]",
+            f"back after resume \\[ms] (<= {BACK_WITHIN_MS:g})",
+            "pass",
+            "note",
+        ):
+            table.add_column(col, justify="left" if col in ("fault", "note") else "right")
+        for r in rows:
+            table.add_row(
+                r.fault,
+                str(r.run + 1),
+                _fmt(r.to_safe_ms),
+                _fmt(r.limit_ms),
+                _fmt(r.spool_at_fail_safe_ms),
+                _fmt(r.back_after_resume_ms),
+                _fmt(r.passed),
+                r.note,
+            )
+        print_table(table)
+    console.print(f"written: {out / 'faults_rig.json'}")
     failed = [r for r in rows if not r.passed]
     if failed:
         console.print(f"[red]{len(failed)} of {len(rows)} runs failed[/red]")
@@ -145,11 +201,25 @@ def register(sub: Any, add_setup_args: Any) -> None:
     p.add_argument(
         "--realtime",
         action="store_true",
-        help="instead: the DDS graph in real time, the servo SIGKILLed and frozen",
+        help="instead: the DDS graph in real time, the servo SIGKILLed and frozen (with "
+        "--graph rig --emulate: the driver, the container and the servo, judged on the bus)",
+    )
+    p.add_argument(
+        "--graph",
+        choices=("sim", "rig"),
+        default="sim",
+        help="--realtime: the SIL graph, or the CAN rig (needs --emulate)",
+    )
+    p.add_argument(
+        "--emulate", action="store_true", help="--graph rig: on the emulated CANopen rig"
     )
     p.add_argument("--runs", type=int, default=5, help="--realtime: runs of each fault")
     p.add_argument(
-        "--freeze-ms", type=float, default=50.0, help="--realtime: how long the servo is frozen"
+        "--freeze-ms",
+        type=float,
+        default=None,
+        help="--realtime: how long a process is frozen [ms] (default 50 for the servo on the "
+        "SIL graph, 200 on the rig: longer than the valve's timeouts)",
     )
     add_setup_args(p)
     p.set_defaults(func=run)

@@ -8,8 +8,10 @@ reports, per fault:
 
 * ``detected``: the fault changed what the valve side did (or, where no safe state is due,
   the counter that proves it was seen),
-* ``time_to_safe_ms``: from the fault to the first safe spool (SIL) or safe CAN setpoint frame
-  (Enable = 0 or the safe spool),
+* ``time_to_safe_ms``: from the fault to the first safe spool the plant integrates (SIL) or
+  the first frame on the bus that shows the valve safe (CAN: a setpoint PDO that does not ask
+  for ACTIVE or carries the safe spool, or a valve TPDO whose state is not ACTIVE), both
+  taken outside the code judged (the plant's input, a listener on the bus),
 * ``max_spool_after_fault_m``: the largest spool command applied from then until the reset,
 * ``messages_lost``: messages published in the graph that the bag lacks,
 * ``bag_readable``: every message of the bag reads back (rosbags),
@@ -80,6 +82,8 @@ class _Run:
     t_end: int = 0  # when the fault was cleared
     safe_spool_m: float = 0.0
     limit_m: float = 1e-3
+    valve_id: int = 1
+    listen: Callable[[_Run], None] | None = None  # the CAN graph's bus listener
 
 
 class _Operator(Node):
@@ -97,6 +101,7 @@ class _Operator(Node):
     def setup(self, ctx: Any) -> None:
         self.estop = ctx.publisher(T.ESTOP)
         self.reset = ctx.publisher(T.ESTOP_RESET)
+        self.arm = ctx.publisher(T.ARM)
         self.command = ctx.publisher(T.VALVE_COMMAND)
         for topic in T.TOPICS:
             ctx.subscribe(topic, self._counter(topic.name))
@@ -110,6 +115,8 @@ class _Operator(Node):
 
     def tick(self) -> None:
         assert self.ctx is not None
+        if self.run.listen is not None:
+            self.run.listen(self.run)
         action = self.actions.get(self.ctx.now_ns())
         if action is not None:
             action(self)
@@ -213,34 +220,54 @@ def _no_patch(run: _Run) -> Callable[[], None]:
     return lambda: None
 
 
-def _silent_device(frame: str) -> Patch:
+def _silent_device(role: str) -> Patch:
     def patch(run: _Run) -> Callable[[], None]:
         emu = run.nodes["rig_emulator"]
-        emu.silence.add(frame)
-        return lambda: emu.silence.discard(frame)
+        emu.silence.add(role)
+        return lambda: emu.silence.discard(role)
 
     return patch
 
 
 def _garbled_pressures(run: _Run) -> Callable[[], None]:
-    emu = run.nodes["rig_emulator"]
+    """The pressure transmitters' PDO cut to 5 of its 8 bytes."""
+    dev = run.nodes["rig_emulator"].sensors[0]
+    cob = 0x180 + dev.node_id
 
-    def make(orig: Callable[..., None]) -> Callable[..., None]:
-        def send(name: str, values: dict[str, Any], t_ns: int) -> None:
-            if name != "Pressures":
-                orig(name, values, t_ns)
-                return
-            data = emu.codec.encode(name, values)
-            assert emu.bus is not None
-            emu.bus.send(
-                can.Message(
-                    arbitration_id=emu.codec.frame_id(name), data=data[:5], is_extended_id=False
-                )
-            )
+    def make(orig: Callable[[int, bytes], None]) -> Callable[[int, bytes], None]:
+        def send(cob_id: int, data: bytes) -> None:
+            orig(cob_id, data[:5] if cob_id == cob else data)
 
         return send
 
-    return _wrap(emu, "_send", make)
+    return _wrap(dev, "_send", make)
+
+
+def _frozen_pressures(run: _Run) -> Callable[[], None]:
+    """The pressure transmitters keep sending their last values (a frozen device)."""
+    dev = run.nodes["rig_emulator"].sensors[0]
+    held = {1: dev.get(0x9130, 1), 2: dev.get(0x9130, 2)}
+    return _wrap(dev, "set", lambda orig: lambda i, sub, v: orig(i, sub, held.get(sub, v)))
+
+
+def _valve_heartbeat_stops(run: _Run) -> Callable[[], None]:
+    """The valve stops beating but sends its PDOs (its communication stack hung)."""
+    valve = run.nodes["rig_emulator"].valve
+    hb = 0x700 + valve.node_id
+
+    def make(orig: Callable[[int, bytes], None]) -> Callable[[int, bytes], None]:
+        def emit(cob_id: int, data: bytes) -> None:
+            if cob_id != hb:
+                orig(cob_id, data)
+
+        return emit
+
+    return _wrap(valve, "emit", make)
+
+
+def _driver_heartbeat_stops(run: _Run) -> Callable[[], None]:
+    """The driver's heartbeat stops, its setpoints go on: the valve's own watchdog acts."""
+    return _wrap(run.nodes["can_driver"].master, "send_heartbeat", lambda orig: lambda: None)
 
 
 def _error_frame(busoff: bool) -> Callable[[_Run], None]:
@@ -260,13 +287,10 @@ def _error_frame(busoff: bool) -> Callable[[_Run], None]:
 
 
 def _emcy(run: _Run) -> Callable[[], None]:
+    """The valve detects a fault of its own (device hardware, 0x5530) for the hold time."""
     emu = run.nodes["rig_emulator"]
-    data = emu.codec.encode("ValveEmcy", {"ErrorCode": 0x5530, "ErrorRegister": 0x01})
-    assert run.bus is not None
-    run.bus.send(
-        can.Message(arbitration_id=emu.codec.frame_id("ValveEmcy"), data=data, is_extended_id=False)
-    )
-    return lambda: None
+    emu.inject_valve_fault(0x5530)
+    return lambda: emu.inject_valve_fault(None)
 
 
 def _kill_recorder(run: _Run) -> Callable[[], None]:
@@ -358,13 +382,19 @@ def _faults() -> list[Fault]:
         ),
     ]
     can_faults = [
-        Fault("valve silent (CAN)", "can", _silent_device("ValveActual"), 4.0),
-        Fault("pressure sensors silent (CAN)", "can", _silent_device("Pressures"), 4.0),
-        Fault("position sensors silent (CAN)", "can", _silent_device("Positions"), 4.0),
+        Fault("valve silent (CAN)", "can", _silent_device("valve"), 4.0),
+        Fault("pressure sensors silent (CAN)", "can", _silent_device("pressure sensors"), 4.0),
+        Fault("position sensors silent (CAN)", "can", _silent_device("position sensors"), 4.0),
         Fault("valve EMCY (CAN)", "can", _emcy, latches=True),
         Fault("error frames (CAN)", "can", _no_patch, each_tick=_error_frame(False)),
         Fault("bus-off (CAN)", "can", _no_patch, each_tick=_error_frame(True), latches=True),
-        Fault("garbled pressure frames (CAN)", "can", _garbled_pressures, 4.0),
+        Fault("garbled pressure PDOs (CAN)", "can", _garbled_pressures, 4.0),
+        # the heartbeat consumers: 50 ms (heartbeat_timeout_s) after the last heartbeat,
+        # which came up to 10 ms (heartbeat_period_s) before the fault
+        Fault("valve heartbeat lost (CAN)", "can", _valve_heartbeat_stops, 52.0, latches=True),
+        Fault("driver heartbeat lost (CAN)", "can", _driver_heartbeat_stops, 52.0, latches=True),
+        # 50 cycles unchanged (frozen_pdo_cycles) from the first frozen one
+        Fault("frozen pressure PDO (CAN)", "can", _frozen_pressures, 52.0, latches=True),
     ]
     return sim + can_faults
 
@@ -390,37 +420,47 @@ def _build(
         safe_spool_m=float(v["plant_sim"]["safe_spool_m"]),
         limit_m=float(v["plant_sim"]["spool_limit_m"]),
     )
-    if kind == "can":
+    if kind == "can":  # the listener (and the error frames' sender), joined before bring-up
         run.bus = can.Bus(interface="virtual", channel=ov["can_driver"]["can_channel"])
+        run.valve_id = int(v["can_driver"]["valve_node_id"])
     return run
 
 
 def _record_applied(run: _Run, kind: str) -> None:
-    """Log what the valve side applies each cycle."""
+    """Log, each cycle, what reaches the valve, from outside the code judged: the spool the
+    SIL plant integrates; on the CAN graph, the frames a listener on the bus sees."""
     if kind == "sim":
-        guard = run.nodes["plant_sim"].guard
+        plant = run.nodes["plant_sim"].plant
 
-        def make(orig: Callable[[int, int], float]) -> Callable[[int, int], float]:
-            def output(mono: int, stamp_now: int) -> float:
-                u = orig(mono, stamp_now)
-                run.applied.append((run.graph.t_ns, u, guard.safe))
-                return u
+        def make(orig: Callable[..., Any]) -> Callable[..., Any]:
+            def step(u: float, *args: Any) -> Any:
+                run.applied.append((run.graph.t_ns, u, u == run.safe_spool_m))
+                return orig(u, *args)
 
-            return output
+            return step
 
-        _wrap(guard, "output", make)
-    else:
-        codec = run.nodes["can_driver"].codec
+        _wrap(plant, "step", make)
+        return
+    from hydro_can_driver.cia import SPOOL_FULL_SCALE, ValveState, state_of
 
-        def make_enc(orig: Callable[..., bytes]) -> Callable[..., bytes]:
-            def encode(spool_m: float, limit_m: float, counter: int, enable: bool = True) -> bytes:
-                safe = (not enable) or spool_m == run.safe_spool_m
-                run.applied.append((run.graph.t_ns, spool_m, safe))
-                return orig(spool_m, limit_m, counter, enable)
+    rpdo, tpdo = 0x200 + run.valve_id, 0x180 + run.valve_id
+    safe_counts = round(run.safe_spool_m / run.limit_m * SPOOL_FULL_SCALE)
 
-            return encode
+    def listen(run: _Run) -> None:
+        assert run.bus is not None
+        while (f := run.bus.recv(timeout=0.0)) is not None:
+            if f.arbitration_id == rpdo and len(f.data) == 4:
+                word = int.from_bytes(f.data[:2], "little")
+                counts = int.from_bytes(f.data[2:4], "little", signed=True)
+                u = counts / SPOOL_FULL_SCALE * run.limit_m
+                safe = (word & 0x7) != 0x7 or counts == safe_counts
+                run.applied.append((run.graph.t_ns, u if not safe else run.safe_spool_m, safe))
+            elif f.arbitration_id == tpdo and len(f.data) == 4 and run.graph.ticks > 200:
+                state = state_of(int.from_bytes(f.data[:2], "little"))
+                if state != ValveState.ACTIVE:  # the valve itself went safe
+                    run.applied.append((run.graph.t_ns, run.safe_spool_m, True))
 
-        _wrap(codec, "encode_setpoint", make_enc)
+    run.listen = listen
 
 
 def run_fault(
@@ -452,18 +492,32 @@ def run_fault(
         op.estop.publish(m.bool_msg(False))
         op.reset.publish(m.empty_msg())
 
+    def arm(op: _Operator) -> None:  # a reset leaves the CAN valve disarmed
+        op.arm.publish(m.empty_msg())
+
     # the operator ticks last: what it does at t takes effect from the valve side's t + 1 ms
-    op = _Operator(run, {t_f - MS: inject, t_end - MS: clear, t_reset - MS: reset})
+    actions = {t_f - MS: inject, t_end - MS: clear, t_reset - MS: reset}
+    if fault.graph == "can":
+        actions[t_reset + 30 * MS] = arm  # once the valve's own reset is through
+    op = _Operator(run, actions)
     run.t_end = t_end
     run.graph = LockstepGraph([*run.nodes.values(), op, run.recorder])
     _record_applied(run, fault.graph)
+    shutdown_error = ""
     try:
         run.graph.run(FAULT_AT_S + HOLD_S + RESET_AFTER_S + AFTER_S)
     finally:
-        run.graph.shutdown()
+        try:
+            run.graph.shutdown()
+        except Exception as exc:  # a graph that does not stop cleanly fails its fault
+            shutdown_error = f"shutdown failed: {type(exc).__name__}: {exc}"
         if run.bus is not None:
             run.bus.shutdown()
-    return _judge(fault, run, t_f, t_reset, out / "bag")
+    row = _judge(fault, run, t_f, t_reset, out / "bag")
+    if shutdown_error:
+        row.passed = False
+        row.note = "; ".join(filter(None, (row.note, shutdown_error)))
+    return row
 
 
 def _judge(fault: Fault, run: _Run, t_f: int, t_reset: int, bag: Path) -> FaultRow:

@@ -230,7 +230,6 @@ def lockstep_can(
             "rig_emulator": {**bus, **overrides.get("plant_sim", {})},
             "can_driver": {
                 **bus,
-                "stamp_source": "receive",
                 "rx_thread": False,
                 "arm_on_start": True,  # the emulated rig arms itself
             },

@@ -42,9 +42,9 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic as DdsTopic
 from cyclonedds.util import duration
 
-from ..cdr import decoder_for, encoder_for
+from ..cdr import delivering, encoder_for
 from ..loop_stats import LoopStats
-from ..node import Node
+from ..node import LINGER_QUIET_S, Node
 from ..process_policy import apply_process_policy, process_settings
 from ..topics import Qos as RosQos
 from ..topics import Topic
@@ -148,8 +148,17 @@ class Member:
         self.writers.append(pub.writer)
         return pub
 
-    def subscribe(self, topic: Topic, callback: Callable[[Any], None], wake: bool = True) -> None:
-        self.readers.append(self.transport._add_reader(topic, callback, raw=False, wake=wake))
+    def subscribe(
+        self,
+        topic: Topic,
+        callback: Callable[[Any], None],
+        wake: bool = True,
+        on_malformed: Callable[[Exception], None] | None = None,
+    ) -> None:
+        bad = self.stats.malformed_handler(topic.name, self.log, on_malformed)
+        self.readers.append(
+            self.transport._add_reader(topic, callback, raw=False, wake=wake, on_malformed=bad)
+        )
 
     def subscribe_raw(
         self,
@@ -230,7 +239,6 @@ class DdsTransport:
         self.writers: list[DataWriter] = []
         self._writer_topics: list[str] = []
         self._conditions: list[ReadCondition] = []
-        self._decoders: dict[str, Callable[[bytes], Any]] = {}
         self._local: dict[str, _LocalSubs] = {}
         self._pending: deque[tuple[_LocalSubs, Any]] = deque()  # to local subscribers
         self._outbox: deque[tuple[_Pub, Any]] = deque()  # to DDS
@@ -309,15 +317,18 @@ class DdsTransport:
         wake: bool,
         depth: int | None = None,
         best_effort: bool = False,
+        on_malformed: Callable[[Exception], None] | None = None,
     ) -> DataReader:
         qos = dds_qos(topic.qos.for_reader(depth, best_effort), topic.msgtype)
         r = DataReader(self.dp, self._topic(topic), Qos(*qos, _IGNORE_LOCAL))
-        if not raw:  # a raw reader forwards the bytes: no decoder to generate
-            self._decoders[topic.msgtype] = decoder_for(topic.msgtype)
+        if raw:  # a raw reader forwards the bytes: nothing to decode
+            deliver = callback
+        else:
+            deliver = delivering(topic.msgtype, callback, on_malformed or (lambda exc: None))
         if wake:
             self._conditions.append(ReadCondition(r, _MASK))
             self.waitset.attach(self._conditions[-1])
-        self._readers.append((r, topic, callback, raw))
+        self._readers.append((r, topic, deliver, raw))
         local = self._local.setdefault(self._name(topic), [])
         if raw:  # an in-process observer of the topic (the recorder's own parameters)
             encode = encoder_for(topic.msgtype)
@@ -385,8 +396,7 @@ class DdsTransport:
 
     def _drain(self) -> int:
         n = 0
-        decoders = self._decoders
-        for reader, topic, callback, raw in self._readers:
+        for reader, _topic, deliver, raw in self._readers:
             samples = ddspy_take(reader._ref, _MASK, 64)
             if isinstance(samples, int):
                 continue
@@ -395,12 +405,25 @@ class DdsTransport:
                     continue
                 n += 1
                 if raw:
-                    callback(data, time.time_ns())
+                    deliver(data, time.time_ns())
                 else:
-                    callback(decoders[topic.msgtype](data))
+                    deliver(data)
                 self._flush()
         self._flush()  # what another thread published meanwhile
         return n
+
+    def _linger(self, linger_s: float) -> None:
+        """Take messages until none came for LINGER_QUIET_S, for at most ``linger_s``."""
+        if linger_s <= 0:
+            return
+        now = time.monotonic()
+        end, quiet = now + linger_s, now + LINGER_QUIET_S
+        while now < min(end, quiet):
+            if self._drain():
+                quiet = time.monotonic() + LINGER_QUIET_S
+            else:
+                time.sleep(0.005)
+            now = time.monotonic()
 
     def stop(self, *_: Any) -> None:
         """Ask the loop to finish (signal handler)."""
@@ -449,6 +472,7 @@ class DdsTransport:
                 for mb in members:
                     mb.node.publish_stats(mb.stats.summary())
                 self._drain()
+                self._linger(max(mb.node.LINGER_S for mb in members))
                 time.sleep(0.05)  # reliable delivery to the recorder before the writer goes
             finally:
                 gc.unfreeze()

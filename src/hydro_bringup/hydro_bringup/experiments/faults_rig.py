@@ -1,0 +1,310 @@
+"""Real-time faults on the emulated CAN rig (``hydro faults --realtime --graph rig
+--emulate``): processes killed or frozen while the rig balances, judged from the bus.
+
+Each run starts the ``hydro launch rig --emulate`` graph (the emulated CANopen devices
+serving their bus over loopback TCP), waits until the driver has armed the valve and the
+pendulum has balanced for a while, then sends SIGKILL, or SIGSTOP and SIGCONT after
+``freeze_ms``, to one process: the CAN driver alone (one process per node), the container
+(driver, servo and balancer in one process, the default graph), or the servo alone. A
+listener of its own on the bus (python-can's socketcand client) sees every frame with the
+emulator's send time; the signal's instant is the wall clock before ``os.kill``. Nothing
+of the code under test reports its own time to safe:
+
+* driver or container: the valve's own watchdogs act (setpoint PDO deadline, driver
+  heartbeat); *to safe* is the signal to the first valve TPDO whose status word reports a
+  state that holds the fail-safe spool (DISABLED, FAULT_DISABLED, INIT), limit: the setpoint
+  deadline plus 2 ms; *spool* is when the reported actual spool came within 1 % of travel
+  of the fail-safe position (the valve's own dynamics, reported, not judged);
+* servo: the driver's guard acts; *to safe* is the signal to the first of three setpoint
+  PDOs in a row that carry the safe setpoint (limit: ``command_timeout_s`` plus 2 ms); after
+  a freeze, *back* is SIGCONT to the first setpoint PDO that is not the safe one (limit
+  10 ms).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import can
+
+from hydro_can_driver.cia import SPOOL_FULL_SCALE, ValveState, rpdo1_id, state_of, tpdo1_id
+
+from ..graph import EMULATOR, RIG_GRAPH, contained
+from ..launcher import NodeProc, emulated_rig, launch
+from .runs import pendulum_overrides, run_metadata
+
+__all__ = ["RIG_FAULTS", "RigFaultRow", "judge_frames", "run_rig_faults"]
+
+FAULT_AFTER_S = 4.0  # after arming: balanced by then (settle ~1 s)
+AFTER_FAULT_S = 1.5
+#: the emulated rig's clock starts at NMT start; arming follows within this [s]
+ARM_SLACK_S = 1.0
+MARGIN_MS = 2.0
+BACK_WITHIN_MS = 10.0
+DOMAIN_ID = 78
+#: the valve states whose spool is the hydraulic fail-safe position (CiA 408)
+FAIL_SAFE_STATES = (ValveState.DISABLED, ValveState.FAULT_DISABLED, ValveState.INIT)
+#: (fault name, process, signal); the process: "driver" (alone), "control" (the
+#: container), "servo" (alone)
+RIG_FAULTS: tuple[tuple[str, str, str], ...] = (
+    ("driver SIGKILL", "driver", "kill"),
+    ("driver SIGSTOP", "driver", "stop"),
+    ("container SIGKILL", "control", "kill"),
+    ("container SIGSTOP", "control", "stop"),
+    ("servo SIGSTOP", "servo", "stop"),
+)
+
+
+@dataclass
+class RigFaultRow:
+    """One real-time fault run on the emulated rig, from the bus."""
+
+    fault: str
+    run: int
+    to_safe_ms: float | None  # signal -> fail-safe state (valve) or safe setpoint (servo)
+    limit_ms: float
+    spool_at_fail_safe_ms: float | None  # valve faults: actual spool within 1 % of it
+    back_after_resume_ms: float | None  # servo freeze: SIGCONT -> a setpoint not the safe one
+    frames_seen: int
+    passed: bool
+    note: str = ""
+
+
+@dataclass
+class _Frame:
+    t_ns: int  # the emulator's send time (wall clock)
+    can_id: int
+    data: bytes
+
+
+class _Listener:
+    """A bus client of its own, on a thread: every frame with its send time."""
+
+    def __init__(self, port: int) -> None:
+        self.frames: list[_Frame] = []
+        self._stop = threading.Event()
+        self._bus = can.Bus(interface="socketcand", host="127.0.0.1", port=port, channel="vcan0")
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = self._bus.recv(timeout=0.1)
+            except (can.CanError, OSError):
+                return
+            if msg is not None:
+                self.frames.append(
+                    _Frame(round(msg.timestamp * 1e9), msg.arbitration_id, bytes(msg.data))
+                )
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self._bus.shutdown()
+
+
+def _first(
+    frames: list[_Frame], since_ns: int, can_id: int, ok: Callable[[bytes], bool], run: int = 1
+) -> int | None:
+    """The send time of the first of ``run`` frames in a row with ``can_id`` after
+    ``since_ns`` for which ``ok`` holds."""
+    streak: list[int] = []
+    for f in frames:
+        if f.t_ns < since_ns or f.can_id != can_id:
+            continue
+        if ok(f.data):
+            streak.append(f.t_ns)
+            if len(streak) >= run:
+                return streak[0]
+        else:
+            streak = []
+    return None
+
+
+def _ms(t_ns: int | None, since_ns: int) -> float | None:
+    return None if t_ns is None else (t_ns - since_ns) / 1e6
+
+
+def judge_frames(
+    fault: str,
+    run: int,
+    target: str,
+    frames: list[_Frame],
+    t_signal_ns: int,
+    t_resume_ns: int | None,
+    p: dict[str, Any],
+) -> RigFaultRow:
+    """A run's verdict from the bus alone (see the module docstring)."""
+    valve = int(p["valve_node_id"])
+    limit_m = float(p["spool_limit_m"])
+    safe_counts = round(float(p["safe_spool_m"]) / limit_m * SPOOL_FULL_SCALE)
+    seen = sum(1 for f in frames if f.t_ns >= t_signal_ns)
+    if target == "servo":
+        limit = float(p["command_timeout_s"]) * 1e3 + MARGIN_MS
+
+        def safe(d: bytes) -> bool:
+            return int.from_bytes(d[2:4], "little", signed=True) == safe_counts
+
+        t_safe = _first(frames, t_signal_ns, rpdo1_id(valve), safe, run=3)
+        to_safe = _ms(t_safe, t_signal_ns)
+        back = None
+        if t_resume_ns is not None and t_safe is not None:
+            t_back = _first(
+                frames, max(t_resume_ns, t_safe), rpdo1_id(valve), lambda d: not safe(d)
+            )
+            back = _ms(t_back, t_resume_ns)
+        passed = to_safe is not None and to_safe <= limit
+        note = "" if to_safe is not None else "no safe setpoint on the bus"
+        if t_resume_ns is not None:
+            passed = passed and back is not None and back <= BACK_WITHIN_MS
+            if back is None:
+                note = (note + "; " if note else "") + "never back on the servo's commands"
+        return RigFaultRow(fault, run, to_safe, limit, None, back, seen, passed, note)
+    limit = float(p["setpoint_timeout_s"]) * 1e3 + MARGIN_MS
+
+    def fail_safe(d: bytes) -> bool:
+        return len(d) >= 4 and state_of(int.from_bytes(d[0:2], "little")) in FAIL_SAFE_STATES
+
+    t_safe = _first(frames, t_signal_ns, tpdo1_id(valve), fail_safe)
+    fs_counts = _fail_safe_counts(p)
+
+    def spool_there(d: bytes) -> bool:
+        actual = int.from_bytes(d[2:4], "little", signed=True)
+        return fail_safe(d) and abs(actual - fs_counts) <= SPOOL_FULL_SCALE // 100
+
+    t_spool = _first(frames, t_signal_ns, tpdo1_id(valve), spool_there)
+    to_safe = _ms(t_safe, t_signal_ns)
+    passed = to_safe is not None and to_safe <= limit
+    note = "" if to_safe is not None else "the valve never reported a fail-safe state"
+    return RigFaultRow(
+        fault, run, to_safe, limit, _ms(t_spool, t_signal_ns), None, seen, passed, note
+    )
+
+
+def _fail_safe_counts(p: dict[str, Any]) -> int:
+    """The valve's hydraulic fail-safe spool [counts] (0x2840 of its EDS)."""
+    import canopen
+
+    from hydro_can_driver.devices import default_eds
+
+    eds = p.get("valve_eds") or default_eds("valve")
+    od = canopen.import_od(str(eds), int(p["valve_node_id"]))
+    var = od[0x2840]
+    return int(var.default or 0)  # type: ignore[union-attr]
+
+
+def _armed(logs: Path) -> bool:
+    return any(
+        b"armed: the valve follows" in f.read_bytes() for f in logs.glob("*.log") if f.is_file()
+    )
+
+
+def _run_one(
+    d: Path, fault: str, target: str, how: str, freeze_ms: float, params: Any
+) -> tuple[RigFaultRow | None, str]:
+    """One launched run; returns the row (None: the fault was never applied) and why."""
+    from ..setups import load_setup
+
+    ov, port = emulated_rig(pendulum_overrides("proposed", -16.0, None), 50.0)
+    graph = [EMULATOR, *RIG_GRAPH]
+    if target == "control":
+        graph = [EMULATOR, *contained(list(RIG_GRAPH))]
+    proc_name = {"driver": "can_driver", "control": "control", "servo": "force_servo"}[target]
+    marks: dict[str, int] = {}
+    box: dict[str, _Listener] = {}
+
+    def on_start(procs: list[NodeProc]) -> None:
+        victim = next(p for p in procs if p.name == proc_name)
+
+        def act() -> None:
+            end = time.monotonic() + 120
+            while time.monotonic() < end and not _armed(d / "logs"):
+                time.sleep(0.02)
+            if not _armed(d / "logs"):
+                return
+            try:
+                box["listener"] = _Listener(port)
+            except (can.CanError, OSError):
+                return
+            time.sleep(FAULT_AFTER_S)
+            if victim.proc is None or victim.proc.poll() is not None:
+                return
+            marks["fault"] = time.time_ns()
+            if how == "kill":
+                os.kill(victim.proc.pid, signal.SIGKILL)
+            else:
+                os.kill(victim.proc.pid, signal.SIGSTOP)
+                time.sleep(freeze_ms / 1e3)
+                marks["resume"] = time.time_ns()
+                os.kill(victim.proc.pid, signal.SIGCONT)
+
+        threading.Thread(target=act, daemon=True).start()
+
+    setup = load_setup(params, ov)
+    custom = run_metadata(setup, "pendulum", {"fault": fault, "transport": "dds, emulated CAN"})
+    expendable = ("can_driver", "control", "force_servo", "balancer")
+    try:
+        launch(
+            d,
+            graph,
+            ARM_SLACK_S + FAULT_AFTER_S + freeze_ms / 1e3 + AFTER_FAULT_S,
+            ov,
+            custom,
+            params,
+            on_start,
+            say=lambda s: None,
+            clock=EMULATOR[0],
+            await_line={EMULATOR[0]: "serving the CAN bus"},
+            expendable=expendable,
+            domain_id=DOMAIN_ID,
+        )
+    finally:
+        if "listener" in box:
+            box["listener"].close()
+    if "fault" not in marks or "listener" not in box:
+        return None, "the driver never armed" if "listener" not in box else "no fault applied"
+    p = setup.values["can_driver"]
+    row = judge_frames(
+        fault, 0, target, box["listener"].frames, marks["fault"], marks.get("resume"), p
+    )
+    return row, ""
+
+
+def run_rig_faults(
+    out: Path,
+    runs: int = 10,
+    freeze_ms: float = 200.0,
+    params: Any = None,
+    progress: Callable[[int, int, str], None] | None = None,
+    only: tuple[str, ...] = (),
+) -> list[RigFaultRow]:
+    """``runs`` of each of :data:`RIG_FAULTS` (``only``: names containing one of these);
+    writes ``OUT/faults_rig.json``."""
+    faults = [f for f in RIG_FAULTS if not only or any(o in f[0] for o in only)]
+    rows: list[RigFaultRow] = []
+    total = runs * len(faults)
+    for i in range(runs):
+        for k, (name, target, how) in enumerate(faults):
+            if progress is not None:
+                progress(i * len(faults) + k, total, f"{name}, run {i + 1}")
+            d = out / f"{name.replace(' ', '_').lower()}_{i}"
+            label = f"{name} {freeze_ms:g} ms" if how == "stop" else name
+            row, why = _run_one(d, label, target, how, freeze_ms, params)
+            if row is None:
+                row = RigFaultRow(label, i, None, 0.0, None, None, 0, False, why)
+            row.run = i
+            rows.append(row)
+    if progress is not None:
+        progress(total, total, "done")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "faults_rig.json").write_text(json.dumps([asdict(r) for r in rows], indent=2))
+    return rows

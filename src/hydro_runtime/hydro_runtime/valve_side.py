@@ -1,0 +1,125 @@
+"""The valve side, written once: the node that owns the safe state of the valve.
+
+Whichever hardware back end drives the valve (the SIL plant, or the CANopen valve and
+sensors through the CAN driver), this node holds what they share, as ros2_control splits a
+hardware component from the controllers: the :class:`~hydro_runtime.safety.ValveGuard`,
+the valve command and stop parsing (a command without a position is the servo's explicit
+stop, its reason in the frame id), the e-stop and its reset, the operator's arm request,
+the sensor sample's three topics and the command latency. A back end subclasses it with
+:meth:`ValveSide.on_command` (a command was taken) and its own tick.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from . import messages as m
+from . import topics as T
+from .node import Context, Node
+from .safety import ValveGuard
+from .sensor_topics import SensorPublisher
+from .stats import Histogram
+
+__all__ = ["ValveSide"]
+
+
+class ValveSide(Node):
+    """Base of the nodes that drive the valve (``plant_sim``, ``can_driver``)."""
+
+    #: the back end arms the valve on the operator's ``/rig/arm`` (the SIL plant needs none)
+    ARMS = False
+
+    def __init__(self, params: Mapping[str, Any], limit_m: float) -> None:
+        super().__init__(params)
+        p = self.params
+        self.limit_m = limit_m
+        self.guard = ValveGuard(limit_m, p["safe_spool_m"], round(p["command_timeout_s"] * 1e9))
+        self._latency = Histogram()  # sample stamp -> command arrival [ns]
+        self.malformed = 0  # commands that could not be read
+
+    def setup(self, ctx: Context) -> None:
+        self._sensors = SensorPublisher(ctx)
+        self._pub_diag = ctx.publisher(T.DIAGNOSTICS)
+        ctx.subscribe(T.VALVE_COMMAND, self._on_command, on_malformed=self._malformed_command)
+        ctx.subscribe(T.ESTOP, self._on_estop)
+        ctx.subscribe(T.ESTOP_RESET, self._on_reset)
+        if self.ARMS:
+            ctx.subscribe(T.ARM, self._on_arm)
+
+    # --- inputs --------------------------------------------------------------------------
+    def _on_command(self, msg: Any) -> None:
+        assert self.ctx is not None
+        try:
+            stamp = m.stamp_ns(msg)
+            position = [float(x) for x in msg.position]
+            why = str(msg.header.frame_id)
+        except (AttributeError, TypeError, ValueError) as exc:
+            self.malformed += 1
+            self.guard.stop(f"malformed command ({type(exc).__name__})")
+            self.on_stop()
+            return
+        if not position:  # an explicit stop from the servo
+            self.guard.stop(why or "no position")
+            self.on_stop()
+            return
+        now = self.ctx.now_ns()
+        taken = self.guard.command(position[0], stamp, self.ctx.monotonic_ns(), now)
+        self._latency.add(now - stamp)
+        self.on_command(taken)
+
+    def _malformed_command(self, exc: Exception) -> None:
+        """A ``/valve/command`` sample that does not decode: counted, the valve safe now."""
+        self.malformed += 1
+        self.guard.stop(f"malformed command sample ({type(exc).__name__})")
+        self.on_stop()
+
+    def on_command(self, taken: bool) -> None:
+        """A valve command was handled by the guard; ``taken``: it may drive the valve."""
+
+    def on_stop(self) -> None:
+        """The servo's explicit stop (or an unreadable command): the guard is safe now."""
+
+    def _on_estop(self, msg: Any) -> None:
+        self.guard.estop(bool(msg.data))
+        self.on_guard_change()
+
+    def _on_reset(self, msg: Any) -> None:
+        del msg
+        self.reset_requested()
+
+    def reset_requested(self) -> None:
+        """``/rig/estop_reset``: release the latch (refused while the e-stop is held)."""
+        refused = self.guard.reset()
+        if refused and self.ctx is not None:
+            self.ctx.log("warn", refused)
+        self.on_guard_change()
+
+    def _on_arm(self, msg: Any) -> None:
+        del msg
+        self.request_arm()
+
+    def on_guard_change(self) -> None:
+        """The e-stop or its reset changed the guard."""
+
+    def request_arm(self, quiet: bool = False) -> bool:
+        """The operator asked to arm (``/rig/arm``): granted or not."""
+        del quiet
+        return False
+
+    # --- outputs -------------------------------------------------------------------------
+    def publish_sample(
+        self, t_ns: int, cap_pa: float, rod_pa: float, positions: Sequence[float]
+    ) -> None:
+        """One sensor sample stamped ``t_ns`` (positions: piston, joint, pendulum, spool)."""
+        self._sensors.publish(t_ns, cap_pa, rod_pa, positions)
+
+    def latency_summary(self) -> dict[str, float | None]:
+        """Sample stamp to command arrival, percentiles [us]."""
+        return self._latency.summary_us("latency")
+
+    @staticmethod
+    def finite(*values: float) -> bool:
+        """Every value a finite number."""
+        return all(math.isfinite(v) for v in values)

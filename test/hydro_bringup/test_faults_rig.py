@@ -1,0 +1,90 @@
+"""The judge of the real-time rig faults (:func:`judge_frames`): from bus frames alone, on
+frames as the emulated devices and the driver put them on the wire."""
+
+from __future__ import annotations
+
+import pytest
+
+from hydro_bringup.experiments.faults_rig import _fail_safe_counts, _Frame, judge_frames
+from hydro_can_driver.cia import SPOOL_FULL_SCALE, ValveState
+
+from ..conftest import PARAMS
+
+MS = 1_000_000
+T0 = 1_700_000_000 * 10**9  # wall-clock ns, as the frames carry
+
+
+@pytest.fixture(scope="module")
+def p():
+    from hydro_bringup.setups import load_setup
+
+    return load_setup(PARAMS).values["can_driver"]
+
+
+def _valve(t_ns: int, state: ValveState, spool: int) -> _Frame:
+    data = int(state).to_bytes(2, "little") + spool.to_bytes(2, "little", signed=True)
+    return _Frame(t_ns, 0x181, data)
+
+
+def _setpoint(t_ns: int, counts: int) -> _Frame:
+    return _Frame(
+        t_ns, 0x201, (0x7).to_bytes(2, "little") + counts.to_bytes(2, "little", signed=True)
+    )
+
+
+def _valve_run(p, fault_at_ms: float, spool_lag_ms: float) -> list[_Frame]:
+    """1 kHz valve TPDOs: ACTIVE at 4000 counts, FAULT_DISABLED from ``fault_at_ms`` after
+    T0, the actual spool at the fail-safe position ``spool_lag_ms`` later."""
+    fs = _fail_safe_counts(p)
+    out = []
+    for k in range(-20, 40):
+        t = T0 + k * MS
+        if k < fault_at_ms:
+            out.append(_valve(t, ValveState.ACTIVE, 4000))
+        else:
+            there = k >= fault_at_ms + spool_lag_ms
+            out.append(_valve(t, ValveState.FAULT_DISABLED, fs if there else 2000))
+    return out
+
+
+def test_a_valve_at_fail_safe_within_the_deadline_passes(p):
+    row = judge_frames("driver SIGKILL", 0, "driver", _valve_run(p, 6, 3), T0, None, p)
+    assert row.to_safe_ms == 6.0 and row.limit_ms == p["setpoint_timeout_s"] * 1e3 + 2.0
+    assert row.spool_at_fail_safe_ms == 9.0 and row.passed
+
+
+def test_a_valve_late_to_fail_safe_fails(p):
+    late = p["setpoint_timeout_s"] * 1e3 + 3
+    row = judge_frames("driver SIGKILL", 0, "driver", _valve_run(p, late, 1), T0, None, p)
+    assert row.to_safe_ms == late and not row.passed
+
+
+def test_a_valve_that_stays_active_fails_and_says_so(p):
+    frames = [_valve(T0 + k * MS, ValveState.ACTIVE, 4000) for k in range(40)]
+    row = judge_frames("container SIGSTOP", 0, "control", frames, T0, T0 + 200 * MS, p)
+    assert row.to_safe_ms is None and not row.passed
+    assert "never reported a fail-safe state" in row.note
+
+
+def test_frames_before_the_signal_do_not_count(p):
+    frames = [_valve(T0 - 5 * MS, ValveState.FAULT_DISABLED, 0), *_valve_run(p, 4, 1)]
+    frames.sort(key=lambda f: f.t_ns)
+    row = judge_frames("driver SIGKILL", 0, "driver", frames, T0, None, p)
+    assert row.to_safe_ms == 4.0
+
+
+def test_a_servo_freeze_is_judged_on_the_setpoints_and_the_resumption(p):
+    safe = round(p["safe_spool_m"] / p["spool_limit_m"] * SPOOL_FULL_SCALE)
+    frames = []
+    for k in range(-10, 300):
+        t = T0 + k * MS
+        # the servo's commands, then the guard's safe setpoint 5 ms after the freeze, then
+        # the servo's again 4 ms after SIGCONT (at 200 ms)
+        frames.append(_setpoint(t, safe if 5 <= k < 204 else 3000 + k))
+    # a single setpoint that happens to equal the safe one is not "safe"
+    frames[12] = _setpoint(T0 + 2 * MS, safe)
+    row = judge_frames("servo SIGSTOP", 0, "servo", frames, T0, T0 + 200 * MS, p)
+    assert row.to_safe_ms == 5.0 and row.back_after_resume_ms == 4.0 and row.passed
+    never = [f if f.t_ns < T0 + 5 * MS else _setpoint(f.t_ns, safe) for f in frames]
+    row = judge_frames("servo SIGSTOP", 0, "servo", never, T0, T0 + 200 * MS, p)
+    assert not row.passed and "never back" in row.note
