@@ -74,13 +74,15 @@ def _one_run(duration_s: float = 0.25) -> None:
         PARAMS,
         {
             "rig_emulator": {**bus, "lock_piston": True},
-            # the test's loop, not a 1 kHz one, sends the setpoints: the valve's deadline
-            # is set long enough for it
+            # the test's loops, not 1 kHz real-time ones, send the setpoints and the
+            # heartbeats (threads switched every microsecond): the deadlines are set long
+            # enough for them; what is tested is the receive thread against the node's
             "can_driver": {
                 **bus,
                 "rx_thread": True,
                 "arm_on_start": True,
                 "setpoint_timeout_s": 0.1,
+                "heartbeat_timeout_s": 1.0,
             },
         },
     ).values

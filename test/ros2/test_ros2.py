@@ -392,7 +392,13 @@ def test_rig_launch_emulated_runs_the_can_path(env, tmp_path):
     stats = read_stats(tmp_path / "stats")
     assert stats["can_driver"]["samples"] > 1000 and stats["can_driver"]["rejected_frames"] == {}
     require_recorded(stats, "every sample in the bag")
-    assert summary["samples"] == stats["can_driver"]["samples"]
+    # every sample the driver published while its loop ran (its statistics, recorded at the
+    # loop's end) is in the bag; the ones its receive thread sent while every process was
+    # stopping at once may not be
+    from hydro_bringup.analysis import node_stats
+
+    at_stop = node_stats(bag)["can_driver"]["samples"]
+    assert at_stop <= summary["samples"] <= stats["can_driver"]["samples"]
     # the driver, servo, balancer and recorder on rclpy; the emulated rig (the hardware's
     # stand-in) on hydro's DDS transport: under rclpy its clock jittered by 28-33 ms
     require_on_time(stats, "balance on the emulated rig under ros2 launch")

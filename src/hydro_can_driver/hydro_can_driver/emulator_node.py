@@ -7,10 +7,12 @@ setpoint deadline, heartbeat consumer and fault reaction decide the spool setpoi
 plant gets. Each tick: the frames that came are handled, the plant integrates the interval
 with the valve's spool setpoint, and the devices send what is due (``jitter_us``: a random
 delay first, real-time runs). Across processes it serves its bus itself (``can_interface:
-socketcand_server``); with ``wait_for_driver_s`` its clock starts once the driver has
-brought the devices up (NMT start) and sent its first setpoint (its cycle runs). Fault
-injection for tests and the campaign: :attr:`silence` names devices to mute,
-:meth:`inject_valve_fault` makes the valve trip.
+socketcand_server``); with ``wait_for_driver_s`` it starts ticking once the driver has
+brought the devices up (NMT start), the devices sending heartbeats and the plant held
+(no PDO yet), and the run's clock starts with the driver's first setpoint (its cycle runs:
+its peers, the recorder among them, have matched). Fault injection for tests and the
+campaign: :attr:`silence` names devices to mute, :meth:`inject_valve_fault` makes the
+valve trip.
 """
 
 from __future__ import annotations
@@ -133,11 +135,14 @@ class RigEmulatorNode(Node):
         self.network.subscribe(heartbeat_id(master), self._master_heartbeat)
         self.network.subscribe(0x200 + p["valve_node_id"], self._count_rpdo)
         self.silence: set[str] = set()
+        #: the plant integrates and the run's clock counts from the driver's first setpoint
+        self.running = p["wait_for_driver_s"] <= 0
         if p["wait_for_driver_s"] > 0:
             self._wait_for_driver(p["wait_for_driver_s"])
-        else:  # lockstep: the driver's bring-up runs before the first tick; answer it
-            self._helper = threading.Thread(target=self._serve, name="bring-up", daemon=True)
-            self._helper.start()
+        # until the first tick (lockstep: the driver's bring-up runs before it; real time:
+        # the transport's start), the devices answer and send heartbeats on a thread
+        self._helper = threading.Thread(target=self._serve, name="bring-up", daemon=True)
+        self._helper.start()
 
     def _master_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         del can_id, data, timestamp
@@ -177,18 +182,12 @@ class RigEmulatorNode(Node):
             time.sleep(0.0005)
 
     def _wait_for_driver(self, timeout_s: float) -> None:
-        """Answer the driver's bring-up until its cycle runs: every device operational and
-        the valve's first setpoint PDO in (the driver sends it from its first tick, after
-        its peers have matched; a clock started before would run the plant unrecorded)."""
+        """Answer the driver's bring-up until every device is operational (NMT start)."""
         end = time.monotonic() + timeout_s
-        while not (all(d.operational for d in self.devices) and self.rpdos_this_tick > 0):
+        while not all(d.operational for d in self.devices):
             if time.monotonic() > end:
-                up = all(d.operational for d in self.devices)
                 raise TimeoutError(
                     f"the driver did not bring the devices up within {timeout_s:g} s"
-                    if not up
-                    else f"the driver brought the devices up but sent no setpoint within "
-                    f"{timeout_s:g} s (its cycle never started)"
                 )
             self._poll()
             self._service(time.monotonic_ns())
@@ -210,6 +209,8 @@ class RigEmulatorNode(Node):
         now = self._now()
         self.rpdos_this_tick = 0
         self._poll()
+        if not self.running and self.rpdos_this_tick:
+            self.running = True  # the driver's cycle runs: the plant and the clock start
         if self.ticks:
             self.setpoint_arrivals[min(self.rpdos_this_tick, 2)] += 1
         self.valve.update(now)
@@ -232,9 +233,14 @@ class RigEmulatorNode(Node):
         if jitter > 0:
             time.sleep(self._rng.uniform(0.0, jitter) * 1e-6)
         with getattr(self.bus, "batch", contextlib.nullcontext)():
-            for dev in self.devices:
-                dev.tick(now)
-        self.ticks += 1
+            for dev in self.devices:  # held: heartbeats only, no PDO of a plant at rest
+                dev.tick(now, pdo=self.running)
+        if self.running:
+            self.ticks += 1
+
+    def clock_started(self) -> bool:
+        """The run's clock: from the driver's first setpoint (lockstep: the first tick)."""
+        return self.running
 
     def shutdown(self) -> None:
         if self._helper is not None:

@@ -201,11 +201,15 @@ def run_node(cls: type[Node], argv: Sequence[str] | None = None) -> int:
     except ParamError as exc:
         print(f"{cls.NAME}: {exc}", file=sys.stderr)
         return 2
-    if transport == "rclpy":
-        from .rclpy_transport import run_rclpy
+    try:
+        if transport == "rclpy":
+            from .rclpy_transport import run_rclpy
 
-        return run_rclpy(cls, ros, argv)
-    return _run_dds(cls, ros)
+            return run_rclpy(cls, ros, argv)
+        return _run_dds(cls, ros)
+    except KeyboardInterrupt:  # Ctrl-C before the loop's own handler is in place
+        print(f"{ros.node_name or cls.NAME}: interrupted while starting", file=sys.stderr)
+        return 130
 
 
 def _run_dds(cls: type[Node], ros: RosArgs) -> int:

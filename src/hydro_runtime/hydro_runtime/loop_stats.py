@@ -42,6 +42,11 @@ class LoopStats:
 
         return handle
 
+    def restart(self) -> None:
+        """The run starts now: its timing figures from here (the malformed counts stay)."""
+        self.ticks = self.skipped = self.late_max_ns = 0
+        self.jitter = Histogram()
+
     def late(self, late_ns: int) -> None:
         """A tick is due ``late_ns`` past its deadline (before the loop skips ahead)."""
         if late_ns > self.late_max_ns:

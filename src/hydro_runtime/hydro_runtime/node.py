@@ -126,6 +126,12 @@ class Node(ABC):
         msg = diagnostic_array(self.ctx.now_ns(), [(0, f"{self.NAME}: statistics", "", values)])
         self.ctx.publisher(DIAGNOSTICS).publish(msg)
 
+    def clock_started(self) -> bool:
+        """A node that is the clock of a timed run may hold the run's duration until its
+        input has started (the emulated rig: until the driver's first setpoint); the DDS
+        transport counts ``duration_s`` and the loop's timing figures from then."""
+        return True
+
     def shutdown(self) -> None:  # noqa: B027 - an optional hook
         """Release resources (files, buses); called once when the transport stops."""
 

@@ -202,6 +202,17 @@ def _fail_safe_counts(p: dict[str, Any]) -> int:
     return int(var.default or 0)  # type: ignore[union-attr]
 
 
+def _first_warning(logs: Path) -> str:
+    """``: REASON`` of the valve side's first warning (why it did not arm), or ""."""
+    for name in ("can_driver.log", "control.log"):
+        f = logs / name
+        if f.is_file():
+            for line in f.read_text(errors="replace").splitlines():
+                if line.startswith("[warn]"):
+                    return ": " + line.split("] ", 2)[-1]
+    return ""
+
+
 def _armed(logs: Path) -> bool:
     return any(
         b"armed: the valve follows" in f.read_bytes() for f in logs.glob("*.log") if f.is_file()
@@ -271,7 +282,9 @@ def _run_one(
         if "listener" in box:
             box["listener"].close()
     if "fault" not in marks or "listener" not in box:
-        return None, "the driver never armed" if "listener" not in box else "no fault applied"
+        if "listener" in box:
+            return None, "no fault applied (the run ended first)"
+        return None, "not judged: the driver never armed" + _first_warning(d / "logs")
     p = setup.values["can_driver"]
     row = judge_frames(
         fault, 0, target, box["listener"].frames, marks["fault"], marks.get("resume"), p

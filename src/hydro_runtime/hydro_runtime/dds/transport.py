@@ -443,6 +443,7 @@ class DdsTransport:
         start = time.monotonic_ns()
         epoch = time.time_ns() - start  # system time of a monotonic instant
         end = start + round(duration_s * 1e9) if duration_s else None
+        held = end is not None and not all(mb.node.clock_started() for mb in members)
         for mb in members:
             mb.deadline_ns = start
         wakeup = self._wakeup
@@ -456,7 +457,12 @@ class DdsTransport:
                 if now >= due.deadline_ns:
                     due.run_tick(now, epoch)
                     self._flush()
-                    if end is not None and now >= end:
+                    if held and all(mb.node.clock_started() for mb in members):
+                        held = False  # the run starts now: its duration and its figures
+                        end = now + round(duration_s * 1e9)  # type: ignore[operator]
+                        for mb in members:
+                            mb.stats.restart()
+                    elif end is not None and now >= end and not held:
                         break
                     self._drain()
                     continue
