@@ -47,7 +47,7 @@ class RealTimeContext:
         pass
 
 
-def _devices(emu, channel: str, stop: threading.Event, sent: dict[str, int]) -> None:
+def _devices(emu, channel: str, stop: threading.Event, sent: dict) -> None:
     """The emulated rig's cycle every millisecond, and two frames the driver must reject."""
     bus = can.Bus(interface="virtual", channel=channel)
     k = 0
@@ -57,6 +57,7 @@ def _devices(emu, channel: str, stop: threading.Event, sent: dict[str, int]) -> 
         # a pressure PDO of the wrong length, and an extended-id frame with the position
         # PDO's id (never to be read as one): the reject counter gains keys meanwhile
         bus.send(can.Message(arbitration_id=0x182, data=bytes(1 + k % 4), is_extended_id=False))
+        sent["lengths"].add(1 + k % 4)
         bus.send(can.Message(arbitration_id=0x183, data=bytes(8), is_extended_id=True))
         sent["garbled"] += 2
         sent["cycles"] += 1
@@ -92,7 +93,7 @@ def _one_run(duration_s: float = 0.25) -> None:
     ctx = RealTimeContext()
     drv.attach(ctx)  # bring-up
     stop = threading.Event()
-    sent = {"cycles": 0, "garbled": 0}
+    sent: dict = {"cycles": 0, "garbled": 0, "lengths": set()}
     dev = threading.Thread(target=_devices, args=(emu, channel, stop, sent))
     dev.start()
     end = time.monotonic() + duration_s
@@ -124,7 +125,7 @@ def _one_run(duration_s: float = 0.25) -> None:
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
     assert sum(drv.rejected.values()) == sent["garbled"]
     assert set(drv.rejected) == {"extended-id frame"} | {
-        f"pressure sensors TPDO1: {n} bytes, not 8" for n in range(1, 5)
+        f"pressure sensors TPDO1: {n} bytes, not 8" for n in sent["lengths"]
     }
     assert drv.stats["bus_errors"] == 0
     assert drv.was_armed, (drv.arm_refused, drv.guard.latched, drv.target, drv._status)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -88,13 +89,10 @@ def run(args: argparse.Namespace) -> int:
 def _realtime(args: argparse.Namespace, out: Path) -> int:
     from ..experiments.faults_realtime import BACK_WITHIN_MS, SAFE_WITHIN_MS, run_realtime_faults
 
-    with progress(count=True) as prog:
-        task = prog.add_task("real-time faults", total=None)
-
-        def tick(i: int, n: int, name: str) -> None:
-            prog.update(task, total=n, completed=i, description=name)
-
-        rows = run_realtime_faults(out, args.runs, args.freeze_ms or 50.0, args.params, tick)
+    rows = _with_progress(
+        "real-time faults",
+        lambda tick: run_realtime_faults(out, args.runs, args.freeze_ms or 50.0, args.params, tick),
+    )
     if args.json:
         print(json.dumps([asdict(r) for r in rows], indent=2))
     else:
@@ -118,13 +116,7 @@ def _realtime(args: argparse.Namespace, out: Path) -> int:
                 _fmt(r.passed),
             )
         print_table(table)
-    console.print(f"written: {out / 'faults_realtime.json'}")
-    failed = [r for r in rows if not r.passed]
-    if failed:
-        console.print(f"[red]{len(failed)} of {len(rows)} runs failed[/red]")
-        return 1
-    console.print(f"all {len(rows)} runs within the limits")
-    return 0
+    return _verdict(rows, out / "faults_realtime.json")
 
 
 def _realtime_rig(args: argparse.Namespace, out: Path) -> int:
@@ -132,13 +124,10 @@ def _realtime_rig(args: argparse.Namespace, out: Path) -> int:
 
     only = tuple(filter(None, [args.only])) if args.only else ()
     freeze = args.freeze_ms if args.freeze_ms is not None else 200.0
-    with progress(count=True) as prog:
-        task = prog.add_task("real-time faults, emulated rig", total=None)
-
-        def tick(i: int, n: int, name: str) -> None:
-            prog.update(task, total=n, completed=i, description=name)
-
-        rows = run_rig_faults(out, args.runs, freeze, args.params, tick, only)
+    rows = _with_progress(
+        "real-time faults, emulated rig",
+        lambda tick: run_rig_faults(out, args.runs, freeze, args.params, tick, only),
+    )
     if args.json:
         print(json.dumps([asdict(r) for r in rows], indent=2))
     else:
@@ -166,7 +155,23 @@ def _realtime_rig(args: argparse.Namespace, out: Path) -> int:
                 r.note,
             )
         print_table(table)
-    console.print(f"written: {out / 'faults_rig.json'}")
+    return _verdict(rows, out / "faults_rig.json")
+
+
+def _with_progress(title: str, run: Callable[[Callable[[int, int, str], None]], Any]) -> Any:
+    """``run(tick)`` under a progress bar that ``tick(done, total, name)`` moves."""
+    with progress(count=True) as prog:
+        task = prog.add_task(title, total=None)
+
+        def tick(i: int, n: int, name: str) -> None:
+            prog.update(task, total=n, completed=i, description=name)
+
+        return run(tick)
+
+
+def _verdict(rows: Sequence[Any], written: Path) -> int:
+    """Where the rows went, and exit 1 if a run failed."""
+    console.print(f"written: {written}")
     failed = [r for r in rows if not r.passed]
     if failed:
         console.print(f"[red]{len(failed)} of {len(rows)} runs failed[/red]")
