@@ -60,17 +60,25 @@ def test_a_valve_late_to_fail_safe_fails(p):
 
 
 def test_a_valve_that_stays_active_fails_and_says_so(p):
-    frames = [_valve(T0 + k * MS, ValveState.ACTIVE, 4000) for k in range(40)]
+    frames = [_valve(T0 + k * MS, ValveState.ACTIVE, 4000) for k in range(-10, 40)]
     row = judge_frames("container SIGSTOP", 0, "control", frames, T0, T0 + 200 * MS, p)
     assert row.to_safe_ms is None and not row.passed
     assert "never reported a fail-safe state" in row.note
 
 
 def test_frames_before_the_signal_do_not_count(p):
-    frames = [_valve(T0 - 5 * MS, ValveState.FAULT_DISABLED, 0), *_valve_run(p, 4, 1)]
+    frames = [_valve(T0 - 25 * MS, ValveState.FAULT_DISABLED, 0), *_valve_run(p, 4, 1)]
     frames.sort(key=lambda f: f.t_ns)
     row = judge_frames("driver SIGKILL", 0, "driver", frames, T0, None, p)
     assert row.to_safe_ms == 4.0
+
+
+def test_a_valve_already_safe_at_the_signal_is_not_judged(p):
+    """A rig that latched before the fault reports fail-safe at once: no time to safe."""
+    frames = [_valve(T0 + k * MS, ValveState.FAULT_DISABLED, 0) for k in range(-20, 40)]
+    row = judge_frames("driver SIGSTOP", 0, "driver", frames, T0, T0 + 200 * MS, p)
+    assert row.to_safe_ms is None and not row.passed
+    assert row.note.startswith("not judged: the valve FAULT_DISABLED before the fault")
 
 
 def test_a_servo_freeze_is_judged_on_the_setpoints_and_the_resumption(p):
@@ -81,8 +89,9 @@ def test_a_servo_freeze_is_judged_on_the_setpoints_and_the_resumption(p):
         # the servo's commands, then the guard's safe setpoint 5 ms after the freeze, then
         # the servo's again 4 ms after SIGCONT (at 200 ms)
         frames.append(_setpoint(t, safe if 5 <= k < 204 else 3000 + k))
+        frames.append(_valve(t, ValveState.ACTIVE, 3000))  # the valve follows throughout
     # a single setpoint that happens to equal the safe one is not "safe"
-    frames[12] = _setpoint(T0 + 2 * MS, safe)
+    frames[24] = _setpoint(T0 + 2 * MS, safe)
     row = judge_frames("servo SIGSTOP", 0, "servo", frames, T0, T0 + 200 * MS, p)
     assert row.to_safe_ms == 5.0 and row.back_after_resume_ms == 4.0 and row.passed
     never = [f if f.t_ns < T0 + 5 * MS else _setpoint(f.t_ns, safe) for f in frames]

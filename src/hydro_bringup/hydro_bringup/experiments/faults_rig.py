@@ -10,6 +10,9 @@ listener of its own on the bus (python-can's socketcand client) sees every frame
 emulator's send time; the signal's instant is the wall clock before ``os.kill``. Nothing
 of the code under test reports its own time to safe:
 
+* every fault: the valve's last TPDO before the signal must report ACTIVE, else the run is
+  not judged (the rig was not running: it had latched before the fault);
+
 * driver or container: the valve's own watchdogs act (setpoint PDO deadline, driver
   heartbeat); *to safe* is the signal to the first valve TPDO whose status word reports a
   state that holds the fail-safe spool (DISABLED, FAULT_DISABLED, INIT), limit: the setpoint
@@ -130,6 +133,17 @@ def _first(
     return None
 
 
+def _last_before(frames: list[_Frame], t_ns: int, can_id: int) -> bytes | None:
+    """The data of the last ``can_id`` frame sent before ``t_ns``."""
+    last = None
+    for f in frames:
+        if f.t_ns >= t_ns:
+            break
+        if f.can_id == can_id:
+            last = f.data
+    return last
+
+
 def _ms(t_ns: int | None, since_ns: int) -> float | None:
     return None if t_ns is None else (t_ns - since_ns) / 1e6
 
@@ -148,6 +162,13 @@ def judge_frames(
     limit_m = float(p["spool_limit_m"])
     safe_counts = round(float(p["safe_spool_m"]) / limit_m * SPOOL_FULL_SCALE)
     seen = sum(1 for f in frames if f.t_ns >= t_signal_ns)
+    before = _last_before(frames, t_signal_ns, tpdo1_id(valve))
+    state = None if before is None else state_of(int.from_bytes(before[0:2], "little"))
+    if state != ValveState.ACTIVE:  # already safe: the fault cannot be timed
+        limit = float(p["command_timeout_s" if target == "servo" else "setpoint_timeout_s"])
+        why = "no valve PDO" if state is None else f"the valve {state.name}"
+        note = f"not judged: {why} before the fault (the rig was not running)"
+        return RigFaultRow(fault, run, None, limit * 1e3 + MARGIN_MS, None, None, seen, False, note)
     if target == "servo":
         limit = float(p["command_timeout_s"]) * 1e3 + MARGIN_MS
 
