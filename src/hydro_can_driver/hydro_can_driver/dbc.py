@@ -23,6 +23,7 @@ from cantools.database.conversion import BaseConversion
 
 from .cia import ENCODER_RAD, SPOOL_FULL_SCALE, emcy_id, heartbeat_id, rpdo1_id, tpdo1_id
 from .devices import DeviceSetup, rig_devices
+from .pdo import od_variable
 
 __all__ = ["SIGNALS", "main", "rig_database"]
 
@@ -51,8 +52,7 @@ def _signals(
     out, start = [], 0
     for w in words:
         index, sub, bits = w >> 16, (w >> 8) & 0xFF, w & 0xFF
-        obj = od[index]
-        var = obj if not hasattr(obj, "subindices") else obj[sub]
+        var = od_variable(od, index, sub)
         signed = var.data_type in _SIGNED
         name, scale, unit = SIGNALS.get(
             (dev.role, index, sub), (f"Obj{index:04X}sub{sub}", 1.0, "")

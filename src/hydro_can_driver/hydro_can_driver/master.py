@@ -30,7 +30,7 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from .cia import EMCY_CONTROL_DEVIATION, EMCY_HEARTBEAT, EMCY_RPDO_TIMEOUT, Nmt, heartbeat_id
 from .devices import DeviceSetup, SdoWrite
-from .pdo import PdoCodec
+from .pdo import PdoCodec, od_variable
 
 __all__ = ["BringUpError", "CanopenMaster", "DeviceLink", "EmcyEvent"]
 
@@ -85,11 +85,7 @@ class DeviceLink:
 
 
 def _variable(node: Any, w: SdoWrite) -> ODVariable:
-    od = node.object_dictionary
-    obj = od[w.index]
-    var = obj if isinstance(obj, ODVariable) else obj[w.subindex]
-    assert isinstance(var, ODVariable)
-    return var
+    return od_variable(node.object_dictionary, w.index, w.subindex)
 
 
 class CanopenMaster:

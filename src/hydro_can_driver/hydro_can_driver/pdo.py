@@ -15,7 +15,7 @@ from typing import Any
 
 from canopen.objectdictionary import ObjectDictionary, ODVariable, datatypes
 
-__all__ = ["MappedObject", "PdoCodec", "mapping_words", "pack_mapping"]
+__all__ = ["MappedObject", "PdoCodec", "mapping_words", "od_variable", "pack_mapping"]
 
 #: CANopen data type -> struct format character (little endian)
 _FORMATS = {
@@ -45,7 +45,8 @@ class MappedObject:
     name: str
 
 
-def _variable(od: ObjectDictionary, index: int, subindex: int) -> ODVariable:
+def od_variable(od: ObjectDictionary, index: int, subindex: int) -> ODVariable:
+    """The variable ``index:subindex`` of ``od`` (a plain variable ignores ``subindex``)."""
     obj = od[index]
     var = obj if isinstance(obj, ODVariable) else obj[subindex]
     assert isinstance(var, ODVariable)
@@ -70,7 +71,7 @@ class PdoCodec:
             index, subindex, bits = w >> 16, (w >> 8) & 0xFF, w & 0xFF
             where = f"mapping entry 0x{w:08X} (0x{index:04X}:{subindex:02X}, {bits} bit)"
             try:
-                var = _variable(od, index, subindex)
+                var = od_variable(od, index, subindex)
             except KeyError as exc:
                 raise ValueError(f"{where}: no such object in the dictionary") from exc
             if var.data_type not in _FORMATS:

@@ -8,6 +8,7 @@ all run the same class.
 
 from __future__ import annotations
 
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from typing import Any, ClassVar, Protocol
@@ -16,7 +17,7 @@ from hydro_model.paramspec import ParamSpec
 
 from .topics import Topic
 
-__all__ = ["Context", "Node", "Publisher"]
+__all__ = ["LINGER_QUIET_S", "Context", "Node", "Publisher", "linger"]
 
 
 class Publisher(Protocol):
@@ -61,6 +62,20 @@ class Context(Protocol):
 
 #: a lingering node's stop: this long without a message [s]
 LINGER_QUIET_S = 0.1
+
+
+def linger(take: Callable[[], int], linger_s: float) -> None:
+    """After a stop: ``take()`` (the messages it handled; it waits a little when there are
+    none) until none came for :data:`LINGER_QUIET_S`, for at most ``linger_s``."""
+    if linger_s <= 0:
+        return
+    now = time.monotonic()
+    end, quiet = now + linger_s, now + LINGER_QUIET_S
+    while now < min(end, quiet):
+        got = take()
+        now = time.monotonic()
+        if got:
+            quiet = now + LINGER_QUIET_S
 
 
 class Node(ABC):

@@ -24,7 +24,7 @@ from hydro_model.paramspec import ParamError, ParamSpec
 from .cdr import delivering, encoder_for
 from .entry import RosArgs, parse_wait_spec, resolve_params, write_stats
 from .loop_stats import LoopStats
-from .node import LINGER_QUIET_S, Node
+from .node import Node, linger
 from .params_file import node_fqn
 from .process_policy import apply_process_policy, process_settings
 from .topics import Topic
@@ -246,7 +246,7 @@ def run_rclpy(cls: type[Node], ros_args: RosArgs, argv: Sequence[str]) -> int:
             signal.signal(sig, signal.SIG_IGN)
         try:
             node.publish_stats(stats.summary())
-            _linger(executor, ctx, node.LINGER_S)
+            linger(lambda: _spin_once_counted(executor, ctx), node.LINGER_S)
             executor.spin_once(timeout_sec=0.05)  # reliable delivery to the recorder
         except Exception as exc:
             print(f"{name}: statistics not published: {exc}", file=sys.stderr)
@@ -256,18 +256,11 @@ def run_rclpy(cls: type[Node], ros_args: RosArgs, argv: Sequence[str]) -> int:
     return code
 
 
-def _linger(executor: Any, ctx: RclpyContext, linger_s: float) -> None:
-    """Take messages until none came for LINGER_QUIET_S, for at most ``linger_s``."""
-    if linger_s <= 0:
-        return
-    now = time.monotonic()
-    end, quiet = now + linger_s, now + LINGER_QUIET_S
-    while now < min(end, quiet):
-        before = ctx.received
-        executor.spin_once(timeout_sec=0.01)
-        now = time.monotonic()
-        if ctx.received != before:
-            quiet = now + LINGER_QUIET_S
+def _spin_once_counted(executor: Any, ctx: RclpyContext) -> int:
+    """One executor round (at most 10 ms): the messages it delivered."""
+    before = ctx.received
+    executor.spin_once(timeout_sec=0.01)
+    return ctx.received - before
 
 
 def _spin(

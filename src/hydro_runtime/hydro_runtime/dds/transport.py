@@ -44,7 +44,7 @@ from cyclonedds.util import duration
 
 from ..cdr import delivering, encoder_for
 from ..loop_stats import LoopStats
-from ..node import LINGER_QUIET_S, Node
+from ..node import Node, linger
 from ..process_policy import apply_process_policy, process_settings
 from ..topics import Qos as RosQos
 from ..topics import Topic
@@ -412,18 +412,12 @@ class DdsTransport:
         self._flush()  # what another thread published meanwhile
         return n
 
-    def _linger(self, linger_s: float) -> None:
-        """Take messages until none came for LINGER_QUIET_S, for at most ``linger_s``."""
-        if linger_s <= 0:
-            return
-        now = time.monotonic()
-        end, quiet = now + linger_s, now + LINGER_QUIET_S
-        while now < min(end, quiet):
-            if self._drain():
-                quiet = time.monotonic() + LINGER_QUIET_S
-            else:
-                time.sleep(0.005)
-            now = time.monotonic()
+    def _take_or_wait(self) -> int:
+        """What :meth:`_drain` took; with nothing there, a short wait first."""
+        n = self._drain()
+        if not n:
+            time.sleep(0.005)
+        return n
 
     def stop(self, *_: Any) -> None:
         """Ask the loop to finish (signal handler)."""
@@ -478,7 +472,7 @@ class DdsTransport:
                 for mb in members:
                     mb.node.publish_stats(mb.stats.summary())
                 self._drain()
-                self._linger(max(mb.node.LINGER_S for mb in members))
+                linger(self._take_or_wait, max(mb.node.LINGER_S for mb in members))
                 time.sleep(0.05)  # reliable delivery to the recorder before the writer goes
             finally:
                 gc.unfreeze()
