@@ -449,11 +449,14 @@ class DdsTransport:
                     if mb.deadline_ns < due.deadline_ns:
                         due = mb
                 if now >= due.deadline_ns:
+                    scheduled = due.deadline_ns
                     due.run_tick(now, epoch)
                     self._flush()
                     if held and all(mb.node.clock_started() for mb in members):
-                        held = False  # the run starts now: its duration and its figures
-                        end = now + round(duration_s * 1e9)  # type: ignore[operator]
+                        # the run starts with this tick: its duration on the schedule (as
+                        # an unheld run's from its first deadline) and its figures from here
+                        held = False
+                        end = scheduled + round(duration_s * 1e9)  # type: ignore[operator]
                         for mb in members:
                             mb.stats.restart()
                     elif end is not None and now >= end and not held:
