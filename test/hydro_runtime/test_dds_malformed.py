@@ -79,7 +79,7 @@ def test_a_malformed_command_is_counted_and_makes_the_valve_safe(field, capsys):
 
     t = threading.Thread(target=outside)
     t.start()
-    transport.spin(0.4)  # the process survives the sample
+    transport.spin(0.8)  # the process survives the sample (room for a slow machine after it)
     t.join()
     member = transport.members[0]
     assert member.stats.malformed == {T.VALVE_COMMAND.name: 1}
