@@ -52,12 +52,13 @@ def test_a_real_time_chirp_on_the_emulated_rig_fits_as_in_lockstep(tmp_path, cap
     # commands than samples are missing
     match = command_match(load_series(rt / "bag"))
     lost_samples = driver["samples"] - counts[CAP_PRESSURE.name]
-    assert match["commands"] > 5000 and 0 <= lost_samples
+    assert match["commands"] > 0 and 0 <= lost_samples
     assert match["commands"] - match["on_own_sample"] <= lost_samples
     ref_match = command_match(load_series(ls / "bag"))
     assert ref_match["on_own_sample"] == ref_match["commands"]
     require_recorded(rep, "every published sample in the bag")
     assert counts[CAP_PRESSURE.name] == driver["samples"] > 10_000
+    assert match["commands"] > 5000
     assert match["on_own_sample"] == match["commands"]
     # the fit needs the excitation as planned: a run off time excites what it could
     require_on_time(rep, "the fit against lockstep")

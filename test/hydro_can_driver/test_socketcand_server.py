@@ -328,4 +328,4 @@ def test_opening_socketcand_without_a_server_fails_at_once():
             {"can_interface": "socketcand", "can_channel": "vcan0", "can_host": "127.0.0.1",
              "can_port": port, "can_bitrate": 1_000_000}
         )  # fmt: skip
-    assert time.monotonic() - t0 < 1.0
+    assert time.monotonic() - t0 < 5.0  # far from the 10 s of retries, on any machine

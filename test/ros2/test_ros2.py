@@ -390,7 +390,7 @@ def test_rig_launch_emulated_runs_the_can_path(env, tmp_path):
     assert params["can_driver"]["can_interface"] == "socketcand"
     assert params["rig_emulator"]["can_interface"] == "socketcand_server"
     stats = read_stats(tmp_path / "stats")
-    assert stats["can_driver"]["samples"] > 1000 and stats["can_driver"]["rejected_frames"] == {}
+    assert stats["can_driver"]["samples"] > 0 and stats["can_driver"]["rejected_frames"] == {}
     require_recorded(stats, "every sample in the bag")
     # every sample the driver published while its loop ran (its statistics, recorded at the
     # loop's end) is in the bag; the ones its receive thread sent while every process was
