@@ -363,3 +363,31 @@ def test_an_arm_request_refused_is_not_kept_pending():
     assert not drv.armed  # one-shot: no new request, no arming
     assert all(w == 0x1 for _, w, _ in _setpoints(probe))
     g.shutdown()
+
+
+def test_a_lost_nmt_start_is_repeated_and_a_rebooted_device_latches(monkeypatch):
+    from hydro_can_driver.emulated import EmulatedValve
+
+    dropped = []
+    deliver = EmulatedValve._on_nmt
+
+    def lossy(self, can_id, data, timestamp):  # the valve misses the first NMT start
+        if data[0] == 0x01 and not dropped:
+            dropped.append(bytes(data))
+            return
+        deliver(self, can_id, data, timestamp)
+
+    monkeypatch.setattr(EmulatedValve, "_on_nmt", lossy)
+    emu, drv, probe, g = _rig()
+    g.run(0.2)
+    assert dropped == [bytes([0x01, 1])]
+    starts = [t for t, f in probe.frames if f.arbitration_id == 0 and bytes(f.data) == b"\x01\x01"]
+    assert len(starts) == 2 and drv.stats["nmt_restarts"] == 1  # repeated once, on its heartbeat
+    assert emu.valve.operational and drv.armed and not drv.guard.latched
+    # a power glitch: the valve boots again and lost its SDO configuration; no NMT start
+    # for it, the driver latches naming it
+    probe.sniffer.send(can.Message(arbitration_id=0, data=[0x82, 1], is_extended_id=False))
+    g.run(0.1)
+    assert "valve (node 1)" in drv.guard.latched and "rebooted" in drv.guard.latched
+    assert not drv.armed and not emu.valve.operational and drv.stats["nmt_restarts"] == 1
+    g.shutdown()

@@ -34,6 +34,9 @@ from .pdo import PdoCodec, od_variable
 
 __all__ = ["BringUpError", "CanopenMaster", "DeviceLink", "EmcyEvent"]
 
+#: NMT states a heartbeat reports (CiA 301): the boot-up message, pre-operational
+NMT_BOOTUP, NMT_PREOPERATIONAL = 0x00, 0x7F
+
 #: device type (0x1000, low 16 bits) of each role's profile
 PROFILES = {"valve": 408, "pressure sensors": 404, "position sensors": 404}
 
@@ -77,6 +80,9 @@ class DeviceLink:
     rpdo: PdoCodec | None = None
     heartbeat_ns: int | None = None  # when its last heartbeat came (monotonic)
     nmt_state: int | None = None  # as its heartbeat reported it
+    started: bool = False  # NMT start sent at the end of bring-up
+    rebooted: bool = False  # a boot-up message after that: its configuration is lost
+    start_sent_ns: int | None = None  # the last NMT start (bring-up or a repeat)
     error_history: list[int] = field(default_factory=list)
 
     @property
@@ -184,6 +190,8 @@ class CanopenMaster:
             del can_id, timestamp
             link.heartbeat_ns = self.clock()
             link.nmt_state = data[0] & 0x7F if data else None
+            if link.started and link.nmt_state == NMT_BOOTUP:
+                link.rebooted = True
 
         return on_heartbeat
 
@@ -207,13 +215,30 @@ class CanopenMaster:
             say(f"{link.name}: {len(link.setup.writes)} objects written and read back")
         for link in self.links.values():
             self.nmt(Nmt.START, link.setup.node_id)
+            link.started, link.rebooted, link.start_sent_ns = True, False, self.clock()
         say("NMT start: every device operational")
 
+    def restart_preoperational(self, now_ns: int, every_ns: int) -> list[str]:
+        """Repeat NMT start, at most once per ``every_ns``, to each started device whose
+        heartbeat reports pre-operational (a lost NMT start: its configuration stands); the
+        names of those it was sent to. A device that rebooted is not started again: its
+        configuration is gone (:attr:`DeviceLink.rebooted`)."""
+        sent = []
+        for link in self.links.values():
+            if not link.started or link.rebooted or link.nmt_state != NMT_PREOPERATIONAL:
+                continue
+            if link.start_sent_ns is not None and now_ns - link.start_sent_ns < every_ns:
+                continue
+            self.nmt(Nmt.START, link.setup.node_id)
+            link.start_sent_ns = now_ns
+            sent.append(link.name)
+        return sent
+
     def _boot(self, link: DeviceLink, timeout_s: float) -> None:
-        link.nmt_state = None
+        link.nmt_state, link.started = None, False
         self.nmt(Nmt.RESET_COMMUNICATION, link.setup.node_id)
         end = time.monotonic() + timeout_s
-        while link.nmt_state != 0x00:  # the boot-up message: heartbeat state 0
+        while link.nmt_state != NMT_BOOTUP:
             if time.monotonic() > end:
                 raise BringUpError(
                     f"{link.name}: no boot-up message within {timeout_s:g} s of NMT reset "

@@ -275,6 +275,7 @@ class CanDriverNode(ValveSide):
             error_frames=0,
             bus_errors=0,
             reconnects=0,
+            nmt_restarts=0,
         )
         self._awaiting: int | None = None  # stamp of the sample whose command is due
         self.late = 0
@@ -700,6 +701,16 @@ class CanDriverNode(ValveSide):
         lost = [] if grace else self.master.silent(now, self.hb_timeout_ns)
         if lost and not self.guard.latched:
             self._latch("heartbeat lost: " + ", ".join(lost))
+        rebooted = [k.name for k in self.master.links.values() if k.rebooted]
+        if rebooted and not self.guard.latched:  # a power glitch: its SDO setup is gone
+            self._latch(
+                "rebooted (boot-up message), its configuration lost, restart the driver: "
+                + ", ".join(rebooted)
+            )
+        restarted = self.master.restart_preoperational(now, self.hb_period_ns)
+        if restarted:  # NMT start lost: its heartbeat says pre-operational
+            self.stats["nmt_restarts"] += len(restarted)
+            self.ctx.log("warn", "NMT start repeated: pre-operational " + ", ".join(restarted))
         while self.master.emcy[self.emcy_seen :]:
             ev = self.master.emcy[self.emcy_seen]
             self.emcy_seen += 1
