@@ -96,9 +96,12 @@ def _one_run(duration_s: float = 0.25) -> None:
     sent: dict = {"cycles": 0, "garbled": 0, "lengths": set()}
     dev = threading.Thread(target=_devices, args=(emu, channel, stop, sent))
     dev.start()
-    end = time.monotonic() + duration_s
+    # the run lasts duration_s after arming (a loaded machine takes longer to get there)
+    end, give_up = time.monotonic() + duration_s, time.monotonic() + 10.0
     try:
-        while time.monotonic() < end:
+        while time.monotonic() < end or (not drv.was_armed and time.monotonic() < give_up):
+            if not drv.was_armed:
+                end = time.monotonic() + duration_s
             drv.tick()
             drv._on_command(m.joint_state(time.time_ns(), ["valve_spool"], [1e-5]))
             drv._report(m.OK, f"report {time.monotonic_ns()}")  # iterates the reject counter
