@@ -195,6 +195,14 @@ can_driver:
     arm_on_start: false            # the valve stays disabled until `hydro arm` (/rig/arm)
     arm_pressure_window_pa: [1.0e+5, 7.5e+6]  # [assumed] arming needs both port pressures in
                                    #   here: pressure on the lines, no sensor at full scale
+    # what the sensors read beside the truth and the valve's null: `hydro calibrate` measures
+    # them on the rig and writes them as an overlay (--params config/rig.yaml --params FILE)
+    cap_pressure_offset_pa: 0.0    # [calibrate] p+ reading at zero gauge (pump off)
+    rod_pressure_offset_pa: 0.0    # [calibrate] p- reading at zero gauge
+    piston_offset_m: 0.0           # [calibrate] piston reading in the pinned pose
+    joint_offset_rad: 0.0          # [calibrate] joint encoder reading in the pinned pose
+    pendulum_offset_rad: 0.0       # [calibrate] pendulum encoder reading upright in its jig
+    valve_null_m: 0.0              # [calibrate] spool setpoint of zero flow (pump on, pinned)
     rt_priority: 30                # [assumed] in the sensor-to-valve chain
     cpu_wakeup_latency_us: 0       # [assumed] as plant_sim
 
@@ -205,3 +213,22 @@ rig_emulator:
     jitter_us: 0.0                 # [assumed] real-time runs set 50 us of send jitter
     rt_priority: 30                # [assumed] it stands in for the rig's hardware
     cpu_wakeup_latency_us: 0       # [assumed] as plant_sim
+
+calibrate:
+  ros__parameters:
+    step: sensors                  # 'sensors' (pump off) or 'null' (pump on); `hydro calibrate STEP`
+    settle_s: 0.5                  # [assumed] let the readings settle first
+    average_s: 2.0                 # [assumed] 2000 samples: a 2 kPa noise averages to ~50 Pa
+    reference_piston_m: 0.0        # the pinned pose: mid-stroke at phi = 0 (the lever's geometry)
+    reference_joint_rad: 0.0
+    reference_pendulum_rad: 0.0    # upright in its jig
+    max_pressure_offset_pa: 2.0e+5  # [assumed] 2 % of a 10 MPa transmitter
+    max_pressure_noise_pa: 2.0e+4  # [assumed] 10x the transmitters' noise: more is a running pump
+    max_piston_offset_m: 2.0e-3    # [assumed]
+    max_angle_offset_deg: 5.0      # [assumed] an encoder mounted more than 5 deg off is a fault
+    max_angle_noise_deg: 0.2       # [assumed] at rest: a few counts of a 14-bit encoder
+    max_piston_noise_m: 5.0e-5     # [assumed]
+    null_sweep_m: 5.0e-5           # [assumed] +-5 % of the spool travel, slowly: ports blocked
+    null_sweep_s: 4.0              # [assumed] one way of the sweep
+    max_valve_null_m: 1.0e-4       # [assumed] 10 % of the travel: beyond it the valve needs service
+    arm_timeout_s: 2.0

@@ -23,6 +23,7 @@ setup(
         "hydro.nodes": [
             "rig_emulator = hydro_can_driver.emulator_node:RigEmulatorNode",
             "can_driver = hydro_can_driver.node:CanDriverNode",
+            "calibrate = hydro_can_driver.calibration_node:CalibrationNode",
         ],
         "console_scripts": [
             "can_driver = hydro_can_driver.node:main",

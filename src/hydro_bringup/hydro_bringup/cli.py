@@ -13,6 +13,7 @@ from hydro_model import ParamError
 
 from .commands import (
     analyze,
+    calibrate,
     estop,
     experiment,
     faults,
@@ -69,6 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     launch.register(sub)
     estop.register(sub)
+    calibrate.register(sub)
     experiment.register(sub, _add_setup_args)
     faults.register(sub, _add_setup_args)
     sweep.register(sub)

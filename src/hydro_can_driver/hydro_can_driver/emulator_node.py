@@ -29,6 +29,7 @@ import can
 import canopen
 
 from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, ChainParams, NominalParams, ParamSpec
+from hydro_plant_sim import dynamics as dyn
 from hydro_plant_sim.params import PLANT_SPECS, PlantParams
 from hydro_plant_sim.plant import HydraulicPlant
 from hydro_runtime.common import COMMON_SPECS
@@ -38,6 +39,7 @@ from .bus import BUS_SPECS, open_bus
 from .cia import ENCODER_RAD, SPOOL_FULL_SCALE, heartbeat_id
 from .devices import CANOPEN_SPECS, default_eds
 from .emulated import EmulatedDevice, EmulatedValve
+from .offsets import OFFSET_SPECS, Offsets
 from .socketcand_server import SocketcandServerBus
 
 __all__ = ["RigEmulatorNode", "main"]
@@ -58,6 +60,15 @@ class RigEmulatorNode(Node):
         *PLANT_SPECS,
         *BUS_SPECS,
         *CANOPEN_SPECS,
+        *OFFSET_SPECS,
+        ParamSpec(
+            "pump_on",
+            "bool",
+            "",
+            "the hydraulic power unit runs (false: no supply pressure, the lines at tank "
+            "pressure: `hydro calibrate sensors`)",
+            default=True,
+        ),
         ParamSpec(
             "jitter_us",
             "float",
@@ -92,7 +103,12 @@ class RigEmulatorNode(Node):
             tick_s=1.0 / self.rate_hz,
             locked=pp.lock_piston,
         )
-        self.plant.reset(joint_rad=pp.initial_joint_rad, pendulum_rad=pp.initial_pendulum_rad)
+        self.offsets = Offsets.from_values(p)  # an uncalibrated rig's sensors and valve
+        if p["pump_on"]:
+            self.plant.reset(joint_rad=pp.initial_joint_rad, pendulum_rad=pp.initial_pendulum_rad)
+        else:  # the lines at tank pressure
+            self.plant.prm[dyn.P_SUPPLY] = 0.0
+            self.plant.reset(pp.initial_joint_rad, pp.initial_pendulum_rad, 0.0, 0.0)
         self.bus = bus
         self._own_bus = bus is None
         self._rng = random.Random(pp.seed)
@@ -216,17 +232,22 @@ class RigEmulatorNode(Node):
         self.valve.update(now)
         if self.ticks:
             u = self.valve.spool_setpoint() / SPOOL_FULL_SCALE * self.limit_m
-            self.plant.step(u)
+            self.plant.step(u - self.offsets.valve_null_m)
         meas = self.plant.measure()
         for dev in self.devices:
             dev.silent = dev.role in self.silence
-        actual = round(meas.spool_m / self.limit_m * SPOOL_FULL_SCALE)
+        spool_m = meas.spool_m + self.offsets.valve_null_m
+        actual = round(spool_m / self.limit_m * SPOOL_FULL_SCALE)
         self.valve.report(max(-SPOOL_FULL_SCALE, min(SPOOL_FULL_SCALE, actual)))
+        cap, rod, piston, joint, pendulum = self.offsets.reading(
+            meas.cap_pressure_pa, meas.rod_pressure_pa, meas.piston_m, meas.joint_rad,
+            meas.pendulum_rad,
+        )  # fmt: skip
         pressure, position = self.sensors
-        for sub, value in ((1, meas.cap_pressure_pa), (2, meas.rod_pressure_pa)):
+        for sub, value in ((1, cap), (2, rod)):
             pressure.set(0x9130, sub, int(max(-_I32, min(_I32, round(value)))))
-        position.set(0x9130, 1, int(max(-_I32, min(_I32, round(meas.piston_m * 1e6)))))
-        for sub, angle in ((2, meas.joint_rad), (3, meas.pendulum_rad)):
+        position.set(0x9130, 1, int(max(-_I32, min(_I32, round(piston * 1e6)))))
+        for sub, angle in ((2, joint), (3, pendulum)):
             counts = round(angle / ENCODER_RAD) if math.isfinite(angle) else _I16
             position.set(0x7130, sub, int(max(-_I16, min(_I16, counts))))
         jitter = self.params["jitter_us"]

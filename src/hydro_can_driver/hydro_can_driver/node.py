@@ -54,6 +54,7 @@ from .cia import (
 )
 from .devices import DRIVER_CANOPEN_SPECS, rig_devices
 from .master import BringUpError, CanopenMaster
+from .offsets import OFFSET_SPECS, Offsets
 
 __all__ = ["DEVICES", "CanDriverNode", "main"]
 
@@ -193,6 +194,7 @@ class CanDriverNode(ValveSide):
         *DRIVER_CANOPEN_SPECS,
         *ENVELOPE_SPECS,
         *AREA_SPECS,
+        *OFFSET_SPECS,
         ParamSpec(
             "sensor_timeout_s",
             "float",
@@ -250,6 +252,7 @@ class CanDriverNode(ValveSide):
         self.hb_period_ns = round(p["heartbeat_period_s"] * 1e9)
         self.hb_timeout_ns = round(p["heartbeat_timeout_s"] * 1e9)
         self.valve_id = int(p["valve_node_id"])
+        self.offsets = Offsets.from_values(p)  # `hydro calibrate`'s overlay
         self._lock = threading.RLock()  # receive thread vs node thread
         self._last_pdo: dict[str, int] = {}  # device -> monotonic time of its last TPDO
         self._last_data: dict[str, tuple[bytes, int]] = {}  # device -> (data, unchanged for)
@@ -368,19 +371,24 @@ class CanDriverNode(ValveSide):
         self._last_data[role] = (data, same + 1 if data == last else 0)
         if role == "valve":
             self._status = int(raw[0])
-            self._spool_m = raw[1] / SPOOL_FULL_SCALE * self.limit_m
+            self._spool_m = raw[1] / SPOOL_FULL_SCALE * self.limit_m - self.offsets.valve_null_m
             if self._valve_reset_until is not None:
                 self._valve_reset_done(now)
             self._check_valve_status()
             return
         if role == "pressure sensors":
             cap, rod = (float(x) for x in raw)
-            if not (0.0 <= cap <= 1e8 and 0.0 <= rod <= 1e8):
-                self.rejected["pressure sensors TPDO1: pressure outside 0-100 MPa"] += 1
+            # a transmitter reads a little below zero gauge; far below or above is garbage
+            if not (-1e6 <= cap <= 1e8 and -1e6 <= rod <= 1e8):
+                self.rejected["pressure sensors TPDO1: pressure outside -1-100 MPa"] += 1
                 return
-            self._pressures = (cap, rod)
+            o = self.offsets
+            self._pressures = (cap - o.cap_pressure_offset_pa, rod - o.rod_pressure_offset_pa)
         else:
-            self._positions = (raw[0] * 1e-6, raw[1] * ENCODER_RAD, raw[2] * ENCODER_RAD)
+            _, _, *positions = self.offsets.truth(
+                0.0, 0.0, raw[0] * 1e-6, raw[1] * ENCODER_RAD, raw[2] * ENCODER_RAD
+            )
+            self._positions = (positions[0], positions[1], positions[2])
         self._fresh[role] = True
         if all(self._fresh.values()):
             self._publish(now)
@@ -639,6 +647,8 @@ class CanDriverNode(ValveSide):
             step = rate / self.rate_hz
             u = min(max(u, self._setpoint_m - step), self._setpoint_m + step)
         self._setpoint_m = u
+        if ok:  # in hydraulic terms: the servo's zero is the valve's null
+            u += self.offsets.valve_null_m
         counts = max(
             -SPOOL_FULL_SCALE, min(SPOOL_FULL_SCALE, round(u / self.limit_m * SPOOL_FULL_SCALE))
         )

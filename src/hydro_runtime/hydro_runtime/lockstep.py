@@ -4,7 +4,8 @@ Each tick of ``tick_ns``: the clock is set to ``k * tick_ns``, then every node t
 the order given (plant first: it integrates ``[k-1, k)`` with the command it holds and
 publishes sample ``k``; then the controllers; the servo's command for sample ``k`` is
 delivered before the plant integrates ``[k, k+1)``). Delivery is synchronous, so a run is
-deterministic and as fast as the code.
+deterministic and as fast as the code; ``run(..., paced=True)`` holds each tick to its
+place on the wall clock instead (one process against real hardware: ``hydro calibrate``).
 """
 
 from __future__ import annotations
@@ -100,13 +101,20 @@ class LockstepGraph:
         duration_s: float,
         progress: Callable[[float], None] | None = None,
         stop: Callable[[], bool] | None = None,
+        paced: bool = False,
     ) -> float:
-        """Advance ``duration_s`` of simulated time; returns the real-time factor."""
+        """Advance ``duration_s`` of simulated time (``paced``: no tick before its time on
+        the monotonic clock); returns the real-time factor."""
         n = round(duration_s * 1e9 / self.tick_ns)
         ticks = [node.tick for node in self.nodes]
         every = max(1, n // 200)
         t0 = time.perf_counter()
+        start_ns = time.monotonic_ns() - self.ticks * self.tick_ns
         for k in range(n):
+            if paced:
+                wait_ns = start_ns + self.ticks * self.tick_ns - time.monotonic_ns()
+                if wait_ns > 0:
+                    time.sleep(wait_ns * 1e-9)
             self.t_ns = self.ticks * self.tick_ns
             for tick in ticks:
                 tick()
