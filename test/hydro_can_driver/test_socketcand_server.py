@@ -295,8 +295,9 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
     drv = json.loads((out / "stats" / "can_driver.json").read_text())
     emu = json.loads((out / "stats" / "rig_emulator.json").read_text())
     # the emulator's cycles from the driver's first setpoint (its clock) and those it
-    # skipped after a stall: 2 s at 1 kHz and the first sample
-    assert emu["emulator_ticks"] + emu["skipped_ticks"] == 2001
+    # skipped after a stall: 2 s at 1 kHz and the first sample (a stall across the end
+    # skips to the instant it ends: more)
+    assert emu["emulator_ticks"] + emu["skipped_ticks"] >= 2001 >= emu["emulator_ticks"]
     # each of the three devices sends its TPDO every cycle; each one arrives
     assert drv["pdos_rx"] == emu["emulator_pdos_tx"] == 3 * emu["emulator_ticks"]
     assert drv["samples"] == emu["emulator_ticks"] and drv["rejected_frames"] == {}

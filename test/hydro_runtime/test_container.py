@@ -203,3 +203,36 @@ def test_launch_sim_container_balances_and_records_every_sample(tmp_path):
     assert counts["/valve/command"] == servo["servo_commands"] + servo["servo_stops"]
     require_on_time(s, "balance in real time")
     assert s["balanced"] is True and res.returncode == 0, s["problems"]
+
+
+class _Stalls(Node):
+    """Counts its ticks; the tick ``stall_at`` sleeps ``stall_s`` (a stall shorter than the
+    transport's catch-up limit, just before the run's end)."""
+
+    SPECS = ()
+
+    def __init__(self, name: str, stall_at: int | None, stall_s: float = 0.03) -> None:
+        super().__init__({"rate_hz": 1000.0})
+        self.NAME = name
+        self.ticks = 0
+        self.stall_at, self.stall_s = stall_at, stall_s
+
+    def setup(self, ctx):
+        pass
+
+    def tick(self):
+        if self.ticks == self.stall_at:
+            time.sleep(self.stall_s)
+        self.ticks += 1
+
+
+def test_a_run_ends_once_every_member_ran_every_tick_due_before_its_end():
+    """A stall just before the end leaves a backlog the members work off: the run ends on
+    its schedule, not on the wall clock, so a time-driven node keeps rate x duration + 1
+    ticks (beyond the catch-up limit, the skipped ones count instead)."""
+    first, second = _Stalls("first", 180), _Stalls("second", None)
+    transport = DdsTransport([first, second], domain_id=DOMAIN + 1, process_name="test_end")
+    transport.spin(0.2)
+    for node, member in zip((first, second), transport.members, strict=True):
+        ran = member.stats.ticks + member.stats.skipped
+        assert node.ticks == member.stats.ticks and ran >= 201, (node.NAME, ran)

@@ -323,8 +323,8 @@ def _spin(
                 node.tick()
                 stats.ticks += 1
                 deadline += period_ns
-                if end is not None and now >= end:
-                    break
+                if end is not None and deadline > end:
+                    break  # every tick due up to the end ran (a backlog too)
                 drain()
                 continue
             if now >= services_due:

@@ -459,8 +459,8 @@ class DdsTransport:
                         end = scheduled + round(duration_s * 1e9)  # type: ignore[operator]
                         for mb in members:
                             mb.stats.restart()
-                    elif end is not None and now >= end and not held:
-                        break
+                    elif end is not None and not held and min(m.deadline_ns for m in members) > end:
+                        break  # every member ran every tick due up to the end (a backlog too)
                     self._drain()
                     continue
                 wait = due.deadline_ns - now
