@@ -212,7 +212,21 @@ def test_replay_names_a_truncated_file_and_plays_the_rest(tmp_path):
     files[0].write_bytes(files[0].read_bytes()[:5000])
     env = dict(os.environ, CYCLONEDDS_URI=(BIN.parents[1] / "config" / "cyclonedds.xml").as_uri())
     proc = subprocess.run(
-        [str(BIN / "hydro"), "replay", str(run / "bag"), "--rate", "20", "--wait", "0"],
+        [
+            str(BIN / "hydro"),
+            "replay",
+            str(run / "bag"),
+            "--rate",
+            "20",
+            "--wait",
+            "0",
+            "--topics",
+            "/rig/pressure/cap",
+            "/rig/pressure/rod",
+            "/rig/joint_states",
+            "/valve/command",
+            "/servo/force_ref",
+        ],
         capture_output=True,
         text=True,
         timeout=120,
@@ -222,7 +236,7 @@ def test_replay_names_a_truncated_file_and_plays_the_rest(tmp_path):
     assert proc.returncode == 1 and "Traceback" not in text
     assert f"damaged bag file {files[0]}" in text and "the other files read on" in text
     published = int(text.split("published ")[1].split()[0])
-    assert published > 5000  # the second file's messages (1 s of five 1 kHz topics)
+    assert published >= 5000  # the second file's messages (1 s of five 1 kHz topics)
 
 
 @pytest.mark.parametrize(

@@ -25,6 +25,7 @@ __all__ = [
     "VIEW_TOPICS",
     "Qos",
     "Topic",
+    "replay_held",
 ]
 
 
@@ -123,6 +124,14 @@ JOINT_NAMES = ("piston", "joint", "pendulum", "valve_spool")
 SENSOR_TOPICS = (CAP_PRESSURE, ROD_PRESSURE, JOINT_STATES)
 CONTROL_TOPICS = (*SENSOR_TOPICS, FORCE_REF, VALVE_COMMAND)
 TOPICS = (*CONTROL_TOPICS, DIAGNOSTICS, ESTOP, ESTOP_RESET, ARM, PARAMETERS)
+
+
+def replay_held(name: str) -> bool:
+    """Whether a replay keeps ``name`` back unless it is named: the rig's sensor samples and
+    operator topics, the valve's command and the servo's reference (a live graph would act
+    on them), and the diagnostics (a live recorder would keep another run's as its own)."""
+    return name.startswith(("/rig/", "/valve/")) or name in (FORCE_REF.name, DIAGNOSTICS.name)
+
 
 # derived signals the viewer computes and serves to Foxglove only (not published on DDS)
 VIEW_DRIVING_FORCE = Topic(

@@ -20,7 +20,7 @@ __all__ = ["register"]
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from hydro_runtime.dds.replay import replay
+    from hydro_runtime.dds.replay import LiveRigError, replay
 
     bag = Path(args.bag)
     if not (bag / "metadata.yaml").is_file():
@@ -29,17 +29,23 @@ def cmd_replay(args: argparse.Namespace) -> int:
     damaged: list[Any] = []
     if args.view:
         return _replay_view(args, bag, damaged)
-    with progress() as prog:
-        task = prog.add_task(f"replaying {bag} at x{args.rate:g}", total=1.0)
-        res = replay(
-            bag,
-            args.rate,
-            args.topics or None,
-            args.wait,
-            lambda x: prog.update(task, completed=x),
-            int(os.environ.get("ROS_DOMAIN_ID", "0")),
-            damaged,
-        )
+    try:
+        with progress() as prog:
+            task = prog.add_task(f"replaying {bag} at x{args.rate:g}", total=1.0)
+            res = replay(
+                bag,
+                args.rate,
+                args.topics or None,
+                args.wait,
+                lambda x: prog.update(task, completed=x),
+                int(os.environ.get("ROS_DOMAIN_ID", "0")),
+                damaged,
+            )
+    except (LiveRigError, ValueError) as exc:
+        console.print(f"[red]{exc}[/red]")
+        return 2
+    if res.held:
+        console.print(f"kept back (name them with --topics to replay them): {', '.join(res.held)}")
     console.print(
         f"published {res.sent} messages in {res.wall_s:.2f} s, at most "
         f"{1e3 * res.late_max_s:.1f} ms behind the recorded timing"
@@ -88,7 +94,14 @@ def register(sub: Any) -> None:
     )
     p.add_argument("bag", help="rosbag2 directory")
     p.add_argument("--rate", type=_positive, default=1.0, help="time scale (2 = twice as fast)")
-    p.add_argument("--topics", nargs="*", default=None, help="only these topics")
+    p.add_argument(
+        "--topics",
+        nargs="*",
+        default=None,
+        help="only these topics; without it every topic but the rig's samples and operator "
+        "topics (/rig/*), /valve/command, /servo/force_ref and /diagnostics, which a live "
+        "graph would act on. A replay is refused while a valve-side node is on the domain",
+    )
     p.add_argument(
         "--wait",
         type=float,

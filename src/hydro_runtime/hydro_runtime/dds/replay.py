@@ -1,4 +1,9 @@
-"""Republish a bag's topics over DDS with their recorded timing (like ``ros2 bag play``)."""
+"""Republish a bag's topics over DDS with their recorded timing (like ``ros2 bag play``).
+
+Never onto a live rig: a replay first looks for a valve-side node on the domain (a reader
+of ``/valve/command``) and refuses to play if it finds one; and it keeps back the topics a
+live graph would act on or record as its own (:func:`~hydro_runtime.topics.replay_held`)
+unless they are named."""
 
 from __future__ import annotations
 
@@ -14,12 +19,12 @@ from cyclonedds.pub import DataWriter
 from cyclonedds.topic import Topic as DdsTopic
 
 from ..bag import DamagedFile, read_bag
-from ..topics import TOPICS, Qos, Topic
+from ..topics import TOPICS, VALVE_COMMAND, Qos, Topic, replay_held
 from .config import apply_default_config
 from .idl import dds_topic_name, idl_type
 from .transport import dds_qos
 
-__all__ = ["Replayed", "replay"]
+__all__ = ["LiveRigError", "Replayed", "replay", "valve_side_on_domain"]
 
 
 @dataclass(frozen=True)
@@ -29,6 +34,26 @@ class Replayed:
     sent: int
     late_max_s: float  # the latest write behind its recorded time (scaled by the rate)
     wall_s: float
+    held: tuple[str, ...] = ()  # the bag's topics kept back (not named)
+
+
+class LiveRigError(RuntimeError):
+    """A valve-side node is on the domain: the replay is refused."""
+
+
+def valve_side_on_domain(dp: DomainParticipant, wait_s: float) -> bool:
+    """Whether a reader of ``/valve/command`` (a valve-side node) shows up on ``dp``'s
+    domain within ``wait_s``; the writer that looks for it never writes."""
+    t = VALVE_COMMAND
+    probe = DataWriter(
+        dp, DdsTopic(dp, dds_topic_name(t.name), idl_type(t.msgtype)), dds_qos(t.qos, t.msgtype)
+    )
+    end = time.monotonic() + wait_s
+    while not probe.get_publication_matched_status().current_count:
+        if time.monotonic() >= end:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 def replay(
@@ -39,6 +64,7 @@ def replay(
     progress: Callable[[float], None] | None = None,
     domain_id: int = 0,
     damaged: list[DamagedFile] | None = None,
+    live_check_s: float = 1.0,
 ) -> Replayed:
     """Publish every message of ``bag`` (or of ``topics``); returns how many were sent and
     how late the latest write was.
@@ -46,6 +72,9 @@ def replay(
     ``rate`` scales time (2.0 plays twice as fast). With ``wait_for_readers_s``, each
     writer first waits up to that long for a matching reader. With ``damaged``, a file of
     the bag that does not read to its end is recorded there and the others are played.
+    Without ``topics``, the held topics (:func:`~hydro_runtime.topics.replay_held`) are
+    kept back (:attr:`Replayed.held`). Raises :class:`LiveRigError` when a valve-side node
+    answers on the domain within ``live_check_s``.
     """
     if rate <= 0:
         raise ValueError(f"rate must be positive, got {rate}")
@@ -53,14 +82,26 @@ def replay(
     known = {t.name: t for t in TOPICS}
     meta = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())
     listed = meta["rosbag2_bagfile_information"]["topics_with_message_count"]
-    conns = {
+    in_bag = {
         e["topic_metadata"]["name"]: (e["topic_metadata"]["type"], int(e["message_count"]))
         for e in listed
-        if topics is None or e["topic_metadata"]["name"] in topics
     }
+    wanted = set(in_bag) if topics is None else set(topics)
+    held = tuple(sorted(n for n in in_bag if topics is None and replay_held(n)))
+    conns = {n: v for n, v in in_bag.items() if n in wanted and n not in held}
     if not conns:
-        raise ValueError(f"{bag}: none of the topics {topics} is in the bag")
+        what = f"the topics {list(topics)}" if topics is not None else "an unheld topic"
+        raise ValueError(
+            f"{bag}: none of {what} is in the bag"
+            + (f" (held back unless named with --topics: {', '.join(held)})" if held else "")
+        )
     dp = DomainParticipant(domain_id)
+    if valve_side_on_domain(dp, live_check_s):
+        raise LiveRigError(
+            f"a valve-side node is on domain {domain_id} (a reader of {VALVE_COMMAND.name}): "
+            "a replay onto a live rig is refused; replay on another ROS_DOMAIN_ID, or into "
+            "Foxglove with --view"
+        )
     writers = {}
     for name, (msgtype, _) in conns.items():
         topic = known.get(name, Topic(name, msgtype, Qos()))
@@ -93,4 +134,4 @@ def replay(
         sent += 1
         if progress is not None and sent % 500 == 0:
             progress(sent / total)
-    return Replayed(sent, late_max / 1e9, (time.monotonic_ns() - t_start) / 1e9)
+    return Replayed(sent, late_max / 1e9, (time.monotonic_ns() - t_start) / 1e9, held)
