@@ -297,9 +297,13 @@ def test_unknown_p_key_is_a_clear_error_on_both_transports(env, transport):
 
 
 def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
-    """On any machine: four clean exits, the arguments win and the bag records them. Where
+    """On any machine: four clean exits, the arguments win and the bag records them, with
+    no CYCLONEDDS_URI exported (the launch file gives every node loopback-only DDS). Where
     the run kept time (its nodes' statistics): the conventional servo balanced."""
+    import psutil
+
     bag = tmp_path / "sim_bag"
+    user_env = {k: v for k, v in env.items() if k != "CYCLONEDDS_URI"}
     proc = Proc(
         [
             "ros2",
@@ -311,10 +315,17 @@ def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
             f"bag:={bag}",
             f"stats_dir:={tmp_path / 'stats'}",
         ],
-        env,
+        user_env,
         tmp_path / "launch.log",
     )
     proc.wait_for("plant_sim: ready", 90)
+    nodes = [p for p in psutil.Process(proc.proc.pid).children(recursive=True)
+             if "--ros-args" in p.cmdline()]  # fmt: skip
+    assert len(nodes) == 4
+    for node in nodes:
+        node_env = node.environ()
+        assert node_env["CYCLONEDDS_URI"].endswith("/config/cyclonedds.xml"), node.cmdline()
+        assert node_env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     time.sleep(8.0)  # the catch takes about a second, balanced needs a second more
     out = proc.stop()
     _clean(out)

@@ -4,7 +4,9 @@ The launch arguments become parameter dicts that launch_ros passes as a params f
 ``params_file`` and ``overlay``; hydro's loader applies files in order, so the arguments
 win (``servo:=conventional`` is the servo that runs). The nodes run on rclpy with the same
 start-up waits (:mod:`hydro_bringup.graph`) and real-time policy (each node's
-``rt_priority`` in the params file) as under ``hydro launch``.
+``rt_priority`` in the params file) as under ``hydro launch``, and every process on
+loopback-only DDS unless the user's environment chose otherwise
+(:func:`~hydro_runtime.dds.config.loopback_env`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from launch.actions import DeclareLaunchArgument
 from launch.launch_context import LaunchContext
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from hydro_runtime.dds.config import loopback_env
 
 from .graph import CONTAINER, CONTAINER_WAIT, CONTROLLERS, VALVE_SIDE_WAIT, waits
 
@@ -132,7 +136,12 @@ def node_action(
     """One hydro node on rclpy (``transport``: or hydro's DDS transport, which ros2cli
     sees as well): the params file(s), then ``params`` (which win)."""
     files = _params_files(context)
-    env = {"HYDRO_TRANSPORT": transport, "HYDRO_WAIT": waits(wait, record), **_stats(context, name)}
+    env = {
+        "HYDRO_TRANSPORT": transport,
+        "HYDRO_WAIT": waits(wait, record),
+        **_stats(context, name),
+        **loopback_env(),
+    }
     if name == "recorder":
         env["HYDRO_NICE"] = "10"  # the recorder may lag (deep queues); the control loop may not
     return Node(
@@ -201,6 +210,7 @@ def valve_side(context: LaunchContext, name: str, params: dict[str, Any], record
             "HYDRO_TRANSPORT": "dds",
             "HYDRO_WAIT": waits(CONTAINER_WAIT, record),
             **_stats(context, CONTAINER),
+            **loopback_env(),
         },
         output="screen",
     )

@@ -194,6 +194,9 @@ def run_rclpy(cls: type[Node], ros_args: RosArgs, argv: Sequence[str]) -> int:
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
+    from .dds.config import apply_default_config
+
+    apply_default_config()  # loopback only unless the user chose: before the middleware reads it
     rclpy.init(args=["hydro", *argv], signal_handler_options=SignalHandlerOptions.NO)
     ros = rclpy.create_node(cls.NAME)
     code = 0
