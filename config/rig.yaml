@@ -42,6 +42,9 @@
 
     # --- safety, for whichever node drives the valve (plant_sim or can_driver) --------
     safe_spool_m: 0.0              # [assumed] centred spool blocks both ports
+    latch_file: ""                 # a latched safe state survives a restart in this file ("":
+                                   #   in memory only; `hydro launch rig` on the real rig
+                                   #   keeps it in ~/.local/state/hydro/can_driver.latch)
     command_timeout_s: 0.005       # [assumed] 5 missed ticks at 1 kHz -> safe state
 
     # --- mechanism (the paper: "given exactly in [20]", not in this paper) ----------

@@ -391,3 +391,36 @@ def test_a_lost_nmt_start_is_repeated_and_a_rebooted_device_latches(monkeypatch)
     assert "valve (node 1)" in drv.guard.latched and "rebooted" in drv.guard.latched
     assert not drv.armed and not emu.valve.operational and drv.stats["nmt_restarts"] == 1
     g.shutdown()
+
+
+def test_a_latch_outlives_the_driver_and_arm_on_start_never_arms_past_it(tmp_path):
+    latch = tmp_path / "state" / "can_driver.latch"
+    _emu, drv, probe, g = _rig(latch_file=str(latch))
+    g.run(0.1)
+    assert drv.armed and not latch.exists()
+    probe._estop.publish(m.bool_msg(True))
+    g.run(0.01)
+    assert "e-stop latched" in latch.read_text()
+    g.shutdown()  # it goes down latched (a kill: the file was written when it latched)
+    emu, drv, probe, g = _rig(latch_file=str(latch))  # restarted, with arm_on_start
+    g.run(0.1)
+    assert not drv.armed and drv.guard.latched.startswith("e-stop latched")
+    assert "latched before a restart" in drv.guard.latched
+    assert all(w == 0x1 for _, w, _ in _setpoints(probe))  # the valve never left DISABLED
+    assert any("latched before a restart" in text for text in probe.texts())
+    probe._reset.publish(m.empty_msg())  # the deliberate reset releases it, disarmed
+    g.run(0.01)
+    assert not drv.guard.latched and not latch.exists() and not drv.armed
+    probe._arm.publish(m.empty_msg())  # a new arm, with its checks
+    g.run(0.05)
+    assert drv.armed and emu.valve.state == ValveState.ACTIVE
+    g.shutdown()
+    # the SIL plant's valve side keeps it the same way
+    from hydro_runtime.lockstep import LockstepGraph as Graph
+
+    latch.write_text('{"latched": "bus-off: reset needed"}\n')
+    plant = NODE_CLASSES["plant_sim"](
+        load_setup(PARAMS, {"plant_sim": {"latch_file": str(latch)}}).values["plant_sim"]
+    )
+    Graph([plant]).run(0.002)
+    assert plant.guard.latched == "bus-off: reset needed (latched before a restart)"

@@ -4,12 +4,13 @@
     ros2 launch hydro_bringup rig.launch.py emulate:=true      # the emulated rig, no hardware
 
 Arguments (`--show-args`): servo, params_file, overlay, record, bag, view, view_port, container,
-theta0, stats_dir, can_interface, can_channel, emulate, arm, can_port, jitter_us. The valve starts
-disabled; it is enabled once every device is alive, the pressures are in their window and the
-operator arms it (`hydro arm`, or arm:=true; the emulated rig arms itself). They win over the
-params files. With emulate:=true the emulated rig serves its CAN bus over loopback TCP
-(socketcand protocol) and the driver, started once the emulated devices serve their bus,
-connects with python-can's socketcand client, as under `hydro launch rig --emulate`.
+theta0, stats_dir, can_interface, can_channel, emulate, arm, can_port, latch_file, jitter_us.
+The valve starts disabled; it is enabled once every device is alive, the pressures are in
+their window and the operator arms it (`hydro arm`, or arm:=true; the emulated rig arms
+itself). They win over the params files. With emulate:=true the emulated rig serves its CAN
+bus over loopback TCP (socketcand protocol) and the driver, started once the emulated devices
+serve their bus, connects with python-can's socketcand client, as under `hydro launch rig
+--emulate`. Without it, a latched safe state survives a restart of the driver in latch_file.
 """
 
 from launch import LaunchDescription
@@ -24,6 +25,7 @@ from hydro_bringup.ros_launch import (
     value,
     valve_side,
 )
+from hydro_bringup.setups import rig_latch_file
 
 
 def _nodes(context):
@@ -59,6 +61,7 @@ def _nodes(context):
             "can_interface": value(context, "can_interface"),
             "can_channel": value(context, "can_channel"),
             "arm_on_start": value(context, "arm").lower() in ("true", "1", "yes", "on"),
+            "latch_file": value(context, "latch_file"),
         }
     return [*nodes, valve_side(context, "can_driver", driver, record)]
 
@@ -87,6 +90,12 @@ def generate_launch_description():
             ),
             DeclareLaunchArgument(
                 "can_port", default_value="29536", description="emulate: the bus's TCP port"
+            ),
+            DeclareLaunchArgument(
+                "latch_file",
+                default_value=str(rig_latch_file()),
+                description="the real rig: a latched safe state survives a restart of the "
+                "driver in this file ('': in memory only)",
             ),
             DeclareLaunchArgument(
                 "jitter_us",

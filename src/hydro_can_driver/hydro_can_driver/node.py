@@ -38,7 +38,7 @@ from hydro_model.nominal import NOMINAL_SPECS, SPOOL_LIMIT_SPEC
 from hydro_runtime import messages as m
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.safety import SAFETY_SPECS
-from hydro_runtime.valve_side import ValveSide
+from hydro_runtime.valve_side import LATCH_SPEC, ValveSide
 
 from .bus import BUS_SPECS, open_bus
 from .cia import (
@@ -190,6 +190,7 @@ class CanDriverNode(ValveSide):
         *COMMON_SPECS,
         *BUS_SPECS,
         *SAFETY_SPECS,
+        LATCH_SPEC,
         SPOOL_LIMIT_SPEC,
         *DRIVER_CANOPEN_SPECS,
         *ENVELOPE_SPECS,
@@ -717,10 +718,15 @@ class CanDriverNode(ValveSide):
                 "rebooted (boot-up message), its configuration lost, restart the driver: "
                 + ", ".join(rebooted)
             )
-        restarted = self.master.restart_preoperational(now, self.hb_period_ns)
-        if restarted:  # NMT start lost: its heartbeat says pre-operational
-            self.stats["nmt_restarts"] += len(restarted)
-            self.ctx.log("warn", "NMT start repeated: pre-operational " + ", ".join(restarted))
+        if self.bus is not None:
+            try:
+                restarted = self.master.restart_preoperational(now, self.hb_period_ns)
+            except (can.CanError, OSError) as exc:
+                self._fail(f"send failed: {exc}")
+                return
+            if restarted:  # NMT start lost: its heartbeat says pre-operational
+                self.stats["nmt_restarts"] += len(restarted)
+                self.ctx.log("warn", "NMT start repeated: pre-operational " + ", ".join(restarted))
         while self.master.emcy[self.emcy_seen :]:
             ev = self.master.emcy[self.emcy_seen]
             self.emcy_seen += 1

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Callable
 
 from hydro_model.paramspec import ParamSpec
 
@@ -42,12 +43,19 @@ class ValveGuard:
     clock the measurement stamps come from: the node's ROS time). :attr:`reason` says why
     the output is safe, ``"ok"`` when it is not; :attr:`dropped` counts rejected commands by
     reason. ``check_stamps=False``: arrival only (a valve's own setpoint watchdog, whose
-    frames carry no measurement stamp).
+    frames carry no measurement stamp). ``on_latch(why)``: the latch was set (``why``) or
+    released (``""``), for a store that keeps it across restarts.
     """
 
     def __init__(
-        self, limit_m: float, safe_m: float, timeout_ns: int, check_stamps: bool = True
+        self,
+        limit_m: float,
+        safe_m: float,
+        timeout_ns: int,
+        check_stamps: bool = True,
+        on_latch: Callable[[str], None] | None = None,
     ) -> None:
+        self.on_latch = on_latch
         self.limit_m = limit_m
         self.check_stamps = check_stamps
         self.safe_m = safe_m
@@ -125,6 +133,8 @@ class ValveGuard:
     def _latch(self, why: str) -> None:
         if not self._latched:
             self._latched = why
+            if self.on_latch is not None:
+                self.on_latch(why)
         self._u = None
 
     def reset(self) -> str:
@@ -136,6 +146,8 @@ class ValveGuard:
             return ""  # nothing latched: commands flow on undisturbed
         self.resets += 1
         self._latched = ""
+        if self.on_latch is not None:
+            self.on_latch("")
         self._u = None  # a fresh command is needed after a reset
         self.reason = "no command since the reset"
         self.last_stamp_ns = -(2**62)

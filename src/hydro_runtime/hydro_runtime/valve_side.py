@@ -7,13 +7,24 @@ the valve command and stop parsing (a command without a position is the servo's 
 stop, its reason in the frame id), the e-stop and its reset, the operator's arm request,
 the sensor sample's three topics and the command latency. A back end subclasses it with
 :meth:`ValveSide.on_command` (a command was taken) and its own tick.
+
+With ``latch_file`` the latch outlives the process: written (atomically, synced) when the
+guard latches, removed by the reset that releases it; a node that starts while the file
+holds a latch comes up latched with its reason, and only a reset releases it (so
+``arm_on_start`` never arms past it).
 """
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import time
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
+
+from hydro_model.paramspec import ParamSpec
 
 from . import messages as m
 from . import topics as T
@@ -22,7 +33,49 @@ from .safety import ValveGuard
 from .sensor_topics import SensorPublisher
 from .stats import Histogram
 
-__all__ = ["ValveSide"]
+__all__ = ["LATCH_SPEC", "LatchFile", "ValveSide"]
+
+LATCH_SPEC = ParamSpec(
+    "latch_file",
+    "str",
+    "",
+    "file that keeps a latched safe state across restarts of the node ('': in memory only)",
+    default="",
+)
+#: how a latch read back at start is told apart
+_RESTORED = " (latched before a restart)"
+
+
+class LatchFile:
+    """A latched safe state on disk (``path`` "": none kept)."""
+
+    def __init__(self, path: str) -> None:
+        self.path = Path(path).expanduser() if path else None
+
+    def read(self) -> str:
+        """The latch's reason, "" when none is kept (an unreadable file is a latch too)."""
+        if self.path is None or not self.path.exists():
+            return ""
+        try:
+            return str(json.loads(self.path.read_text())["latched"]) or "latched"
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            return f"unreadable latch file {self.path} ({type(exc).__name__})"
+
+    def write(self, why: str) -> None:
+        """Keep ``why`` (``""``: remove the file)."""
+        if self.path is None:
+            return
+        if not why:
+            self.path.unlink(missing_ok=True)
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        text = json.dumps({"latched": why.removesuffix(_RESTORED), "at_unix_s": time.time()})
+        with tmp.open("w") as fh:
+            fh.write(text + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, self.path)
 
 
 class ValveSide(Node):
@@ -35,11 +88,21 @@ class ValveSide(Node):
         super().__init__(params)
         p = self.params
         self.limit_m = limit_m
-        self.guard = ValveGuard(limit_m, p["safe_spool_m"], round(p["command_timeout_s"] * 1e9))
+        self.latch_file = LatchFile(str(p.get("latch_file", "")))
+        self.guard = ValveGuard(
+            limit_m,
+            p["safe_spool_m"],
+            round(p["command_timeout_s"] * 1e9),
+            on_latch=self.latch_file.write,
+        )
         self._latency = Histogram()  # sample stamp -> command arrival [ns]
         self.malformed = 0  # commands that could not be read
 
     def setup(self, ctx: Context) -> None:
+        kept = self.latch_file.read()
+        if kept:  # it went down latched: it comes up latched
+            self.guard.fault(kept + _RESTORED)
+            ctx.log("warn", f"latched before a restart: {kept} ({self.latch_file.path})")
         self._sensors = SensorPublisher(ctx)
         self._pub_diag = ctx.publisher(T.DIAGNOSTICS)
         ctx.subscribe(T.VALVE_COMMAND, self._on_command, on_malformed=self._malformed_command)

@@ -18,7 +18,7 @@ from rich.table import Table
 from hydro_pendulum.balancer import BALANCER_LAWS
 from hydro_servo.servo import SERVO_KINDS
 
-from ..setups import load_setup
+from ..setups import load_setup, rig_latch_file
 from ..ui import console
 from .common import _add_setup_args, _fmt, _overrides, _positive, print_summary
 
@@ -358,6 +358,9 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
     ov = _merge(_merge(ov, {"can_driver": driver}), _no_rt(args, graph))
     graph, ov = _with_view(args, _processes(args, graph), ov)
     setup = load_setup(args.params, ov)
+    if not args.emulate and not setup.values["can_driver"]["latch_file"]:
+        ov = _merge(ov, {"can_driver": {"latch_file": str(rig_latch_file())}})
+        setup = load_setup(args.params, ov)  # the real rig's latch outlives the driver
     custom = run_metadata(
         setup,
         "pendulum",
