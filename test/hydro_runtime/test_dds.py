@@ -72,12 +72,13 @@ PEER = textwrap.dedent("""
     cap = DataReader(dp, Topic(dp, "rt/rig/pressure/cap", FluidPressure_), qos)
     js = DataReader(dp, Topic(dp, "rt/rig/joint_states", JointState_), qos)
     cmd = DataWriter(dp, Topic(dp, "rt/valve/command", JointState_), qos)
-    got, spool = [], []
+    got, spool, before = [], [], None
     end = time.time() + 20
     while time.time() < end and (len(got) < 50 or not spool or spool[-1] < 1e-4):
         for s in cap.take(N=100):
             got.append((s.header.frame_id, s.fluid_pressure))
         if len(got) >= 50:
+            before = len(got) if before is None else before  # taken before any command
             now = time.time_ns()
             cmd.write(JointState_(Header_(Time_(now // 10**9, now % 10**9), ""),
                                   ["valve_spool"], [3e-4], [], []))
@@ -85,7 +86,7 @@ PEER = textwrap.dedent("""
                 spool.append(s.position[3])
         time.sleep(0.001)
     print("frames", sorted({f for f, _ in got}))
-    print("pressure", sum(p for _, p in got) / max(1, len(got)))
+    print("pressure", sum(p for _, p in got[:before]) / max(1, len(got[:before])))
     print("spool", max(spool) if spool else 0.0)
 """)
 
@@ -107,7 +108,8 @@ def test_plain_cyclonedds_peer_reads_pressures_and_drives_the_valve(tmp_path):
     assert "import hydro" not in PEER
     lines = dict(line.split(" ", 1) for line in peer.stdout.splitlines() if " " in line)
     assert lines.get("frames") == "['cap']", peer.stdout + peer.stderr
-    # valve at null, piston locked: p+ drifts by leakage from p+(0) = 2.9 MPa towards P/2
+    # before the peer's command (valve at null, piston locked) p+ drifts by leakage from
+    # p+(0) = 2.9 MPa towards P/2; after it, it rises as fast as the machine runs the plant
     assert 2.85e6 < float(lines["pressure"]) < 3.5e6
     assert float(lines["spool"]) > 1e-4  # the peer's command moved the simulated spool
 

@@ -24,19 +24,11 @@ __all__ = [
     "load_setup",
     "params_paths",
     "parse_set_args",
-    "rig_latch_file",
 ]
 
 #: every node class of the installed packages (their ``hydro.nodes`` entry points)
 NODE_CLASSES: dict[str, type[Node]] = node_classes()
 NODE_SPECS: dict[str, tuple[ParamSpec, ...]] = {n: c.SPECS for n, c in NODE_CLASSES.items()}
-
-
-def rig_latch_file() -> Path:
-    """Where the real rig's CAN driver keeps a latch across restarts unless its
-    ``latch_file`` says otherwise: ``$XDG_STATE_HOME/hydro/can_driver.latch``."""
-    state = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
-    return Path(state) / "hydro" / "can_driver.latch"
 
 
 def default_params_file() -> Path:

@@ -25,7 +25,7 @@ from hydro_bringup.ros_launch import (
     value,
     valve_side,
 )
-from hydro_bringup.setups import rig_latch_file
+from hydro_runtime.config_paths import rig_latch_file
 
 
 def _nodes(context):

@@ -1,4 +1,5 @@
-"""Where the rig's configuration files are: the repo's ``config/`` or ``hydro_bringup``'s share.
+"""Where the rig's configuration files are: the repo's ``config/`` or ``hydro_bringup``'s share;
+and where the real rig keeps its state (:func:`rig_latch_file`).
 
 Looked up in this order: ``config/NAME`` beside the sources (a checkout, an editable or a
 ``--symlink-install`` build), the ``hydro_bringup`` share found through ament_index (every
@@ -11,7 +12,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["find_config"]
+__all__ = ["find_config", "rig_latch_file"]
 
 _SHARE = Path("share") / "hydro_bringup" / "config"
 
@@ -64,3 +65,10 @@ def find_config(name: str) -> Path:
         f"(ament_index, AMENT_PREFIX_PATH) nor under {here.parents[-1]}; looked at "
         f"{', '.join(str(t) for t in tried[:3])}, ..."
     )
+
+
+def rig_latch_file() -> Path:
+    """Where the real rig's CAN driver keeps a latch across restarts unless its
+    ``latch_file`` says otherwise: ``$XDG_STATE_HOME/hydro/can_driver.latch``."""
+    state = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(state) / "hydro" / "can_driver.latch"

@@ -16,9 +16,10 @@ from rich.markup import escape
 from rich.table import Table
 
 from hydro_pendulum.balancer import BALANCER_LAWS
+from hydro_runtime.config_paths import rig_latch_file
 from hydro_servo.servo import SERVO_KINDS
 
-from ..setups import load_setup, rig_latch_file
+from ..setups import load_setup
 from ..ui import console
 from .common import _add_setup_args, _fmt, _overrides, _positive, print_summary
 
