@@ -345,6 +345,8 @@ def test_valve_disabled_until_armed_with_pressures_in_the_window():
     probe._arm.publish(m.empty_msg())
     g.run(0.05)
     assert drv.armed and _setpoints(probe, t_arm + 10 * MS)[-1][1] == 0x7
+    answers = [t for t in probe.texts(t_arm) if t.startswith(("granted", "armed", "refused"))]
+    assert answers == ["granted: the valve steps DISABLED -> HOLD -> ACTIVE", T.ARMED]
     drv.shutdown()  # every exit path: a last, disabled setpoint PDO, devices pre-operational
     probe.drain()
     assert _setpoints(probe)[-1][1] == 0x1
@@ -358,6 +360,8 @@ def test_an_arm_request_refused_is_not_kept_pending():
     probe._arm.publish(m.empty_msg())
     g.run(0.05)
     assert not drv.armed and "outside [8e+06, 9e+06] Pa" in drv.arm_refused
+    # the answer `hydro arm` waits for
+    assert any(t.startswith("refused: pressures") and "outside [8e+06" in t for t in probe.texts())
     drv.params["arm_pressure_window_pa"] = [1e5, 9e6]  # the checks would pass now
     g.run(0.05)
     assert not drv.armed  # one-shot: no new request, no arming
@@ -424,3 +428,23 @@ def test_a_latch_outlives_the_driver_and_arm_on_start_never_arms_past_it(tmp_pat
     )
     Graph([plant]).run(0.002)
     assert plant.guard.latched == "bus-off: reset needed (latched before a restart)"
+
+
+def test_a_reset_is_refused_while_its_cause_is_still_reported():
+    emu, drv, probe, g = _rig()
+    g.run(0.1)
+    emu.silence = {"position sensors"}  # its PDOs and its heartbeat stop
+    g.run(0.1)
+    assert "heartbeat lost: position sensors (node 3)" in drv.guard.latched and not drv.armed
+    t_reset = g.t_ns
+    probe._reset.publish(m.empty_msg())
+    g.run(0.01)
+    assert "heartbeat lost" in drv.guard.latched  # refused, saying why
+    assert any(t.startswith("reset refused: heartbeat still lost: position sensors")
+               for t in probe.texts(t_reset))  # fmt: skip
+    emu.silence = set()  # back
+    g.run(0.05)
+    probe._reset.publish(m.empty_msg())
+    g.run(0.01)
+    assert not drv.guard.latched and not drv.armed  # released, disarmed
+    g.shutdown()

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import re
+import signal
 import subprocess
 import sys
 import threading
@@ -330,3 +333,42 @@ def test_opening_socketcand_without_a_server_fails_at_once():
              "can_port": port, "can_bitrate": 1_000_000}
         )  # fmt: skip
     assert time.monotonic() - t0 < 5.0  # far from the 10 s of retries, on any machine
+
+
+def test_hydro_arm_prints_the_drivers_refusal_and_exits_1(tmp_path):
+    """On any machine: `hydro arm` against the emulated rig whose pressure window the rig
+    cannot meet gets the driver's answer (refused, with the reason) and exits 1; with no
+    valve side on the domain it exits 1 at once, saying so."""
+    env = dict(os.environ, ROS_DOMAIN_ID="94")
+    out = tmp_path / "rig"
+    window = "can_driver.arm_pressure_window_pa=[8.0e6, 9.0e6]"
+    launch = subprocess.Popen(
+        [str(BIN / "hydro"), "launch", "rig", "--emulate", "--no-rt", "--duration", "30", "--out",
+         str(out), "--set", window],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
+    try:
+        log = out / "logs" / "control.log"
+        end = time.monotonic() + 90
+        while time.monotonic() < end and b"ready" not in (
+            log.read_bytes() if log.is_file() else b""
+        ):
+            time.sleep(0.2)
+        res = subprocess.run(
+            [str(BIN / "hydro"), "arm", "--wait", "20"],
+            env=env, capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        text = " ".join((res.stdout + res.stderr).split())  # the console is stderr
+        assert res.returncode == 1, text
+        # the window cannot be met; a machine stall that latched the rig refuses it too
+        assert re.search(r"arm refused: (pressures \S+ / \S+ Pa outside \[8e\+06, 9e\+06\] Pa"
+                         r"|latched: .+) \(\d+ ms\)", text), text  # fmt: skip
+    finally:
+        os.killpg(launch.pid, signal.SIGTERM)
+        launch.wait(timeout=60)
+    res = subprocess.run(
+        [str(BIN / "hydro"), "arm", "--wait", "1"],
+        env=dict(os.environ, ROS_DOMAIN_ID="95"), capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    text = " ".join((res.stdout + res.stderr).split())
+    assert res.returncode == 1 and "no valve side listens on /rig/arm" in text, text

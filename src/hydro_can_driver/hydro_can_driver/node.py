@@ -38,6 +38,7 @@ from hydro_model.nominal import NOMINAL_SPECS, SPOOL_LIMIT_SPEC
 from hydro_runtime import messages as m
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.safety import SAFETY_SPECS
+from hydro_runtime.topics import ARM_ANSWER, ARMED
 from hydro_runtime.valve_side import LATCH_SPEC, ValveSide
 
 from .bus import BUS_SPECS, open_bus
@@ -549,31 +550,63 @@ class CanDriverNode(ValveSide):
 
     def request_arm(self, quiet: bool = False) -> bool:
         """One arm request: granted (the walk to ACTIVE starts; True) or refused (said,
-        unless ``quiet``), never kept pending."""
+        unless ``quiet``), never kept pending. Each answer goes on ``/diagnostics`` as the
+        status :data:`~hydro_runtime.topics.ARM_ANSWER` (``hydro arm`` waits for it)."""
         assert self.ctx is not None
         with self._lock:
-            if self.armed or self.target == ValveState.ACTIVE:
+            if self.armed:
+                self._answer_arm(m.OK, ARMED)
+                return True
+            if self.target == ValveState.ACTIVE:
+                self._answer_arm(m.OK, "granted: the valve steps DISABLED -> HOLD -> ACTIVE")
                 return True
             self.arm_refused = self.arm_blocker()
             if self.arm_refused:
-                if not quiet:
+                if not quiet:  # arm_on_start asks every sample until it may: no answer each
                     self.ctx.log("warn", f"arm refused: {self.arm_refused}")
+                    self._answer_arm(m.ERROR, f"refused: {self.arm_refused}")
                 return False
             self.target = ValveState.ACTIVE
             self.ctx.log("info", "arming: the valve steps DISABLED -> HOLD -> ACTIVE")
+            self._answer_arm(m.OK, "granted: the valve steps DISABLED -> HOLD -> ACTIVE")
             return True
+
+    def _answer_arm(self, level: int, text: str) -> None:
+        assert self.ctx is not None
+        self._pub_diag.publish(
+            m.diagnostic_array(self.ctx.now_ns(), [(level, ARM_ANSWER, text, {})])
+        )
 
     def on_guard_change(self) -> None:
         with self._lock:
             if self.guard.latched:
                 self._disarm()
 
+    def reset_cause(self) -> str:
+        """What still stands in the way of a reset ("": nothing): no bus, a device silent
+        or without a heartbeat (a latch released now would latch again at once)."""
+        assert self.ctx is not None and self.master is not None
+        if self.bus is None or self._bus_error:
+            return f"no bus ({self._bus_error or 'closed'})"
+        lost = self.master.silent(self.ctx.monotonic_ns(), self.hb_timeout_ns)
+        if lost:
+            return "heartbeat still lost: " + ", ".join(lost)
+        if self._silent:
+            return "still silent: " + ", ".join(sorted(self._silent))
+        return ""
+
     def reset_requested(self) -> None:
-        """A reset: with the valve in a fault state, its own reset first (the control word's
-        R rising); the latch is released once the valve reports it left the fault, and the
-        reset refused if it stays there (its cause is still present)."""
+        """A reset: refused while its cause is still reported (:meth:`reset_cause`); with
+        the valve in a fault state, its own reset first (the control word's R rising); the
+        latch is released once the valve reports it left the fault, and the reset refused
+        if it stays there (its cause is still present)."""
         assert self.ctx is not None
         with self._lock:
+            cause = self.reset_cause() if self.guard.latched else ""
+            if cause:
+                self.ctx.log("warn", f"reset refused: {cause}")
+                self._report(m.ERROR, f"reset refused: {cause}")
+                return
             state = state_of(self._status)
             if not self.guard.estop_held and state is not None and state.fault:
                 self._reset_pending = True
@@ -610,6 +643,7 @@ class CanDriverNode(ValveSide):
                 self.armed = self.was_armed = True
                 assert self.ctx is not None
                 self.ctx.log("info", "armed: the valve follows the servo")
+                self._answer_arm(m.OK, ARMED)
             return control_word(ValveState.ACTIVE)
         if state in (ValveState.HOLD, ValveState.ACTIVE):
             return control_word(ValveState.ACTIVE)

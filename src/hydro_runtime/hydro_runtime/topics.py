@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 __all__ = [
     "ARM",
+    "ARMED",
+    "ARM_ANSWER",
     "CAP_PRESSURE",
     "CONTROL_TOPICS",
     "DIAGNOSTICS",
@@ -124,6 +126,11 @@ JOINT_NAMES = ("piston", "joint", "pendulum", "valve_spool")
 SENSOR_TOPICS = (CAP_PRESSURE, ROD_PRESSURE, JOINT_STATES)
 CONTROL_TOPICS = (*SENSOR_TOPICS, FORCE_REF, VALVE_COMMAND)
 TOPICS = (*CONTROL_TOPICS, DIAGNOSTICS, ESTOP, ESTOP_RESET, ARM, PARAMETERS)
+
+
+#: the ``/diagnostics`` status that answers an arm request (the CAN driver), and its text
+#: once the valve follows the servo
+ARM_ANSWER, ARMED = "can_driver/arm", "armed: the valve follows the servo"
 
 
 def replay_held(name: str) -> bool:

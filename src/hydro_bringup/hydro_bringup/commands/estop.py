@@ -1,4 +1,5 @@
-"""``hydro estop`` and ``hydro arm``: one message to a running graph over DDS."""
+"""``hydro estop`` and ``hydro arm``: one message to a running graph over DDS; ``hydro arm``
+waits for the CAN driver's answer."""
 
 from __future__ import annotations
 
@@ -18,9 +19,8 @@ def cmd_estop(args: argparse.Namespace) -> int:
     from hydro_runtime.dds.oneshot import publish_once
 
     if args.command == "arm":
-        items = [(T.ARM, m.empty_msg())]
-        what = "arm requested: the driver enables the valve once its checks pass (/diagnostics)"
-    elif args.reset:
+        return _arm(args)
+    if args.reset:
         items = [(T.ESTOP, m.bool_msg(False)), (T.ESTOP_RESET, m.empty_msg())]
         what = "e-stop released and reset"
     elif args.release:
@@ -40,6 +40,51 @@ def cmd_estop(args: argparse.Namespace) -> int:
     return 0
 
 
+def _arm(args: argparse.Namespace) -> int:
+    """``hydro arm``: one arm request; exit 0 once the valve follows the servo, 1 when the
+    driver refused (its reason), did not answer or did not get to ACTIVE."""
+    from hydro_runtime import messages as m
+    from hydro_runtime import topics as T
+    from hydro_runtime.dds.oneshot import request_answer
+
+    def answer(sample: Any) -> str | None:
+        for status in sample.status:
+            if status.name == T.ARM_ANSWER:
+                return str(status.message)
+        return None
+
+    readers, answers, latency_s = request_answer(
+        (T.ARM, m.empty_msg()),
+        T.DIAGNOSTICS,
+        answer,
+        args.wait,
+        args.answer_s,
+        int(os.environ.get("ROS_DOMAIN_ID", "0")),
+    )
+    if not readers:
+        console.print(
+            f"[red]no valve side listens on {T.ARM.name} within {args.wait:g} s: is the rig "
+            "graph running (ROS_DOMAIN_ID, CYCLONEDDS_URI)?[/red]"
+        )
+        return 1
+    if not answers:
+        console.print(f"[red]no answer from the CAN driver within {args.answer_s:g} s[/red]")
+        return 1
+    last = answers[-1]
+    took = f"({1e3 * latency_s:.0f} ms)"
+    if last == T.ARMED:
+        console.print(f"{last} {took}")
+        return 0
+    if last.startswith("granted"):
+        console.print(
+            f"[red]{last}, but the valve did not report ACTIVE within {args.answer_s:g} s "
+            f"{took}[/red]"
+        )
+        return 1
+    console.print(f"[red]arm {last} {took}[/red]")
+    return 1
+
+
 def register(sub: Any) -> None:
     """Add ``hydro estop`` and ``hydro arm`` to the CLI's subparsers."""
     p = sub.add_parser(
@@ -57,8 +102,12 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser(
         "arm",
-        help="arm the rig: the CAN driver enables the valve once every device is alive and "
-        "the pressures are in their window",
+        help="arm the rig: the CAN driver enables the valve if every device is alive and "
+        "the pressures are in their window, else refuses (one request, never kept pending)",
+        description="Publishes /rig/arm once and waits for the CAN driver's answer on "
+        "/diagnostics: exit 0 once the valve follows the servo (ACTIVE), 1 when refused "
+        "(the reason is printed), unanswered or not ACTIVE in time.",
     )
     p.add_argument("--wait", type=float, default=3.0, help="wait this long for the driver [s]")
+    p.add_argument("--answer-s", type=float, default=3.0, help="wait this long for its answer [s]")
     p.set_defaults(func=cmd_estop, reset=False, release=False)

@@ -1,14 +1,16 @@
 """Publish one message to a running graph over DDS (``hydro estop``): wait for its readers,
-write, and stay long enough for reliable delivery."""
+write, and stay long enough for reliable delivery; or (``hydro arm``) wait for the answer."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 from cyclonedds._clayer import ddspy_write
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic as DdsTopic
 
 from ..cdr import encoder_for
@@ -17,7 +19,10 @@ from .config import apply_default_config
 from .idl import dds_topic_name, idl_type
 from .transport import dds_qos
 
-__all__ = ["publish_once"]
+__all__ = ["SETTLE_S", "publish_once", "request_answer"]
+
+#: discovery has settled once the number of matched readers held this long [s]
+SETTLE_S = 0.5
 
 
 def publish_once(
@@ -49,3 +54,63 @@ def publish_once(
         time.sleep(0.02)  # in order: the e-stop's new state before the reset
     time.sleep(linger_s)
     return {t.name: n for (t, _), n in zip(items, count, strict=True)}
+
+
+def request_answer(
+    request: tuple[Topic, Any],
+    answers: Topic,
+    answer: Callable[[Any], str | None],
+    wait_s: float = 3.0,
+    answer_s: float = 3.0,
+    domain_id: int = 0,
+) -> tuple[int, list[str], float]:
+    """Write ``request`` once it has readers (up to ``wait_s``), then read ``answers`` (its
+    reader matched before the write) for up to ``answer_s``: ``answer(sample)`` gives each
+    answer's text (None: not one). Returns the readers matched, the answers in order and
+    the seconds from the write to the last one. Stops at an answer that is not an
+    intermediate "granted" one."""
+    apply_default_config()
+    dp = DomainParticipant(domain_id)
+    topic, msg = request
+    w = DataWriter(
+        dp,
+        DdsTopic(dp, dds_topic_name(topic.name), idl_type(topic.msgtype)),
+        dds_qos(topic.qos, topic.msgtype),
+    )
+    r = DataReader(
+        dp,
+        DdsTopic(dp, dds_topic_name(answers.name), idl_type(answers.msgtype)),
+        dds_qos(answers.qos, answers.msgtype),
+    )
+    # the request's readers (the recorder's may match before the valve side's): until their
+    # number has held for SETTLE_S, within wait_s
+    end = time.monotonic() + wait_s
+    readers, since = 0, time.monotonic()
+    while time.monotonic() < end:
+        n = int(w.get_publication_matched_status().current_count)
+        if n != readers:
+            readers, since = n, time.monotonic()
+        answering = r.get_subscription_matched_status().current_count
+        if readers and answering and time.monotonic() - since >= SETTLE_S:
+            break
+        time.sleep(0.02)
+    if not readers:
+        return 0, [], 0.0
+    r.take(N=1000)  # what came before the request is no answer to it
+    data = encoder_for(topic.msgtype)(msg)
+    pad = -len(data) % 4
+    t0 = time.monotonic()
+    ddspy_write(w._ref, data + b"\0" * pad if pad else data)
+    got: list[str] = []
+    latency = 0.0
+    end = t0 + answer_s
+    while time.monotonic() < end:
+        for sample in r.take(N=64):
+            text = answer(sample)
+            if text is not None:
+                got.append(text)
+                latency = time.monotonic() - t0
+        if got and not got[-1].startswith("granted"):
+            break
+        time.sleep(0.005)
+    return readers, got, latency
