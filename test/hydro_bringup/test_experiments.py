@@ -184,7 +184,7 @@ def test_analyze_reproduces_the_run_summary(runs, key, tmp_path, capsys):
 
 
 def test_cli_sim_pendulum_prints_table_and_paths(tmp_path, capsys):
-    out = tmp_path / "demo"
+    out = tmp_path / ("a-long-directory-name-" * 4) / "demo"  # longer than a terminal line
     assert main(["sim", "pendulum", "--duration", "2", "--out", str(out)]) == 0
     text = capsys.readouterr()
     assert "settle_time_s" in text.out and "balanced" in text.out

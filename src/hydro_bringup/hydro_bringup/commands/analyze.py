@@ -37,9 +37,9 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
     else:
         print_summary(summary, f"analysis of {bag}")
-        console.print(f"summary: {out / 'summary.json'}")
+        console.print(f"summary: {out / 'summary.json'}", soft_wrap=True)
         for fig in figures:
-            console.print(f"figure:  {fig}")
+            console.print(f"figure:  {fig}", soft_wrap=True)
     return 0
 
 

@@ -61,7 +61,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         console.print(f"[red]calibration failed, nothing written:[/red] {escape(error)}")
         return 1
     console.print(
-        f"written to {out['overlay']}; run with --params config/rig.yaml --params {out['overlay']}"
+        f"written to {out['overlay']}; run with --params config/rig.yaml --params {out['overlay']}",
+        soft_wrap=True,
     )
     return 0
 

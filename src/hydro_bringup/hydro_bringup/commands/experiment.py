@@ -70,7 +70,7 @@ def _said(args: argparse.Namespace, res: Any) -> int:
         table.add_row(key, _fmt(r[key]))
     table.add_row("aborted", r["aborted"] or "no")
     console.print(table)
-    console.print(f"bag: {res.bag}\nreport: {out / 'experiment.json'}")
+    console.print(f"bag: {res.bag}\nreport: {out / 'experiment.json'}", soft_wrap=True)
     if r["aborted"]:
         at = r["abort_time_s"]
         when = f" at {at:.3f} s" if at is not None else ""

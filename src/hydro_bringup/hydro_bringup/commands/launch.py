@@ -179,10 +179,11 @@ def _report_launch(
             f", late_fraction {_fmt(summary['late_fraction'])}"
         )
         console.print(
-            f"bag: {res.bag}\nlogs: {res.out / 'logs'}\nsummary: {res.out / 'summary.json'}"
+            f"bag: {res.bag}\nlogs: {res.out / 'logs'}\nsummary: {res.out / 'summary.json'}",
+            soft_wrap=True,  # paths stay whole: copied, grepped
         )
         for fig in figures:
-            console.print(f"figure: {fig}")
+            console.print(f"figure: {fig}", soft_wrap=True)
     for line in summary["warnings"]:
         console.print(f"[yellow]warning: {escape(line)}[/yellow]")
     for line in problems:

@@ -49,9 +49,9 @@ def _run_experiment(args: argparse.Namespace, kind: str) -> int:
         print(json.dumps(res.summary))
     else:
         print_summary(res.summary, f"{kind}: {args.servo} servo")
-        console.print(f"bag:     {res.bag}\nsummary: {out / 'summary.json'}")
+        console.print(f"bag:     {res.bag}\nsummary: {out / 'summary.json'}", soft_wrap=True)
         for fig in res.figures:
-            console.print(f"figure:  {fig}")
+            console.print(f"figure:  {fig}", soft_wrap=True)
     return 0
 
 
