@@ -11,6 +11,8 @@ view reports the range over every published run, not the best one.
     python -m hydro_bringup.docs_data render     # rewrite every block from docs/data
     python -m hydro_bringup.docs_data check      # exit 1 naming each block that differs
 
+A block whose data is not published yet stays as it is; ``render`` and ``check`` name it.
+
 ``make docs-data`` runs the commands and publishes what they wrote (docs/data/README.md).
 """
 
@@ -264,7 +266,9 @@ def load(name: str, repo: Path | None = None) -> list[dict[str, Any]]:
     """Every published run of ``name`` (oldest first)."""
     path = _repo(repo) / "docs" / "data" / f"{name}.json"
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: nothing published (python -m {__name__} publish)")
+        raise FileNotFoundError(
+            f"{path}: nothing published (python -m hydro_bringup.docs_data publish)"
+        )
     return list(json.loads(path.read_text())["runs"])
 
 
@@ -894,24 +898,37 @@ GLANCE: tuple[tuple[str, str, Callable[[Path | None], str]], ...] = (
 
 
 def glance(repo: Path | None = None) -> str:
-    """README's "Results at a glance": a line per study, each from its data."""
-    lines = []
+    """README's "Results at a glance": a line per study whose data is published, each from
+    its data (none published: :class:`FileNotFoundError`)."""
+    lines, missing = [], []
     for label, page, fn in GLANCE:
-        lines.append(f"* {label} ([{page}]({page})): {fn(repo)}.")
+        try:
+            lines.append(f"* {label} ([{page}]({page})): {fn(repo)}.")
+        except FileNotFoundError as exc:
+            missing.append(str(exc))
+    if not lines:
+        raise FileNotFoundError("; ".join(missing))
     return "\n".join(lines)
 
 
 VIEWS["readme.glance"] = glance
 
 
-def render_text(text: str, repo: Path | None = None) -> str:
-    """``text`` with every data block rendered anew."""
+def render_text(text: str, repo: Path | None = None, missing: list[str] | None = None) -> str:
+    """``text`` with every data block rendered anew; a block whose data is not published
+    yet stays as it is (``missing`` gets ``"view: why"``)."""
 
     def one(m: re.Match[str]) -> str:
         view = m.group("view")
         if view not in VIEWS:
             raise KeyError(f"unknown data view {view!r}: one of {sorted(VIEWS)}")
-        return m.group(1) + VIEWS[view](repo).rstrip() + "\n" + m.group(4)
+        try:
+            body = VIEWS[view](repo)
+        except FileNotFoundError as exc:
+            if missing is not None:
+                missing.append(f"{view}: {exc}")
+            return m.group(0)
+        return m.group(1) + body.rstrip() + "\n" + m.group(4)
 
     return _BLOCK.sub(one, text)
 
@@ -920,16 +937,21 @@ def _pages(repo: Path) -> list[Path]:
     return [repo / "README.md", *sorted((repo / "docs").glob("*.md"))]
 
 
-def check(repo: Path | None = None) -> list[str]:
-    """Every data block that differs from what its data renders, as ``page: view``."""
+def check(repo: Path | None = None, missing: list[str] | None = None) -> list[str]:
+    """Every data block that differs from what its data renders, as ``page: view``; the
+    blocks whose data is not published yet go to ``missing`` (``page: view: why``)."""
     root = _repo(repo)
     stale = []
     for page in _pages(root):
         text = page.read_text()
         for m in _BLOCK.finditer(text):
-            again = render_text(m.group(0), root)
-            if again != m.group(0):
-                stale.append(f"{page.relative_to(root)}: {m.group('view')}")
+            lacking: list[str] = []
+            again = render_text(m.group(0), root, lacking)
+            where = f"{page.relative_to(root)}: {m.group('view')}"
+            if lacking and missing is not None:
+                missing.append(f"{page.relative_to(root)}: {lacking[0]}")
+            elif again != m.group(0):
+                stale.append(where)
     return stale
 
 
@@ -960,15 +982,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     root = _repo()
     if args.what == "run":
         run_sources(args.names or list(SOURCES), args.out, root)
+    missing: list[str] = []
     if args.what in ("run", "render"):
         for page in _pages(root):
             text = page.read_text()
-            new = render_text(text, root)
+            new = render_text(text, root, missing)
             if new != text:
                 page.write_text(new)
                 print(f"rendered {page.relative_to(root)}")
+        for line in missing:
+            print(f"not rendered, nothing published yet: {line}")
         return 0
-    stale = check(root)
+    stale = check(root, missing)
+    for line in missing:
+        print(f"not from data yet (nothing published): {line}")
     for line in stale:
         print(f"differs from docs/data: {line}")
     return 1 if stale else 0
