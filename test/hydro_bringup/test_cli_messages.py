@@ -55,9 +55,29 @@ def test_nothing_the_user_had_is_replaced(args, tmp_path, capsys):
     out = tmp_path / "precious"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
-    assert main([*args, "--out", str(out)]) == 2
-    assert "pass --overwrite" in " ".join(capsys.readouterr().err.split())
-    assert (out / "notes.txt").read_text() == "mine"
+    for extra in ([], ["--overwrite"]):  # not even with --overwrite: no command wrote it
+        assert main([*args, "--out", str(out), *extra]) == 2
+        text = " ".join(capsys.readouterr().err.split())
+        assert "holds files that no hydro command wrote" in text and "pass --overwrite" not in text
+        assert (out / "notes.txt").read_text() == "mine"
+    mine = tmp_path / "README.md"  # a file is never replaced, and --overwrite is not offered
+    mine.write_text("mine")
+    for extra in ([], ["--overwrite"]):
+        assert main([*args, "--out", str(mine), *extra]) == 2
+        text = " ".join(capsys.readouterr().err.split())
+        assert "is a file, not a directory" in text and "--overwrite" not in text
+        assert mine.read_text() == "mine"
+
+
+def test_overwrite_replaces_a_run_directory_only(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["sim", "step", "--duration", "0.3", "--out", str(out)]) == 0
+    assert (out / ".hydro-run").is_file()
+    assert main(["sim", "step", "--duration", "0.3", "--out", str(out)]) == 2
+    assert "holds an earlier run" in " ".join(capsys.readouterr().err.split())
+    (out / "left-over.txt").write_text("x")  # inside a run directory: replaced with it
+    assert main(["sim", "step", "--duration", "0.3", "--out", str(out), "--overwrite"]) == 0
+    assert not (out / "left-over.txt").exists() and (out / "summary.json").is_file()
 
 
 def test_analyze_writes_only_into_a_fresh_directory(tmp_path, capsys):

@@ -17,11 +17,13 @@ from ..setups import parse_set_args
 from ..ui import cell, console
 
 __all__ = [
+    "RUN_MARKER",
     "_add_setup_args",
     "_fmt",
     "_fresh_out",
     "_overrides",
     "_positive",
+    "is_run_dir",
     "print_summary",
     "say_damaged",
 ]
@@ -82,15 +84,37 @@ def _positive(text: str) -> float:
     return x
 
 
+#: the file a command leaves in each output directory it creates: ``--overwrite`` replaces
+#: only a directory that has it (or a run directory written before it existed)
+RUN_MARKER = ".hydro-run"
+_RUN_OUTPUTS = ("summary.json", "experiment.json", "faults.json", "bag/metadata.yaml")
+
+
+def is_run_dir(out: Path) -> bool:
+    """``out`` is a directory a ``hydro`` command wrote."""
+    return out.is_dir() and any((out / name).is_file() for name in (RUN_MARKER, *_RUN_OUTPUTS))
+
+
 def _fresh_out(out: Path, overwrite: bool) -> None:
-    """``--out`` must be new or empty; ``--overwrite`` replaces it (nothing else ever is)."""
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+    """``--out`` must be new or empty; ``--overwrite`` replaces it only when a ``hydro``
+    command wrote it (:func:`is_run_dir`): nothing else is ever removed. Creates ``out``
+    with its :data:`RUN_MARKER`."""
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"--out {out} is a file, not a directory: choose another --out")
+    if out.is_dir() and any(out.iterdir()):
+        if not is_run_dir(out):
+            raise FileExistsError(
+                f"--out {out} holds files that no hydro command wrote (no {RUN_MARKER}): "
+                "choose another --out; --overwrite replaces only a run directory"
+            )
         if not overwrite:
             raise FileExistsError(
-                f"{out} exists and is not empty: choose another --out, or pass --overwrite "
-                "to replace it"
+                f"{out} holds an earlier run: choose another --out, or pass --overwrite to "
+                "replace it"
             )
-        shutil.rmtree(out) if out.is_dir() else out.unlink()
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / RUN_MARKER).write_text("written by hydro; --overwrite may replace this directory\n")
 
 
 # --- hydro params check ----------------------------------------------------------------

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -13,6 +12,7 @@ from typing import Any
 from rich.table import Table
 
 from ..ui import cell, console, progress
+from .common import _fresh_out
 
 __all__ = ["register"]
 
@@ -26,11 +26,7 @@ def run(args: argparse.Namespace) -> int:
     from ..setups import parse_set_args
 
     out = Path(args.out)
-    if out.exists():
-        if not args.overwrite:
-            console.print(f"[red]{out} exists; choose another --out or pass --overwrite[/red]")
-            return 2
-        shutil.rmtree(out)
+    _fresh_out(out, args.overwrite)
     if args.graph == "rig" and not (args.realtime and args.emulate):
         console.print(
             "[red]--graph rig runs on the emulated rig in real time: add --realtime --emulate "

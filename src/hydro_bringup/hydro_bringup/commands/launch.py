@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import shutil
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,7 @@ from hydro_servo.servo import SERVO_KINDS
 
 from ..setups import load_setup
 from ..ui import console
-from .common import _add_setup_args, _fmt, _overrides, _positive, print_summary
+from .common import _add_setup_args, _fmt, _fresh_out, _overrides, _positive, print_summary
 
 __all__ = ["register"]
 
@@ -39,8 +38,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     if args.target != "sim":
         return cmd_launch_rig(args)
     out = Path(args.out)
-    if args.overwrite and out.exists():
-        shutil.rmtree(out)
+    _fresh_out(out, args.overwrite)
     ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
     ov = _merge(ov, _no_rt(args, SIM_GRAPH))
     graph, ov = _with_view(args, _processes(args, SIM_GRAPH), ov)
@@ -336,8 +334,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
     from ..launcher import EMULATOR, RIG_GRAPH, emulated_rig, launch
 
     out = Path(args.out)
-    if args.overwrite and out.exists():
-        shutil.rmtree(out)
+    _fresh_out(out, args.overwrite)
     ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
     driver: dict[str, Any] = {}
     graph = list(RIG_GRAPH)

@@ -197,10 +197,8 @@ def run_results(
     sweep_gains: list[float] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> ResultsReport:
-    """Run everything into ``out`` (replaced if it exists) and write ``results.md``."""
+    """Run everything into ``out`` (the caller's to make fresh) and write ``results.md``."""
     out = Path(out)
-    if out.exists():
-        shutil.rmtree(out)
     summaries: dict[str, dict[str, Any]] = {}
     for servo in ("proposed", "conventional"):
         if progress:
