@@ -417,14 +417,15 @@ def test_rig_launch_emulated_runs_the_can_path(env, tmp_path):
 
 
 def _launch_hydro(env, out: Path, transport: str, duration: float | None) -> Proc:
-    """``hydro launch sim`` on ``transport`` for ``duration`` [s] (None: until stopped)."""
-    out.mkdir()
+    """``hydro launch sim`` on ``transport`` for ``duration`` [s] (None: until stopped); its
+    console beside ``out`` (``out`` is the run's: a file of ours in it would be refused)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
     run_for = ["--duration", str(duration)] if duration is not None else []
     return Proc(
         [str(VENV_BIN / "hydro"), "launch", "sim", "--transport", transport, *run_for,
          "--out", str(out), "--json"],
         env,
-        out / "console.log",
+        out.parent / f"{out.name}.console.log",
     )  # fmt: skip
 
 
