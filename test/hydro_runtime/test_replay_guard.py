@@ -37,19 +37,13 @@ def test_a_replay_keeps_the_rigs_topics_back_unless_they_are_named(bag):
 
 def test_a_replay_is_refused_while_a_valve_side_node_is_on_the_domain(bag):
     from cyclonedds.domain import DomainParticipant
-    from cyclonedds.sub import DataReader
-    from cyclonedds.topic import Topic as DdsTopic
 
     from hydro_runtime.dds.config import apply_default_config
-    from hydro_runtime.dds.idl import dds_topic_name, idl_type
-    from hydro_runtime.dds.transport import dds_qos
+    from hydro_runtime.dds.transport import dds_reader
 
     apply_default_config()
     t = T.VALVE_COMMAND
-    dp = DomainParticipant(92)
-    valve_side = DataReader(
-        dp, DdsTopic(dp, dds_topic_name(t.name), idl_type(t.msgtype)), dds_qos(t.qos, t.msgtype)
-    )
+    valve_side = dds_reader(DomainParticipant(92), t)
     with pytest.raises(LiveRigError, match="a valve-side node is on domain 92"):
         replay(bag, rate=50.0, topics=[t.name], domain_id=92, live_check_s=10.0)
     assert valve_side.take(N=100) == []  # nothing reached it

@@ -32,13 +32,14 @@ from hydro_runtime import messages as m
 from hydro_runtime import topics as T
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
+from hydro_runtime.topics import ARM_ANSWER, ARMED
 
 __all__ = ["CALIBRATION_STEPS", "CalibrationNode"]
 
 CALIBRATION_STEPS = ("sensors", "null")
 _F = "float"
-#: the driver's diagnostics status name, and what it says when the valve follows commands
-_DRIVER, _ARMED = "can_driver", "ok"
+#: the driver's diagnostics status (said on a timeout)
+_DRIVER = "can_driver"
 _SUPPLY = tuple(s for s in NOMINAL_SPECS if s.name == "supply_pressure_pa")
 
 
@@ -80,7 +81,7 @@ class CalibrationNode(Node):
         self._rows: list[tuple[float, ...]] = []  # sensors: (p+, p-, s, phi, theta)
         self._sweep: list[tuple[float, float, float]] = []  # null: (t, u, p+ - p-)
         self._armed_at: int | None = None
-        self._driver_says = ""
+        self.driver_says = ""  # the driver's last status or arm answer
         self._arm_sent = False
         self._arm_asked = 0
 
@@ -100,12 +101,18 @@ class CalibrationNode(Node):
         return on_pressure
 
     def _driver_status(self, msg: Any) -> None:
+        """The driver's status, and its answer to the arm request (``null``)."""
         for status in msg.status:
-            if status.name == _DRIVER:
-                self._driver_says = str(status.message)
-                if self._driver_says == _ARMED and self._armed_at is None and self._arm_sent:
-                    assert self.ctx is not None
-                    self._armed_at = self.ctx.monotonic_ns()
+            if status.name not in (_DRIVER, ARM_ANSWER):
+                continue
+            self.driver_says = str(status.message)
+            if status.name != ARM_ANSWER or not self._arm_sent or self._armed_at is not None:
+                continue
+            assert self.ctx is not None
+            if self.driver_says == ARMED:
+                self._armed_at = self.ctx.monotonic_ns()
+            elif self.driver_says.startswith("refused") and not self.done:
+                self._end(f"the valve did not arm: {self.driver_says}")
 
     def _joints(self, msg: Any) -> None:
         assert self.ctx is not None
@@ -194,7 +201,7 @@ class CalibrationNode(Node):
             self.state = "arming"
         if self._armed_at is None:
             if self.ctx.monotonic_ns() - self._arm_asked > p["arm_timeout_s"] * 1e9:
-                self._end(f"the valve did not arm: the driver says {self._driver_says!r}")
+                self._end(f"the valve did not arm: the driver says {self.driver_says!r}")
             self._cmd.publish(m.joint_state(stamp, ("valve_spool",), (0.0,)))
             return
         t_s = (self.ctx.monotonic_ns() - self._armed_at) * 1e-9 - p["settle_s"]

@@ -38,7 +38,7 @@ from hydro_model.nominal import NOMINAL_SPECS, SPOOL_LIMIT_SPEC
 from hydro_runtime import messages as m
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.safety import SAFETY_SPECS
-from hydro_runtime.topics import ARM_ANSWER, ARMED
+from hydro_runtime.topics import ARM_ANSWER, ARM_GRANTED, ARMED
 from hydro_runtime.valve_side import LATCH_SPEC, ValveSide
 
 from .bus import BUS_SPECS, open_bus
@@ -387,10 +387,12 @@ class CanDriverNode(ValveSide):
             o = self.offsets
             self._pressures = (cap - o.cap_pressure_offset_pa, rod - o.rod_pressure_offset_pa)
         else:
-            _, _, *positions = self.offsets.truth(
-                0.0, 0.0, raw[0] * 1e-6, raw[1] * ENCODER_RAD, raw[2] * ENCODER_RAD
+            o = self.offsets
+            self._positions = (
+                raw[0] * 1e-6 - o.piston_offset_m,
+                raw[1] * ENCODER_RAD - o.joint_offset_rad,
+                raw[2] * ENCODER_RAD - o.pendulum_offset_rad,
             )
-            self._positions = (positions[0], positions[1], positions[2])
         self._fresh[role] = True
         if all(self._fresh.values()):
             self._publish(now)
@@ -558,7 +560,7 @@ class CanDriverNode(ValveSide):
                 self._answer_arm(m.OK, ARMED)
                 return True
             if self.target == ValveState.ACTIVE:
-                self._answer_arm(m.OK, "granted: the valve steps DISABLED -> HOLD -> ACTIVE")
+                self._answer_arm(m.OK, ARM_GRANTED)
                 return True
             self.arm_refused = self.arm_blocker()
             if self.arm_refused:
@@ -568,7 +570,7 @@ class CanDriverNode(ValveSide):
                 return False
             self.target = ValveState.ACTIVE
             self.ctx.log("info", "arming: the valve steps DISABLED -> HOLD -> ACTIVE")
-            self._answer_arm(m.OK, "granted: the valve steps DISABLED -> HOLD -> ACTIVE")
+            self._answer_arm(m.OK, ARM_GRANTED)
             return True
 
     def _answer_arm(self, level: int, text: str) -> None:

@@ -74,15 +74,3 @@ class Offsets:
             joint_rad + self.joint_offset_rad,
             pendulum_rad + self.pendulum_offset_rad,
         )
-
-    def truth(
-        self, cap_pa: float, rod_pa: float, piston_m: float, joint_rad: float, pendulum_rad: float
-    ) -> tuple[float, float, float, float, float]:
-        """The true values behind these readings (the inverse of :meth:`reading`)."""
-        return (
-            cap_pa - self.cap_pressure_offset_pa,
-            rod_pa - self.rod_pressure_offset_pa,
-            piston_m - self.piston_offset_m,
-            joint_rad - self.joint_offset_rad,
-            pendulum_rad - self.pendulum_offset_rad,
-        )

@@ -8,6 +8,7 @@ __all__ = [
     "ARM",
     "ARMED",
     "ARM_ANSWER",
+    "ARM_GRANTED",
     "CAP_PRESSURE",
     "CONTROL_TOPICS",
     "DIAGNOSTICS",
@@ -128,9 +129,12 @@ CONTROL_TOPICS = (*SENSOR_TOPICS, FORCE_REF, VALVE_COMMAND)
 TOPICS = (*CONTROL_TOPICS, DIAGNOSTICS, ESTOP, ESTOP_RESET, ARM, PARAMETERS)
 
 
-#: the ``/diagnostics`` status that answers an arm request (the CAN driver), and its text
-#: once the valve follows the servo
-ARM_ANSWER, ARMED = "can_driver/arm", "armed: the valve follows the servo"
+#: the ``/diagnostics`` status that answers an arm request (the CAN driver); its texts: the
+#: request granted (the walk to ACTIVE starts), then the valve following the servo, or
+#: "refused: REASON"
+ARM_ANSWER = "can_driver/arm"
+ARM_GRANTED = "granted: the valve steps DISABLED -> HOLD -> ACTIVE"
+ARMED = "armed: the valve follows the servo"
 
 
 def replay_held(name: str) -> bool:

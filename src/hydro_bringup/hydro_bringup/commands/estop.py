@@ -57,6 +57,7 @@ def _arm(args: argparse.Namespace) -> int:
         (T.ARM, m.empty_msg()),
         T.DIAGNOSTICS,
         answer,
+        lambda text: text != T.ARM_GRANTED,  # granted: the walk to ACTIVE follows
         args.wait,
         args.answer_s,
         int(os.environ.get("ROS_DOMAIN_ID", "0")),
@@ -75,7 +76,7 @@ def _arm(args: argparse.Namespace) -> int:
     if last == T.ARMED:
         console.print(f"{last} {took}")
         return 0
-    if last.startswith("granted"):
+    if last == T.ARM_GRANTED:
         console.print(
             f"[red]{last}, but the valve did not report ACTIVE within {args.answer_s:g} s "
             f"{took}[/red]"

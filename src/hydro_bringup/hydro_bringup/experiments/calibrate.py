@@ -20,6 +20,7 @@ from typing import Any
 
 import yaml
 
+from hydro_can_driver.calibration_node import CalibrationNode
 from hydro_can_driver.offsets import OFFSET_SPECS
 from hydro_runtime.lockstep import LockstepGraph
 
@@ -57,7 +58,7 @@ def run_calibration(
     over[_DRIVER] = {**over.get(_DRIVER, {}), **driver}
     setup = load_setup(params, over)
     v = setup.values
-    cal = NODE_CLASSES["calibrate"](v["calibrate"])
+    cal = CalibrationNode(v["calibrate"])
     nodes = [NODE_CLASSES[_DRIVER](v[_DRIVER]), cal]
     if emulate:
         nodes.insert(0, NODE_CLASSES["rig_emulator"](v["rig_emulator"]))
@@ -68,15 +69,14 @@ def run_calibration(
         budget = c["arm_timeout_s"] + c["settle_s"] + 2.5 * c["null_sweep_s"] + 1.0
     graph = LockstepGraph(nodes)
     try:
-        graph.run(budget, progress, stop=lambda: bool(getattr(cal, "done", False)),
-                  paced=not emulate)  # fmt: skip
+        graph.run(budget, progress, stop=lambda: cal.done, paced=not emulate)
     finally:
         graph.shutdown()
     out = cal.summary()
     if not cal.done:
         out["calibration_error"] = (
             f"no result within {budget:g} s: {cal.state}; the driver says "
-            f"{getattr(cal, '_driver_says', '') or 'nothing'}"
+            f"{cal.driver_says or 'nothing'}"
         )
     out["params"] = [str(p) for p in setup.paths]
     out["seconds"] = graph.ticks * graph.tick_ns / 1e9
@@ -92,8 +92,9 @@ def write_overlay(path: Path, step: str, result: Mapping[str, float]) -> Path:
     if unknown:
         raise ValueError(f"not calibration values: {', '.join(unknown)}")
     doc: dict[str, Any] = {}
-    if path.is_file():
-        doc = yaml.safe_load(path.read_text()) or {}
+    before = path.read_text() if path.is_file() else ""
+    if before:
+        doc = yaml.safe_load(before) or {}
         if not isinstance(doc, dict) or not isinstance(
             doc.get(_DRIVER, {}).get("ros__parameters", {}), dict
         ):
@@ -101,11 +102,7 @@ def write_overlay(path: Path, step: str, result: Mapping[str, float]) -> Path:
     values = doc.setdefault(_DRIVER, {}).setdefault("ros__parameters", {})
     values.update({k: float(f"{v:.6g}") for k, v in result.items()})
     when = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    lines = [
-        line
-        for line in (path.read_text().splitlines() if path.is_file() else [])
-        if line.startswith("# ")
-    ]
+    lines = [line for line in before.splitlines() if line.startswith("# ")]
     if not lines:
         lines = [
             "# The CAN driver's calibration (`hydro calibrate`): layer it over the rig's "

@@ -7,17 +7,12 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from cyclonedds._clayer import ddspy_write
 from cyclonedds.domain import DomainParticipant
-from cyclonedds.pub import DataWriter
-from cyclonedds.sub import DataReader
-from cyclonedds.topic import Topic as DdsTopic
 
 from ..cdr import encoder_for
 from ..topics import Topic
 from .config import apply_default_config
-from .idl import dds_topic_name, idl_type
-from .transport import dds_qos
+from .transport import dds_reader, dds_writer, write_cdr
 
 __all__ = ["SETTLE_S", "publish_once", "request_answer"]
 
@@ -35,10 +30,7 @@ def publish_once(
     ``wait_s``); returns the readers matched per topic (0: nobody listened)."""
     apply_default_config()
     dp = DomainParticipant(domain_id)
-    writers = []
-    for topic, _ in items:
-        dt = DdsTopic(dp, dds_topic_name(topic.name), idl_type(topic.msgtype))
-        writers.append(DataWriter(dp, dt, dds_qos(topic.qos, topic.msgtype)))
+    writers = [dds_writer(dp, topic) for topic, _ in items]
     end = time.monotonic() + wait_s
     count = [0] * len(items)
     while time.monotonic() < end:
@@ -48,9 +40,7 @@ def publish_once(
             break
         time.sleep(0.02)
     for (topic, msg), w in zip(items, writers, strict=True):
-        data = encoder_for(topic.msgtype)(msg)
-        pad = -len(data) % 4
-        ddspy_write(w._ref, data + b"\0" * pad if pad else data)
+        write_cdr(w, encoder_for(topic.msgtype)(msg))
         time.sleep(0.02)  # in order: the e-stop's new state before the reset
     time.sleep(linger_s)
     return {t.name: n for (t, _), n in zip(items, count, strict=True)}
@@ -60,28 +50,20 @@ def request_answer(
     request: tuple[Topic, Any],
     answers: Topic,
     answer: Callable[[Any], str | None],
+    final: Callable[[str], bool] = lambda text: True,
     wait_s: float = 3.0,
     answer_s: float = 3.0,
     domain_id: int = 0,
 ) -> tuple[int, list[str], float]:
     """Write ``request`` once it has readers (up to ``wait_s``), then read ``answers`` (its
     reader matched before the write) for up to ``answer_s``: ``answer(sample)`` gives each
-    answer's text (None: not one). Returns the readers matched, the answers in order and
-    the seconds from the write to the last one. Stops at an answer that is not an
-    intermediate "granted" one."""
+    answer's text (None: not one), and it stops at the first for which ``final(text)``
+    holds. Returns the readers matched, the answers in order and the seconds from the write
+    to the last one."""
     apply_default_config()
     dp = DomainParticipant(domain_id)
     topic, msg = request
-    w = DataWriter(
-        dp,
-        DdsTopic(dp, dds_topic_name(topic.name), idl_type(topic.msgtype)),
-        dds_qos(topic.qos, topic.msgtype),
-    )
-    r = DataReader(
-        dp,
-        DdsTopic(dp, dds_topic_name(answers.name), idl_type(answers.msgtype)),
-        dds_qos(answers.qos, answers.msgtype),
-    )
+    w, r = dds_writer(dp, topic), dds_reader(dp, answers)
     # the request's readers (the recorder's may match before the valve side's): until their
     # number has held for SETTLE_S, within wait_s
     end = time.monotonic() + wait_s
@@ -98,9 +80,8 @@ def request_answer(
         return 0, [], 0.0
     r.take(N=1000)  # what came before the request is no answer to it
     data = encoder_for(topic.msgtype)(msg)
-    pad = -len(data) % 4
     t0 = time.monotonic()
-    ddspy_write(w._ref, data + b"\0" * pad if pad else data)
+    write_cdr(w, data)
     got: list[str] = []
     latency = 0.0
     end = t0 + answer_s
@@ -110,7 +91,7 @@ def request_answer(
             if text is not None:
                 got.append(text)
                 latency = time.monotonic() - t0
-        if got and not got[-1].startswith("granted"):
+        if got and final(got[-1]):
             break
         time.sleep(0.005)
     return readers, got, latency

@@ -13,16 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
-from cyclonedds._clayer import ddspy_write
 from cyclonedds.domain import DomainParticipant
-from cyclonedds.pub import DataWriter
-from cyclonedds.topic import Topic as DdsTopic
 
 from ..bag import DamagedFile, read_bag
 from ..topics import TOPICS, VALVE_COMMAND, Qos, Topic, replay_held
 from .config import apply_default_config
-from .idl import dds_topic_name, idl_type
-from .transport import dds_qos
+from .transport import dds_writer, write_cdr
 
 __all__ = ["LiveRigError", "Replayed", "replay", "valve_side_on_domain"]
 
@@ -44,10 +40,7 @@ class LiveRigError(RuntimeError):
 def valve_side_on_domain(dp: DomainParticipant, wait_s: float) -> bool:
     """Whether a reader of ``/valve/command`` (a valve-side node) shows up on ``dp``'s
     domain within ``wait_s``; the writer that looks for it never writes."""
-    t = VALVE_COMMAND
-    probe = DataWriter(
-        dp, DdsTopic(dp, dds_topic_name(t.name), idl_type(t.msgtype)), dds_qos(t.qos, t.msgtype)
-    )
+    probe = dds_writer(dp, VALVE_COMMAND)
     end = time.monotonic() + wait_s
     while not probe.get_publication_matched_status().current_count:
         if time.monotonic() >= end:
@@ -104,9 +97,7 @@ def replay(
         )
     writers = {}
     for name, (msgtype, _) in conns.items():
-        topic = known.get(name, Topic(name, msgtype, Qos()))
-        dt = DdsTopic(dp, dds_topic_name(name), idl_type(msgtype))
-        writers[name] = DataWriter(dp, dt, dds_qos(topic.qos, msgtype))
+        writers[name] = dds_writer(dp, known.get(name, Topic(name, msgtype, Qos())))
     end = time.monotonic() + wait_for_readers_s
     while (
         wait_for_readers_s
@@ -128,9 +119,7 @@ def replay(
             time.sleep(wait / 1e9)
         else:
             late_max = max(late_max, -wait)
-        raw = rec.data
-        pad = -len(raw) % 4
-        ddspy_write(writers[rec.topic]._ref, raw + b"\0" * pad if pad else raw)
+        write_cdr(writers[rec.topic], rec.data)
         sent += 1
         if progress is not None and sent % 500 == 0:
             progress(sent / total)

@@ -51,7 +51,15 @@ from ..topics import Topic
 from .config import apply_default_config
 from .idl import dds_topic_name, idl_type, type_hash
 
-__all__ = ["DdsTransport", "LoopStats", "Member", "dds_qos"]
+__all__ = [
+    "DdsTransport",
+    "LoopStats",
+    "Member",
+    "dds_qos",
+    "dds_reader",
+    "dds_writer",
+    "write_cdr",
+]
 
 _MASK = SampleState.Any | ViewState.Any | InstanceState.Any
 _MAX_CATCH_UP = 100  # periods
@@ -73,6 +81,24 @@ def dds_qos(q: RosQos, msgtype: str | None = None) -> Qos:
     if msgtype is not None:
         policies.append(Policy.Userdata(f"typehash={type_hash(msgtype)};".encode()))
     return Qos(*policies)
+
+
+def dds_writer(dp: DomainParticipant, topic: Topic) -> DataWriter:
+    """A writer of ``topic`` on ``dp`` with its ROS QoS (one-shot tools, replay)."""
+    t = DdsTopic(dp, dds_topic_name(topic.name), idl_type(topic.msgtype))
+    return DataWriter(dp, t, dds_qos(topic.qos, topic.msgtype))
+
+
+def dds_reader(dp: DomainParticipant, topic: Topic) -> DataReader:
+    """A reader of ``topic`` on ``dp`` with its ROS QoS, taking IDL samples."""
+    t = DdsTopic(dp, dds_topic_name(topic.name), idl_type(topic.msgtype))
+    return DataReader(dp, t, dds_qos(topic.qos, topic.msgtype))
+
+
+def write_cdr(writer: DataWriter, data: bytes) -> int:
+    """Write one serialized sample, padded to DDS's 4-byte alignment; the DDS return code."""
+    pad = -len(data) % 4
+    return int(ddspy_write(writer._ref, data + b"\0" * pad if pad else data))
 
 
 #: the in-process subscribers of one topic name: each is called with the message object
@@ -108,7 +134,7 @@ class _Pub:
 
     def write(self, msg: Any) -> None:
         """Encode and write ``msg`` on DDS now."""
-        data = self._encode(msg)
+        data = self._encode(msg)  # as write_cdr, with the writer's handle kept: the hot path
         pad = -len(data) % 4
         ret = ddspy_write(self._ref, data + b"\0" * pad if pad else data)
         if ret < 0:
