@@ -644,7 +644,7 @@ class CanDriverNode(ValveSide):
             if not self.armed:
                 self.armed = self.was_armed = True
                 assert self.ctx is not None
-                self.ctx.log("info", "armed: the valve follows the servo")
+                self.ctx.log("info", ARMED)
                 self._answer_arm(m.OK, ARMED)
             return control_word(ValveState.ACTIVE)
         if state in (ValveState.HOLD, ValveState.ACTIVE):

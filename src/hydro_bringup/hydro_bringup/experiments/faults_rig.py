@@ -39,6 +39,7 @@ from typing import Any
 import can
 
 from hydro_can_driver.cia import SPOOL_FULL_SCALE, ValveState, rpdo1_id, state_of, tpdo1_id
+from hydro_runtime.topics import ARMED
 
 from ..graph import EMULATOR, RIG_GRAPH, contained
 from ..launcher import NodeProc, emulated_rig, launch
@@ -235,9 +236,7 @@ def _first_warning(logs: Path) -> str:
 
 
 def _armed(logs: Path) -> bool:
-    return any(
-        b"armed: the valve follows" in f.read_bytes() for f in logs.glob("*.log") if f.is_file()
-    )
+    return any(ARMED.encode() in f.read_bytes() for f in logs.glob("*.log") if f.is_file())
 
 
 def _run_one(
