@@ -150,10 +150,12 @@ DRIVER_CANOPEN_SPECS: tuple[ParamSpec, ...] = (
         "sdo_timeout_s",
         "float",
         "s",
-        "bring-up: an SDO answer that takes longer is lost",
+        "bring-up: an SDO answer that takes longer is lost (a device answers within ms; "
+        "the margin is for a PC that stalls, and the emulated rig, whose devices answer on a "
+        "Python thread)",
         0.01,
         10.0,
-        default=0.3,
+        default=1.0,
     ),
 )
 

@@ -103,7 +103,7 @@ class CanopenMaster:
         devices: Sequence[DeviceSetup],
         master_node_id: int,
         clock: Callable[[], int],
-        sdo_timeout_s: float = 0.3,
+        sdo_timeout_s: float = 1.0,
         on_emcy: Callable[[EmcyEvent], None] = lambda _: None,
     ) -> None:
         self.bus = bus
