@@ -31,8 +31,8 @@ lint: $(STAMP)
 # the lockstep and unit tests on both cores (a file's tests on one worker: its module
 # fixtures run once), then the real-time graphs one at a time on a machine left to them
 test: $(STAMP) lint
-	$(PY) -m pytest -q -n 2 --dist loadfile -m "not realtime" test
-	$(PY) -m pytest -q -m realtime test
+	$(PY) -m pytest -q -n 2 --dist loadfile -m "not realtime" --durations=10 test
+	$(PY) -m pytest -q -m realtime --durations=10 test
 
 bench: $(STAMP)
 	$(PY) -m hydro_bringup.bench --out $(OUT)/bench

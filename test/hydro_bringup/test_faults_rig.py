@@ -5,7 +5,12 @@ from __future__ import annotations
 
 import pytest
 
-from hydro_bringup.experiments.faults_rig import _fail_safe_counts, _Frame, judge_frames
+from hydro_bringup.experiments.faults_rig import (
+    _fail_safe_counts,
+    _Frame,
+    device_limit_ms,
+    judge_frames,
+)
 from hydro_can_driver.cia import SPOOL_FULL_SCALE, ValveState
 
 from ..conftest import PARAMS
@@ -97,3 +102,44 @@ def test_a_servo_freeze_is_judged_on_the_setpoints_and_the_resumption(p):
     never = [f if f.t_ns < T0 + 5 * MS else _setpoint(f.t_ns, safe) for f in frames]
     row = judge_frames("servo SIGSTOP", 0, "servo", never, T0, T0 + 200 * MS, p)
     assert not row.passed and "never back" in row.note
+
+
+def _driver_run(p, react_at_ms: float, word: int = 0x7, off: int = 0) -> list[_Frame]:
+    """The valve ACTIVE throughout; the driver's setpoints follow the servo, then from
+    ``react_at_ms`` the safe setpoint (``off`` counts away: a slew limit on the way) with
+    control word ``word``."""
+    safe = round(p["safe_spool_m"] / p["spool_limit_m"] * SPOOL_FULL_SCALE) + off
+    frames = []
+    for k in range(-10, 100):
+        t = T0 + k * MS
+        if k < react_at_ms:
+            frames.append(_setpoint(t, 3000 + k))
+        else:
+            data = word.to_bytes(2, "little") + safe.to_bytes(2, "little", signed=True)
+            frames.append(_Frame(t, 0x201, data))
+        frames.append(_valve(t, ValveState.ACTIVE, 3000))
+    return frames
+
+
+def test_device_fault_limits_are_each_detectors_own_time(p):
+    cycle = 1e3 / p["rate_hz"]
+    assert device_limit_ms("valve silent", p) == p["sensor_timeout_s"] * 1e3 + cycle + 2.0
+    hb = p["heartbeat_timeout_s"] * 1e3
+    assert device_limit_ms("valve heartbeat lost", p) == pytest.approx(hb + cycle + 2.0)
+    frozen = (1 + p["frozen_pdo_cycles"]) * cycle  # from the first frozen PDO
+    assert device_limit_ms("frozen pressure PDO", p) == pytest.approx(frozen + cycle + 2.0)
+    assert device_limit_ms("valve EMCY", p) == device_limit_ms("bus-off", p) == 2 * cycle + 2
+
+
+def test_a_device_fault_is_judged_on_the_drivers_frames(p):
+    silent = judge_frames("valve silent", 0, "devices", _driver_run(p, 4), T0, None, p)
+    assert silent.to_safe_ms == 4.0 and silent.passed  # the safe setpoint, still ACTIVE
+    late = p["sensor_timeout_s"] * 1e3 + 5
+    row = judge_frames("valve silent", 0, "devices", _driver_run(p, late), T0, None, p)
+    assert row.to_safe_ms == late and not row.passed
+    # a latch: the control word leaves ACTIVE (DISABLED: 0x1), the setpoint still on its way
+    frames = _driver_run(p, 2, word=0x1, off=500)
+    emcy = judge_frames("valve EMCY", 0, "devices", frames, T0, None, p)
+    assert emcy.to_safe_ms == 2.0 and emcy.passed
+    never = judge_frames("bus-off", 0, "devices", _driver_run(p, 1000), T0, None, p)
+    assert not never.passed and never.note == "the driver never made the valve safe"

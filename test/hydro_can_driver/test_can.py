@@ -3,6 +3,8 @@ rig's devices on python-can's virtual bus, watched by a listener on that bus."""
 
 from __future__ import annotations
 
+import os
+import signal
 import uuid
 
 import can
@@ -77,7 +79,7 @@ class Probe(Node):
         return [text for t, text in self.diag if t >= since_ns]
 
 
-def _rig(lock=True, command=2e-5, extra_nodes=(), **driver):
+def _rig(lock=True, command=2e-5, extra_nodes=(), emulator=None, **driver):
     """Emulated rig, driver and probe on a fresh virtual bus; the listener joins first, so
     it sees the bring-up too."""
     ch = _channel()
@@ -85,7 +87,7 @@ def _rig(lock=True, command=2e-5, extra_nodes=(), **driver):
     s = load_setup(
         PARAMS,
         {
-            "rig_emulator": {**bus, "lock_piston": lock},
+            "rig_emulator": {**bus, "lock_piston": lock, **(emulator or {})},
             "can_driver": {**bus, "rx_thread": False, "arm_on_start": True, **driver},
         },
     )
@@ -247,12 +249,12 @@ def test_silent_sensor_gives_safe_setpoint_within_5ms_and_names_it():
     g.run(0.2)
     assert _setpoints(probe)[-1][2] == round(2e-5 / 1e-3 * SPOOL_FULL_SCALE)
     t_stop = g.t_ns
-    emu.silence = {"pressure sensors"}
+    emu.inject("pressure sensors silent")
     g.run(0.02)
     safe = [t for t, _, counts in _setpoints(probe, t_stop) if counts == 0]
     assert safe and safe[0] - t_stop <= 5 * MS
     assert any("pressure sensors" in text for text in probe.texts(t_stop))
-    emu.silence = set()
+    emu.clear("pressure sensors silent")
     g.run(0.02)  # silence is transient: back without a reset
     assert _setpoints(probe)[-1][2] > 0
     g.shutdown()
@@ -312,17 +314,46 @@ def test_a_lost_driver_heartbeat_trips_the_valve_and_the_driver_reports_it():
     g.shutdown()
 
 
+@pytest.fixture
+def sigusr1():
+    """SIGUSR1's handler as it was, after the test."""
+    before = signal.getsignal(signal.SIGUSR1)
+    yield
+    signal.signal(signal.SIGUSR1, before)
+
+
+def test_sigusr1_injects_the_configured_device_fault_at_the_next_cycle(sigusr1):
+    emu, drv, _probe, g = _rig(emulator={"fault_on_sigusr1": "bus-off"})
+    g.run(0.1)
+    assert drv.armed and not emu.faults
+    os.kill(os.getpid(), signal.SIGUSR1)  # its handler runs before the next line
+    g.run(0.002)
+    assert emu.faults == {"bus-off"}
+    assert drv.stats["bus_off"] >= 1 and drv.guard.latched.startswith("bus-off")
+    assert not drv.armed
+    g.shutdown()
+
+
+def test_without_a_fault_to_inject_sigusr1_is_left_alone(sigusr1):
+    signal.signal(signal.SIGUSR1, signal.SIG_IGN)
+    emu, _drv, _probe, g = _rig()
+    assert signal.getsignal(signal.SIGUSR1) == signal.SIG_IGN
+    with pytest.raises(ValueError, match="unknown device fault 'valve on fire'"):
+        emu.inject("valve on fire")
+    g.shutdown()
+
+
 def test_after_a_valve_fault_a_reset_clears_it_and_a_new_arm_restarts():
     emu, drv, probe, g = _rig()
     g.run(0.1)
-    emu.inject_valve_fault(0xFF10)
+    emu.inject("valve EMCY")
     g.run(0.01)
     assert emu.valve.state == ValveState.FAULT_DISABLED and not drv.armed
-    assert "EMCY 0xFF10" in drv.guard.latched
+    assert "EMCY 0x5530" in drv.guard.latched
     probe._reset.publish(m.empty_msg())  # refused while the fault's cause is there
     g.run(0.01)
     assert emu.valve.state == ValveState.FAULT_DISABLED
-    emu.inject_valve_fault(None)
+    emu.clear("valve EMCY")
     probe._reset.publish(m.empty_msg())
     g.run(0.01)
     assert not drv.guard.latched and emu.valve.state == ValveState.DISABLED
@@ -433,7 +464,7 @@ def test_a_latch_outlives_the_driver_and_arm_on_start_never_arms_past_it(tmp_pat
 def test_a_reset_is_refused_while_its_cause_is_still_reported():
     emu, drv, probe, g = _rig()
     g.run(0.1)
-    emu.silence = {"position sensors"}  # its PDOs and its heartbeat stop
+    emu.inject("position sensors silent")  # its PDOs and its heartbeat stop
     g.run(0.1)
     assert "heartbeat lost: position sensors (node 3)" in drv.guard.latched and not drv.armed
     t_reset = g.t_ns
@@ -442,7 +473,7 @@ def test_a_reset_is_refused_while_its_cause_is_still_reported():
     assert "heartbeat lost" in drv.guard.latched  # refused, saying why
     assert any(t.startswith("reset refused: heartbeat still lost: position sensors")
                for t in probe.texts(t_reset))  # fmt: skip
-    emu.silence = set()  # back
+    emu.clear("position sensors silent")  # back
     g.run(0.05)
     probe._reset.publish(m.empty_msg())
     g.run(0.01)

@@ -14,7 +14,27 @@ from hydro_model.paramspec import ParamSpec
 
 from .socketcand_server import SocketcandServerBus
 
-__all__ = ["BUS_SPECS", "open_bus"]
+__all__ = [
+    "BUS_SPECS",
+    "CAN_ERR_BUSOFF",
+    "CAN_ERR_CRTL",
+    "CAN_ERR_CRTL_RX_PASSIVE",
+    "CAN_ERR_CRTL_TX_PASSIVE",
+    "error_frame",
+    "open_bus",
+]
+
+#: SocketCAN error-frame classes (linux/can/error.h)
+CAN_ERR_CRTL, CAN_ERR_BUSOFF = 0x04, 0x40
+CAN_ERR_CRTL_RX_PASSIVE, CAN_ERR_CRTL_TX_PASSIVE = 0x10, 0x20
+
+
+def error_frame(error_class: int, ctrl: int = CAN_ERR_CRTL_TX_PASSIVE) -> can.Message:
+    """A SocketCAN error frame: its class in the id, the controller's state in byte 1."""
+    return can.Message(
+        arbitration_id=error_class, is_error_frame=True, data=bytes([0, ctrl, 0, 0, 0, 0, 0, 0])
+    )
+
 
 # python-can's socketcand client warns on every TCP read that ends mid-frame (normal at 1 kHz)
 # and logs a traceback when its peer goes away; that error also reaches the node as an

@@ -82,6 +82,7 @@ class EmulatedDevice:
         self._next_tpdo = 0
         self._tpdo: PdoCodec | None = None
         self.silent = False  # fault injection: sends nothing
+        self.beating = True  # fault injection (False): no heartbeat, the rest goes on
         self.frames_tx = 0
         self.tpdo_tx = 0
         self._boot_due = True
@@ -160,7 +161,8 @@ class EmulatedDevice:
             self._next_heartbeat = now_ns
         period_ms = self.get(0x1017)
         if period_ms and now_ns >= self._next_heartbeat:
-            self.emit(heartbeat_id(self.node_id), bytes([self.nmt_state]))
+            if self.beating:
+                self.emit(heartbeat_id(self.node_id), bytes([self.nmt_state]))
             self._next_heartbeat = now_ns + period_ms * MS
         cob = self.get(0x1800, 1)
         timer_ms = self.get(0x1800, 5)

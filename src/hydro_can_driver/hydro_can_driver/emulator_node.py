@@ -11,15 +11,17 @@ socketcand_server``); with ``wait_for_driver_s`` it starts ticking once the driv
 brought the devices up (NMT start), the devices sending heartbeats and the plant held
 (no PDO yet), and the run's clock starts with the driver's first setpoint (its cycle runs:
 its peers, the recorder among them, have matched). Fault injection for tests and the
-campaign: :attr:`silence` names devices to mute, :meth:`inject_valve_fault` makes the
-valve trip.
+campaign: :meth:`inject` starts one of :data:`DEVICE_FAULTS` (``fault_on_sigusr1``: on the
+signal, from outside the process, real-time campaign), :meth:`clear` ends it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import gc
 import math
 import random
+import signal
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -35,17 +37,32 @@ from hydro_plant_sim.plant import HydraulicPlant
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
 
-from .bus import BUS_SPECS, open_bus
+from .bus import BUS_SPECS, CAN_ERR_BUSOFF, error_frame, open_bus
 from .cia import ENCODER_RAD, SPOOL_FULL_SCALE, heartbeat_id
 from .devices import CANOPEN_SPECS, default_eds
 from .emulated import EmulatedDevice, EmulatedValve
 from .offsets import OFFSET_SPECS, Offsets
 from .socketcand_server import SocketcandServerBus
 
-__all__ = ["RigEmulatorNode", "main"]
+__all__ = ["DEVICE_FAULTS", "RigEmulatorNode", "main"]
 
 _I32 = 2**31 - 1
 _I16 = 2**15 - 1
+#: the EMCY code of an injected valve fault (device hardware)
+INJECTED_EMCY = 0x5530
+#: the device faults the emulated rig injects, by name: a device mute, its heartbeat alone
+#: stopped (its communication stack hung), the pressure transmitters sending their last
+#: values (frozen), the valve tripping with an EMCY, the bus going off (a SocketCAN error
+#: frame a cycle)
+DEVICE_FAULTS = (
+    "valve silent",
+    "pressure sensors silent",
+    "position sensors silent",
+    "valve heartbeat lost",
+    "frozen pressure PDO",
+    "valve EMCY",
+    "bus-off",
+)
 
 
 class RigEmulatorNode(Node):
@@ -77,6 +94,15 @@ class RigEmulatorNode(Node):
             0.0,
             1000.0,
             default=0.0,
+        ),
+        ParamSpec(
+            "fault_on_sigusr1",
+            "str",
+            "",
+            "a device fault the emulator injects when it gets SIGUSR1 (fault campaigns; "
+            "empty: none)",
+            choices=("", *DEVICE_FAULTS),
+            default="",
         ),
         ParamSpec(
             "wait_for_driver_s",
@@ -121,6 +147,8 @@ class RigEmulatorNode(Node):
         self._helper: threading.Thread | None = None
         self._helper_stop = threading.Event()
         self._lock = threading.Lock()
+        self.faults: set[str] = set()  # the injected device faults now active
+        self._signalled = False  # SIGUSR1 came: inject ``fault_on_sigusr1`` this tick
 
     # --- the devices ---------------------------------------------------------------------
     def _send(self, cob_id: int, data: bytes) -> None:
@@ -150,10 +178,16 @@ class RigEmulatorNode(Node):
         master = int(p["master_node_id"])
         self.network.subscribe(heartbeat_id(master), self._master_heartbeat)
         self.network.subscribe(0x200 + p["valve_node_id"], self._count_rpdo)
-        self.silence: set[str] = set()
+        if p["fault_on_sigusr1"] and threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGUSR1, self._on_sigusr1)
         #: the plant integrates and the run's clock counts from the driver's first setpoint
         self.running = p["wait_for_driver_s"] <= 0
         if p["wait_for_driver_s"] > 0:
+            # a process of its own: what exists now out of the collector's sight, so that
+            # the transport's full collection before the first tick (tens of ms holding
+            # the interpreter) does not silence the devices' heartbeats on their thread
+            gc.collect()
+            gc.freeze()
             self._wait_for_driver(p["wait_for_driver_s"])
         # until the first tick (lockstep: the driver's bring-up runs before it; real time:
         # the transport's start), the devices answer and send heartbeats on a thread
@@ -209,9 +243,32 @@ class RigEmulatorNode(Node):
             self._service(time.monotonic_ns())
             time.sleep(0.0005)
 
-    def inject_valve_fault(self, code: int | None) -> None:
-        """Hold an EMCY code active in the valve (None: clear it)."""
-        self.valve.injected = code
+    def _on_sigusr1(self, signum: int, frame: Any) -> None:
+        del signum, frame
+        self._signalled = True
+
+    def inject(self, fault: str) -> None:
+        """Start one of :data:`DEVICE_FAULTS` (it lasts until :meth:`clear`)."""
+        if fault not in DEVICE_FAULTS:
+            raise ValueError(f"unknown device fault {fault!r}: one of {', '.join(DEVICE_FAULTS)}")
+        self.faults.add(fault)
+        if fault == "valve EMCY":
+            self.valve.injected = INJECTED_EMCY
+        elif fault == "frozen pressure PDO":
+            self._frozen = (self.sensors[0].get(0x9130, 1), self.sensors[0].get(0x9130, 2))
+        self._apply_faults()
+
+    def clear(self, fault: str) -> None:
+        """End an injected device fault."""
+        self.faults.discard(fault)
+        if fault == "valve EMCY":
+            self.valve.injected = None
+        self._apply_faults()
+
+    def _apply_faults(self) -> None:
+        for dev in self.devices:
+            dev.silent = f"{dev.role} silent" in self.faults
+        self.valve.beating = "valve heartbeat lost" not in self.faults
 
     # --- the cycle -----------------------------------------------------------------------
     def tick(self) -> None:
@@ -229,13 +286,14 @@ class RigEmulatorNode(Node):
             self.running = True  # the driver's cycle runs: the plant and the clock start
         if self.ticks:
             self.setpoint_arrivals[min(self.rpdos_this_tick, 2)] += 1
+        if self._signalled and not self.faults:
+            self.inject(self.params["fault_on_sigusr1"])
+            self.ctx.log("warn", f"fault injected on SIGUSR1: {self.params['fault_on_sigusr1']}")
         self.valve.update(now)
         if self.ticks:
             u = self.valve.spool_setpoint() / SPOOL_FULL_SCALE * self.limit_m
             self.plant.step(u - self.offsets.valve_null_m)
         meas = self.plant.measure()
-        for dev in self.devices:
-            dev.silent = dev.role in self.silence
         spool_m = meas.spool_m + self.offsets.valve_null_m
         actual = round(spool_m / self.limit_m * SPOOL_FULL_SCALE)
         self.valve.report(max(-SPOOL_FULL_SCALE, min(SPOOL_FULL_SCALE, actual)))
@@ -244,6 +302,8 @@ class RigEmulatorNode(Node):
             meas.pendulum_rad,
         )  # fmt: skip
         pressure, position = self.sensors
+        if "frozen pressure PDO" in self.faults:
+            cap, rod = self._frozen
         for sub, value in ((1, cap), (2, rod)):
             pressure.set(0x9130, sub, int(max(-_I32, min(_I32, round(value)))))
         position.set(0x9130, 1, int(max(-_I32, min(_I32, round(piston * 1e6)))))
@@ -256,6 +316,8 @@ class RigEmulatorNode(Node):
         with getattr(self.bus, "batch", contextlib.nullcontext)():
             for dev in self.devices:  # held: heartbeats only, no PDO of a plant at rest
                 dev.tick(now, pdo=self.running)
+            if "bus-off" in self.faults:
+                self.bus.send(error_frame(CAN_ERR_BUSOFF))
         if self.running:
             self.ticks += 1
 

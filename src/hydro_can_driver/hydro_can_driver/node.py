@@ -41,7 +41,14 @@ from hydro_runtime.safety import SAFETY_SPECS
 from hydro_runtime.topics import ARM_ANSWER, ARM_GRANTED, ARMED
 from hydro_runtime.valve_side import LATCH_SPEC, ValveSide
 
-from .bus import BUS_SPECS, open_bus
+from .bus import (
+    BUS_SPECS,
+    CAN_ERR_BUSOFF,
+    CAN_ERR_CRTL,
+    CAN_ERR_CRTL_RX_PASSIVE,
+    CAN_ERR_CRTL_TX_PASSIVE,
+    open_bus,
+)
 from .cia import (
     ENCODER_RAD,
     SPOOL_FULL_SCALE,
@@ -61,9 +68,6 @@ __all__ = ["DEVICES", "CanDriverNode", "main"]
 
 #: the devices whose TPDO proves them alive
 DEVICES = ("valve", "pressure sensors", "position sensors")
-#: SocketCAN error-frame classes (linux/can/error.h)
-CAN_ERR_CRTL, CAN_ERR_BUSOFF = 0x04, 0x40
-CAN_ERR_CRTL_RX_PASSIVE, CAN_ERR_CRTL_TX_PASSIVE = 0x10, 0x20
 #: 14-bit encoders: 2 pi / 16384 rad per count
 #: the piston areas (Table II): the envelope judges the driving force's oscillation
 AREA_SPECS = tuple(s for s in NOMINAL_SPECS if s.name in ("cap_area_m2", "rod_area_m2"))

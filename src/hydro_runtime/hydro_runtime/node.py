@@ -101,20 +101,24 @@ class Node(ABC):
         self.ctx: Context | None = None
 
     def attach(self, ctx: Context) -> None:
-        """Called by the transport once, before the first tick."""
+        """Called by the transport once, before the first tick. The parameters' writer comes
+        first: creating it holds the interpreter for tens of ms on DDS, which would starve
+        the threads a node's :meth:`setup` starts (the emulated rig's devices)."""
+        from .topics import PARAMETERS
+
         self.ctx = ctx
+        self._parameters_pub = ctx.publisher(PARAMETERS)
         self.setup(ctx)
 
     def announce(self, node_name: str | None = None) -> None:
         """Publish the parameters this node runs with on ``/hydro/parameters`` (latched), so
         that every bag records them. Transports call it once every node is attached."""
         from .messages import parameter_event
-        from .topics import PARAMETERS
 
         assert self.ctx is not None, "announce() after attach()"
         name = node_name or self.NAME
         fqn = name if name.startswith("/") else "/" + name
-        self.ctx.publisher(PARAMETERS).publish(parameter_event(self.ctx.now_ns(), fqn, self.params))
+        self._parameters_pub.publish(parameter_event(self.ctx.now_ns(), fqn, self.params))
 
     @abstractmethod
     def setup(self, ctx: Context) -> None:

@@ -32,6 +32,7 @@ from typing import Any
 
 import can
 
+from hydro_can_driver.bus import CAN_ERR_BUSOFF, CAN_ERR_CRTL, error_frame
 from hydro_runtime import messages as m
 from hydro_runtime import topics as T
 from hydro_runtime.bag import read_bag
@@ -220,11 +221,13 @@ def _no_patch(run: _Run) -> Callable[[], None]:
     return lambda: None
 
 
-def _silent_device(role: str) -> Patch:
+def _device_fault(name: str) -> Patch:
+    """One of the emulated rig's device faults (:data:`DEVICE_FAULTS`), for the hold time."""
+
     def patch(run: _Run) -> Callable[[], None]:
         emu = run.nodes["rig_emulator"]
-        emu.silence.add(role)
-        return lambda: emu.silence.discard(role)
+        emu.inject(name)
+        return lambda: emu.clear(name)
 
     return patch
 
@@ -243,28 +246,6 @@ def _garbled_pressures(run: _Run) -> Callable[[], None]:
     return _wrap(dev, "_send", make)
 
 
-def _frozen_pressures(run: _Run) -> Callable[[], None]:
-    """The pressure transmitters keep sending their last values (a frozen device)."""
-    dev = run.nodes["rig_emulator"].sensors[0]
-    held = {1: dev.get(0x9130, 1), 2: dev.get(0x9130, 2)}
-    return _wrap(dev, "set", lambda orig: lambda i, sub, v: orig(i, sub, held.get(sub, v)))
-
-
-def _valve_heartbeat_stops(run: _Run) -> Callable[[], None]:
-    """The valve stops beating but sends its PDOs (its communication stack hung)."""
-    valve = run.nodes["rig_emulator"].valve
-    hb = 0x700 + valve.node_id
-
-    def make(orig: Callable[[int, bytes], None]) -> Callable[[int, bytes], None]:
-        def emit(cob_id: int, data: bytes) -> None:
-            if cob_id != hb:
-                orig(cob_id, data)
-
-        return emit
-
-    return _wrap(valve, "emit", make)
-
-
 def _driver_heartbeat_stops(run: _Run) -> Callable[[], None]:
     """The driver's heartbeat stops, its setpoints go on: the valve's own watchdog acts."""
     return _wrap(run.nodes["can_driver"].master, "send_heartbeat", lambda orig: lambda: None)
@@ -275,22 +256,9 @@ def _error_frame(busoff: bool) -> Callable[[_Run], None]:
 
     def send(run: _Run) -> None:
         assert run.bus is not None
-        run.bus.send(
-            can.Message(
-                arbitration_id=0x40 if busoff else 0x04,
-                is_error_frame=True,
-                data=bytes([0, 0x20, 0, 0, 0, 0, 0, 0]),
-            )
-        )
+        run.bus.send(error_frame(CAN_ERR_BUSOFF if busoff else CAN_ERR_CRTL))
 
     return send
-
-
-def _emcy(run: _Run) -> Callable[[], None]:
-    """The valve detects a fault of its own (device hardware, 0x5530) for the hold time."""
-    emu = run.nodes["rig_emulator"]
-    emu.inject_valve_fault(0x5530)
-    return lambda: emu.inject_valve_fault(None)
 
 
 def _kill_recorder(run: _Run) -> Callable[[], None]:
@@ -381,20 +349,24 @@ def _faults() -> list[Fault]:
             lambda r: bool(getattr(r.recorder.writer, "failed", "")),
         ),
     ]
+
+    def device(name: str, limit_ms: float | None = 5.0, latches: bool = False) -> Fault:
+        return Fault(f"{name} (CAN)", "can", _device_fault(name), limit_ms, latches=latches)
+
     can_faults = [
-        Fault("valve silent (CAN)", "can", _silent_device("valve"), 4.0),
-        Fault("pressure sensors silent (CAN)", "can", _silent_device("pressure sensors"), 4.0),
-        Fault("position sensors silent (CAN)", "can", _silent_device("position sensors"), 4.0),
-        Fault("valve EMCY (CAN)", "can", _emcy, latches=True),
+        device("valve silent", 4.0),
+        device("pressure sensors silent", 4.0),
+        device("position sensors silent", 4.0),
+        device("valve EMCY", latches=True),
         Fault("error frames (CAN)", "can", _no_patch, each_tick=_error_frame(False)),
         Fault("bus-off (CAN)", "can", _no_patch, each_tick=_error_frame(True), latches=True),
         Fault("garbled pressure PDOs (CAN)", "can", _garbled_pressures, 4.0),
         # the heartbeat consumers: 50 ms (heartbeat_timeout_s) after the last heartbeat,
         # which came up to 10 ms (heartbeat_period_s) before the fault
-        Fault("valve heartbeat lost (CAN)", "can", _valve_heartbeat_stops, 52.0, latches=True),
+        device("valve heartbeat lost", 52.0, latches=True),
         Fault("driver heartbeat lost (CAN)", "can", _driver_heartbeat_stops, 52.0, latches=True),
         # 50 cycles unchanged (frozen_pdo_cycles) from the first frozen one
-        Fault("frozen pressure PDO (CAN)", "can", _frozen_pressures, 52.0, latches=True),
+        device("frozen pressure PDO", 52.0, latches=True),
     ]
     return sim + can_faults
 

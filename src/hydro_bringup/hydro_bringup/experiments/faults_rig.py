@@ -21,7 +21,14 @@ of the code under test reports its own time to safe:
 * servo: the driver's guard acts; *to safe* is the signal to the first of three setpoint
   PDOs in a row that carry the safe setpoint (limit: ``command_timeout_s`` plus 2 ms); after
   a freeze, *back* is SIGCONT to the first setpoint PDO that is not the safe one (limit
-  10 ms).
+  10 ms);
+* a device fault (:data:`~hydro_can_driver.emulator_node.DEVICE_FAULTS`: a device silent,
+  the valve's heartbeat lost, a frozen pressure PDO, an EMCY, bus-off), injected by the
+  emulator on SIGUSR1 at its next cycle: the driver's detectors act; *to safe* is the signal
+  to the first of three setpoint PDOs in a row that carry the safe setpoint or a control
+  word that left ACTIVE; limit: the detector's own time (``sensor_timeout_s``,
+  ``heartbeat_timeout_s``, ``frozen_pdo_cycles``; none for an EMCY or bus-off), the cycles
+  of injection and reaction, and 2 ms (:func:`device_limit_ms`).
 """
 
 from __future__ import annotations
@@ -38,14 +45,22 @@ from typing import Any
 
 import can
 
-from hydro_can_driver.cia import SPOOL_FULL_SCALE, ValveState, rpdo1_id, state_of, tpdo1_id
+from hydro_can_driver.cia import (
+    SPOOL_FULL_SCALE,
+    ValveState,
+    control_word,
+    rpdo1_id,
+    state_of,
+    tpdo1_id,
+)
+from hydro_can_driver.emulator_node import DEVICE_FAULTS
 from hydro_runtime.topics import ARMED
 
 from ..graph import EMULATOR, RIG_GRAPH, contained
 from ..launcher import NodeProc, emulated_rig, launch
 from .runs import pendulum_overrides, run_metadata
 
-__all__ = ["RIG_FAULTS", "RigFaultRow", "judge_frames", "run_rig_faults"]
+__all__ = ["RIG_FAULTS", "RigFaultRow", "device_limit_ms", "judge_frames", "run_rig_faults"]
 
 FAULT_AFTER_S = 4.0  # after arming: balanced by then (settle ~1 s)
 AFTER_FAULT_S = 1.5
@@ -57,13 +72,15 @@ DOMAIN_ID = 78
 #: the valve states whose spool is the hydraulic fail-safe position (CiA 408)
 FAIL_SAFE_STATES = (ValveState.DISABLED, ValveState.FAULT_DISABLED, ValveState.INIT)
 #: (fault name, process, signal); the process: "driver" (alone), "control" (the
-#: container), "servo" (alone)
+#: container), "servo" (alone), "devices" (the emulator: SIGUSR1 injects the device fault
+#: named in place of the signal)
 RIG_FAULTS: tuple[tuple[str, str, str], ...] = (
     ("driver SIGKILL", "driver", "kill"),
     ("driver SIGSTOP", "driver", "stop"),
     ("container SIGKILL", "control", "kill"),
     ("container SIGSTOP", "control", "stop"),
     ("servo SIGSTOP", "servo", "stop"),
+    *((name, "devices", name) for name in DEVICE_FAULTS),
 )
 
 
@@ -166,15 +183,31 @@ def judge_frames(
     before = _last_before(frames, t_signal_ns, tpdo1_id(valve))
     state = None if before is None else state_of(int.from_bytes(before[0:2], "little"))
     if state != ValveState.ACTIVE:  # already safe: the fault cannot be timed
-        limit = float(p["command_timeout_s" if target == "servo" else "setpoint_timeout_s"])
+        if target == "devices":
+            limit_ms = device_limit_ms(fault, p)
+        else:
+            key = "command_timeout_s" if target == "servo" else "setpoint_timeout_s"
+            limit_ms = float(p[key]) * 1e3 + MARGIN_MS
         why = "no valve PDO" if state is None else f"the valve {state.name}"
         note = f"not judged: {why} before the fault (the rig was not running)"
-        return RigFaultRow(fault, run, None, limit * 1e3 + MARGIN_MS, None, None, seen, False, note)
+        return RigFaultRow(fault, run, None, limit_ms, None, None, seen, False, note)
+
+    def safe(d: bytes) -> bool:
+        return int.from_bytes(d[2:4], "little", signed=True) == safe_counts
+
+    if target == "devices":
+        limit = device_limit_ms(fault, p)
+        active = control_word(ValveState.ACTIVE)
+
+        def reacted(d: bytes) -> bool:
+            return safe(d) or int.from_bytes(d[0:2], "little") != active
+
+        to_safe = _ms(_first(frames, t_signal_ns, rpdo1_id(valve), reacted, run=3), t_signal_ns)
+        passed = to_safe is not None and to_safe <= limit
+        note = "" if to_safe is not None else "the driver never made the valve safe"
+        return RigFaultRow(fault, run, to_safe, limit, None, None, seen, passed, note)
     if target == "servo":
         limit = float(p["command_timeout_s"]) * 1e3 + MARGIN_MS
-
-        def safe(d: bytes) -> bool:
-            return int.from_bytes(d[2:4], "little", signed=True) == safe_counts
 
         t_safe = _first(frames, t_signal_ns, rpdo1_id(valve), safe, run=3)
         to_safe = _ms(t_safe, t_signal_ns)
@@ -210,6 +243,23 @@ def judge_frames(
     return RigFaultRow(
         fault, run, to_safe, limit, _ms(t_spool, t_signal_ns), None, seen, passed, note
     )
+
+
+def device_limit_ms(fault: str, p: dict[str, Any]) -> float:
+    """A device fault's limit [ms]: its detector's time from the last good frame (at or
+    before the signal for a silent device or heartbeat; an EMCY, an error frame or the first
+    frozen PDO come with the emulator's next cycle, one more), the driver's cycle that acts,
+    and :data:`MARGIN_MS`."""
+    cycle_ms = 1e3 / float(p["rate_hz"])
+    if fault.endswith("silent"):
+        detector = float(p["sensor_timeout_s"]) * 1e3
+    elif fault == "valve heartbeat lost":
+        detector = float(p["heartbeat_timeout_s"]) * 1e3
+    elif fault == "frozen pressure PDO":
+        detector = cycle_ms + int(p["frozen_pdo_cycles"]) * cycle_ms
+    else:  # an EMCY, bus-off: the frame itself, at the emulator's next cycle
+        detector = cycle_ms
+    return detector + cycle_ms + MARGIN_MS
 
 
 def _fail_safe_counts(p: dict[str, Any]) -> int:
@@ -249,7 +299,14 @@ def _run_one(
     graph = [EMULATOR, *RIG_GRAPH]
     if target == "control":
         graph = [EMULATOR, *contained(list(RIG_GRAPH))]
-    proc_name = {"driver": "can_driver", "control": "control", "servo": "force_servo"}[target]
+    if target == "devices":
+        ov[EMULATOR[0]]["fault_on_sigusr1"] = how
+    proc_name = {
+        "driver": "can_driver",
+        "control": "control",
+        "servo": "force_servo",
+        "devices": EMULATOR[0],
+    }[target]
     marks: dict[str, int] = {}
     box: dict[str, _Listener] = {}
 
@@ -270,7 +327,9 @@ def _run_one(
             if victim.proc is None or victim.proc.poll() is not None:
                 return
             marks["fault"] = time.time_ns()
-            if how == "kill":
+            if target == "devices":
+                os.kill(victim.proc.pid, signal.SIGUSR1)
+            elif how == "kill":
                 os.kill(victim.proc.pid, signal.SIGKILL)
             else:
                 os.kill(victim.proc.pid, signal.SIGSTOP)
