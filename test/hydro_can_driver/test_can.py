@@ -314,6 +314,26 @@ def test_a_lost_driver_heartbeat_trips_the_valve_and_the_driver_reports_it():
     g.shutdown()
 
 
+def test_catch_up_ticks_after_a_stall_of_the_emulator_do_not_trip_the_valve(monkeypatch):
+    """Ticks run back to back (a stall's backlog): the schedule advances 10 ms, the clock
+    does not, no setpoint could have come; then the driver really stops sending."""
+    emu, drv, _probe, g = _rig()
+    g.run(0.1)
+    assert drv.armed and emu.valve.state == ValveState.ACTIVE
+    stood = g.t_ns
+    monkeypatch.setattr(emu.ctx, "monotonic_ns", lambda: stood)
+    for _ in range(10):
+        g.t_ns += MS
+        emu.tick()
+    assert emu.valve.state == ValveState.ACTIVE and not emu.valve.faults
+    monkeypatch.setattr(emu.ctx, "monotonic_ns", lambda: g.t_ns)
+    for _ in range(10):  # the driver silent for 10 ms on the clock: the valve's deadline
+        g.t_ns += MS
+        emu.tick()
+    assert emu.valve.state == ValveState.FAULT_DISABLED
+    g.shutdown()
+
+
 @pytest.fixture
 def sigusr1():
     """SIGUSR1's handler as it was, after the test."""

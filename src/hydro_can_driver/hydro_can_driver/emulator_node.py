@@ -197,7 +197,7 @@ class RigEmulatorNode(Node):
     def _master_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         del can_id, data, timestamp
         assert self.ctx is not None
-        self.valve.producer_heartbeat(int(self.params["master_node_id"]), self._now())
+        self.valve.producer_heartbeat(int(self.params["master_node_id"]), self._watch_now())
 
     def _count_rpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         del can_id, data, timestamp
@@ -209,6 +209,15 @@ class RigEmulatorNode(Node):
         system's monotonic clock."""
         assert self.ctx is not None
         return self.ctx.now_ns() if self._helper is None else time.monotonic_ns()
+
+    def _watch_now(self) -> int:
+        """The valve's watchdog clock (setpoint deadline, heartbeat consumer): the monotonic
+        clock (the simulated time in lockstep), not the tick's scheduled time. After a stall
+        of the emulator its catch-up ticks run back to back: on the schedule, time would
+        pass without a frame able to arrive, a setpoint timeout of the emulator's own
+        making."""
+        assert self.ctx is not None
+        return self.ctx.monotonic_ns() if self._helper is None else time.monotonic_ns()
 
     def _poll(self) -> None:
         """Every frame that came: to the devices' services (SDO, NMT, RPDO, heartbeats)."""
@@ -289,7 +298,7 @@ class RigEmulatorNode(Node):
         if self._signalled and not self.faults:
             self.inject(self.params["fault_on_sigusr1"])
             self.ctx.log("warn", f"fault injected on SIGUSR1: {self.params['fault_on_sigusr1']}")
-        self.valve.update(now)
+        self.valve.update(self._watch_now())
         if self.ticks:
             u = self.valve.spool_setpoint() / SPOOL_FULL_SCALE * self.limit_m
             self.plant.step(u - self.offsets.valve_null_m)
