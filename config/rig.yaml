@@ -175,6 +175,8 @@ recorder:
     bag_path: ""                   # set per run (hydro sets it to OUT/bag)
     split_period_s: 1.0            # [assumed] one MCAP file a second: a kill loses at most 1 s
     chunk_size_bytes: 65536        # [assumed] small chunks
+    on_recorder_failure: stop      # a failed bag write (disk full, I/O error): stop = ERROR on
+                                   # /diagnostics and the e-stop latched; warn = ERROR only
 
 can_driver:
   ros__parameters:

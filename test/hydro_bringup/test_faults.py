@@ -26,6 +26,8 @@ def test_every_fault_passes(rows):
 #: faults whose detector waits longer than 5 ms: the heartbeat consumers' 50 ms after the
 #: last heartbeat (up to 10 ms before the fault), 50 cycles of a frozen PDO; + 2 ms
 SLOW = {"valve heartbeat lost (CAN)", "driver heartbeat lost (CAN)", "frozen pressure PDO (CAN)"}
+#: a failed recorder: the e-stop within one split period (1 s)
+SPLIT = {"recorder killed"}
 
 
 def test_limits_are_the_ones_asked_for(rows):
@@ -33,7 +35,8 @@ def test_limits_are_the_ones_asked_for(rows):
         assert r.bag_readable, name
         if r.limit_ms is not None:
             # 5 ms, or a silent CAN device: the driver's 3 ms sensor timeout + 1 ms
-            assert r.time_to_safe_ms <= r.limit_ms <= (52.0 if name in SLOW else 5.0), name
+            bound = 1000.0 if name in SPLIT else 52.0 if name in SLOW else 5.0
+            assert r.time_to_safe_ms <= r.limit_ms <= bound, name
             assert r.max_spool_after_fault_m == 0.0, name
             assert r.recovered_after_reset, name
     assert rows["NaN on the cap pressure"].time_to_safe_ms <= 1.0  # the servo's explicit stop
@@ -49,6 +52,8 @@ def test_recorder_kill_loses_at_most_one_split_period(rows):
     r = rows["recorder killed"]
     assert r.detected and r.bag_readable and r.passed
     assert 0 < r.messages_lost  # the open file is lost: the test would notice a no-op kill
+    # the valve side safe (the e-stop the recorder latched) at the recorder's next tick
+    assert r.time_to_safe_ms <= 20.0 and r.recovered_after_reset
 
 
 def test_backlog_is_dropped_not_applied(rows):
@@ -73,6 +78,9 @@ def _detectors():
 
     def no_range_check(self, u_m, *args):  # every command within the travel
         return guard_command(self, max(-self.limit_m, min(self.limit_m, u_m)), *args)
+
+    def _blind_poll(self):  # nor does the recorder's tick hear of it
+        pass
 
     def write_blind(self, topic, t_ns, data):  # the writer's death goes unnoticed
         self._buf.append((topic, t_ns, data))
@@ -111,7 +119,12 @@ def _detectors():
                 lambda self, msg: None,
             ),
         ),
-        ("recorder killed", _mutate(BackgroundBagWriter, "write", write_blind)),
+        (
+            "recorder killed",
+            _mutate(
+                BackgroundBagWriter, "write", write_blind, BackgroundBagWriter, "poll", _blind_poll
+            ),
+        ),
         (
             "valve silent (CAN)",
             {"can_driver": {"sensor_timeout_s": 10.0, "heartbeat_timeout_s": 60.0}},

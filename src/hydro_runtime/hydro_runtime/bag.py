@@ -8,6 +8,7 @@ through ``rosbags`` (an independent reader).
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import time
 from collections.abc import Iterator, Sequence
@@ -121,6 +122,8 @@ class BagWriter:
         self._done: list[_File] = []
         self.custom_data: dict[str, str] = dict(custom_data or {})
         self.closed = False
+        self.failed = ""  # why writing stopped (a disk full, an I/O error); "" while it works
+        self.lost = 0  # messages given to write() after that
         self._open_file()
         self._write_metadata()
 
@@ -154,9 +157,28 @@ class BagWriter:
         self._cur.rendered = self._file_yaml(self._cur)
         self._done.append(self._cur)
 
+    def _fail(self, exc: OSError) -> None:
+        """Writing failed: the files finished before stand (``metadata.yaml`` lists them),
+        the current one is abandoned; its messages and every later one count as lost."""
+        self.failed = f"{exc.strerror or exc} writing {self._cur.name}"
+        self.lost += self._cur.count  # the abandoned file's messages are not in the bag
+        with contextlib.suppress(OSError):
+            self._fh.close()
+
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
         """Append one serialized message received at ``t_ns`` (a message a split period
-        after the file's first one, or the wall-clock guard, starts the next file)."""
+        after the file's first one, or the wall-clock guard, starts the next file). After a
+        write error (:attr:`failed`) messages are counted in :attr:`lost`, never raised."""
+        if self.failed:
+            self.lost += 1
+            return
+        try:
+            self._write(topic, t_ns, data)
+        except OSError as exc:
+            self._fail(exc)
+            self.lost += 1
+
+    def _write(self, topic: str, t_ns: int, data: bytes) -> None:
         if self._t_first is not None and (
             t_ns - self._t_first >= self._split_ns or self._wall_due()
         ):
@@ -178,8 +200,11 @@ class BagWriter:
     def poll(self) -> None:
         """Split now if the current file holds messages and has been open ``split_period_s``
         of wall-clock time (call it periodically when messages may stop)."""
-        if self._cur.count and self._wall_due():
-            self.split()
+        if self._cur.count and self._wall_due() and not self.failed:
+            try:
+                self.split()
+            except OSError as exc:
+                self._fail(exc)
 
     @property
     def counts(self) -> dict[str, int]:
@@ -196,11 +221,13 @@ class BagWriter:
         """Finish the last file and write the final ``metadata.yaml``."""
         if self.closed:
             return
+        self.closed = True
+        if self.failed:  # metadata.yaml lists the files finished before the failure
+            return
         self._finish_file()
         if self._done[-1].count == 0 and len(self._done) > 1:
             (self.directory / self._done.pop().name).unlink()
         self._write_metadata()
-        self.closed = True
 
     def _write_metadata(self) -> None:
         """Write ``metadata.yaml`` atomically, listing every finished file.
@@ -287,6 +314,9 @@ def _writer_main(conn: Any, args: tuple[Any, ...]) -> None:
             if isinstance(item, list):
                 for topic, t_ns, data in item:
                     writer.write(topic, t_ns, data)
+                if writer.failed:  # the parent hears it at its next poll
+                    error = writer.failed
+                    break
             elif item == "sync":  # the parent waits until everything sent is written
                 conn.send("synced")
             else:
@@ -348,6 +378,17 @@ class BackgroundBagWriter:
         """The writer process."""
         return self._proc.pid
 
+    def poll(self) -> None:
+        """Hear a failure the child reported (it stops writing and says why)."""
+        if self.failed or self.closed:
+            return
+        try:
+            if self._conn.poll(0):
+                error = self._conn.recv()
+                self.failed = str(error) or "bag writer process stopped"
+        except (EOFError, OSError) as exc:
+            self.failed = f"bag writer process gone ({exc})"
+
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
         """Queue one serialized message (dropped, and counted, once the child is gone)."""
         if self.failed:
@@ -385,6 +426,7 @@ class BackgroundBagWriter:
         if self.closed:
             return
         self.closed = True
+        self.poll()
         if self.failed:
             self._proc.join(timeout=5)
             return  # nothing to finish: the files written before the failure stand
@@ -426,6 +468,7 @@ class ThreadedBagWriter:
         self._queue: queue.SimpleQueue[tuple[str, int, bytes] | None] = queue.SimpleQueue()
         self._counts: dict[str, int] = {t.name: 0 for t in topics}
         self._error: BaseException | None = None
+        self._dropped = 0
         self._thread = threading.Thread(target=self._run, name="bag-writer", daemon=True)
         self._thread.start()
         self.closed = False
@@ -447,8 +490,24 @@ class ThreadedBagWriter:
                 self._error = exc
                 return
 
+    @property
+    def failed(self) -> str:
+        """Why writing stopped ("" while it works)."""
+        if self._error is not None:
+            return f"{type(self._error).__name__}: {self._error}"
+        return self._writer.failed
+
+    @property
+    def lost(self) -> int:
+        """Messages not written after a failure."""
+        return self._writer.lost + self._dropped
+
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
-        """Queue one serialized message."""
+        """Queue one serialized message (after a failure: counted as lost, not queued, so
+        the queue does not grow for a writer that no longer writes)."""
+        if self.failed:
+            self._dropped += 1
+            return
         if topic in self._counts:
             self._counts[topic] += 1
         self._queue.put((topic, t_ns, data))

@@ -1,19 +1,28 @@
-"""The bag recorder as a node: subscribes to every topic and writes a rosbag2 MCAP bag."""
+"""The bag recorder as a node: subscribes to every topic and writes a rosbag2 MCAP bag.
+
+A failed write (a disk full, an I/O error, a file-size limit) is a rig event: within a tick
+of the recorder (10 ms) an ERROR on ``/diagnostics`` and, with ``on_recorder_failure: stop``
+(the default), the e-stop latched, so the rig does not run on unrecorded. The files finished
+before the failure stand.
+"""
 
 from __future__ import annotations
 
 import json
+import signal
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from hydro_model.paramspec import ParamSpec
 
+from . import messages as m
 from .bag import BackgroundBagWriter, BagWriter, ThreadedBagWriter
 from .cdr import encoder_for, stamp_of
 from .common import COMMON_SPECS
 from .messages import stamp_ns
 from .node import Context, Node
-from .topics import CONTROL_TOPICS, TOPICS, Topic
+from .topics import CONTROL_TOPICS, DIAGNOSTICS, ESTOP, TOPICS, Topic
 
 #: the topics whose stamp is the sample's: a message's age at the recorder is how long it
 #: waited (latched topics can be old when they reach a late reader, and do not count)
@@ -45,6 +54,15 @@ class RecorderNode(Node):
         ParamSpec(
             "custom_data", "str", "", "JSON object stored in metadata.yaml custom_data", default=""
         ),
+        ParamSpec(
+            "on_recorder_failure",
+            "str",
+            "",
+            "a failed bag write: 'stop' (ERROR on /diagnostics and the e-stop latched) or "
+            "'warn' (the ERROR only)",
+            choices=("stop", "warn"),
+            default="stop",
+        ),
     )
 
     def __init__(
@@ -63,8 +81,14 @@ class RecorderNode(Node):
         #: the oldest a control message was when it reached the writer [ns]: past the
         #: readers' queue (2000 samples, 2 s at 1 kHz) the bag has lost messages
         self.input_age_max_ns = 0
+        self.failure = ""  # the write failure reported, if any
 
     def setup(self, ctx: Context) -> None:
+        if threading.current_thread() is threading.main_thread():
+            # a file-size limit is a write error (EFBIG), not the end of the process
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        self._diagnostics = ctx.publisher(DIAGNOSTICS)
+        self._estop = ctx.publisher(ESTOP)
         raw = getattr(ctx, "subscribe_raw", None)
         # a child process is forked only where no middleware threads exist (lockstep); a
         # transport whose callbacks run in an executor (rclpy) gets a writer thread
@@ -122,10 +146,27 @@ class RecorderNode(Node):
         self.writer.write(topic, t_ns, data)
 
     def tick(self) -> None:
-        """The wall-clock split guard (files split on message time as messages arrive)."""
+        """The wall-clock split guard (files split on message time as messages arrive), and
+        a write failure reported."""
         poll = getattr(self.writer, "poll", None)
         if poll is not None:
             poll()
+        failed = getattr(self.writer, "failed", "")
+        if failed and not self.failure:
+            self._report_failure(failed)
+
+    def _report_failure(self, why: str) -> None:
+        assert self.ctx is not None
+        self.failure = why
+        stop = self.params["on_recorder_failure"] == "stop"
+        then = "e-stop latched: the rig does not run unrecorded" if stop else "running unrecorded"
+        text = f"bag write failed ({why}): {then}"
+        self.ctx.log("error", text)
+        self._diagnostics.publish(
+            m.diagnostic_array(self.ctx.now_ns(), [(m.ERROR, self.NAME, text, {"bag": why})])
+        )
+        if stop:
+            self._estop.publish(m.bool_msg(True))
 
     def shutdown(self) -> None:
         if self.writer is not None:
@@ -135,6 +176,8 @@ class RecorderNode(Node):
         return {
             "bag_message_counts": self.writer.counts if self.writer else {},
             "recorder_input_age_max_us": self.input_age_max_ns / 1e3,
+            "bag_failed": self.failure or getattr(self.writer, "failed", ""),
+            "bag_messages_lost": getattr(self.writer, "lost", 0),
         }
 
 

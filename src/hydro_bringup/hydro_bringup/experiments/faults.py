@@ -340,13 +340,16 @@ def _faults() -> list[Fault]:
         Fault("servo stops", "sim", _servo_output(lambda msg: None)),
         Fault("balancer stops", "sim", _balancer_stops),
         Fault("e-stop, then reset", "sim", _no_patch, 5.0, _press, latches=True),
+        # a failed recorder latches the e-stop (on_recorder_failure: stop) within one split
+        # period (recorder.split_period_s, 1 s)
         Fault(
             "recorder killed",
             "sim",
             _kill_recorder,
-            None,
+            1000.0,
             None,
             lambda r: bool(getattr(r.recorder.writer, "failed", "")),
+            latches=True,
         ),
     ]
 
