@@ -26,5 +26,7 @@ def cell(value: object, digits: int = 4, no: str = "no") -> str:
     if isinstance(value, bool):
         return "yes" if value else no
     if isinstance(value, float):
+        if value.is_integer() and abs(value) < 10**15:  # 1000, not 1e+03
+            return str(int(value))
         return f"{value:.{digits}g}"
     return str(value)
