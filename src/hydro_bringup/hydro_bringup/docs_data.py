@@ -31,6 +31,8 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from .ui import cell
+
 __all__ = ["VIEWS", "check", "load", "main", "publish", "render_text"]
 
 _BLOCK = re.compile(r"(<!-- data: (?P<view>[\w.-]+) -->\n)(?P<body>.*?)(<!-- /data -->)", re.S)
@@ -276,13 +278,9 @@ def load(name: str, repo: Path | None = None) -> list[dict[str, Any]]:
 
 
 def _g(x: Any, nd: int = 3) -> str:
-    if x is None or (isinstance(x, float) and x != x):
+    if isinstance(x, float) and x != x:
         return "-"
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    if isinstance(x, float):
-        return f"{x:.{nd}g}"
-    return str(x)
+    return cell(x, nd)
 
 
 def _span(values: Iterable[float | None], fmt: Callable[[float], str] = _g) -> str:
