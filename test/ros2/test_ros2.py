@@ -346,6 +346,31 @@ def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
     assert summary["balanced"] is True, summary
 
 
+def test_sigterm_to_ros2_launch_leaves_no_node_running(env, tmp_path):
+    """``ros2 launch`` ends on SIGTERM without waiting for its nodes; each node sees its
+    supervisor gone and stops (rclpy's loop), the recorder finishing the bag."""
+    import psutil
+
+    bag = tmp_path / "bag"
+    proc = Proc(
+        ["ros2", "launch", "hydro_bringup", "sim.launch.py", "record:=true", f"bag:={bag}"],
+        env,
+        tmp_path / "launch.log",
+    )
+    proc.wait_for("plant_sim: ready", 90)
+    nodes = [p for p in psutil.Process(proc.proc.pid).children(recursive=True)
+             if "--ros-args" in p.cmdline()]  # fmt: skip
+    assert len(nodes) == 4
+    time.sleep(1.0)
+    proc.proc.send_signal(signal.SIGTERM)  # to launch alone, as a service manager does
+    proc.wait(30)
+    _, alive = psutil.wait_procs(nodes, timeout=30)
+    assert not alive, [p.cmdline() for p in alive]
+    assert (bag / "metadata.yaml").exists()
+    summary = _analyze(bag, tmp_path / "analysis", env)
+    assert summary["samples"] > 0
+
+
 def test_sim_launch_container_one_process_every_node_seen_by_ros2cli(env, tmp_path):
     """container:=true: the plant, servo and balancer in one process; ros2cli lists each
     node, and the recorder (a process of its own, on rclpy) records every sample (where it

@@ -27,6 +27,7 @@ from .loop_stats import LoopStats
 from .node import Node, linger
 from .params_file import node_fqn
 from .process_policy import apply_process_policy, process_settings
+from .supervision import ParentWatch
 from .topics import Topic
 
 __all__ = ["RclpyContext", "run_rclpy"]
@@ -313,8 +314,12 @@ def _spin(
                         break
                     cb(taken[0])
 
+        parent = ParentWatch()
         while not stop["flag"]:
             now = time.monotonic_ns()
+            if parent.gone(now):
+                parent.orphaned(node.NAME)
+                break
             if now >= deadline:
                 late = now - deadline
                 stats.late(late)

@@ -46,6 +46,7 @@ from ..cdr import delivering, encoder_for
 from ..loop_stats import LoopStats
 from ..node import Node, linger
 from ..process_policy import apply_process_policy, process_settings
+from ..supervision import ParentWatch
 from ..topics import Qos as RosQos
 from ..topics import Topic
 from .config import apply_default_config
@@ -467,9 +468,13 @@ class DdsTransport:
         for mb in members:
             mb.deadline_ns = start
         wakeup = self._wakeup
+        parent = ParentWatch()
         try:
             while not self._stop:
                 now = time.monotonic_ns()
+                if parent.gone(now):
+                    parent.orphaned(members[0].name)
+                    break
                 due = members[0]
                 for mb in members:
                     if mb.deadline_ns < due.deadline_ns:
