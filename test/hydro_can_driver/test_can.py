@@ -334,6 +334,29 @@ def test_catch_up_ticks_after_a_stall_of_the_emulator_do_not_trip_the_valve(monk
     g.shutdown()
 
 
+@pytest.mark.parametrize("allowed", [False, True])
+def test_on_a_graph_open_to_the_network_unsecured_the_driver_refuses_to_arm(monkeypatch, allowed):
+    """A transport on a network (as DDS and rclpy are) whose configuration names a real
+    network card: arming is refused with the reason, unless arm_on_exposed_network."""
+    from hydro_runtime import lockstep
+
+    monkeypatch.setattr(lockstep._Ctx, "on_network", True, raising=False)
+    xml = "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name='eth0'/>"
+    monkeypatch.setenv("CYCLONEDDS_URI", xml + "</Interfaces></General></Domain></CycloneDDS>")
+    monkeypatch.delenv("ROS_SECURITY_ENABLE", raising=False)
+    _emu, drv, _probe, g = _rig(arm_on_exposed_network=allowed)
+    g.run(0.1)  # arm_on_start: it armed, or it waits
+    assert drv.exposure.endswith("uses interface eth0")
+    assert drv.armed == allowed
+    if not allowed:  # the operator's request is refused, with the reason
+        assert not drv.request_arm()
+        g.run(0.05)
+        assert not drv.armed
+        assert drv.arm_refused.startswith("DDS is open to the network without DDS Security")
+        assert "arm_on_exposed_network" in drv.arm_refused
+    g.shutdown()
+
+
 @pytest.fixture
 def sigusr1():
     """SIGUSR1's handler as it was, after the test."""

@@ -37,6 +37,7 @@ from hydro_model import ParamSpec
 from hydro_model.nominal import NOMINAL_SPECS, SPOOL_LIMIT_SPEC
 from hydro_runtime import messages as m
 from hydro_runtime.common import COMMON_SPECS
+from hydro_runtime.dds.config import network_exposure
 from hydro_runtime.safety import SAFETY_SPECS
 from hydro_runtime.topics import ARM_ANSWER, ARM_GRANTED, ARMED
 from hydro_runtime.valve_side import LATCH_SPEC, ValveSide
@@ -220,6 +221,15 @@ class CanDriverNode(ValveSide):
             default=0.5,
         ),
         ParamSpec(
+            "arm_on_exposed_network",
+            "bool",
+            "",
+            "arm although the DDS graph reaches beyond this machine without DDS Security (a "
+            "network interface, peer or multicast in CYCLONEDDS_URI): anyone on that network "
+            "could command the valve",
+            default=False,
+        ),
+        ParamSpec(
             "arm_on_start",
             "bool",
             "",
@@ -312,6 +322,16 @@ class CanDriverNode(ValveSide):
     # --- setup: open the bus, bring the devices up ---------------------------------------
     def setup(self, ctx: Any) -> None:
         super().setup(ctx)
+        #: why the graph is open to the network unsecured ("": it is not)
+        self.exposure = network_exposure() if getattr(ctx, "on_network", False) else ""
+        if self.exposure:
+            allowed = self.params["arm_on_exposed_network"]
+            ctx.log(
+                "warn",
+                f"DDS reaches beyond this machine without DDS Security: {self.exposure} ("
+                + ("arm_on_exposed_network: arming allowed" if allowed else "arming refused")
+                + ")",
+            )
         if self.bus is None:
             try:
                 self.bus = open_bus(self.params)
@@ -535,6 +555,12 @@ class CanDriverNode(ValveSide):
     def arm_blocker(self) -> str:
         """Why the valve may not be armed now (``""``: it may)."""
         lo, hi = self.params["arm_pressure_window_pa"]
+        if self.exposure and not self.params["arm_on_exposed_network"]:
+            return (
+                f"DDS is open to the network without DDS Security ({self.exposure}); use a "
+                "loopback-only configuration (config/cyclonedds.xml) or set "
+                "arm_on_exposed_network: true"
+            )
         if self.bus is None or self._bus_error:
             return "no bus"
         if self.guard.latched:

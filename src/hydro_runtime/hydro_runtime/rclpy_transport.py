@@ -67,6 +67,8 @@ class RclpyContext:
 
     #: the recorder writes its bag from a thread, off the executor
     wants_writer_thread = True
+    #: the node's topics are on a network (see the DDS transport's Member)
+    on_network = True
 
     def __init__(self, ros_node: Any) -> None:
         self.ros = ros_node

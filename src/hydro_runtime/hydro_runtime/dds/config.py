@@ -8,13 +8,16 @@ then adds its own loopback fragment before the file's, which wins where both spe
 
 from __future__ import annotations
 
+import ipaddress
 import os
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from pathlib import Path
+from urllib.parse import unquote, urlparse
 
 from ..config_paths import find_config
 
-__all__ = ["apply_default_config", "default_config_path", "loopback_env"]
+__all__ = ["apply_default_config", "default_config_path", "loopback_env", "network_exposure"]
 
 
 def default_config_path() -> Path:
@@ -39,3 +42,61 @@ def apply_default_config() -> str:
     configuration; returns ``CYCLONEDDS_URI``."""
     os.environ.update(loopback_env())
     return os.environ["CYCLONEDDS_URI"]
+
+
+def _loopback(address: str) -> bool:
+    try:
+        return ipaddress.ip_address(address.split(":")[0]).is_loopback
+    except ValueError:
+        return address == "localhost"
+
+
+def _config_text(uri: str) -> str:
+    """The XML ``CYCLONEDDS_URI`` names: inline, a ``file://`` URI or a path (the first of
+    a comma-separated list)."""
+    uri = uri.strip()
+    if uri.startswith("<"):
+        return uri
+    first = uri.split(",")[0].strip()
+    path = unquote(urlparse(first).path) if first.startswith("file:") else first
+    return Path(path).read_text()
+
+
+def network_exposure(environ: Mapping[str, str] | None = None) -> str:
+    """Why the DDS graph this process joins is reachable from beyond this machine with no
+    DDS Security (``""``: loopback only, or secured by SROS2). Judged from the configuration
+    ``CYCLONEDDS_URI`` names: an interface other than ``lo``, none named (Cyclone picks a
+    network card itself), a peer off loopback, or multicast allowed."""
+    env = os.environ if environ is None else environ
+    if env.get("ROS_SECURITY_ENABLE", "").lower() == "true" and (
+        env.get("ROS_SECURITY_STRATEGY", "") == "Enforce"
+    ):
+        return ""
+    uri = env.get("CYCLONEDDS_URI", "")
+    if not uri:
+        if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST":  # rmw_cyclonedds_cpp
+            return ""
+        return "no CYCLONEDDS_URI: Cyclone DDS picks a network interface itself"
+    try:
+        root = ET.fromstring(_config_text(uri))
+    except (OSError, ET.ParseError) as exc:
+        return f"CYCLONEDDS_URI={uri} unreadable ({exc})"
+    where = f"CYCLONEDDS_URI={uri}"
+
+    def find(tag: str) -> list[ET.Element]:
+        return [e for e in root.iter() if e.tag.rsplit("}", 1)[-1] == tag]
+
+    interfaces = find("NetworkInterface")
+    if not interfaces:
+        return f"{where} names no network interface: Cyclone DDS picks one itself"
+    for nic in interfaces:
+        name, address = nic.get("name", ""), nic.get("address", "")
+        if not (name == "lo" or (address and _loopback(address))):
+            return f"{where} uses interface {name or address}"
+    for peer in find("Peer"):
+        if not _loopback(peer.get("address", "")):
+            return f"{where} discovers peer {peer.get('address')}"
+    for flag in find("AllowMulticast"):
+        if (flag.text or "").strip().lower() not in ("false", ""):
+            return f"{where} allows multicast"
+    return ""

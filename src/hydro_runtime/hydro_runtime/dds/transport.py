@@ -146,6 +146,10 @@ class Member:
     """One node of the process: the :class:`~hydro_runtime.node.Context` it is handed (its
     clock, publishers and subscriptions, all on the shared participant) and its tick schedule."""
 
+    #: the node's topics are on a network (:func:`~hydro_runtime.dds.config.network_exposure`
+    #: says whether it reaches beyond this machine)
+    on_network = True
+
     def __init__(self, transport: DdsTransport, node: Node, name: str) -> None:
         self.transport = transport
         self.node = node
