@@ -158,3 +158,18 @@ def test_section_matching_like_rcl(section, fqn, match):
     from hydro_runtime.params_file import section_matches
 
     assert section_matches(section, fqn) is match
+
+
+def test_a_key_twice_in_one_map_is_an_error_naming_file_and_lines(tmp_path):
+    f = tmp_path / "dup.yaml"
+    f.write_text("force_servo:\n  ros__parameters:\n    kp_1_s: 5.0\n    kp_1_s: 6.0\n")
+    with pytest.raises(ParamError) as err:
+        load_setup([PARAMS, f])
+    assert str(err.value) == (f"{f}:4:5: not valid YAML: duplicate key 'kp_1_s' (first on line 3)")
+
+
+def test_a_yaml_error_names_the_file_and_the_line(tmp_path):
+    f = tmp_path / "bad.yaml"
+    f.write_text("force_servo:\n  ros__parameters:\n    kp_1_s: [1, 2\n")
+    with pytest.raises(ParamError, match=rf"^{f}:4:1: not valid YAML: expected ','"):
+        load_setup([PARAMS, f])

@@ -86,6 +86,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``hydro`` console script."""
     args = build_parser().parse_args(argv)
     try:
+        if getattr(args, "params", None) and getattr(args, "params_base", "none") == "rig":
+            from .setups import on_base
+
+            args.params = on_base(args.params)
         return int(args.func(args))
     except ParamError as exc:
         console.print(f"[red]parameter error:[/red] {escape(str(exc))}")

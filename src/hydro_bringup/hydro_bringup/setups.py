@@ -22,6 +22,7 @@ __all__ = [
     "Setup",
     "default_params_file",
     "load_setup",
+    "on_base",
     "params_paths",
     "parse_set_args",
 ]
@@ -38,6 +39,16 @@ def default_params_file() -> Path:
 
 
 ParamsArg = str | Path | Sequence[str | Path] | None
+
+
+def on_base(paths: Sequence[str | Path]) -> list[Path]:
+    """``--params`` files layered on the default file (:func:`default_params_file`), which
+    comes first unless the user named it first already."""
+    base = default_params_file()
+    given = [Path(p) for p in paths]
+    if given and given[0].resolve() == base.resolve():
+        return given
+    return [base, *given]
 
 
 def params_paths(params: ParamsArg) -> list[Path]:

@@ -50,7 +50,35 @@ WILDCARD = "/**"
 
 
 class _Loader(yaml.SafeLoader):
-    """Safe YAML with YAML 1.2 floats: ``1e-3`` is a number, as for ROS 2's parser."""
+    """Safe YAML with YAML 1.2 floats: ``1e-3`` is a number, as for ROS 2's parser; a key
+    twice in one map is an error (YAML drops the first silently)."""
+
+
+def _unique_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> Any:
+    seen: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None,
+                None,
+                f"duplicate key {key!r} (first on line {seen[key]})",
+                key_node.start_mark,
+            )
+        seen[key] = key_node.start_mark.line + 1
+    return loader.construct_mapping(node)
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
+
+
+def _yaml_error(path: Path, exc: yaml.YAMLError) -> ParamError:
+    """``FILE:LINE:COLUMN: PROBLEM``, as a compiler names a place."""
+    mark = getattr(exc, "problem_mark", None)
+    where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark is not None else str(path)
+    problem = getattr(exc, "problem", None) or str(exc)
+    context = getattr(exc, "context", None)
+    return ParamError(f"{where}: not valid YAML: {problem}" + (f" ({context})" if context else ""))
 
 
 _Loader.add_implicit_resolver(
@@ -133,7 +161,7 @@ def load_params_file(path: str | Path) -> ParamsFile:
     try:
         data = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
-        raise ParamError(f"{path}: not valid YAML: {exc}") from exc
+        raise _yaml_error(path, exc) from exc
     if not isinstance(data, Mapping):
         raise ParamError(f"{path}: expected a map of node names to 'ros__parameters'")
     sections: dict[str, dict[str, Any]] = {}

@@ -61,8 +61,15 @@ def _add_setup_args(p: argparse.ArgumentParser) -> None:
         action="append",
         default=None,
         metavar="FILE",
-        help="ROS 2 params file; repeat to layer overlays, later files win "
-        "(%(default)s: config/rig.yaml)",
+        help="ROS 2 params file layered on config/rig.yaml (or $HYDRO_PARAMS); repeat to "
+        "layer more, later files win",
+    )
+    p.add_argument(
+        "--params-base",
+        choices=("rig", "none"),
+        default="rig",
+        help="what --params files layer on: rig = config/rig.yaml (default), none = "
+        "the --params files alone",
     )
     p.add_argument(
         "--set",

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from ..setups import load_setup
+from ..setups import load_setup, on_base
 from ..ui import console
 from .common import (
     _add_setup_args,
@@ -17,7 +17,9 @@ __all__ = ["register"]
 
 
 def cmd_params_check(args: argparse.Namespace) -> int:
-    files = [args.file] if args.file else args.params
+    files = args.params
+    if args.file:  # as --params: on config/rig.yaml unless --params-base none
+        files = on_base([args.file]) if args.params_base == "rig" else [args.file]
     setup = load_setup(files, _overrides(args.set))
     names = ", ".join(str(p) for p in setup.paths)
     extra = f" with {len(args.set)} --set override(s)" if args.set else ""
