@@ -88,6 +88,14 @@ def test_analyze_writes_only_into_a_fresh_directory(tmp_path, capsys):
     assert (run / "summary.json").read_text() == before
     assert main(["analyze", str(run / "bag"), "--out", str(tmp_path / "a"), "--json"]) == 0
     assert json.loads(capsys.readouterr().out.splitlines()[-1])["experiment"] == "step"
+    # the run directory names its bag; a missing path and a foreign one each say what they are
+    assert main(["analyze", str(run), "--out", str(tmp_path / "b"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.splitlines()[-1])["experiment"] == "step"
+    assert main(["analyze", str(tmp_path / "nope"), "--out", str(tmp_path / "c")]) == 2
+    assert "nope: no such file or directory" in " ".join(capsys.readouterr().err.split())
+    assert main(["analyze", str(tmp_path / "a"), "--out", str(tmp_path / "d")]) == 2
+    err = " ".join(capsys.readouterr().err.split())
+    assert "is neither a rosbag2 directory (no metadata.yaml) nor a run directory" in err
 
 
 @pytest.mark.realtime

@@ -154,6 +154,11 @@ def test_fit_from_the_experiment_bag_matches_the_built_in_chirp(chirp_bag, built
     assert bag["mean_coherence_in_band"] > 0.95 and bag["nrmse_time"] > 0.8
     assert (report / "identify_bode.png").stat().st_size > 10_000
     assert "95 % interval" in (report / "identify.md").read_text()
+    # printed as MATLAB's compare reports a fit: 100 (1 - NRMSE) %, from the JSON's 1 - NRMSE
+    assert main([*args[:-1], "--overwrite"]) == 0
+    said = " ".join(capsys.readouterr().err.split())
+    assert f"fit in time {100 * bag['nrmse_time']:.1f} % (100 (1 - NRMSE)" in said
+    assert "NRMSE fit" not in said
 
 
 def test_identify_sim_runs_the_chirp_experiment_then_fits_its_bag(builtin, tmp_path, capsys):

@@ -357,6 +357,19 @@ def test_on_a_graph_open_to_the_network_unsecured_the_driver_refuses_to_arm(monk
     g.shutdown()
 
 
+def test_a_driver_whose_bus_went_away_says_so_at_its_stop():
+    """Not "stopped without a bus": it had one, and says what became of it."""
+    _emu, drv, _probe, g = _rig()
+    g.run(0.1)
+    drv._fail("receive failed: connection reset")
+    g.shutdown()
+    said = [text for _, node, _, text in g.logs if node == "can_driver" and "stopped" in text]
+    assert said[-1] == (
+        "stopped after the bus went away (receive failed: connection reset): the valve's own "
+        "watchdogs hold it safe"
+    )
+
+
 @pytest.fixture
 def sigusr1():
     """SIGUSR1's handler as it was, after the test."""

@@ -883,6 +883,11 @@ class CanDriverNode(ValveSide):
                     except (can.CanError, OSError):
                         pass
                     why = "stopped: valve disabled at its fail-safe spool"
+                elif self._was_open:
+                    why = (
+                        f"stopped after the bus went away ({self._bus_error or 'closed'}): "
+                        "the valve's own watchdogs hold it safe"
+                    )
                 else:
                     why = "stopped without a bus: the valve's own watchdogs hold it safe"
                 self._report(m.WARN, why)

@@ -7,9 +7,12 @@ import json
 from pathlib import Path
 from typing import Any
 
+from rich.markup import escape
+
 from ..ui import console
 from .common import (
     _fresh_out,
+    find_bag,
     print_summary,
     say_damaged,
 )
@@ -21,9 +24,9 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from ..analysis import load_series, summarize
     from ..plots import run_figures
 
-    bag = Path(args.bag)
-    if not (bag / "metadata.yaml").is_file():
-        console.print(f"[red]{bag} is not a rosbag2 directory (no metadata.yaml)[/red]")
+    bag, why = find_bag(Path(args.bag))
+    if bag is None:
+        console.print(f"[red]{escape(why)}[/red]", soft_wrap=True)
         return 2
     out = Path(args.out)
     _fresh_out(out, args.overwrite)
@@ -46,7 +49,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 def register(sub: Any) -> None:
     """``hydro analyze`` on the subcommand parser ``sub``."""
     p = sub.add_parser("analyze", help="recompute a run's summary and figures from its bag")
-    p.add_argument("bag", help="rosbag2 directory written by hydro")
+    p.add_argument("bag", help="rosbag2 directory written by hydro, or the run directory of it")
     p.add_argument(
         "--out", required=True, help="new (or empty) directory for summary.json and figures"
     )

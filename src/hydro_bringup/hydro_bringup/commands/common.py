@@ -23,6 +23,7 @@ __all__ = [
     "_fresh_out",
     "_overrides",
     "_positive",
+    "find_bag",
     "is_run_dir",
     "print_summary",
     "say_damaged",
@@ -95,6 +96,23 @@ def _positive(text: str) -> float:
 #: only a directory that has it (or a run directory written before it existed)
 RUN_MARKER = ".hydro-run"
 _RUN_OUTPUTS = ("summary.json", "experiment.json", "faults.json", "bag/metadata.yaml")
+
+
+def find_bag(path: Path) -> tuple[Path | None, str]:
+    """The bag ``path`` names: a rosbag2 directory, or a run directory holding ``bag/``
+    (what ``--out`` of a run wrote); else None and why, for the user."""
+    if not path.exists():
+        return None, f"{path}: no such file or directory"
+    if (path / "metadata.yaml").is_file():
+        return path, ""
+    if (path / "bag" / "metadata.yaml").is_file():
+        return path / "bag", ""
+    if path.is_dir():
+        return None, (
+            f"{path} is neither a rosbag2 directory (no metadata.yaml) nor a run directory "
+            "holding bag/"
+        )
+    return None, f"{path} is a file, not a rosbag2 directory"
 
 
 def is_run_dir(out: Path) -> bool:

@@ -155,7 +155,8 @@ def _said(args: argparse.Namespace, result: Any, summary: dict[str, Any], overla
         Console().print(_factor_table(result))
         console.print(
             f"coherence in the band {result.mean_coherence_in_band:.3f}, "
-            f"NRMSE fit in time {result.nrmse_time:.3f}"
+            f"fit in time {fit_percent(result.nrmse_time)} (100 (1 - NRMSE), as MATLAB's "
+            "compare)"
         )
     for note in result.notes:
         console.print(f"[yellow]{escape(note)}[/yellow]")
@@ -165,17 +166,25 @@ def _said(args: argparse.Namespace, result: Any, summary: dict[str, Any], overla
     return 0
 
 
+def fit_percent(goodness: float | None) -> str:
+    """A fit as MATLAB's ``compare`` reports it, 100 (1 - NRMSE) [%], from the stored
+    goodness 1 - NRMSE (1: perfect)."""
+    if goodness is None or goodness != goodness:
+        return "-"
+    return f"{100.0 * goodness:.1f} %"
+
+
 def _chamber_table(result: Any) -> Table:
     """b+-, Cc+- against Table II (or the products b Cc from locked bags only)."""
     nom = result.nominal
     cap, rod = result.chambers
     kinds = ", ".join("locked" if lk else "moving" for lk in result.locked)
     table = Table(title=f"eqs. (1)-(3) from {len(result.bags)} bag(s) ({kinds})")
-    for col in ("", "nominal", "fit", "95 % interval", "NRMSE locked / moving"):
+    for col in ("", "nominal", "fit", "95 % interval", "fit % locked / moving"):
         table.add_column(col, justify="right")
 
     def nr(c: Any) -> str:
-        return f"{_fmt(c.nrmse_locked)} / {_fmt(c.nrmse_moving)}"
+        return f"{fit_percent(c.nrmse_locked)} / {fit_percent(c.nrmse_moving)}"
 
     fl = result.flow
     rows = [
@@ -248,7 +257,8 @@ def _report(d: Path, result: Any, summary: dict[str, Any]) -> str:
         md += [
             "",
             f"eq. (8): mean coherence in {fit.band_hz[0]:g}-{fit.band_hz[1]:g} Hz "
-            f"{result.mean_coherence_in_band:.3f}; NRMSE fit in time {result.nrmse_time:.3f}",
+            f"{result.mean_coherence_in_band:.3f}; fit in time "
+            f"{fit_percent(result.nrmse_time)} (100 (1 - NRMSE))",
             "",
             "![Bode](identify_bode.png)",
         ]

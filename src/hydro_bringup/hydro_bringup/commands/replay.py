@@ -9,10 +9,13 @@ import os
 from pathlib import Path
 from typing import Any
 
+from rich.markup import escape
+
 from ..ui import console, progress
 from . import launch
 from .common import (
     _positive,
+    find_bag,
     say_damaged,
 )
 
@@ -22,9 +25,9 @@ __all__ = ["register"]
 def cmd_replay(args: argparse.Namespace) -> int:
     from hydro_runtime.dds.replay import LiveRigError, replay
 
-    bag = Path(args.bag)
-    if not (bag / "metadata.yaml").is_file():
-        console.print(f"[red]{bag} is not a rosbag2 directory (no metadata.yaml)[/red]")
+    bag, why = find_bag(Path(args.bag))
+    if bag is None:
+        console.print(f"[red]{escape(why)}[/red]", soft_wrap=True)
         return 2
     damaged: list[Any] = []
     if args.view:

@@ -383,7 +383,8 @@ def overlay_text(result: BagFit, when: dt.datetime | None = None) -> str:
     if fit is not None:
         lines.append(
             f"# eq. (8): band {fit.band_hz[0]:g}-{fit.band_hz[1]:g} Hz, {fit.points} points, "
-            f"mean coherence {result.mean_coherence_in_band:.3f}, NRMSE fit {result.nrmse_time:.3f}"
+            f"mean coherence {result.mean_coherence_in_band:.3f}, fit "
+            f"{100 * result.nrmse_time:.1f} % (100 (1 - NRMSE))"
         )
         if fit.u2 <= U2_LOWER_BOUND * 1.001:
             lines.append(
