@@ -79,6 +79,8 @@ def test_estop_latches_until_reset_and_the_servo_restarts_bumplessly():
     g.run(3.0)
     theta = plant.plant.truth().pendulum_rad
     assert abs(math.degrees(theta)) < 2.0  # caught again after 40 ms of safe valve
+    # the run's record of it, for its verdict: when and why
+    assert plant.summary()["latches"] == [{"t_ns": t_stop, "why": "e-stop latched"}]
 
 
 def test_reset_while_the_estop_is_held_is_refused():

@@ -365,6 +365,8 @@ def test_sigterm_to_ros2_launch_leaves_no_node_running(env, tmp_path):
     proc.proc.send_signal(signal.SIGTERM)  # to launch alone, as a service manager does
     proc.wait(30)
     _, alive = psutil.wait_procs(nodes, timeout=30)
+    for p in alive:  # left running: no orphan graph into the next tests
+        p.kill()
     assert not alive, [p.cmdline() for p in alive]
     assert (bag / "metadata.yaml").exists()
     summary = _analyze(bag, tmp_path / "analysis", env)

@@ -63,6 +63,7 @@ class RunSeries:
     damaged: list[DamagedFile]
     stop_commands: int = 0  # the servo's explicit stops (commands without a position)
     stop_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # when they came
+    t0_ns: int = 0  # the first sample's stamp (ROS time [ns]): t_s = 0
 
     def rate(self, x: np.ndarray, cutoff_hz: float = 20.0) -> np.ndarray:
         """Time derivative, smoothed by a zero-phase first-order filter pair."""
@@ -225,6 +226,7 @@ def series_from_messages(
         damaged if damaged is not None else [],
         len(stops),
         (np.array(stops, dtype=np.int64) - t0) / 1e9,
+        int(t0),
     )
 
 

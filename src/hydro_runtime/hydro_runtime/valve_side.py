@@ -93,10 +93,18 @@ class ValveSide(Node):
             limit_m,
             p["safe_spool_m"],
             round(p["command_timeout_s"] * 1e9),
-            on_latch=self.latch_file.write,
+            on_latch=self._on_latch,
         )
         self._latency = Histogram()  # sample stamp -> command arrival [ns]
         self.malformed = 0  # commands that could not be read
+        #: every latch of the run: (ROS time [ns], why), for the run's verdict
+        self.latches: list[tuple[int, str]] = []
+
+    def _on_latch(self, why: str) -> None:
+        """A latch (or its release, ``""``): kept on disk, and in :attr:`latches`."""
+        self.latch_file.write(why)
+        if why and self.ctx is not None and len(self.latches) < 100:
+            self.latches.append((self.ctx.now_ns(), why))
 
     def setup(self, ctx: Context) -> None:
         kept = self.latch_file.read()
@@ -178,9 +186,13 @@ class ValveSide(Node):
         """One sensor sample stamped ``t_ns`` (positions: piston, joint, pendulum, spool)."""
         self._sensors.publish(t_ns, cap_pa, rod_pa, positions)
 
-    def latency_summary(self) -> dict[str, float | None]:
-        """Sample stamp to command arrival, percentiles [us]."""
-        return self._latency.summary_us("latency")
+    def latency_summary(self) -> dict[str, Any]:
+        """Sample stamp to command arrival, percentiles [us]; the run's latches (ROS time
+        [ns], why)."""
+        return {
+            **self._latency.summary_us("latency"),
+            "latches": [{"t_ns": t, "why": why} for t, why in self.latches],
+        }
 
     @staticmethod
     def finite(*values: float) -> bool:

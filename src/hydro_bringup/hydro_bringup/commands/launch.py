@@ -146,6 +146,9 @@ def _report_launch(
     summary["realtime_factor"] = 1.0
     summary["timing"] = timing_figures(res.stats)
     summary["off_time"] = off_time(summary["timing"])
+    summary["latches"] = latch_lines(res.stats, series.t0_ns if series is not None else None)
+    if bag_incomplete(summary):
+        summary["balanced"] = None  # no verdict from a bag that misses samples
     problems = _launch_problems(res, summary)
     summary["problems"] = problems
     summary["warnings"] = _launch_warnings(res, summary)
@@ -195,6 +198,8 @@ def _report_launch(
         )
     if res.exit_code:
         return int(res.exit_code)
+    if bag_incomplete(summary):
+        return EXIT_BAG_INCOMPLETE
     return 1 if problems else 0
 
 
@@ -217,6 +222,7 @@ _LAUNCH_KEYS = (
     "rss_trace_mb",
     "timing",
     "off_time",
+    "latches",
 )
 
 #: a real-time shortfall (late cycles, stale F^d) above this fraction of the run fails it
@@ -280,13 +286,48 @@ def _launch_warnings(res: Any, summary: dict[str, Any]) -> list[str]:
     return out
 
 
+#: the share of the valve side's samples a bag must hold for a control verdict
+BAG_COMPLETE_FRACTION = 0.99
+#: the exit code of a run whose bag is too incomplete to judge
+EXIT_BAG_INCOMPLETE = 4
+
+
+def bag_incomplete(summary: dict[str, Any]) -> str:
+    """ "bag incomplete: N of M samples, cannot judge the control" when the bag holds less
+    than :data:`BAG_COMPLETE_FRACTION` of the samples the valve side published ("": it is
+    complete enough)."""
+    published, recorded = summary.get("plant_ticks"), summary.get("samples") or 0
+    if not published or recorded >= BAG_COMPLETE_FRACTION * published:
+        return ""
+    return (
+        f"bag incomplete: {recorded} of {published} samples recorded, cannot judge the "
+        "control (the recorder fell behind or failed)"
+    )
+
+
+def latch_lines(stats: dict[str, dict[str, Any]], t0_ns: int | None) -> list[str]:
+    """Each latch of the valve side (an e-stop, a fault), when and why, in order."""
+    out = []
+    for node in ("plant_sim", "can_driver"):
+        for ev in stats.get(node, {}).get("latches", []):
+            when = f" at {(ev['t_ns'] - t0_ns) / 1e9:.2f} s" if t0_ns else ""
+            out.append(f"{node} latched the safe state{when}: {ev['why']}")
+    return out
+
+
 def _launch_problems(res: Any, summary: dict[str, Any]) -> list[str]:
-    """One plain line per way the run did not do what was asked (empty: it did)."""
+    """One plain line per way the run did not do what was asked (empty: it did): what
+    stopped it first (an e-stop, a fault latch), and no control verdict from a bag that
+    misses samples."""
     out = [res.message] if res.exit_code else []
     stats = res.stats
-    if summary.get("experiment") == "pendulum" and summary.get("balanced") is False:
+    out += summary.get("latches") or []
+    incomplete = bag_incomplete(summary)
+    if incomplete:
+        out.append(incomplete)
+    elif summary.get("experiment") == "pendulum" and summary.get("balanced") is False:
         out.append("the pendulum was not balanced")
-    if stats.get("balancer", {}).get("balancer_gave_up"):
+    if stats.get("balancer", {}).get("balancer_gave_up") and not incomplete:
         out.append("the balancer gave up: the pendulum passed the angle limit")
     out += _realtime_lines(res, summary, REALTIME_FAIL_FRACTION)
     drv = stats.get("can_driver")
