@@ -23,7 +23,9 @@ def cmd_params_check(args: argparse.Namespace) -> int:
     setup = load_setup(files, _overrides(args.set))
     names = ", ".join(str(p) for p in setup.paths)
     extra = f" with {len(args.set)} --set override(s)" if args.set else ""
-    console.print(f"[green]ok[/green] {names}{extra}: {len(setup.values)} nodes valid")
+    console.print(  # paths stay whole: copied, grepped
+        f"[green]ok[/green] {names}{extra}: {len(setup.values)} nodes valid", soft_wrap=True
+    )
     return 0
 
 
