@@ -31,6 +31,7 @@ def test_the_watch_sees_its_own_parent_and_looks_no_more_often_than_asked():
 def test_a_node_stops_when_the_process_that_started_it_is_killed(tmp_path):
     """On hydro's DDS transport (rclpy's loop: test_ros2, SIGTERM to ``ros2 launch``)."""
     log = tmp_path / "node.log"
+    log.write_text("")  # there before the shell's redirection opens it (a race otherwise)
     env = dict(
         os.environ,
         HYDRO_TRANSPORT="dds",
