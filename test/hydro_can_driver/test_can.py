@@ -361,7 +361,9 @@ def test_a_driver_whose_bus_went_away_says_so_at_its_stop():
     """Not "stopped without a bus": it had one, and says what became of it."""
     _emu, drv, _probe, g = _rig()
     g.run(0.1)
-    drv._fail("receive failed: connection reset")
+    drv._fail(  # as python-can's socketcand client words it: its traceback appended
+        "receive failed: connection reset  Traceback (most recent call last):\n  File ..."
+    )
     g.shutdown()
     said = [text for _, node, _, text in g.logs if node == "can_driver" and "stopped" in text]
     assert said[-1] == (

@@ -821,6 +821,8 @@ class CanDriverNode(ValveSide):
 
     def _fail(self, why: str) -> None:
         assert self.ctx is not None
+        # python-can's socketcand client appends a formatted traceback to its message
+        why = why.split("Traceback")[0].strip().splitlines()[0] if why.strip() else why
         if self._was_open:  # a bus that comes back resumes only after a reset
             self._latch(f"bus failed ({why})")
         self.stats["bus_errors"] += 1
