@@ -199,6 +199,7 @@ can_driver:
     rx_thread: true                # [assumed] a sample is published as its last PDO arrives
     arm_on_start: false            # the valve stays disabled until `hydro arm` (/rig/arm)
     arm_on_exposed_network: false  # DDS open beyond loopback without SROS2: arming refused
+    operator_heartbeat_timeout_s: 0.0  # dead-man on /rig/operator_heartbeat (0: none)
     arm_pressure_window_pa: [1.0e+5, 7.5e+6]  # [assumed] arming needs both port pressures in
                                    #   here: pressure on the lines, no sensor at full scale
     # what the sensors read beside the truth and the valve's null: `hydro calibrate` measures

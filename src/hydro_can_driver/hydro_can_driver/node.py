@@ -40,7 +40,7 @@ from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.dds.config import network_exposure
 from hydro_runtime.safety import SAFETY_SPECS
 from hydro_runtime.topics import ARM_ANSWER, ARM_GRANTED, ARMED
-from hydro_runtime.valve_side import LATCH_SPEC, ValveSide
+from hydro_runtime.valve_side import DEADMAN_SPEC, LATCH_SPEC, ValveSide
 
 from .bus import (
     BUS_SPECS,
@@ -197,6 +197,7 @@ class CanDriverNode(ValveSide):
         *BUS_SPECS,
         *SAFETY_SPECS,
         LATCH_SPEC,
+        DEADMAN_SPEC,
         SPOOL_LIMIT_SPEC,
         *DRIVER_CANOPEN_SPECS,
         *ENVELOPE_SPECS,
@@ -766,6 +767,7 @@ class CanDriverNode(ValveSide):
 
     def _check(self, now: int) -> None:
         assert self.ctx is not None and self.master is not None
+        self.watch_operator(now)
         grace = self._started_ns is not None and now - self._started_ns < 2 * self.timeout_ns
         silent = (
             set()

@@ -16,7 +16,7 @@ from typing import Any
 from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, ChainParams, NominalParams
 from hydro_runtime import messages as m
 from hydro_runtime.common import COMMON_SPECS
-from hydro_runtime.valve_side import LATCH_SPEC, ValveSide
+from hydro_runtime.valve_side import DEADMAN_SPEC, LATCH_SPEC, ValveSide
 
 from .params import PLANT_SPECS, PlantParams
 from .plant import Ahead, HydraulicPlant, Measurement
@@ -29,7 +29,14 @@ class PlantNode(ValveSide):
     valve side's SIL back end."""
 
     NAME = "plant_sim"
-    SPECS = (*COMMON_SPECS, *NOMINAL_SPECS, *MECHANISM_SPECS, *PLANT_SPECS, LATCH_SPEC)
+    SPECS = (
+        *COMMON_SPECS,
+        *NOMINAL_SPECS,
+        *MECHANISM_SPECS,
+        *PLANT_SPECS,
+        LATCH_SPEC,
+        DEADMAN_SPEC,
+    )
 
     def __init__(self, params: Mapping[str, Any]) -> None:
         pp = PlantParams.from_values(params)
@@ -60,6 +67,7 @@ class PlantNode(ValveSide):
     def tick(self) -> None:
         assert self.ctx is not None
         now = self.ctx.monotonic_ns()
+        self.watch_operator(now)
         if self._started:
             if not self._cmd_this_tick:
                 self.late_ticks += 1

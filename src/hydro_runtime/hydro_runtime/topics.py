@@ -17,6 +17,7 @@ __all__ = [
     "FORCE_REF",
     "JOINT_NAMES",
     "JOINT_STATES",
+    "OPERATOR_HEARTBEAT",
     "PARAMETERS",
     "ROD_PRESSURE",
     "SENSOR_TOPICS",
@@ -114,6 +115,13 @@ ARM = Topic(
     "the operator arms the rig: the CAN driver enables the valve once every device is alive "
     "and the pressures are in their window",
 )
+OPERATOR_HEARTBEAT = Topic(
+    "/rig/operator_heartbeat",
+    "std_msgs/msg/Empty",
+    Qos(False, 1),
+    "the operator's dead-man: with operator_heartbeat_timeout_s > 0, once it has come, the "
+    "valve side latches the e-stop when it stops for longer than that",
+)
 PARAMETERS = Topic(
     "/hydro/parameters",
     "rcl_interfaces/msg/ParameterEvent",
@@ -126,7 +134,15 @@ JOINT_NAMES = ("piston", "joint", "pendulum", "valve_spool")
 #: one sensor sample: the valve side publishes these three per tick, with one stamp
 SENSOR_TOPICS = (CAP_PRESSURE, ROD_PRESSURE, JOINT_STATES)
 CONTROL_TOPICS = (*SENSOR_TOPICS, FORCE_REF, VALVE_COMMAND)
-TOPICS = (*CONTROL_TOPICS, DIAGNOSTICS, ESTOP, ESTOP_RESET, ARM, PARAMETERS)
+TOPICS = (
+    *CONTROL_TOPICS,
+    DIAGNOSTICS,
+    ESTOP,
+    ESTOP_RESET,
+    ARM,
+    OPERATOR_HEARTBEAT,
+    PARAMETERS,
+)
 
 
 #: the ``/diagnostics`` status that answers an arm request (the CAN driver); its texts: the

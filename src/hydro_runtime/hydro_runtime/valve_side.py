@@ -33,7 +33,7 @@ from .safety import ValveGuard
 from .sensor_topics import SensorPublisher
 from .stats import Histogram
 
-__all__ = ["LATCH_SPEC", "LatchFile", "ValveSide"]
+__all__ = ["DEADMAN_SPEC", "LATCH_SPEC", "LatchFile", "ValveSide"]
 
 LATCH_SPEC = ParamSpec(
     "latch_file",
@@ -41,6 +41,16 @@ LATCH_SPEC = ParamSpec(
     "",
     "file that keeps a latched safe state across restarts of the node ('': in memory only)",
     default="",
+)
+DEADMAN_SPEC = ParamSpec(
+    "operator_heartbeat_timeout_s",
+    "float",
+    "s",
+    "the operator's dead-man: once /rig/operator_heartbeat has come, its silence for this "
+    "long latches the e-stop (0: no dead-man)",
+    0.0,
+    60.0,
+    default=0.0,
 )
 #: how a latch read back at start is told apart
 _RESTORED = " (latched before a restart)"
@@ -99,6 +109,8 @@ class ValveSide(Node):
         self.malformed = 0  # commands that could not be read
         #: every latch of the run: (ROS time [ns], why), for the run's verdict
         self.latches: list[tuple[int, str]] = []
+        self._deadman_ns = round(float(p.get("operator_heartbeat_timeout_s", 0.0)) * 1e9)
+        self._operator_seen_ns: int | None = None  # the operator's last heartbeat
 
     def _on_latch(self, why: str) -> None:
         """A latch (or its release, ``""``): kept on disk, and in :attr:`latches`."""
@@ -118,6 +130,26 @@ class ValveSide(Node):
         ctx.subscribe(T.ESTOP_RESET, self._on_reset)
         if self.ARMS:
             ctx.subscribe(T.ARM, self._on_arm)
+        if self._deadman_ns:
+            ctx.subscribe(T.OPERATOR_HEARTBEAT, self._on_operator_heartbeat, wake=False)
+
+    def _on_operator_heartbeat(self, msg: Any) -> None:
+        del msg
+        assert self.ctx is not None
+        self._operator_seen_ns = self.ctx.monotonic_ns()
+
+    def watch_operator(self, now_ns: int) -> None:
+        """The dead-man, each cycle: the operator's heartbeat silent for longer than
+        ``operator_heartbeat_timeout_s`` latches the e-stop (it stays latched until the
+        heartbeat is back and a reset comes)."""
+        seen = self._operator_seen_ns
+        if self._deadman_ns and seen is not None and now_ns - seen > self._deadman_ns:
+            self._operator_seen_ns = None  # latched once; watched again from the next one
+            self.guard.fault(
+                f"operator heartbeat lost (no {T.OPERATOR_HEARTBEAT.name} for "
+                f"{self._deadman_ns / 1e9:g} s): e-stop latched"
+            )
+            self.on_guard_change()
 
     # --- inputs --------------------------------------------------------------------------
     def _on_command(self, msg: Any) -> None:
