@@ -118,7 +118,7 @@ ARM = Topic(
 OPERATOR_HEARTBEAT = Topic(
     "/rig/operator_heartbeat",
     "std_msgs/msg/Empty",
-    Qos(False, 1),
+    Qos(True, 1),
     "the operator's dead-man: with operator_heartbeat_timeout_s > 0, once it has come, the "
     "valve side latches the e-stop when it stops for longer than that",
 )
