@@ -495,7 +495,7 @@ def test_mixed_graph_plant_on_dds_controllers_on_rclpy(env, tmp_path):
 
 
 def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
-    from hydro_runtime.topics import ARM, ESTOP, ESTOP_RESET, TOPICS
+    from hydro_runtime.topics import ARM, ESTOP, ESTOP_RESET, OPERATOR_HEARTBEAT, TOPICS
 
     # until stopped: on a slow machine each ros2cli call takes seconds, a fixed duration
     # could end the graph before the last topic is echoed
@@ -511,7 +511,7 @@ def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
             hashes = _type_hashes(info.stdout)
             assert hashes and all(h.startswith("RIHS01_") for h in hashes), info.stdout
             assert len(set(hashes)) == 1
-            if topic in (ESTOP, ESTOP_RESET, ARM):
+            if topic in (ESTOP, ESTOP_RESET, ARM, OPERATOR_HEARTBEAT):
                 continue  # the operator's topics: nothing publishes them in this graph
             echo = _ros2(env, "topic", "echo", "--once", topic.name)
             assert echo.returncode == 0 and echo.stdout.strip(), (topic.name, echo.stderr)
