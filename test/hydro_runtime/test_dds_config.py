@@ -14,6 +14,12 @@ def test_loopback_env_fills_in_only_what_the_user_did_not_set():
     mine = {"CYCLONEDDS_URI": "file:///etc/hydro/cyclonedds.xml"}
     assert loopback_env(mine) == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     assert loopback_env({**mine, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}) == {}
+    # SUBNET without a configuration of the user's is what sourcing ROS 2 sets by itself
+    # (ros_environment's hook): loopback all the same
+    assert loopback_env({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}) == loopback_env({})
+    assert loopback_env({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}) == {
+        "CYCLONEDDS_URI": default_config_path().as_uri()
+    }
 
 
 def _xml(general: str = "", discovery: str = "") -> str:

@@ -16,6 +16,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -114,6 +115,13 @@ class Proc:
     @property
     def output(self) -> str:
         return self.log.read_text()
+
+    def nodes(self) -> list[Any]:
+        """The node processes it started (psutil; those with ``--ros-args``)."""
+        import psutil
+
+        return [c for c in psutil.Process(self.proc.pid).children(recursive=True)
+                if "--ros-args" in c.cmdline()]  # fmt: skip
 
     def wait_for(self, pattern: str, timeout: float) -> None:
         """Until a line matches ``pattern`` (fails on timeout or exit)."""
@@ -300,7 +308,6 @@ def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
     """On any machine: four clean exits, the arguments win and the bag records them, with
     no CYCLONEDDS_URI exported (the launch file gives every node loopback-only DDS). Where
     the run kept time (its nodes' statistics): the conventional servo balanced."""
-    import psutil
 
     bag = tmp_path / "sim_bag"
     user_env = {k: v for k, v in env.items() if k != "CYCLONEDDS_URI"}
@@ -319,8 +326,7 @@ def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
         tmp_path / "launch.log",
     )
     proc.wait_for("plant_sim: ready", 90)
-    nodes = [p for p in psutil.Process(proc.proc.pid).children(recursive=True)
-             if "--ros-args" in p.cmdline()]  # fmt: skip
+    nodes = proc.nodes()
     assert len(nodes) == 4
     for node in nodes:
         node_env = node.environ()
@@ -358,8 +364,7 @@ def test_sigterm_to_ros2_launch_leaves_no_node_running(env, tmp_path):
         tmp_path / "launch.log",
     )
     proc.wait_for("plant_sim: ready", 90)
-    nodes = [p for p in psutil.Process(proc.proc.pid).children(recursive=True)
-             if "--ros-args" in p.cmdline()]  # fmt: skip
+    nodes = proc.nodes()
     assert len(nodes) == 4
     time.sleep(1.0)
     proc.proc.send_signal(signal.SIGTERM)  # to launch alone, as a service manager does

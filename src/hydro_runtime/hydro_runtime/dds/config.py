@@ -30,9 +30,13 @@ def loopback_env(environ: Mapping[str, str] | None = None) -> dict[str, str]:
     process's) does not set already."""
     env = os.environ if environ is None else environ
     out = {}
-    if not env.get("CYCLONEDDS_URI"):
+    chosen = bool(env.get("CYCLONEDDS_URI"))
+    if not chosen:
         out["CYCLONEDDS_URI"] = default_config_path().as_uri()
-    if not env.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):
+    # sourcing ROS 2 sets SUBNET where the user set nothing (ros_environment's hook): without
+    # a DDS configuration of the user's, that is ROS's default, not the user's choice
+    ros_default = not chosen and env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "SUBNET"
+    if not env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or ros_default:
         out["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     return out
 
