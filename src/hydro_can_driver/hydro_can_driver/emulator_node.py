@@ -148,7 +148,7 @@ class RigEmulatorNode(Node):
         self._helper_stop = threading.Event()
         self._lock = threading.Lock()
         self.faults: set[str] = set()  # the injected device faults now active
-        self._signalled = False  # SIGUSR1 came: inject ``fault_on_sigusr1`` this tick
+        self._signalled = False  # SIGUSR1 came: inject ``fault_on_sigusr1`` at the next tick
 
     # --- the devices ---------------------------------------------------------------------
     def _send(self, cob_id: int, data: bytes) -> None:
@@ -263,8 +263,6 @@ class RigEmulatorNode(Node):
         self.faults.add(fault)
         if fault == "valve EMCY":
             self.valve.injected = INJECTED_EMCY
-        elif fault == "frozen pressure PDO":
-            self._frozen = (self.sensors[0].get(0x9130, 1), self.sensors[0].get(0x9130, 2))
         self._apply_faults()
 
     def clear(self, fault: str) -> None:
@@ -295,7 +293,8 @@ class RigEmulatorNode(Node):
             self.running = True  # the driver's cycle runs: the plant and the clock start
         if self.ticks:
             self.setpoint_arrivals[min(self.rpdos_this_tick, 2)] += 1
-        if self._signalled and not self.faults:
+        if self._signalled:  # once per signal
+            self._signalled = False
             self.inject(self.params["fault_on_sigusr1"])
             self.ctx.log("warn", f"fault injected on SIGUSR1: {self.params['fault_on_sigusr1']}")
         self.valve.update(self._watch_now())
@@ -311,10 +310,9 @@ class RigEmulatorNode(Node):
             meas.pendulum_rad,
         )  # fmt: skip
         pressure, position = self.sensors
-        if "frozen pressure PDO" in self.faults:
-            cap, rod = self._frozen
-        for sub, value in ((1, cap), (2, rod)):
-            pressure.set(0x9130, sub, int(max(-_I32, min(_I32, round(value)))))
+        if "frozen pressure PDO" not in self.faults:  # frozen: its last values stand
+            for sub, value in ((1, cap), (2, rod)):
+                pressure.set(0x9130, sub, int(max(-_I32, min(_I32, round(value)))))
         position.set(0x9130, 1, int(max(-_I32, min(_I32, round(piston * 1e6)))))
         for sub, angle in ((2, joint), (3, pendulum)):
             counts = round(angle / ENCODER_RAD) if math.isfinite(angle) else _I16
