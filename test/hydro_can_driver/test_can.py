@@ -365,6 +365,10 @@ def test_a_driver_whose_bus_went_away_says_so_at_its_stop():
         "receive failed: connection reset  Traceback (most recent call last):\n  File ..."
     )
     g.shutdown()
+    from hydro_can_driver.node import _reason
+
+    only_traceback = "Traceback (most recent call last):\n  File x"  # no words before it
+    assert _reason(only_traceback) == "Traceback (most recent call last):"
     said = [text for _, node, _, text in g.logs if node == "can_driver" and "stopped" in text]
     assert said[-1] == (
         "stopped after the bus went away (receive failed: connection reset): the valve's own "

@@ -67,6 +67,14 @@ from .offsets import OFFSET_SPECS, Offsets
 
 __all__ = ["DEVICES", "CanDriverNode", "main"]
 
+
+def _reason(text: str) -> str:
+    """An error's own words: python-can's socketcand client appends a formatted traceback
+    to its message; the text before it (else the first line)."""
+    head = text.split("Traceback", 1)[0].strip() or text.strip()
+    return head.splitlines()[0] if head else text
+
+
 #: the devices whose TPDO proves them alive
 DEVICES = ("valve", "pressure sensors", "position sensors")
 #: 14-bit encoders: 2 pi / 16384 rad per count
@@ -823,8 +831,7 @@ class CanDriverNode(ValveSide):
 
     def _fail(self, why: str) -> None:
         assert self.ctx is not None
-        # python-can's socketcand client appends a formatted traceback to its message
-        why = why.split("Traceback")[0].strip().splitlines()[0] if why.strip() else why
+        why = _reason(why)
         if self._was_open:  # a bus that comes back resumes only after a reset
             self._latch(f"bus failed ({why})")
         self.stats["bus_errors"] += 1
