@@ -923,7 +923,7 @@ class CanDriverNode(ValveSide):
             "last_problem": self._last_problem,
             "safe_cycles": self.guard.safe_cycles,
             "safe_cycles_disarmed": self.safe_cycles_disarmed,
-            **self.latency_summary(),
+            **self.side_summary(),
             "late_fraction": self.late / max(1, self.stats["samples"] - 1),
             "plant_ticks": self.stats["samples"],
         }

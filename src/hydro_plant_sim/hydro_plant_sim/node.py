@@ -113,7 +113,7 @@ class PlantNode(ValveSide):
 
     def summary(self) -> dict[str, Any]:
         return {
-            **self.latency_summary(),
+            **self.side_summary(),
             "late_fraction": self.late_ticks / max(1, self.ticks - 1),
             "plant_ticks": self.ticks,
             "late_ticks": self.late_ticks,

@@ -140,8 +140,8 @@ class ValveSide(Node):
 
     def watch_operator(self, now_ns: int) -> None:
         """The dead-man, each cycle: the operator's heartbeat silent for longer than
-        ``operator_heartbeat_timeout_s`` latches the e-stop (it stays latched until the
-        heartbeat is back and a reset comes)."""
+        ``operator_heartbeat_timeout_s`` latches the e-stop, until a reset; it watches
+        again from the next heartbeat."""
         seen = self._operator_seen_ns
         if self._deadman_ns and seen is not None and now_ns - seen > self._deadman_ns:
             self._operator_seen_ns = None  # latched once; watched again from the next one
@@ -218,9 +218,9 @@ class ValveSide(Node):
         """One sensor sample stamped ``t_ns`` (positions: piston, joint, pendulum, spool)."""
         self._sensors.publish(t_ns, cap_pa, rod_pa, positions)
 
-    def latency_summary(self) -> dict[str, Any]:
-        """Sample stamp to command arrival, percentiles [us]; the run's latches (ROS time
-        [ns], why)."""
+    def side_summary(self) -> dict[str, Any]:
+        """What every valve side counts: sample stamp to command arrival, percentiles
+        [us], and the run's latches (ROS time [ns], why)."""
         return {
             **self._latency.summary_us("latency"),
             "latches": [{"t_ns": t, "why": why} for t, why in self.latches],

@@ -307,8 +307,10 @@ def bag_incomplete(summary: dict[str, Any]) -> str:
 
 def latch_lines(stats: dict[str, dict[str, Any]], t0_ns: int | None) -> list[str]:
     """Each latch of the valve side (an e-stop, a fault), when and why, in order."""
+    from ..timing import VALVE_SIDES
+
     out = []
-    for node in ("plant_sim", "can_driver"):
+    for node in VALVE_SIDES:
         for ev in stats.get(node, {}).get("latches", []):
             when = f" at {(ev['t_ns'] - t0_ns) / 1e9:.2f} s" if t0_ns else ""
             out.append(f"{node} latched the safe state{when}: {ev['why']}")
