@@ -10,8 +10,11 @@ STAMP  := $(VENV)/.hydro-installed
 PKGS   := hydro_model hydro_runtime hydro_plant_sim hydro_servo hydro_pendulum hydro_can_driver hydro_bringup
 SETUPS := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
 OUT    ?= runs
+# clients written by others that the tests run against hydro's servers (npm, when present)
+JS     := test/js
+JSSTAMP := $(JS)/node_modules/.hydro-installed
 
-.PHONY: demo test lint bench results docs-data clean venv
+.PHONY: demo test lint bench results docs-data clean venv js
 
 venv: $(STAMP)
 
@@ -22,6 +25,13 @@ $(STAMP): requirements.txt $(SETUPS) Makefile
 		$(foreach p,$(PKGS),-e src/$(p))
 	@touch $(STAMP)
 
+js: $(JSSTAMP)
+
+$(JSSTAMP): $(JS)/package.json $(JS)/package-lock.json
+	@if command -v npm >/dev/null 2>&1; then \
+		npm ci --prefix $(JS) --no-audit --no-fund --silent && touch $@; \
+	else echo "npm not found: the tests with Foxglove's JS client will skip"; fi
+
 demo: $(STAMP)
 	$(VENV)/bin/hydro sim pendulum --servo proposed --theta0 -16 --out $(OUT)/demo --overwrite
 
@@ -30,7 +40,7 @@ lint: $(STAMP)
 
 # the lockstep and unit tests on both cores (a file's tests on one worker: its module
 # fixtures run once), then the real-time graphs one at a time on a machine left to them
-test: $(STAMP) lint
+test: $(STAMP) lint js
 	$(PY) -m pytest -q -n 2 --dist loadfile -m "not realtime" --durations=10 test
 	$(PY) -m pytest -q -m realtime --durations=10 test
 
@@ -46,4 +56,4 @@ docs-data: $(STAMP)
 	$(PY) -m hydro_bringup.docs_data run --out $(OUT)/docs-data
 
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache
+	rm -rf $(VENV) $(OUT) .pytest_cache $(JS)/node_modules

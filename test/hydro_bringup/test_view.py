@@ -245,3 +245,51 @@ def test_hydro_view_joins_a_running_graph_and_stops_on_ctrl_c(tmp_path):
         span_s = (stamps[-1] - stamps[0]) / 1e9
         # 100 Hz over the span the client saw (a sample a 10 ms step of the 1 kHz stamps)
         assert span_s > 3.0 and len(stamps) >= 0.95 * 100 * span_s, (len(stamps), span_s)
+
+
+def test_foxglove_js_clients_of_both_names_get_the_decimated_rate(tmp_path):
+    """@foxglove/ws-protocol's client, once offering the spec's subprotocol and once the
+    SDK's, on `hydro launch sim --view --max-rate-hz 100`: on any machine both connect,
+    decode /rig/pressure/cap and never get more than 100 Hz by the stamps; where the run
+    kept time, both get the full 100 Hz."""
+    from hydro_bringup.viewer.front import SDK_SUBPROTOCOL, SPEC_SUBPROTOCOL
+
+    from ..foxglove_js import finish_js_client, start_js_client
+
+    port = free_port()
+    proc = subprocess.Popen(
+        [str(BIN / "hydro"), "launch", "sim", "--view", "--view-port", str(port),
+         "--max-rate-hz", "100", "--duration", "9", "--json", "--out", str(tmp_path / "run")],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, start_new_session=True,
+    )  # fmt: skip
+    try:
+        SpecClient(f"ws://127.0.0.1:{port}", ["/rig/pressure/cap"]).wait_for_data(
+            "/rig/pressure/cap", 120.0
+        )  # the graph is up and serving
+        clients = {
+            name: start_js_client(f"ws://127.0.0.1:{port}", name, "/rig/pressure/cap", 5.0)
+            for name in (SPEC_SUBPROTOCOL, SDK_SUBPROTOCOL)
+        }
+        got = {name: finish_js_client(c) for name, c in clients.items()}
+        stdout, _ = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+    summary = json.loads(stdout.strip().splitlines()[-1])
+    assert summary["exit_message"] == "finished", summary
+    for name, res in got.items():
+        assert res["returncode"] == 0 and res["subprotocol"] == name, res
+        assert res["schemaName"] == "sensor_msgs/msg/FluidPressure"
+        assert res["stamps_ns"] and all(1e5 < p < 7e6 for p in res["pressures_pa"])
+        gaps = [b - a for a, b in itertools.pairwise(res["stamps_ns"])]
+        assert min(gaps, default=10_000_000) >= 10_000_000, name  # at most 100 Hz
+    require_on_time(summary, "the JS clients' full 100 Hz")
+    require_recorded(summary, "the JS clients' full 100 Hz", "viewer")
+    for name, res in got.items():
+        stamps = res["stamps_ns"]
+        span_s = (stamps[-1] - stamps[0]) / 1e9
+        assert span_s > 3.0 and len(stamps) >= 0.95 * 100 * span_s, (name, len(stamps), span_s)

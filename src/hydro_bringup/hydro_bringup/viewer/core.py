@@ -1,4 +1,5 @@
-"""The Foxglove side of the viewer: a WebSocket server (``foxglove-sdk``) with one channel
+"""The Foxglove side of the viewer: a WebSocket server (``foxglove-sdk``, behind a front
+that admits both names of the protocol, :mod:`.front`) with one channel
 per topic, ``ros2msg`` schemas and CDR payloads, so Foxglove decodes the standard messages
 with no custom schema; optional decimation per topic; the derived signals (driving force,
 ``C_f`` of eq. 5, force error) computed from the samples that pass through.
@@ -19,6 +20,8 @@ from hydro_runtime import topics as T
 from hydro_runtime.cdr import decoder_for, encoder_for, opens_with_stamp, stamp_of
 from hydro_runtime.sensor_topics import SampleAssembler
 from hydro_runtime.topics import Topic
+
+from .front import SubprotocolFront
 
 __all__ = ["FoxgloveView"]
 
@@ -52,10 +55,16 @@ class FoxgloveView:
             caps.append(Capability.PlaybackControl)
             kwargs["server_listener"] = playback.listener
             kwargs["playback_time_range"] = playback.time_range
+        # the SDK on a loopback port of its own, the clients' port served by the front
         self.server = foxglove.start_server(
-            name=name, host=host, port=port, capabilities=caps, **kwargs
+            name=name, host="127.0.0.1", port=0, capabilities=caps, **kwargs
         )
-        self.port = int(self.server.port)
+        try:
+            self.front = SubprotocolFront(host, port, int(self.server.port))
+        except BaseException:
+            self.server.stop()
+            raise
+        self.port = self.front.port
         self.min_gap_ns = round(1e9 / max_rate_hz) if max_rate_hz > 0 else 0
         self.nominal = nominal
         wanted = list(topics) + (list(T.VIEW_TOPICS) if nominal is not None else [])
@@ -131,5 +140,6 @@ class FoxgloveView:
             self._emit(T.VIEW_FORCE_ERROR.name, err, stamp)
 
     def stop(self) -> None:
-        """Close the server (clients see the connection end)."""
+        """Close the server and its front (clients see the connection end)."""
+        self.front.stop()
         self.server.stop()
