@@ -10,6 +10,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections import Counter
 from pathlib import Path
 
 import can
@@ -277,13 +278,17 @@ def test_can_hub_relays_between_two_python_can_clients(tmp_path):
 
 
 def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
-    """The emulated rig serving its bus, the container (driver, servo, balancer), recorder.
-    On any machine: the graph comes up in the right order, every cycle the emulator ran
-    (its ticks and those it skipped after a stall make up the run) sent its three PDOs,
-    each arrived, each cycle's became a sample, none is rejected. Where the recorder kept
-    up: every sample in the bag. Balance depends on the machine's timing: not judged here."""
+    """The emulated rig serving its bus, the container (driver, servo, balancer), recorder,
+    for 10 s with a CAN log. On any machine: the graph comes up in the right order, every
+    cycle the emulator ran (its ticks and those it skipped after a stall make up the run)
+    sent its three PDOs, each arrived, each cycle's became a sample, none is rejected; the
+    CAN log holds every frame the driver's counters saw, on the bag's clock. Where the
+    recorder kept up: every sample in the bag. Balance depends on the machine's timing: not
+    judged here."""
     out = tmp_path / "rig"
-    cmd = [str(BIN / "hydro"), "launch", "rig", "--emulate", "--duration", "2", "--json"]
+    can_log = out / "can.blf"
+    cmd = [str(BIN / "hydro"), "launch", "rig", "--emulate", "--duration", "10", "--json",
+           "--can-log", str(can_log)]  # fmt: skip
     proc = subprocess.run(
         [*cmd, "--out", str(out)],
         capture_output=True,
@@ -298,9 +303,9 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
     drv = json.loads((out / "stats" / "can_driver.json").read_text())
     emu = json.loads((out / "stats" / "rig_emulator.json").read_text())
     # the emulator's cycles from the driver's first setpoint (its clock) and those it
-    # skipped after a stall: 2 s at 1 kHz and the first sample (a stall across the end
+    # skipped after a stall: 10 s at 1 kHz and the first sample (a stall across the end
     # skips to the instant it ends: more)
-    assert emu["emulator_ticks"] + emu["skipped_ticks"] >= 2001 >= emu["emulator_ticks"]
+    assert emu["emulator_ticks"] + emu["skipped_ticks"] >= 10001 >= emu["emulator_ticks"]
     # each of the three devices sends its TPDO every cycle; each one arrives
     assert drv["pdos_rx"] == emu["emulator_pdos_tx"] == 3 * emu["emulator_ticks"]
     assert drv["samples"] == emu["emulator_ticks"] and drv["rejected_frames"] == {}
@@ -315,8 +320,31 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
     assert "the valve's own watchdogs hold it safe" in driver_log or (
         "valve disabled" in driver_log
     )
+    _check_can_log(can_log, drv, out / "bag")
     require_recorded(summary, "every sample in the bag")
     assert summary["message_counts"]["/rig/joint_states"] == drv["samples"]
+
+
+def _check_can_log(path, drv, bag):
+    """The CAN log read back by python-can against the driver's own counters: each TPDO it
+    received, each setpoint and heartbeat it sent, and the frames its counters do not
+    see (the SDOs and NMT of the bring-up), on the bag's clock."""
+    from hydro_can_driver.cia import heartbeat_id, rpdo1_id, sdo_rx_id, sdo_tx_id, tpdo1_id
+    from hydro_runtime.bag import read_bag
+    from hydro_runtime.messages import stamp_ns
+
+    frames = list(can.LogReader(str(path)))
+    assert drv["can_log_error"] == ""
+    assert len(frames) == drv["can_log_frames_rx"] + drv["can_log_frames_tx"] > 40_000
+    rx = Counter(f.arbitration_id for f in frames if f.is_rx)
+    tx = Counter(f.arbitration_id for f in frames if not f.is_rx)
+    assert sum(rx[tpdo1_id(n)] for n in (1, 2, 3)) == drv["pdos_rx"]
+    assert tx[rpdo1_id(1)] + tx[heartbeat_id(100)] == drv["frames_tx"]
+    for n in (1, 2, 3):
+        assert tx[sdo_rx_id(n)] == rx[sdo_tx_id(n)] >= 10  # every request answered
+    # the bag's samples lie inside the log's span: one clock (a 1 s margin for start-up)
+    stamps = [stamp_ns(r.msg) / 1e9 for r in read_bag(bag, ["/rig/pressure/cap"])]
+    assert frames[0].timestamp - 1.0 < min(stamps) and max(stamps) < frames[-1].timestamp + 1.0
 
 
 def test_opening_socketcand_without_a_server_fails_at_once():

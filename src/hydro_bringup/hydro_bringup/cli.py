@@ -14,6 +14,7 @@ from hydro_model import ParamError
 from .commands import (
     analyze,
     calibrate,
+    can,
     estop,
     experiment,
     faults,
@@ -78,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.register(sub)
     results.register(sub)
     analyze.register(sub)
+    can.register(sub)
 
     return parser
 

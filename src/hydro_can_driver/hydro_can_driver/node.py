@@ -50,6 +50,7 @@ from .bus import (
     CAN_ERR_CRTL_TX_PASSIVE,
     open_bus,
 )
+from .can_log import CanLog, RecordedBus
 from .cia import (
     ENCODER_RAD,
     SPOOL_FULL_SCALE,
@@ -256,6 +257,14 @@ class CanDriverNode(ValveSide):
             default=[1.0e5, 7.5e6],
         ),
         ParamSpec(
+            "can_log",
+            "str",
+            "",
+            "record every frame sent and received to this CAN log file, its format by the "
+            "suffix: .blf, .asc, .trc or .log (candump); empty: no log",
+            default="",
+        ),
+        ParamSpec(
             "rx_thread",
             "bool",
             "",
@@ -327,6 +336,7 @@ class CanDriverNode(ValveSide):
         )
         self._areas = (float(p["cap_area_m2"]), float(p["rod_area_m2"]))
         self.emcy_seen = 0
+        self.can_log: CanLog | None = None
 
     # --- setup: open the bus, bring the devices up ---------------------------------------
     def setup(self, ctx: Any) -> None:
@@ -341,14 +351,22 @@ class CanDriverNode(ValveSide):
                 + ("arm_on_exposed_network: arming allowed" if allowed else "arming refused")
                 + ")",
             )
+        if self.params["can_log"]:
+            try:
+                self.can_log = CanLog(self.params["can_log"], str(self.params["can_channel"]))
+            except (ValueError, OSError) as exc:
+                raise RuntimeError(f"can_log: {exc}") from exc
+            ctx.log("info", f"recording the CAN bus to {self.can_log.path}")
         if self.bus is None:
             try:
-                self.bus = open_bus(self.params)
+                self.bus = self._open_bus()
             except (can.CanError, OSError) as exc:
                 p = self.params
                 raise RuntimeError(
                     f"cannot open the CAN bus {p['can_interface']}:{p['can_channel']}: {exc}"
                 ) from exc
+        elif self.can_log is not None:
+            self.bus = RecordedBus(self.bus, self.can_log, ctx.now_ns)
         self._was_open = True
         self.master = CanopenMaster(
             self.bus,
@@ -369,6 +387,8 @@ class CanDriverNode(ValveSide):
             if not self._bus_given:
                 self.bus.shutdown()
                 self.bus = None
+            if self.can_log is not None:
+                self.can_log.stop()  # the failed bring-up's frames, for commissioning
             raise
         if not self.params["rx_thread"]:
             self.master.stop_listening()  # lockstep: frames are read in the tick
@@ -848,12 +868,20 @@ class CanDriverNode(ValveSide):
                 pass
             self.bus = None
 
+    def _open_bus(self) -> can.BusABC:
+        """The bus the parameters name, recorded to the CAN log when there is one."""
+        bus = open_bus(self.params)
+        if self.can_log is None:
+            return bus
+        assert self.ctx is not None
+        return RecordedBus(bus, self.can_log, self.ctx.now_ns)
+
     def _reconnect(self) -> None:
         """Reopen the bus (the devices kept their configuration; the latch stays)."""
         assert self.master is not None
         self.stats["reconnects"] += 1
         try:
-            self.bus = open_bus(self.params)
+            self.bus = self._open_bus()
         except (can.CanError, OSError) as exc:
             self._fail(f"cannot open bus: {exc}")
             return
@@ -907,6 +935,8 @@ class CanDriverNode(ValveSide):
             self.master.stop_listening()
         if self.bus is not None and not self._bus_given:
             self.bus.shutdown()
+        if self.can_log is not None:
+            self.can_log.stop()  # every frame of the run, the last setpoint and NMT too
 
     def summary(self) -> dict[str, Any]:
         with self._lock:
@@ -926,6 +956,7 @@ class CanDriverNode(ValveSide):
             **self.side_summary(),
             "late_fraction": self.late / max(1, self.stats["samples"] - 1),
             "plant_ticks": self.stats["samples"],
+            **(self.can_log.summary() if self.can_log is not None else {}),
         }
 
 

@@ -37,6 +37,9 @@ def cmd_launch(args: argparse.Namespace) -> int:
         args.container = args.transport == "dds"
     if args.target != "sim":
         return cmd_launch_rig(args)
+    if args.can_log:
+        console.print("[red]--can-log: the sim graph has no CAN bus (hydro launch rig)[/red]")
+        return 2
     out = Path(args.out)
     _fresh_out(out, args.overwrite)
     ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
@@ -397,6 +400,14 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
                 "arm_on_start": bool(args.arm),
             }
         )
+    if args.can_log:
+        from hydro_can_driver.can_log import check_can_log_path
+
+        try:
+            driver["can_log"] = str(check_can_log_path(Path(args.can_log).resolve()))
+        except ValueError as exc:
+            console.print(f"[red]--can-log: {exc}[/red]")
+            return 2
     ov = _merge(_merge(ov, {"can_driver": driver}), _no_rt(args, graph))
     graph, ov = _with_view(args, _processes(args, graph), ov)
     setup = load_setup(args.params, ov)
@@ -492,6 +503,12 @@ def register(sub: Any) -> None:
         action="store_true",
         help="rig: enable the valve as soon as every device is alive and the pressures are in "
         "their window (default: wait for `hydro arm`)",
+    )
+    p.add_argument(
+        "--can-log",
+        metavar="FILE",
+        help="rig: record every CAN frame both ways to FILE, on the bag's clock; the suffix "
+        "picks the format: .blf, .asc, .trc or .log (candump); read it with `hydro can decode`",
     )
     p.add_argument("--can-interface", default="socketcan", help="rig: python-can interface")
     p.add_argument("--can-channel", default="can0", help="rig: python-can channel")
