@@ -17,6 +17,7 @@ from .commands import (
     can,
     estop,
     experiment,
+    export,
     faults,
     identify,
     launch,
@@ -80,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     results.register(sub)
     analyze.register(sub)
     can.register(sub)
+    export.register(sub)
 
     return parser
 
