@@ -1,12 +1,19 @@
 """Packaging for hydro_pendulum: an ament_python package that also installs with pip."""
 
+import re
+from pathlib import Path
+
 from setuptools import find_packages, setup
+
+#: the version is package.xml's: one version for every hydro package (CHANGELOG.md)
+_PACKAGE_XML = (Path(__file__).parent / "package.xml").read_text()
+VERSION = re.search(r"<version>([^<]+)</version>", _PACKAGE_XML)[1]
 
 package_name = "hydro_pendulum"
 
 setup(
     name=package_name,
-    version="0.1.0",
+    version=VERSION,
     packages=find_packages(include=[package_name, package_name + ".*"]),
     package_data={package_name: ["py.typed"]},
     data_files=[

@@ -93,6 +93,7 @@ _QUICK = {
     ("sim", "pendulum"): ["--duration", "2"],
     ("sim", "step"): [],
     ("analyze",): [],
+    ("export",): [],
     ("params", "check"): [],
     ("sweep",): ["--limit", "2"],
     ("sweep-report",): [],
@@ -113,8 +114,10 @@ def test_the_quick_everyday_commands_run_as_written(tmp_path, monkeypatch, capsy
         capsys.readouterr()
         ran.append(" ".join(words[:2]))
     assert ran == [
-        "sim pendulum", "sim step", "analyze runs/p1/bag", "params check", "sweep "
+        "sim pendulum", "sim step", "analyze runs/p1/bag", "export runs/p1", "params check",
+        "sweep "
         "config/sweeps/robustness.yaml", "sweep-report runs/sw",
     ]  # fmt: skip
     assert (tmp_path / "runs" / "p1-again" / "summary.json").is_file()
+    assert (tmp_path / "runs" / "p1-mat" / "p1.mat").is_file()
     assert (tmp_path / "runs" / "sw" / "report" / "report.md").is_file()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import ast
 import configparser
 import importlib
+import json
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -143,3 +144,37 @@ def test_node_accepts_ros_arguments():
     )
     assert ros.params_files == [Path("a.yaml")] and ros.node_name == "servo2"
     assert ros.remaps == {"/valve/command": "/v2"} and ros.params == {"kp_1_s": 12.5}
+
+
+def test_one_version_for_every_package_in_package_xml_setup_and_the_changelog():
+    """Each package.xml holds the same version, each installed distribution has it (its
+    setup.py reads package.xml), `hydro --version` prints it and CHANGELOG.md's newest
+    entry is it."""
+    import subprocess
+    import sys
+    from importlib.metadata import version
+
+    from hydro_runtime.version import HYDRO_VERSION
+
+    xml = {p: ET.parse(REPO / "src" / p / "package.xml").getroot().findtext("version")
+           for p in PKGS}  # fmt: skip
+    assert set(xml.values()) == {HYDRO_VERSION}, xml
+    assert {p: version(p) for p in PKGS} == xml  # the installed metadata: `make venv` anew
+    for p in PKGS:
+        assert _setup_kwargs(p)["version"].id == "VERSION"  # not a literal of its own
+    hydro = Path(sys.executable).with_name("hydro")
+    out = subprocess.run([str(hydro), "--version"], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == f"hydro {HYDRO_VERSION}"
+    newest = re.search(r"^## (\S+)", (REPO / "CHANGELOG.md").read_text(), re.M)
+    assert newest is not None and newest[1] == HYDRO_VERSION
+
+
+def test_every_bag_and_summary_carries_the_version(tmp_path):
+    from hydro_bringup.cli import main
+    from hydro_runtime.bag import read_custom_data
+    from hydro_runtime.version import HYDRO_VERSION
+
+    assert main(["sim", "step", "--out", str(tmp_path / "s")]) == 0
+    assert read_custom_data(tmp_path / "s" / "bag")["hydro_version"] == HYDRO_VERSION
+    summary = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert summary["hydro_version"] == summary["recorded_with"] == HYDRO_VERSION

@@ -17,6 +17,7 @@ import numpy as np
 from hydro_runtime import topics as T
 from hydro_runtime.bag import DamagedFile, read_bag, read_custom_data
 from hydro_runtime.messages import parameters_of_event, stamp_ns
+from hydro_runtime.version import HYDRO_VERSION, VERSION_KEY
 
 __all__ = [
     "RunSeries",
@@ -315,6 +316,9 @@ def summarize(
         else float(c.get("realtime_factor", "nan")),
         "samples": int(r.t_s.size),
         "message_counts": dict(sorted(r.counts.items())),
+        # the software that wrote this summary, and the one that recorded the bag
+        VERSION_KEY: HYDRO_VERSION,
+        "recorded_with": c.get(VERSION_KEY, "hydro before 0.2.0 (no version in the bag)"),
     }
     out["stop_commands"] = r.stop_commands
     if r.damaged:

@@ -10,6 +10,7 @@ from typing import Any
 from rich.markup import escape
 
 from hydro_model import ParamError
+from hydro_runtime.version import HYDRO_VERSION
 
 from .commands import (
     analyze,
@@ -63,6 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``hydro`` (all subcommands)."""
     parser = _Parser(
         prog="hydro", description="hydro rig: SIL experiments, identification, analysis."
+    )
+    parser.add_argument(
+        "--version", action="version", version=f"hydro {HYDRO_VERSION}", help="print the version"
     )
     sub = parser.add_subparsers(dest="command", required=True)
 

@@ -32,6 +32,7 @@ from rosbags.rosbag2.metadata import dump_qos_v9
 
 from .messages import deserialize, msgdef, typestore
 from .topics import Qos, Topic
+from .version import HYDRO_VERSION, VERSION_KEY
 
 __all__ = [
     "BackgroundBagWriter",
@@ -120,7 +121,7 @@ class BagWriter:
             for t in topics
         }
         self._done: list[_File] = []
-        self.custom_data: dict[str, str] = dict(custom_data or {})
+        self.custom_data: dict[str, str] = {VERSION_KEY: HYDRO_VERSION, **(custom_data or {})}
         self.closed = False
         self.failed = ""  # why writing stopped (a disk full, an I/O error); "" while it works
         self.lost = 0  # messages given to write() after that
