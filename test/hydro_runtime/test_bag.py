@@ -18,6 +18,7 @@ from rosbags.rosbag2 import Reader
 from hydro_runtime import messages as m
 from hydro_runtime import topics as T
 from hydro_runtime.bag import BackgroundBagWriter, BagWriter, DamagedBagError, read_bag
+from hydro_runtime.version import HYDRO_VERSION
 
 
 def _fill(writer, n):
@@ -38,7 +39,7 @@ def test_layout_and_independent_readers(tmp_path):
     w.close()
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["storage_identifier"] == "mcap" and meta["message_count"] == 1000
-    assert meta["custom_data"] == {"experiment": "x"}
+    assert meta["custom_data"] == {"hydro_version": HYDRO_VERSION, "experiment": "x"}
     with (bag / meta["relative_file_paths"][0]).open("rb") as f:
         reader = make_reader(f)
         assert reader.get_header().profile == "ros2"

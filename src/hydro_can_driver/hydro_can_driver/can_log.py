@@ -46,7 +46,9 @@ class CanLog:
 
     def __init__(self, path: str | Path, channel: str = "can0") -> None:
         self.path = check_can_log_path(path)
-        self.channel = channel
+        # candump logs name the interface; the other formats number channels (their own
+        # default: a name such as "can0" or "vcan-x1" is no number)
+        self.channel = channel if self.path.suffix.lower() == ".log" else None
         self._writer = can.Logger(str(self.path))
         self._queue: queue.SimpleQueue[can.Message | None] = queue.SimpleQueue()
         self.written = {"rx": 0, "tx": 0}
