@@ -5,6 +5,7 @@ answers each client with the name it asked for; anything else is refused."""
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import threading
 import time
@@ -108,3 +109,28 @@ def test_the_front_reports_a_port_in_use():
             FoxgloveView([T.CAP_PRESSURE], None, port=first.port)
     finally:
         first.stop()
+
+
+def test_stopping_with_clients_connected_ends_them_cleanly(caplog):
+    """The viewer's stop (Ctrl-C of a launch) with clients still connected: each sees the
+    connection end, and asyncio reports no exception (a cancelled connection task)."""
+    import logging
+
+    from websockets.exceptions import ConnectionClosed
+
+    caplog.set_level(logging.DEBUG, logger="asyncio")
+    v = FoxgloveView([T.CAP_PRESSURE], None, port=0)
+    with contextlib.ExitStack() as stack:
+        clients = [
+            stack.enter_context(websockets.connect(f"ws://127.0.0.1:{v.port}",
+                                                   subprotocols=[name], open_timeout=5))
+            for name in (SPEC_SUBPROTOCOL, SDK_SUBPROTOCOL)
+        ]  # fmt: skip
+        for ws in clients:
+            assert '"serverInfo"' in ws.recv(timeout=5)
+        v.stop()
+        for ws in clients:
+            with pytest.raises(ConnectionClosed):
+                while True:
+                    ws.recv(timeout=5)
+    assert not [r for r in caplog.records if r.name == "asyncio" and r.levelno >= logging.ERROR]

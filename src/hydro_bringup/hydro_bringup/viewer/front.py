@@ -81,6 +81,7 @@ class SubprotocolFront:
         except BaseException:
             self._loop.call_soon_threadsafe(self._loop.stop)
             self._thread.join(timeout=5)
+            self._loop.close()
             raise
         self.port = int(self._server.sockets[0].getsockname()[1])
 
@@ -90,11 +91,14 @@ class SubprotocolFront:
         self._tasks.add(task)
         try:
             await self._handshake(reader, writer)
+        except asyncio.CancelledError:
+            pass  # stop(): the connection ends with the front, a clean end of this task
         except (ConnectionError, OSError, asyncio.IncompleteReadError,
                 asyncio.LimitOverrunError):  # fmt: skip
+            pass
+        finally:
             with contextlib.suppress(Exception):
                 writer.close()
-        finally:
             self._tasks.discard(task)
 
     async def _handshake(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
@@ -124,12 +128,15 @@ class SubprotocolFront:
 
         async def close() -> None:
             self._server.close()
-            for task in list(self._tasks):
+            tasks = list(self._tasks)
+            for task in tasks:
                 task.cancel()
-            await asyncio.sleep(0)
+            await asyncio.gather(*tasks, return_exceptions=True)
 
         if self._thread.is_alive():
             with contextlib.suppress(Exception):
                 asyncio.run_coroutine_threadsafe(close(), self._loop).result(timeout=5)
             self._loop.call_soon_threadsafe(self._loop.stop)
             self._thread.join(timeout=5)
+        if not self._thread.is_alive() and not self._loop.is_closed():
+            self._loop.close()
