@@ -17,6 +17,7 @@ import numpy as np
 from hydro_runtime import topics as T
 from hydro_runtime.bag import DamagedFile, read_bag, read_custom_data
 from hydro_runtime.messages import parameters_of_event, stamp_ns
+from hydro_runtime.valve_command import parse_valve_command
 from hydro_runtime.version import HYDRO_VERSION, VERSION_KEY
 
 __all__ = [
@@ -186,8 +187,9 @@ def series_from_messages(
         elif topic == T.FORCE_REF.name:
             ref.append((st, msg.wrench.force.x))
         elif topic == T.VALVE_COMMAND.name:
-            if len(msg.position):
-                cmd.append((st, float(msg.position[0])))
+            command = parse_valve_command(msg)
+            if command.spool_m is not None:
+                cmd.append((st, command.spool_m))
             else:  # the servo's explicit stop: no command for this sample
                 stops.append(st)
     stamps = sorted(set(cap) & set(rod) & set(js))

@@ -122,10 +122,10 @@ def bench_can(out: Path, ticks: int = 10_000) -> dict[str, Any]:
     """
     import uuid
 
-    from hydro_runtime import messages as m
     from hydro_runtime import topics as T
     from hydro_runtime.lockstep import LockstepGraph
     from hydro_runtime.node import Node
+    from hydro_runtime.valve_command import valve_command
 
     from .setups import NODE_CLASSES, load_setup
 
@@ -160,7 +160,7 @@ def bench_can(out: Path, ticks: int = 10_000) -> dict[str, Any]:
             self._pub = ctx.publisher(T.VALVE_COMMAND)
 
         def tick(self) -> None:
-            self._pub.publish(m.joint_state(self.ctx.now_ns(), ["valve_spool"], [2e-5]))
+            self._pub.publish(valve_command(self.ctx.now_ns(), 2e-5))
 
     drv._on_command = timed(drv._on_command)  # type: ignore[method-assign]
     graph = LockstepGraph([emu, drv, _Commands({"rate_hz": 1000.0})])

@@ -24,6 +24,7 @@ import yaml
 
 from hydro_runtime import topics as T
 from hydro_runtime.bag import DamagedFile, read_bag
+from hydro_runtime.valve_command import parse_valve_command
 
 __all__ = [
     "EXPORT_FORMATS",
@@ -105,10 +106,10 @@ def _stamp(msg: Any) -> int | None:
 
 def _joint_rows(topic: str, msg: Any) -> list[_Row]:
     if topic == T.VALVE_COMMAND.name:  # a command, or the servo's stop (no position)
-        stop = len(msg.position) == 0
-        return [{"spool_command_m": math.nan if stop else float(msg.position[0]),
-                 "stop": 1.0 if stop else 0.0,
-                 "stop_reason": msg.header.frame_id if stop else ""}]  # fmt: skip
+        cmd = parse_valve_command(msg)
+        return [{"spool_command_m": math.nan if cmd.spool_m is None else cmd.spool_m,
+                 "stop": 1.0 if cmd.is_stop else 0.0,
+                 "stop_reason": cmd.why if cmd.is_stop else ""}]  # fmt: skip
     row: _Row = {}
     for i, name in enumerate(msg.name):
         col = _JOINT_COLUMNS.get(name, f"{name}_position")

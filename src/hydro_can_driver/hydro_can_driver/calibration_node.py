@@ -33,6 +33,7 @@ from hydro_runtime import topics as T
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
 from hydro_runtime.topics import ARM_ANSWER, ARMED
+from hydro_runtime.valve_command import valve_command, valve_stop
 
 __all__ = ["CALIBRATION_STEPS", "CalibrationNode"]
 
@@ -202,18 +203,18 @@ class CalibrationNode(Node):
         if self._armed_at is None:
             if self.ctx.monotonic_ns() - self._arm_asked > p["arm_timeout_s"] * 1e9:
                 self._end(f"the valve did not arm: the driver says {self.driver_says!r}")
-            self._cmd.publish(m.joint_state(stamp, ("valve_spool",), (0.0,)))
+            self._cmd.publish(valve_command(stamp, 0.0))
             return
         t_s = (self.ctx.monotonic_ns() - self._armed_at) * 1e-9 - p["settle_s"]
         u = 0.0 if t_s < 0 else self._setpoint(t_s)
         if u is None:
             self._finish_null()
-            self._cmd.publish(m.joint_state(stamp, (), (), frame_id="calibration done"))
+            self._cmd.publish(valve_stop(stamp, "calibration done"))
             return
         self.state = "settling" if t_s < 0 else "sweeping the spool"
         if t_s >= 0:
             self._sweep.append((t_s, u, load_pa))
-        self._cmd.publish(m.joint_state(stamp, ("valve_spool",), (u,)))
+        self._cmd.publish(valve_command(stamp, u))
 
     def _finish_null(self) -> None:
         p = self.params

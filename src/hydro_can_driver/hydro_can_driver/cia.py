@@ -36,6 +36,8 @@ __all__ = [
     "rpdo1_id",
     "sdo_rx_id",
     "sdo_tx_id",
+    "spool_counts",
+    "spool_m_of",
     "state_of",
     "tpdo1_id",
 ]
@@ -44,6 +46,19 @@ __all__ = [
 SPOOL_FULL_SCALE = 16384
 #: a 14-bit angle encoder (CiA 404 integer process value): 2 pi / 16384 rad per count
 ENCODER_RAD = 2.0 * math.pi / 16384.0
+
+
+def spool_counts(spool_m: float, limit_m: float) -> int:
+    """A spool position [m] in CiA 408 counts (+-:data:`SPOOL_FULL_SCALE` = +-``limit_m``),
+    rounded and clamped to the full scale."""
+    return max(
+        -SPOOL_FULL_SCALE, min(SPOOL_FULL_SCALE, round(spool_m / limit_m * SPOOL_FULL_SCALE))
+    )
+
+
+def spool_m_of(counts: int, limit_m: float) -> float:
+    """CiA 408 spool counts as a position [m] (+-:data:`SPOOL_FULL_SCALE` = +-``limit_m``)."""
+    return counts / SPOOL_FULL_SCALE * limit_m
 
 
 def tpdo1_id(node_id: int) -> int:

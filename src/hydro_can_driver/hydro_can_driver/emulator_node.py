@@ -38,7 +38,7 @@ from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
 
 from .bus import BUS_SPECS, CAN_ERR_BUSOFF, error_frame, open_bus
-from .cia import ENCODER_RAD, SPOOL_FULL_SCALE, heartbeat_id
+from .cia import ENCODER_RAD, heartbeat_id, spool_counts, spool_m_of
 from .devices import CANOPEN_SPECS, default_eds
 from .emulated import EmulatedDevice, EmulatedValve
 from .offsets import OFFSET_SPECS, Offsets
@@ -299,12 +299,11 @@ class RigEmulatorNode(Node):
             self.ctx.log("warn", f"fault injected on SIGUSR1: {self.params['fault_on_sigusr1']}")
         self.valve.update(self._watch_now())
         if self.ticks:
-            u = self.valve.spool_setpoint() / SPOOL_FULL_SCALE * self.limit_m
+            u = spool_m_of(self.valve.spool_setpoint(), self.limit_m)
             self.plant.step(u - self.offsets.valve_null_m)
         meas = self.plant.measure()
         spool_m = meas.spool_m + self.offsets.valve_null_m
-        actual = round(spool_m / self.limit_m * SPOOL_FULL_SCALE)
-        self.valve.report(max(-SPOOL_FULL_SCALE, min(SPOOL_FULL_SCALE, actual)))
+        self.valve.report(spool_counts(spool_m, self.limit_m))
         cap, rod, piston, joint, pendulum = self.offsets.reading(
             meas.cap_pressure_pa, meas.rod_pressure_pa, meas.piston_m, meas.joint_rad,
             meas.pendulum_rad,

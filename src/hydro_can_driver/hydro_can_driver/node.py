@@ -53,12 +53,13 @@ from .bus import (
 from .can_log import CanLog, RecordedBus
 from .cia import (
     ENCODER_RAD,
-    SPOOL_FULL_SCALE,
     SW_CONTROL_DEVIATION,
     Nmt,
     ValveState,
     control_word,
     rpdo1_id,
+    spool_counts,
+    spool_m_of,
     state_of,
     tpdo1_id,
 )
@@ -426,7 +427,7 @@ class CanDriverNode(ValveSide):
         self._last_data[role] = (data, same + 1 if data == last else 0)
         if role == "valve":
             self._status = int(raw[0])
-            self._spool_m = raw[1] / SPOOL_FULL_SCALE * self.limit_m - self.offsets.valve_null_m
+            self._spool_m = spool_m_of(raw[1], self.limit_m) - self.offsets.valve_null_m
             if self._valve_reset_until is not None:
                 self._valve_reset_done(now)
             self._check_valve_status()
@@ -745,9 +746,7 @@ class CanDriverNode(ValveSide):
         self._setpoint_m = u
         if ok:  # in hydraulic terms: the servo's zero is the valve's null
             u += self.offsets.valve_null_m
-        counts = max(
-            -SPOOL_FULL_SCALE, min(SPOOL_FULL_SCALE, round(u / self.limit_m * SPOOL_FULL_SCALE))
-        )
+        counts = spool_counts(u, self.limit_m)
         word = self._control_word()
         try:
             self.master.send(rpdo1_id(self.valve_id), link.rpdo.encode(word, counts))

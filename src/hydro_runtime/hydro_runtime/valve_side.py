@@ -26,12 +26,12 @@ from typing import Any
 
 from hydro_model.paramspec import ParamSpec
 
-from . import messages as m
 from . import topics as T
 from .node import Context, Node
 from .safety import ValveGuard
 from .sensor_topics import SensorPublisher
 from .stats import Histogram
+from .valve_command import parse_valve_command
 
 __all__ = ["DEADMAN_SPEC", "LATCH_SPEC", "LatchFile", "ValveSide"]
 
@@ -155,21 +155,19 @@ class ValveSide(Node):
     def _on_command(self, msg: Any) -> None:
         assert self.ctx is not None
         try:
-            stamp = m.stamp_ns(msg)
-            position = [float(x) for x in msg.position]
-            why = str(msg.header.frame_id)
+            cmd = parse_valve_command(msg)
         except (AttributeError, TypeError, ValueError) as exc:
             self.malformed += 1
             self.guard.stop(f"malformed command ({type(exc).__name__})")
             self.on_stop()
             return
-        if not position:  # an explicit stop from the servo
-            self.guard.stop(why or "no position")
+        if cmd.spool_m is None:  # an explicit stop from the servo
+            self.guard.stop(cmd.why or "no position")
             self.on_stop()
             return
         now = self.ctx.now_ns()
-        taken = self.guard.command(position[0], stamp, self.ctx.monotonic_ns(), now)
-        self._latency.add(now - stamp)
+        taken = self.guard.command(cmd.spool_m, cmd.stamp_ns, self.ctx.monotonic_ns(), now)
+        self._latency.add(now - cmd.stamp_ns)
         self.on_command(taken)
 
     def _malformed_command(self, exc: Exception) -> None:

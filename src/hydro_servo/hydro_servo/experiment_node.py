@@ -34,6 +34,7 @@ from hydro_runtime import topics as T
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
 from hydro_runtime.sensor_topics import SampleAssembler
+from hydro_runtime.valve_command import valve_command, valve_stop
 
 from .excitation import EXCITATION_KINDS, Excitation
 
@@ -187,11 +188,11 @@ class ExperimentNode(Node):
             )
             u += v_hold / g
         lim = self.params["spool_limit_m"]
-        self._cmd.publish(m.joint_state(stamp, ("valve_spool",), (min(max(u, -lim), lim),)))
+        self._cmd.publish(valve_command(stamp, min(max(u, -lim), lim)))
 
     def _stop(self, stamp: int, why: str) -> None:
         if self._cmd is not None:  # the explicit stop: a command without a position
-            self._cmd.publish(m.joint_state(stamp, (), (), frame_id=why))
+            self._cmd.publish(valve_stop(stamp, why))
 
     def _abort(self, stamp: int, t_s: float, why: str) -> None:
         self.aborted = why

@@ -25,6 +25,7 @@ from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.node import Context, Node
 from hydro_runtime.sensor_topics import SampleAssembler
 from hydro_runtime.stats import Histogram
+from hydro_runtime.valve_command import valve_command, valve_stop
 
 from .servo import SERVO_KINDS, ForceServo, ServoSettings
 
@@ -156,7 +157,7 @@ class ServoNode(Node):
         without a position; the reason in its frame id): it goes safe now, not after its
         command timeout."""
         assert self.ctx is not None
-        self._pub.publish(m.joint_state(stamp, (), (), frame_id=why))
+        self._pub.publish(valve_stop(stamp, why))
         self.stops += 1
 
     def _part(self, stamp: int, index: int, value: float) -> None:
@@ -257,7 +258,7 @@ class ServoNode(Node):
             u = out.u_m
             self.saturated += out.saturated
             self.state = "holding the measured force until F^d arrives" if hold else "ok"
-        self._pub.publish(m.joint_state(stamp, ("valve_spool",), (u,)))
+        self._pub.publish(valve_command(stamp, u))
         self._age.add(self.ctx.now_ns() - stamp)
         self.commands += 1
         self._last_cmd_mono = self.ctx.monotonic_ns()

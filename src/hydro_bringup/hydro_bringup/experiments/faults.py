@@ -39,6 +39,7 @@ from hydro_runtime.bag import read_bag
 from hydro_runtime.lockstep import LockstepGraph
 from hydro_runtime.node import Node
 from hydro_runtime.recorder_node import RecorderNode
+from hydro_runtime.valve_command import parse_valve_command, valve_command, valve_stop
 
 from ..setups import NODE_CLASSES, load_setup
 from .runs import _merge, lockstep_can, pendulum_overrides
@@ -188,17 +189,19 @@ def _servo_output(transform: Callable[[Any], Any | None]) -> Patch:
 
 def _command(u: float, age_ns: int = 0) -> Callable[[Any], Any]:
     def make(msg: Any) -> Any:
-        if not len(msg.position):
-            return msg
-        return m.joint_state(m.stamp_ns(msg) - age_ns, ("valve_spool",), (u,))
+        cmd = parse_valve_command(msg)
+        return msg if cmd.is_stop else valve_command(cmd.stamp_ns - age_ns, u)
 
     return make
 
 
 def _restamp(age_ns: int) -> Callable[[Any], Any]:
     def make(msg: Any) -> Any:
-        u = tuple(float(x) for x in msg.position)
-        return m.joint_state(m.stamp_ns(msg) - age_ns, ("valve_spool",) if u else (), u)
+        cmd = parse_valve_command(msg)
+        stamp = cmd.stamp_ns - age_ns
+        return (
+            valve_stop(stamp, cmd.why) if cmd.spool_m is None else valve_command(stamp, cmd.spool_m)
+        )
 
     return make
 
@@ -293,7 +296,7 @@ def _backlog(op: _Operator, t_ns: int) -> None:
     """50 commands computed from samples 60 to 11 ms old arrive at once (a backlog)."""
     for k in range(50):
         stamp = t_ns - (60 - k) * MS
-        op.command.publish(m.joint_state(stamp, ("valve_spool",), (0.9e-3,)))
+        op.command.publish(valve_command(stamp, 0.9e-3))
 
 
 def _press(op: _Operator, t_ns: int) -> None:
