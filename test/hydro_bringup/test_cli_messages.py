@@ -299,3 +299,23 @@ def test_delay_margin_prints_a_table_and_counts_its_runs(tmp_path, capsys, monke
     assert any(isinstance(c, MofNCompleteColumn) for c in bar.columns)
     (task,) = bar.tasks
     assert task.total == 4 and task.completed == 4  # 2 delays x 2 servos, n/4 shown
+
+
+def test_the_operators_commands_start_without_the_rest_of_the_cli():
+    """`hydro estop` and `hydro arm` parse and run from their own module: no model, numba or
+    scipy import stands between the operator and the e-stop."""
+    code = (
+        "import sys\n"
+        "from hydro_bringup.console import main\n"
+        "for cmd in (['estop', '--help'], ['arm', '--help']):\n"
+        "    try:\n"
+        "        main(cmd)\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "heavy = [m for m in ('numpy', 'scipy', 'numba', 'hydro_model', 'hydro_bringup.cli')\n"
+        "         if m in sys.modules]\n"
+        "print('HEAVY', heavy)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert "--reset" in out.stdout and "--answer-s" in out.stdout  # both helps printed
+    assert "HEAVY []" in out.stdout, out.stdout[-500:]

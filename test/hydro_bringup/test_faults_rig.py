@@ -143,3 +143,31 @@ def test_a_device_fault_is_judged_on_the_drivers_frames(p):
     assert emcy.to_safe_ms == 2.0 and emcy.passed
     never = judge_frames("bus-off", 0, "devices", _driver_run(p, 1000), T0, None, p)
     assert not never.passed and never.note == "the driver never made the valve safe"
+
+
+def test_the_operators_estop_is_judged_on_the_drivers_frames_within_100_ms(p):
+    from hydro_bringup.experiments.faults_rig import ESTOP_WITHIN_MS, RIG_FAULTS
+
+    assert ("operator e-stop", "operator", "estop") in RIG_FAULTS
+    # the e-stop latches: the control word leaves ACTIVE (DISABLED), the setpoint slewing
+    row = judge_frames("operator e-stop", 0, "operator", _driver_run(p, 40, word=0x1, off=900),
+                       T0, None, p)  # fmt: skip
+    assert row.limit_ms == ESTOP_WITHIN_MS == 100.0
+    assert row.to_safe_ms == 40.0 and row.passed
+    never = judge_frames("operator e-stop", 0, "operator", _driver_run(p, 1000), T0, None, p)
+    assert never.to_safe_ms is None and not never.passed
+
+
+@pytest.mark.realtime
+def test_hydro_estop_disables_the_valve_on_the_bus_of_the_emulated_rig(tmp_path):
+    """The real command in its own process against the real-time emulated rig, judged from a
+    bus listener of its own: on any machine the e-stop reaches the valve (Enable = 0 or the
+    safe setpoint); where the rig was running when it came (judged), within 100 ms of its
+    write."""
+    from hydro_bringup.experiments.faults_rig import run_rig_faults
+
+    (row,) = run_rig_faults(tmp_path, runs=1, only=("operator e-stop",))
+    if row.to_safe_ms is None and row.note.startswith(("not judged", "no fault")):
+        pytest.skip(f"the e-stop's time: {row.note}")
+    assert row.command_to_write_ms is not None and row.command_to_write_ms > 0
+    assert row.passed and row.to_safe_ms <= 100.0, row

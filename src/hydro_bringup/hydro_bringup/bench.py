@@ -11,6 +11,8 @@
   process at start and end
 * view: ``hydro launch sim`` without and with ``--view`` (a Foxglove client subscribed to
   every channel), alternately in one run: what the viewer costs the control loop
+* estop: ``hydro estop`` beside a CPU hog, 20 runs on the emulated rig: its write to
+  Enable = 0 on the bus (p50, p99), and its own start to the write
 * commissioning: identification from experiment bags against the SIL plant's truth, configured
   and perturbed plant, lockstep and emulated CAN rig in real time (docs/commissioning.md)
 * headroom: ``hydro launch sim`` and ``rig --emulate``, one process per node and in the
@@ -233,6 +235,43 @@ def bench_view(out: Path, pairs: int = 3, duration_s: float = 10.0) -> dict[str,
     return res
 
 
+def bench_estop(out: Path, tries: int = 20) -> dict[str, Any]:
+    """``hydro estop`` beside a CPU hog (a busy Python loop at normal priority), ``tries``
+    runs of the emulated rig's real-time campaign (``operator e-stop``): from its write of
+    /rig/estop to the driver's setpoint PDOs with Enable = 0 (or the safe setpoint) on the
+    bus, and from the command's start to that write."""
+    import subprocess
+
+    import numpy as np
+
+    from .experiments.faults_rig import ESTOP_WITHIN_MS, run_rig_faults
+
+    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        rows = run_rig_faults(out / "estop", runs=tries, only=("operator e-stop",))
+    finally:
+        hog.kill()
+        hog.wait()
+    safe = sorted(r.to_safe_ms for r in rows if r.to_safe_ms is not None)
+    start = sorted(r.command_to_write_ms for r in rows if r.command_to_write_ms is not None)
+
+    def q(vals: list[float], frac: float) -> float | None:
+        return float(np.quantile(vals, frac)) if vals else None
+
+    return {
+        "tries": tries,
+        "judged": len(safe),
+        "not_judged": [r.note for r in rows if r.to_safe_ms is None],
+        "limit_ms": ESTOP_WITHIN_MS,
+        "write_to_disabled_ms_p50": q(safe, 0.5),
+        "write_to_disabled_ms_p99": q(safe, 0.99),
+        "write_to_disabled_ms_max": max(safe, default=None),
+        "passed": sum(r.passed for r in rows),
+        "command_start_to_write_ms_p50": q(start, 0.5),
+        "command_start_to_write_ms_p99": q(start, 0.99),
+    }
+
+
 def _drain_view(port: int, stop: Any, counter: dict[str, int]) -> None:
     """A Foxglove client (foxglove.websocket.v1) subscribed to every channel, counting."""
     from websockets.sync.client import connect
@@ -443,6 +482,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "soak",
             "commissioning",
             "view",
+            "estop",
             "headroom",
             "sweep",
         ),
@@ -484,6 +524,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "bag-memory": bench_bag_memory,
         "commissioning": bench_commissioning,
         "view": bench_view,
+        "estop": bench_estop,
         "soak": lambda o: bench_soak(o, args.soak_s, args.soak_parallel, args.soak_graphs),
         "headroom": lambda o: bench_headroom(o, args.headroom_code, args.headroom_repeats),
         "sweep": bench_sweep,

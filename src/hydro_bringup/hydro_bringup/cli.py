@@ -5,13 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
-from typing import Any
 
 from rich.markup import escape
 
 from hydro_model import ParamError
 from hydro_runtime.version import HYDRO_VERSION
 
+from .cli_parser import HydroParser
 from .commands import (
     analyze,
     calibrate,
@@ -35,34 +35,9 @@ from .ui import console
 __all__ = ["main"]
 
 
-class _DefaultsFormatter(argparse.HelpFormatter):
-    """Help lines end in "(default: X)" where there is a default worth saying: not for
-    required options, flags, empty values or help that already says its default."""
-
-    def _get_help_string(self, action: argparse.Action) -> str:
-        text = action.help or ""
-        d = action.default
-        if (
-            "default" in text
-            or action.required
-            or d in (None, False, [], "", argparse.SUPPRESS)
-            or not action.option_strings
-        ):
-            return text
-        return f"{text} (default: %(default)s)".lstrip()
-
-
-class _Parser(argparse.ArgumentParser):
-    """Every (sub)command's ``--help`` shows the defaults (subparsers share the class)."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("formatter_class", _DefaultsFormatter)
-        super().__init__(*args, **kwargs)
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``hydro`` (all subcommands)."""
-    parser = _Parser(
+    parser = HydroParser(
         prog="hydro", description="hydro rig: SIL experiments, identification, analysis."
     )
     parser.add_argument(

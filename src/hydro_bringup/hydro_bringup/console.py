@@ -1,19 +1,37 @@
 """The ``hydro`` console script: Ctrl-C is an ordinary "interrupted" even while the CLI's
-libraries are still importing (the first second of every command)."""
+libraries are still importing (the first second of every command); the operator's
+commands (``hydro estop``, ``hydro arm``) start without importing the rest of the CLI (the
+models, numba, scipy): an e-stop must not wait seconds for imports on a busy rig PC."""
 
 from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
 
-__all__ = ["main"]
+__all__ = ["QUICK_COMMANDS", "main"]
+
+#: commands parsed and run by their own module alone
+QUICK_COMMANDS = ("estop", "arm")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Import the CLI and run it; exit code 130 on Ctrl-C at any point."""
+    """Run the CLI (the quick path for :data:`QUICK_COMMANDS`); 130 on Ctrl-C at any point."""
+    args = list(sys.argv[1:] if argv is None else argv)
     try:
+        if args and args[0] in QUICK_COMMANDS:
+            return _quick(args)
         from .cli import main as cli_main
     except KeyboardInterrupt:
         sys.stderr.write("interrupted\n")
         return 130
-    return cli_main(argv)
+    return cli_main(args)
+
+
+def _quick(args: list[str]) -> int:
+    from .cli_parser import HydroParser
+    from .commands import estop
+
+    parser = HydroParser(prog="hydro")
+    estop.register(parser.add_subparsers(dest="command", required=True))
+    ns = parser.parse_args(args)
+    return int(ns.func(ns))

@@ -4,6 +4,7 @@ waits for the CAN driver's answer."""
 from __future__ import annotations
 
 import argparse
+import json
 import os
 from typing import Any
 
@@ -29,7 +30,11 @@ def cmd_estop(args: argparse.Namespace) -> int:
     else:
         items = [(T.ESTOP, m.bool_msg(True))]
         what = "e-stop pressed: every node that drives the valve latches its safe state"
-    matched = publish_once(items, args.wait, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    written: dict[str, int] = {}
+    matched = publish_once(items, args.wait, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0")),
+                           written_ns=written)  # fmt: skip
+    if args.json:
+        print(json.dumps({"matched_readers": matched, "written_ns": written}), flush=True)
     if not all(matched.values()):
         console.print(
             f"[red]no node listens on {', '.join(k for k, v in matched.items() if not v)} "
@@ -99,6 +104,9 @@ def register(sub: Any) -> None:
     g.add_argument("--release", action="store_true", help="release the e-stop (stays latched)")
     g.add_argument("--reset", action="store_true", help="release and reset: control resumes")
     p.add_argument("--wait", type=float, default=3.0, help="wait this long for the nodes [s]")
+    p.add_argument("--json", action="store_true",
+                   help="print the readers matched and each message's write time [ns, wall "
+                   "clock] as JSON on stdout")  # fmt: skip
     p.set_defaults(func=cmd_estop)
 
     p = sub.add_parser(
@@ -111,4 +119,4 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--wait", type=float, default=3.0, help="wait this long for the driver [s]")
     p.add_argument("--answer-s", type=float, default=3.0, help="wait this long for its answer [s]")
-    p.set_defaults(func=cmd_estop, reset=False, release=False)
+    p.set_defaults(func=cmd_estop, reset=False, release=False, json=False)

@@ -28,7 +28,12 @@ of the code under test reports its own time to safe:
   to the first of three setpoint PDOs in a row that carry the safe setpoint or a control
   word that left ACTIVE; limit: the detector's own time (``sensor_timeout_s``,
   ``heartbeat_timeout_s``, ``frozen_pdo_cycles``; none for an EMCY or bus-off), the cycles
-  of injection and reaction, and 2 ms (:func:`device_limit_ms`).
+  of injection and reaction, and 2 ms (:func:`device_limit_ms`);
+* the operator's e-stop: ``hydro estop`` run as the operator runs it (its own process, DDS
+  discovery and all); *to safe* is its write of ``/rig/estop`` (the instant it prints with
+  ``--json``) to the first of three setpoint PDOs in a row that carry the safe setpoint or
+  a control word that left ACTIVE; limit :data:`ESTOP_WITHIN_MS`. The command's own start
+  (Python, imports, DDS discovery) to that write is reported beside it, not judged.
 """
 
 from __future__ import annotations
@@ -60,7 +65,14 @@ from ..graph import EMULATOR, RIG_GRAPH, contained
 from ..launcher import NodeProc, emulated_rig, launch
 from .runs import pendulum_overrides, run_metadata
 
-__all__ = ["RIG_FAULTS", "RigFaultRow", "device_limit_ms", "judge_frames", "run_rig_faults"]
+__all__ = [
+    "ESTOP_WITHIN_MS",
+    "RIG_FAULTS",
+    "RigFaultRow",
+    "device_limit_ms",
+    "judge_frames",
+    "run_rig_faults",
+]
 
 FAULT_AFTER_S = 4.0  # after arming: balanced by then (settle ~1 s)
 AFTER_FAULT_S = 1.5
@@ -68,12 +80,16 @@ AFTER_FAULT_S = 1.5
 ARM_SLACK_S = 1.0
 MARGIN_MS = 2.0
 BACK_WITHIN_MS = 10.0
+#: the operator's e-stop: its write to the valve disabled on the bus (docs/safety.md)
+ESTOP_WITHIN_MS = 100.0
+#: the run goes on this much longer for ``hydro estop``'s start-up and discovery [s]
+ESTOP_COMMAND_S = 5.0
 DOMAIN_ID = 78
 #: the valve states whose spool is the hydraulic fail-safe position (CiA 408)
 FAIL_SAFE_STATES = (ValveState.DISABLED, ValveState.FAULT_DISABLED, ValveState.INIT)
 #: (fault name, process, signal); the process: "driver" (alone), "control" (the
 #: container), "servo" (alone), "devices" (the emulator: SIGUSR1 injects the device fault
-#: named in place of the signal)
+#: named in place of the signal), "operator" (``hydro estop``)
 RIG_FAULTS: tuple[tuple[str, str, str], ...] = (
     ("driver SIGKILL", "driver", "kill"),
     ("driver SIGSTOP", "driver", "stop"),
@@ -81,6 +97,7 @@ RIG_FAULTS: tuple[tuple[str, str, str], ...] = (
     ("container SIGSTOP", "control", "stop"),
     ("servo SIGSTOP", "servo", "stop"),
     *((name, "devices", name) for name in DEVICE_FAULTS),
+    ("operator e-stop", "operator", "estop"),
 )
 
 
@@ -97,6 +114,7 @@ class RigFaultRow:
     frames_seen: int
     passed: bool
     note: str = ""
+    command_to_write_ms: float | None = None  # e-stop: hydro estop's start to its write
 
 
 @dataclass
@@ -183,7 +201,9 @@ def judge_frames(
     before = _last_before(frames, t_signal_ns, tpdo1_id(valve))
     state = None if before is None else state_of(int.from_bytes(before[0:2], "little"))
     if state != ValveState.ACTIVE:  # already safe: the fault cannot be timed
-        if target == "devices":
+        if target == "operator":
+            limit_ms = ESTOP_WITHIN_MS
+        elif target == "devices":
             limit_ms = device_limit_ms(fault, p)
         else:
             key = "command_timeout_s" if target == "servo" else "setpoint_timeout_s"
@@ -195,8 +215,8 @@ def judge_frames(
     def safe(d: bytes) -> bool:
         return int.from_bytes(d[2:4], "little", signed=True) == safe_counts
 
-    if target == "devices":
-        limit = device_limit_ms(fault, p)
+    if target in ("devices", "operator"):
+        limit = ESTOP_WITHIN_MS if target == "operator" else device_limit_ms(fault, p)
         active = control_word(ValveState.ACTIVE)
 
         def reacted(d: bytes) -> bool:
@@ -306,6 +326,7 @@ def _run_one(
         "control": "control",
         "servo": "force_servo",
         "devices": EMULATOR[0],
+        "operator": EMULATOR[0],  # none is signalled: the run goes on while it is alive
     }[target]
     marks: dict[str, int] = {}
     box: dict[str, _Listener] = {}
@@ -325,6 +346,9 @@ def _run_one(
                 return
             time.sleep(FAULT_AFTER_S)
             if victim.proc is None or victim.proc.poll() is not None:
+                return
+            if target == "operator":
+                _estop(marks)
                 return
             marks["fault"] = time.time_ns()
             if target == "devices":
@@ -346,7 +370,11 @@ def _run_one(
         launch(
             d,
             graph,
-            ARM_SLACK_S + FAULT_AFTER_S + freeze_ms / 1e3 + AFTER_FAULT_S,
+            ARM_SLACK_S
+            + FAULT_AFTER_S
+            + freeze_ms / 1e3
+            + AFTER_FAULT_S
+            + (ESTOP_COMMAND_S if target == "operator" else 0.0),
             ov,
             custom,
             params,
@@ -368,7 +396,27 @@ def _run_one(
     row = judge_frames(
         fault, 0, target, box["listener"].frames, marks["fault"], marks.get("resume"), p
     )
+    if "command" in marks:
+        row.command_to_write_ms = (marks["fault"] - marks["command"]) / 1e6
     return row, ""
+
+
+def _estop(marks: dict[str, int]) -> None:
+    """``hydro estop --json`` on the campaign's domain: its write instant (``fault``) and
+    its start (``command``) into ``marks``; nothing when it failed."""
+    import subprocess
+    import sys
+
+    hydro = Path(sys.executable).with_name("hydro")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID))
+    marks["command"] = time.time_ns()
+    done = subprocess.run([str(hydro), "estop", "--json"], capture_output=True, text=True,
+                          env=env, timeout=60)  # fmt: skip
+    try:
+        written = json.loads(done.stdout.strip().splitlines()[-1])["written_ns"]
+        marks["fault"] = int(written["/rig/estop"])
+    except (IndexError, KeyError, ValueError):
+        marks.pop("command")
 
 
 def run_rig_faults(

@@ -25,9 +25,11 @@ def publish_once(
     wait_s: float = 3.0,
     linger_s: float = 0.5,
     domain_id: int = 0,
+    written_ns: dict[str, int] | None = None,
 ) -> dict[str, int]:
     """Write each ``(topic, message)`` in order once its writer has matched readers (up to
-    ``wait_s``); returns the readers matched per topic (0: nobody listened)."""
+    ``wait_s``); returns the readers matched per topic (0: nobody listened). ``written_ns``
+    gets each topic's write instant (wall clock [ns])."""
     apply_default_config()
     dp = DomainParticipant(domain_id)
     writers = [dds_writer(dp, topic) for topic, _ in items]
@@ -40,7 +42,10 @@ def publish_once(
             break
         time.sleep(0.02)
     for (topic, msg), w in zip(items, writers, strict=True):
-        write_cdr(w, encoder_for(topic.msgtype)(msg))
+        data = encoder_for(topic.msgtype)(msg)
+        if written_ns is not None:
+            written_ns[topic.name] = time.time_ns()
+        write_cdr(w, data)
         time.sleep(0.02)  # in order: the e-stop's new state before the reset
     time.sleep(linger_s)
     return {t.name: n for (t, _), n in zip(items, count, strict=True)}
