@@ -156,6 +156,10 @@ def test_the_operators_estop_is_judged_on_the_drivers_frames_within_100_ms(p):
     assert row.to_safe_ms == 40.0 and row.passed
     never = judge_frames("operator e-stop", 0, "operator", _driver_run(p, 1000), T0, None, p)
     assert never.to_safe_ms is None and not never.passed
+    # written after the run had ended (a slow start): not judged, not a failure of the rig
+    frames = [f for f in _driver_run(p, 40) if f.t_ns < T0]
+    late = judge_frames("operator e-stop", 0, "operator", frames, T0, None, p)
+    assert late.note == "not judged: no frame after the fault (the run had ended)"
 
 
 @pytest.mark.realtime

@@ -235,23 +235,24 @@ def bench_view(out: Path, pairs: int = 3, duration_s: float = 10.0) -> dict[str,
     return res
 
 
-def bench_estop(out: Path, tries: int = 20) -> dict[str, Any]:
-    """``hydro estop`` beside a CPU hog (a busy Python loop at normal priority), ``tries``
-    runs of the emulated rig's real-time campaign (``operator e-stop``): from its write of
-    /rig/estop to the driver's setpoint PDOs with Enable = 0 (or the safe setpoint) on the
-    bus, and from the command's start to that write."""
+def bench_estop(out: Path, tries: int = 20, hog: bool = True) -> dict[str, Any]:
+    """``hydro estop`` beside a CPU hog (a busy Python loop at normal priority; ``hog``
+    False: without), ``tries`` runs of the emulated rig's real-time campaign (``operator
+    e-stop``): from its write of /rig/estop to the driver's setpoint PDOs with Enable = 0 (or
+    the safe setpoint) on the bus, and from the command's start to that write."""
     import subprocess
 
     import numpy as np
 
     from .experiments.faults_rig import ESTOP_WITHIN_MS, run_rig_faults
 
-    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if hog else None
     try:
         rows = run_rig_faults(out / "estop", runs=tries, only=("operator e-stop",))
     finally:
-        hog.kill()
-        hog.wait()
+        if busy is not None:
+            busy.kill()
+            busy.wait()
     safe = sorted(r.to_safe_ms for r in rows if r.to_safe_ms is not None)
     start = sorted(r.command_to_write_ms for r in rows if r.command_to_write_ms is not None)
 
@@ -260,6 +261,7 @@ def bench_estop(out: Path, tries: int = 20) -> dict[str, Any]:
 
     return {
         "tries": tries,
+        "cpu_hog": hog,
         "judged": len(safe),
         "not_judged": [r.note for r in rows if r.to_safe_ms is None],
         "limit_ms": ESTOP_WITHIN_MS,

@@ -83,7 +83,7 @@ BACK_WITHIN_MS = 10.0
 #: the operator's e-stop: its write to the valve disabled on the bus (docs/safety.md)
 ESTOP_WITHIN_MS = 100.0
 #: the run goes on this much longer for ``hydro estop``'s start-up and discovery [s]
-ESTOP_COMMAND_S = 5.0
+ESTOP_COMMAND_S = 12.0
 DOMAIN_ID = 78
 #: the valve states whose spool is the hydraulic fail-safe position (CiA 408)
 FAIL_SAFE_STATES = (ValveState.DISABLED, ValveState.FAULT_DISABLED, ValveState.INIT)
@@ -200,7 +200,7 @@ def judge_frames(
     seen = sum(1 for f in frames if f.t_ns >= t_signal_ns)
     before = _last_before(frames, t_signal_ns, tpdo1_id(valve))
     state = None if before is None else state_of(int.from_bytes(before[0:2], "little"))
-    if state != ValveState.ACTIVE:  # already safe: the fault cannot be timed
+    if state != ValveState.ACTIVE or not seen:  # the fault cannot be timed
         if target == "operator":
             limit_ms = ESTOP_WITHIN_MS
         elif target == "devices":
@@ -208,8 +208,11 @@ def judge_frames(
         else:
             key = "command_timeout_s" if target == "servo" else "setpoint_timeout_s"
             limit_ms = float(p[key]) * 1e3 + MARGIN_MS
-        why = "no valve PDO" if state is None else f"the valve {state.name}"
-        note = f"not judged: {why} before the fault (the rig was not running)"
+        if state != ValveState.ACTIVE:
+            why = "no valve PDO" if state is None else f"the valve {state.name}"
+            note = f"not judged: {why} before the fault (the rig was not running)"
+        else:
+            note = "not judged: no frame after the fault (the run had ended)"
         return RigFaultRow(fault, run, None, limit_ms, None, None, seen, False, note)
 
     def safe(d: bytes) -> bool:
