@@ -188,7 +188,8 @@ def bench_can(out: Path, ticks: int = 10_000) -> dict[str, Any]:
 
 
 def bench_dds(out: Path, repeats: int = 3, duration_s: float = 10.0) -> dict[str, Any]:
-    """``hydro launch sim`` for ``duration_s``, ``repeats`` times: the issue's figures."""
+    """``hydro launch sim`` for ``duration_s``, ``repeats`` times: latency, late fraction,
+    message counts."""
     return launch_runs(out, ["sim"], "dds", repeats, duration_s)
 
 

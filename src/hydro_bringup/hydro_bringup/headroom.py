@@ -36,7 +36,8 @@ __all__ = [
     "verdict",
 ]
 
-#: the issue's targets: a quiet machine (steal under 1 %) and one with a CPU hog beside it
+#: the real-time targets (docs/realtime.md): a quiet machine (steal under 1 %) and one with
+#: a CPU hog beside it
 QUIET = {"latency_p99_us": 500.0, "late_fraction": 0.001, "cpu_cores": 0.6}
 LOADED = {"late_fraction": 0.01, "settle_time_s": 2.0}
 

@@ -22,7 +22,7 @@ from .runs import run_pendulum
 
 __all__ = ["PERTURBED_PLANT", "commissioning_study", "plant_truth"]
 
-#: the perturbation of the issue: stiffer-than-rubber hose replaced, a larger valve
+#: the perturbed rig of docs/commissioning.md: stiffer-than-rubber hose, a larger valve
 PERTURBED_PLANT: dict[str, float] = {"cap_bulk_modulus_pa": 1.12e8, "valve_flow_gain_scale": 1.35}
 _KEYS = ("cap_bulk_modulus_pa", "rod_bulk_modulus_pa", "cap_flow_gain", "rod_flow_gain")
 
@@ -129,8 +129,8 @@ def commissioning_study(
         envelope = {k: max(abs(e[k]) for e in by_seed.values()) for k in case["errors"]}
         case["lockstep_error_envelope"] = envelope
         if realtime:
-            # the issue's line: each parameter within twice its lockstep error (of the
-            # configured seed, and of the worst seed)
+            # the real-time fit's criterion: each parameter within twice its lockstep error
+            # (of the configured seed, and of the worst seed)
             seed_errors = {k: abs(e) for k, e in case["errors"].items()}
             case["rig_within_twice_lockstep"] = _within_twice(case["rig_errors"], seed_errors)
             case["rig_within_twice_lockstep_envelope"] = _within_twice(case["rig_errors"], envelope)

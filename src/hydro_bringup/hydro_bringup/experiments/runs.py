@@ -142,7 +142,7 @@ def _run(
             graph.tap(topic, lambda msg, name=topic.name: kept.append((name, msg)))
     t0 = time.perf_counter()
     # the messages kept in memory are tens of thousands of small objects: the cyclic
-    # collector would rescan them again and again (measured: 11x -> 19x real time without)
+    # collector would rescan them again and again (docs/robustness.md, speed of one run)
     collect = recorder is None and gc.isenabled()
     if collect:
         gc.disable()
@@ -158,8 +158,8 @@ def _run(
         series = series_from_messages(kept, custom) if recorder is None else None
     finally:
         # the graph (nodes, contexts, taps) is a reference cycle that holds the kept
-        # messages: emptied here they go at once, not at a later full collection (measured
-        # in a sweep: one every few runs, 0.5-1.2 s each)
+        # messages: emptied here they go at once, not at a later full collection (in a
+        # sweep: a long pause every few runs)
         kept.clear()
         if collect:
             gc.enable()
