@@ -98,7 +98,7 @@ def test_the_driver_publishes_the_truth_with_the_overlay_and_the_reading_without
         )
         emu = NODE_CLASSES["rig_emulator"](s.values["rig_emulator"])
         drv = NODE_CLASSES["can_driver"](s.values["can_driver"])
-        g = LockstepGraph([emu, drv])
+        g = LockstepGraph([emu, drv], open_inputs=[T.VALVE_COMMAND.name])  # no servo
         got = {}
         g.tap(T.JOINT_STATES, lambda msg: got.update(js=list(msg.position)))
         g.tap(T.CAP_PRESSURE, lambda msg: got.update(cap=msg.fluid_pressure))

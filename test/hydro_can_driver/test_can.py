@@ -519,7 +519,7 @@ def test_a_latch_outlives_the_driver_and_arm_on_start_never_arms_past_it(tmp_pat
     plant = NODE_CLASSES["plant_sim"](
         load_setup(PARAMS, {"plant_sim": {"latch_file": str(latch)}}).values["plant_sim"]
     )
-    Graph([plant]).run(0.002)
+    Graph([plant], open_inputs=[T.VALVE_COMMAND.name]).run(0.002)  # no servo: it holds safe
     assert plant.guard.latched == "bus-off: reset needed (latched before a restart)"
 
 

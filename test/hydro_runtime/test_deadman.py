@@ -34,7 +34,7 @@ class Operator(Node):
 def _graph(timeout_s: float, stop_ns: int):
     values = load_setup(PARAMS, {"plant_sim": {"operator_heartbeat_timeout_s": timeout_s}})
     plant = NODE_CLASSES["plant_sim"](values.values["plant_sim"])
-    return LockstepGraph([plant, Operator(stop_ns)]), plant
+    return LockstepGraph([plant, Operator(stop_ns)], open_inputs=[T.VALVE_COMMAND.name]), plant
 
 
 def test_a_silent_operator_latches_the_e_stop_after_the_timeout():

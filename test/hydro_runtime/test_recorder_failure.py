@@ -102,7 +102,7 @@ def test_the_recorder_reports_a_failed_write_and_by_default_latches_the_e_stop(t
     plant = NODE_CLASSES["plant_sim"](s.values["plant_sim"])
     rec = RecorderNode(s.values["recorder"])
     listener = _Listener()
-    g = LockstepGraph([plant, rec, listener])
+    g = LockstepGraph([plant, rec, listener], open_inputs=[T.VALVE_COMMAND.name])  # no servo
     g.run(0.6)  # a file finished
     assert not plant.guard.latched and not rec.failure
     before = signal.getsignal(signal.SIGXFSZ)

@@ -17,6 +17,7 @@ from typing import Any
 
 from .node import Node
 from .topics import Topic
+from .wiring import Endpoint, check_wiring
 
 __all__ = ["LockstepGraph"]
 
@@ -43,6 +44,10 @@ class _Ctx:
         return self._g.t_ns
 
     def publisher(self, topic: Topic) -> _Pub:
+        node = self._node
+        self._g.endpoints.append(
+            Endpoint(node.NAME, topic.name, True, injects=topic.name in node.INJECTS)
+        )
         self._g._types.setdefault(topic.name, topic.msgtype)
         if self._g._types[topic.name] != topic.msgtype:
             raise TypeError(f"{topic.name}: {topic.msgtype} vs {self._g._types[topic.name]}")
@@ -56,6 +61,8 @@ class _Ctx:
         on_malformed: Callable[[Exception], None] | None = None,
     ) -> None:
         del wake, on_malformed  # delivery is synchronous here, of message objects
+        node = self._node
+        self._g.endpoints.append(Endpoint(node.NAME, topic.name, False, observer=node.OBSERVER))
         self._g._subs[topic.name].append(callback)
 
     def log(self, level: str, text: str) -> None:
@@ -63,9 +70,11 @@ class _Ctx:
 
 
 class LockstepGraph:
-    """Run nodes in lockstep; all must share one rate (the base tick)."""
+    """Run nodes in lockstep; all must share one rate (the base tick). The wiring is checked
+    once every node is set up (:func:`~.wiring.check_wiring`; ``open_inputs``: topics left
+    without a writer on purpose)."""
 
-    def __init__(self, nodes: Sequence[Node]) -> None:
+    def __init__(self, nodes: Sequence[Node], open_inputs: Sequence[str] = ()) -> None:
         if not nodes:
             raise ValueError("a graph needs at least one node")
         periods = {n.period_ns for n in nodes}
@@ -78,11 +87,14 @@ class LockstepGraph:
         self.logs: list[tuple[int, str, str, str]] = []
         self._subs: dict[str, list[Callable[[Any], None]]] = defaultdict(list)
         self._types: dict[str, str] = {}
+        #: every node's writers and readers, checked once all are attached (:mod:`.wiring`)
+        self.endpoints: list[Endpoint] = []
         attached: list[Node] = []
         try:
             for node in self.nodes:
                 node.attach(_Ctx(self, node))
                 attached.append(node)
+            check_wiring(self.endpoints, open_inputs)
         except BaseException:
             for node in attached:  # what was set up is released (buses, threads)
                 node.shutdown()

@@ -93,6 +93,11 @@ class Node(ABC):
     #: Further params-file sections this node reads before its own (the rig emulator reads
     #: the SIL plant's ``plant_sim`` section: it is that plant behind a CAN bus).
     PARAM_SECTIONS: ClassVar[tuple[str, ...]] = ()
+    #: topics this node writes beside the graph's own writer (a fault injector, a test
+    #: driver): not counted against the one writer of a control topic (:mod:`.wiring`)
+    INJECTS: ClassVar[tuple[str, ...]] = ()
+    #: an observer (recorder, viewer) reads every topic, also those no node writes
+    OBSERVER: ClassVar[bool] = False
 
     def __init__(self, params: Mapping[str, Any]) -> None:
         self.params = dict(params)

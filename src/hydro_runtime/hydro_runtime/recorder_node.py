@@ -35,6 +35,7 @@ class RecorderNode(Node):
     """Records ``topics`` (default: all of :data:`TOPICS`) into ``bag_path``."""
 
     NAME = "recorder"
+    OBSERVER = True
     TICK_DIVIDER = 10  # reads its queues (2000 deep) every 10 ms over DDS
     LINGER_S = 1.0  # the last samples of the nodes stopping with it
     SPECS = (

@@ -18,6 +18,7 @@ __all__ = [
     "JOINT_NAMES",
     "JOINT_STATES",
     "OPERATOR_HEARTBEAT",
+    "OPERATOR_TOPICS",
     "PARAMETERS",
     "ROD_PRESSURE",
     "SENSOR_TOPICS",
@@ -134,6 +135,8 @@ JOINT_NAMES = ("piston", "joint", "pendulum", "valve_spool")
 #: one sensor sample: the valve side publishes these three per tick, with one stamp
 SENSOR_TOPICS = (CAP_PRESSURE, ROD_PRESSURE, JOINT_STATES)
 CONTROL_TOPICS = (*SENSOR_TOPICS, FORCE_REF, VALVE_COMMAND)
+#: what operators and their tools write into a running graph (no node of it need write them)
+OPERATOR_TOPICS = (ESTOP, ESTOP_RESET, ARM, OPERATOR_HEARTBEAT)
 TOPICS = (
     *CONTROL_TOPICS,
     DIAGNOSTICS,

@@ -93,6 +93,7 @@ class _Operator(Node):
 
     NAME = "operator"
     SPECS = ()
+    INJECTS = (T.VALVE_COMMAND.name,)  # the faulty and late commands beside the servo's
 
     def __init__(self, run: _Run, actions: Mapping[int, Callable[[_Operator], None]]) -> None:
         super().__init__({"rate_hz": 1000.0})

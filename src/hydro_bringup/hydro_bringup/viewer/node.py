@@ -38,6 +38,7 @@ class ViewerNode(Node):
     """Forwards every topic's CDR bytes to the Foxglove server; serves derived signals."""
 
     NAME = "viewer"
+    OBSERVER = True
     TICK_DIVIDER = 10  # reads its queues every 10 ms: batches, never in the control path
     SPECS = (*COMMON_SPECS, *NOMINAL_SPECS, *VIEWER_SPECS)
 
