@@ -148,7 +148,8 @@ def test_a_device_fault_is_judged_on_the_drivers_frames(p):
 def test_the_operators_estop_is_judged_on_the_drivers_frames_within_100_ms(p):
     from hydro_bringup.experiments.faults_rig import ESTOP_WITHIN_MS, RIG_FAULTS
 
-    assert ("operator e-stop", "operator", "estop") in RIG_FAULTS
+    assert ("operator e-stop", "operator", "console") in RIG_FAULTS
+    assert ("hydro estop", "operator", "cli") in RIG_FAULTS
     # the e-stop latches: the control word leaves ACTIVE (DISABLED), the setpoint slewing
     row = judge_frames("operator e-stop", 0, "operator", _driver_run(p, 40, word=0x1, off=900),
                        T0, None, p)  # fmt: skip
@@ -164,14 +165,18 @@ def test_the_operators_estop_is_judged_on_the_drivers_frames_within_100_ms(p):
 
 @pytest.mark.realtime
 def test_hydro_estop_disables_the_valve_on_the_bus_of_the_emulated_rig(tmp_path):
-    """The real command in its own process against the real-time emulated rig, judged from a
-    bus listener of its own: on any machine the e-stop reaches the valve (Enable = 0 or the
-    safe setpoint); where the rig was running when it came (judged), within 100 ms of its
-    write."""
+    """The resident console (`hydro operator`) and the command (`hydro estop`), each in its
+    own process against the real-time emulated rig, judged from a bus listener of its own:
+    where the rig was running when the e-stop came (judged), Enable = 0 or the safe setpoint
+    on the bus within 100 ms of the key or the command's write."""
     from hydro_bringup.experiments.faults_rig import run_rig_faults
 
-    (row,) = run_rig_faults(tmp_path, runs=1, only=("operator e-stop",))
-    if row.to_safe_ms is None and row.note.startswith(("not judged", "no fault")):
-        pytest.skip(f"the e-stop's time: {row.note}")
-    assert row.command_to_write_ms is not None and row.command_to_write_ms > 0
-    assert row.passed and row.to_safe_ms <= 100.0, row
+    rows = run_rig_faults(tmp_path, runs=1, only=("operator e-stop", "hydro estop"))
+    assert [r.fault for r in rows] == ["operator e-stop", "hydro estop"]
+    judged = [r for r in rows if not (r.to_safe_ms is None and r.note.startswith(
+        ("not judged", "no fault")))]  # fmt: skip
+    if not judged:
+        pytest.skip(f"the e-stop's time: {'; '.join(r.note for r in rows)}")
+    for row in judged:
+        assert row.command_to_write_ms is not None and row.command_to_write_ms > 0
+        assert row.passed and row.to_safe_ms <= 100.0, row

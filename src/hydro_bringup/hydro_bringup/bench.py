@@ -11,8 +11,8 @@
   process at start and end
 * view: ``hydro launch sim`` without and with ``--view`` (a Foxglove client subscribed to
   every channel), alternately in one run: what the viewer costs the control loop
-* estop: ``hydro estop`` beside a CPU hog, 20 runs on the emulated rig: its write to
-  Enable = 0 on the bus (p50, p99), and its own start to the write
+* estop: the operator's e-stop from the resident ``hydro operator`` beside a CPU hog, 20
+  runs on the emulated rig: the key to Enable = 0 on the bus (p50, p99)
 * commissioning: identification from experiment bags against the SIL plant's truth, configured
   and perturbed plant, lockstep and emulated CAN rig in real time (docs/commissioning.md)
 * headroom: ``hydro launch sim`` and ``rig --emulate``, one process per node and in the
@@ -236,11 +236,14 @@ def bench_view(out: Path, pairs: int = 3, duration_s: float = 10.0) -> dict[str,
     return res
 
 
-def bench_estop(out: Path, tries: int = 20, hog: bool = True) -> dict[str, Any]:
-    """``hydro estop`` beside a CPU hog (a busy Python loop at normal priority; ``hog``
-    False: without), ``tries`` runs of the emulated rig's real-time campaign (``operator
-    e-stop``): from its write of /rig/estop to the driver's setpoint PDOs with Enable = 0 (or
-    the safe setpoint) on the bus, and from the command's start to that write."""
+def bench_estop(
+    out: Path, tries: int = 20, hog: bool = True, fault: str = "operator e-stop"
+) -> dict[str, Any]:
+    """The operator's e-stop beside a CPU hog (a busy Python loop at normal priority; ``hog``
+    False: without), ``tries`` runs of the emulated rig's real-time campaign: ``operator
+    e-stop`` (the resident ``hydro operator``: from the key) or ``hydro estop`` (the command:
+    from its write) to the driver's setpoint PDOs with Enable = 0 (or the safe setpoint) on
+    the bus; beside it the key or the command's start to the write."""
     import subprocess
 
     import numpy as np
@@ -249,7 +252,7 @@ def bench_estop(out: Path, tries: int = 20, hog: bool = True) -> dict[str, Any]:
 
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if hog else None
     try:
-        rows = run_rig_faults(out / "estop", runs=tries, only=("operator e-stop",))
+        rows = run_rig_faults(out / "estop", runs=tries, only=(fault,))
     finally:
         if busy is not None:
             busy.kill()
@@ -261,6 +264,7 @@ def bench_estop(out: Path, tries: int = 20, hog: bool = True) -> dict[str, Any]:
         return float(np.quantile(vals, frac)) if vals else None
 
     return {
+        "fault": fault,
         "tries": tries,
         "cpu_hog": hog,
         "judged": len(safe),

@@ -22,6 +22,7 @@ from .commands import (
     faults,
     identify,
     launch,
+    operator,
     params,
     replay,
     results,
@@ -51,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     launch.register(sub)
     estop.register(sub)
+    operator.register(sub)
     calibrate.register(sub)
     experiment.register(sub, _add_setup_args)
     faults.register(sub, _add_setup_args)

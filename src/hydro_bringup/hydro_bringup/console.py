@@ -1,7 +1,8 @@
 """The ``hydro`` console script: Ctrl-C is an ordinary "interrupted" even while the CLI's
 libraries are still importing (the first second of every command); the operator's
-commands (``hydro estop``, ``hydro arm``) start without importing the rest of the CLI (the
-models, numba, scipy): an e-stop must not wait seconds for imports on a busy rig PC."""
+commands (``hydro estop``, ``hydro arm``, ``hydro operator``) start without importing the
+rest of the CLI (the models, numba, scipy): an e-stop must not wait seconds for imports on
+a busy rig PC."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from collections.abc import Sequence
 __all__ = ["QUICK_COMMANDS", "main"]
 
 #: commands parsed and run by their own module alone
-QUICK_COMMANDS = ("estop", "arm")
+QUICK_COMMANDS = ("estop", "arm", "operator")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -29,9 +30,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _quick(args: list[str]) -> int:
     from .cli_parser import HydroParser
-    from .commands import estop
+    from .commands import estop, operator
 
     parser = HydroParser(prog="hydro")
-    estop.register(parser.add_subparsers(dest="command", required=True))
+    sub = parser.add_subparsers(dest="command", required=True)
+    estop.register(sub)
+    operator.register(sub)
     ns = parser.parse_args(args)
     return int(ns.func(ns))

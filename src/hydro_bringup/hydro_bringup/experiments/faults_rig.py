@@ -29,11 +29,13 @@ of the code under test reports its own time to safe:
   word that left ACTIVE; limit: the detector's own time (``sensor_timeout_s``,
   ``heartbeat_timeout_s``, ``frozen_pdo_cycles``; none for an EMCY or bus-off), the cycles
   of injection and reaction, and 2 ms (:func:`device_limit_ms`);
-* the operator's e-stop: ``hydro estop`` run as the operator runs it (its own process, DDS
-  discovery and all); *to safe* is its write of ``/rig/estop`` (the instant it prints with
-  ``--json``) to the first of three setpoint PDOs in a row that carry the safe setpoint or
-  a control word that left ACTIVE; limit :data:`ESTOP_WITHIN_MS`. The command's own start
-  (Python, imports, DDS discovery) to that write is reported beside it, not judged.
+* the operator's e-stop, from the resident console (``hydro operator``, started with the
+  graph): *to safe* is the key (the line written to its stdin) to the first of three
+  setpoint PDOs in a row that carry the safe setpoint or a control word that left ACTIVE;
+  limit :data:`ESTOP_WITHIN_MS`;
+* ``hydro estop`` run as a command (its own process, DDS discovery and all): *to safe* from
+  its write of ``/rig/estop`` (the instant it prints with ``--json``), the same limit; the
+  command's own start (Python, imports, discovery) to that write is reported beside it.
 """
 
 from __future__ import annotations
@@ -97,7 +99,8 @@ RIG_FAULTS: tuple[tuple[str, str, str], ...] = (
     ("container SIGSTOP", "control", "stop"),
     ("servo SIGSTOP", "servo", "stop"),
     *((name, "devices", name) for name in DEVICE_FAULTS),
-    ("operator e-stop", "operator", "estop"),
+    ("operator e-stop", "operator", "console"),
+    ("hydro estop", "operator", "cli"),
 )
 
 
@@ -114,7 +117,8 @@ class RigFaultRow:
     frames_seen: int
     passed: bool
     note: str = ""
-    command_to_write_ms: float | None = None  # e-stop: hydro estop's start to its write
+    #: e-stop: hydro estop's start, or the console's key, to the write of /rig/estop
+    command_to_write_ms: float | None = None
 
 
 @dataclass
@@ -336,6 +340,8 @@ def _run_one(
 
     def on_start(procs: list[NodeProc]) -> None:
         victim = next(p for p in procs if p.name == proc_name)
+        if how == "console":
+            box["console"] = _Console()
 
         def act() -> None:
             end = time.monotonic() + 120
@@ -350,7 +356,10 @@ def _run_one(
             time.sleep(FAULT_AFTER_S)
             if victim.proc is None or victim.proc.poll() is not None:
                 return
-            if target == "operator":
+            if how == "console":
+                _press(box["console"], marks)
+                return
+            if how == "cli":
                 _estop(marks)
                 return
             marks["fault"] = time.time_ns()
@@ -377,7 +386,7 @@ def _run_one(
             + FAULT_AFTER_S
             + freeze_ms / 1e3
             + AFTER_FAULT_S
-            + (ESTOP_COMMAND_S if target == "operator" else 0.0),
+            + (ESTOP_COMMAND_S if how == "cli" else 0.0),
             ov,
             custom,
             params,
@@ -391,6 +400,8 @@ def _run_one(
     finally:
         if "listener" in box:
             box["listener"].close()
+        if "console" in box:
+            box["console"].close()
     if "fault" not in marks or "listener" not in box:
         if "listener" in box:
             return None, "no fault applied (the run ended first)"
@@ -399,9 +410,67 @@ def _run_one(
     row = judge_frames(
         fault, 0, target, box["listener"].frames, marks["fault"], marks.get("resume"), p
     )
-    if "command" in marks:
+    if "command" in marks:  # hydro estop: its start to its write
         row.command_to_write_ms = (marks["fault"] - marks["command"]) / 1e6
+    if "written" in marks:  # the console: the key to its write
+        row.command_to_write_ms = (marks["written"] - marks["fault"]) / 1e6
     return row, ""
+
+
+class _Console:
+    """``hydro operator --json`` on the campaign's domain, its stdin the key, its events
+    read on a thread."""
+
+    def __init__(self) -> None:
+        import subprocess
+        import sys
+
+        hydro = Path(sys.executable).with_name("hydro")
+        env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID))
+        self.proc = subprocess.Popen(
+            [str(hydro), "operator", "--json", "--wait", "60", "--heartbeat-hz", "0"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            text=True, env=env,
+        )  # fmt: skip
+        self.events: list[dict[str, Any]] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            try:
+                self.events.append(json.loads(line))
+            except ValueError:
+                continue
+
+    def ready(self) -> bool:
+        return any(e.get("event") == "ready" for e in self.events)
+
+    def close(self) -> None:
+        try:
+            assert self.proc.stdin is not None
+            self.proc.stdin.write("q\n")
+            self.proc.stdin.close()
+            self.proc.wait(timeout=10)
+        except (OSError, ValueError, Exception):
+            self.proc.kill()
+
+
+def _press(console: _Console, marks: dict[str, int]) -> None:
+    """The e-stop key on the resident console: its instant (``fault``) and the console's
+    write after it (``written``) into ``marks``; nothing when the console is not ready."""
+    if not console.ready() or console.proc.stdin is None:
+        return
+    marks["fault"] = time.time_ns()
+    console.proc.stdin.write("e\n")
+    console.proc.stdin.flush()
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end:
+        done = [e for e in console.events if e.get("event") == "estop"]
+        if done:
+            marks["written"] = int(done[0]["t_ns"])
+            return
+        time.sleep(0.005)
 
 
 def _estop(marks: dict[str, int]) -> None:
