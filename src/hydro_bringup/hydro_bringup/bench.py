@@ -270,12 +270,12 @@ def bench_estop(
         "judged": len(safe),
         "not_judged": [r.note for r in rows if r.to_safe_ms is None],
         "limit_ms": ESTOP_WITHIN_MS,
-        "write_to_disabled_ms_p50": q(safe, 0.5),
-        "write_to_disabled_ms_p99": q(safe, 0.99),
-        "write_to_disabled_ms_max": max(safe, default=None),
+        "to_disabled_ms_p50": q(safe, 0.5),
+        "to_disabled_ms_p99": q(safe, 0.99),
+        "to_disabled_ms_max": max(safe, default=None),
         "passed": sum(r.passed for r in rows),
-        "command_start_to_write_ms_p50": q(start, 0.5),
-        "command_start_to_write_ms_p99": q(start, 0.99),
+        "command_to_write_ms_p50": q(start, 0.5),
+        "command_to_write_ms_p99": q(start, 0.99),
     }
 
 
