@@ -319,3 +319,41 @@ def test_the_operators_commands_start_without_the_rest_of_the_cli():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert "--reset" in out.stdout and "--answer-s" in out.stdout  # both helps printed
     assert "HEAVY []" in out.stdout, out.stdout[-500:]
+
+
+@pytest.mark.realtime
+def test_the_operator_console_beats_the_dead_man_and_its_end_latches_the_e_stop(tmp_path):
+    """`hydro operator` on a graph whose valve side watches the operator's heartbeat: while
+    the console runs the graph runs on; once it quits, the dead-man latches the e-stop."""
+    import time
+
+    out = tmp_path / "run"
+    graph = subprocess.Popen(
+        [str(BIN / "hydro"), "launch", "sim", "--duration", "14", "--json", "--out", str(out),
+         "--set", "plant_sim.operator_heartbeat_timeout_s=0.5"],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    console = subprocess.Popen(
+        [str(BIN / "hydro"), "operator", "--json", "--wait", "60"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert console.stdout is not None and console.stdin is not None
+        ready = json.loads(console.stdout.readline())
+        assert ready["event"] == "ready" and ready["readers"] >= 1, ready
+        time.sleep(3.0)
+        quit_ns = time.time_ns()
+        console.stdin.write("q\n")
+        console.stdin.flush()
+        assert console.wait(timeout=30) == 0
+        summary = json.loads(graph.communicate(timeout=120)[0].strip().splitlines()[-1])
+    finally:
+        for p in (console, graph):
+            if p.poll() is None:
+                p.kill()
+    latches = [ln for ln in summary["latches"] if "operator heartbeat lost" in ln]
+    assert latches, summary["latches"]
+    stats = json.loads((out / "stats" / "plant_sim.json").read_text())
+    first = stats["latches"][0]
+    assert "operator heartbeat lost" in first["why"]
+    assert first["t_ns"] > quit_ns  # not while the console was beating
