@@ -103,6 +103,18 @@ class SpecClient:
         return [store.deserialize_cdr(p, ch["schemaName"]) for p in self.received[topic]]
 
 
+def _stop(*procs: subprocess.Popen) -> None:
+    """Each process still running: SIGINT (the launcher stops its whole graph on it), then
+    SIGKILL to its process group after 30 s."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+
+
 def test_launch_sim_view_serves_95_percent_of_the_full_rate_topics(tmp_path):
     """On any machine: the run finishes and the viewer serves the rig's messages, decoded
     with the schemas it advertised. Where the recorder and the viewer kept up: 95 % of what
@@ -120,12 +132,7 @@ def test_launch_sim_view_serves_95_percent_of_the_full_rate_topics(tmp_path):
         stdout, _ = proc.communicate(timeout=180)
         time.sleep(0.5)
     finally:
-        if proc.poll() is None:  # the launcher stops its whole graph on SIGINT
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
+        _stop(proc)
     summary = json.loads(stdout.strip().splitlines()[-1])
     assert proc.returncode in (0, 1) and summary["exit_message"] == "finished", summary
     # the decoded payloads are the rig's messages, not just bytes
@@ -224,13 +231,7 @@ def test_hydro_view_joins_a_running_graph_and_stops_on_ctrl_c(tmp_path):
         assert graph.poll() is None  # the graph runs on without its viewer
         summary = json.loads(graph.communicate(timeout=120)[0].strip().splitlines()[-1])
     finally:
-        for p in (viewer, graph):
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-                try:
-                    p.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    os.killpg(p.pid, signal.SIGKILL)
+        _stop(viewer, graph)
     for served in (caps, casimir):
         stamps = sorted(stamp_ns(m) for m in served)
         assert stamps, "nothing served"
@@ -273,12 +274,7 @@ def test_foxglove_js_clients_of_both_names_get_the_decimated_rate(tmp_path):
         got = {name: finish_js_client(c) for name, c in clients.items()}
         stdout, _ = proc.communicate(timeout=180)
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
+        _stop(proc)
     summary = json.loads(stdout.strip().splitlines()[-1])
     assert summary["exit_message"] == "finished", summary
     for name, res in got.items():

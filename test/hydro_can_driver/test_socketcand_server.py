@@ -222,7 +222,8 @@ def test_driver_survives_its_bus_going_away_and_reconnects():
     )
     drv = CanDriverNode(s.values["can_driver"])
     diag = _Diagnostics()
-    g = LockstepGraph([drv, diag])  # setup: the bring-up over TCP, the emulator answering
+    # setup: the bring-up over TCP, the emulator answering; no servo: the valve held safe
+    g = LockstepGraph([drv, diag], open_inputs=["/valve/command"])
     try:
         end = time.monotonic() + 30  # the rig running: the devices took NMT start
         while drv.stats["samples"] == 0 and time.monotonic() < end:
