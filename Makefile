@@ -29,7 +29,8 @@ js: $(JSSTAMP)
 
 $(JSSTAMP): $(JS)/package.json $(JS)/package-lock.json
 	@if command -v npm >/dev/null 2>&1; then \
-		npm ci --prefix $(JS) --no-audit --no-fund --silent && touch $@; \
+		npm ci --prefix $(JS) --no-audit --no-fund --silent && touch $@ \
+		|| echo "npm ci failed: the tests with Foxglove's JS client will skip"; \
 	else echo "npm not found: the tests with Foxglove's JS client will skip"; fi
 
 demo: $(STAMP)
