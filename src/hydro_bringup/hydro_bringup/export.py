@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from hydro_runtime import topics as T
-from hydro_runtime.bag import DamagedFile, read_bag
+from hydro_runtime.bag import DamagedFile, read_bag, read_custom_data
+from hydro_runtime.messages import parameters_of_event, stamp_ns
 from hydro_runtime.valve_command import parse_valve_command
 
 __all__ = [
@@ -97,13 +97,6 @@ def parse_rate_hz(text: str) -> float:
 _Row = dict[str, Any]
 
 
-def _stamp(msg: Any) -> int | None:
-    header = getattr(msg, "header", None)
-    if header is None:
-        return None
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
-
-
 def _joint_rows(topic: str, msg: Any) -> list[_Row]:
     if topic == T.VALVE_COMMAND.name:  # a command, or the servo's stop (no position)
         cmd = parse_valve_command(msg)
@@ -137,8 +130,6 @@ def _rows(topic: str, msgtype: str, msg: Any) -> list[_Row] | None:
         return [{"level": float(s.level), "name": s.name, "message": s.message}
                 for s in msg.status]  # fmt: skip
     if kind == "ParameterEvent":
-        from hydro_runtime.messages import parameters_of_event
-
         return [{"node": msg.node, "parameter": k, "value": str(v)}
                 for k, v in parameters_of_event(msg).items()]  # fmt: skip
     return None
@@ -156,15 +147,12 @@ def bag_tables(bag: Path) -> BagTables:
         if got is None:
             skipped[rec.topic] = rec.msgtype
             continue
-        stamp = _stamp(rec.msg)
+        t_ns = stamp_ns(rec.msg) if hasattr(rec.msg, "header") else rec.t_ns
         for r in got:
-            rows.setdefault(rec.topic, []).append(
-                {"t_ns": rec.t_ns if stamp is None else stamp, "receive_ns": rec.t_ns, **r}
-            )
+            rows.setdefault(rec.topic, []).append({"t_ns": t_ns, "receive_ns": rec.t_ns, **r})
     t0 = t0 or 0
     tables = {topic: _table(topic, rs, t0) for topic, rs in rows.items()}
-    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    custom = {str(k): str(v) for k, v in (meta.get("custom_data") or {}).items()}
+    custom = {str(k): str(v) for k, v in read_custom_data(bag).items()}
     return BagTables(tables, t0, damaged, skipped, custom)
 
 
