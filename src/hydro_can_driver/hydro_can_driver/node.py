@@ -366,8 +366,8 @@ class CanDriverNode(ValveSide):
                 raise RuntimeError(
                     f"cannot open the CAN bus {p['can_interface']}:{p['can_channel']}: {exc}"
                 ) from exc
-        elif self.can_log is not None:
-            self.bus = RecordedBus(self.bus, self.can_log, ctx.now_ns)
+        else:
+            self.bus = self._recorded(self.bus)
         self._was_open = True
         self.master = CanopenMaster(
             self.bus,
@@ -869,7 +869,10 @@ class CanDriverNode(ValveSide):
 
     def _open_bus(self) -> can.BusABC:
         """The bus the parameters name, recorded to the CAN log when there is one."""
-        bus = open_bus(self.params)
+        return self._recorded(open_bus(self.params))
+
+    def _recorded(self, bus: can.BusABC) -> can.BusABC:
+        """``bus`` with its frames recorded to the CAN log (``bus`` itself without one)."""
         if self.can_log is None:
             return bus
         assert self.ctx is not None
