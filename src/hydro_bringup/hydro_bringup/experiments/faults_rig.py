@@ -57,6 +57,7 @@ from hydro_can_driver.cia import (
     ValveState,
     control_word,
     rpdo1_id,
+    spool_counts,
     state_of,
     tpdo1_id,
 )
@@ -73,6 +74,7 @@ __all__ = [
     "RigFaultRow",
     "device_limit_ms",
     "judge_frames",
+    "limit_ms",
     "run_rig_faults",
 ]
 
@@ -82,7 +84,8 @@ AFTER_FAULT_S = 1.5
 ARM_SLACK_S = 1.0
 MARGIN_MS = 2.0
 BACK_WITHIN_MS = 10.0
-#: the operator's e-stop: its write to the valve disabled on the bus (docs/safety.md)
+#: the operator's e-stop: the key (console) or the write (hydro estop) to the valve disabled
+#: on the bus (docs/safety.md)
 ESTOP_WITHIN_MS = 100.0
 #: the run goes on this much longer for ``hydro estop``'s start-up and discovery [s]
 ESTOP_COMMAND_S = 12.0
@@ -91,7 +94,8 @@ DOMAIN_ID = 78
 FAIL_SAFE_STATES = (ValveState.DISABLED, ValveState.FAULT_DISABLED, ValveState.INIT)
 #: (fault name, process, signal); the process: "driver" (alone), "control" (the
 #: container), "servo" (alone), "devices" (the emulator: SIGUSR1 injects the device fault
-#: named in place of the signal), "operator" (``hydro estop``)
+#: named in place of the signal), "operator" (the e-stop: "console" is ``hydro operator``'s
+#: key, "cli" the command ``hydro estop``)
 RIG_FAULTS: tuple[tuple[str, str, str], ...] = (
     ("driver SIGKILL", "driver", "kill"),
     ("driver SIGSTOP", "driver", "stop"),
@@ -199,31 +203,23 @@ def judge_frames(
 ) -> RigFaultRow:
     """A run's verdict from the bus alone (see the module docstring)."""
     valve = int(p["valve_node_id"])
-    limit_m = float(p["spool_limit_m"])
-    safe_counts = round(float(p["safe_spool_m"]) / limit_m * SPOOL_FULL_SCALE)
+    safe_counts = spool_counts(float(p["safe_spool_m"]), float(p["spool_limit_m"]))
+    limit = limit_ms(fault, target, p)
     seen = sum(1 for f in frames if f.t_ns >= t_signal_ns)
     before = _last_before(frames, t_signal_ns, tpdo1_id(valve))
     state = None if before is None else state_of(int.from_bytes(before[0:2], "little"))
     if state != ValveState.ACTIVE or not seen:  # the fault cannot be timed
-        if target == "operator":
-            limit_ms = ESTOP_WITHIN_MS
-        elif target == "devices":
-            limit_ms = device_limit_ms(fault, p)
-        else:
-            key = "command_timeout_s" if target == "servo" else "setpoint_timeout_s"
-            limit_ms = float(p[key]) * 1e3 + MARGIN_MS
         if state != ValveState.ACTIVE:
             why = "no valve PDO" if state is None else f"the valve {state.name}"
             note = f"not judged: {why} before the fault (the rig was not running)"
         else:
             note = "not judged: no frame after the fault (the run had ended)"
-        return RigFaultRow(fault, run, None, limit_ms, None, None, seen, False, note)
+        return RigFaultRow(fault, run, None, limit, None, None, seen, False, note)
 
     def safe(d: bytes) -> bool:
         return int.from_bytes(d[2:4], "little", signed=True) == safe_counts
 
     if target in ("devices", "operator"):
-        limit = ESTOP_WITHIN_MS if target == "operator" else device_limit_ms(fault, p)
         active = control_word(ValveState.ACTIVE)
 
         def reacted(d: bytes) -> bool:
@@ -234,8 +230,6 @@ def judge_frames(
         note = "" if to_safe is not None else "the driver never made the valve safe"
         return RigFaultRow(fault, run, to_safe, limit, None, None, seen, passed, note)
     if target == "servo":
-        limit = float(p["command_timeout_s"]) * 1e3 + MARGIN_MS
-
         t_safe = _first(frames, t_signal_ns, rpdo1_id(valve), safe, run=3)
         to_safe = _ms(t_safe, t_signal_ns)
         back = None
@@ -251,7 +245,6 @@ def judge_frames(
             if back is None:
                 note = (note + "; " if note else "") + "never back on the servo's commands"
         return RigFaultRow(fault, run, to_safe, limit, None, back, seen, passed, note)
-    limit = float(p["setpoint_timeout_s"]) * 1e3 + MARGIN_MS
 
     def fail_safe(d: bytes) -> bool:
         return len(d) >= 4 and state_of(int.from_bytes(d[0:2], "little")) in FAIL_SAFE_STATES
@@ -270,6 +263,18 @@ def judge_frames(
     return RigFaultRow(
         fault, run, to_safe, limit, _ms(t_spool, t_signal_ns), None, seen, passed, note
     )
+
+
+def limit_ms(fault: str, target: str, p: dict[str, Any]) -> float:
+    """A fault's limit [ms] (see the module docstring): the e-stop's, a device fault's
+    detector (:func:`device_limit_ms`), the driver's command timeout for the servo, the
+    valve's setpoint deadline for the driver or the container; each with its margin."""
+    if target == "operator":
+        return ESTOP_WITHIN_MS
+    if target == "devices":
+        return device_limit_ms(fault, p)
+    key = "command_timeout_s" if target == "servo" else "setpoint_timeout_s"
+    return float(p[key]) * 1e3 + MARGIN_MS
 
 
 def device_limit_ms(fault: str, p: dict[str, Any]) -> float:
@@ -417,19 +422,24 @@ def _run_one(
     return row, ""
 
 
+def _hydro(*args: str) -> tuple[list[str], dict[str, str]]:
+    """``hydro ARGS`` (this environment's) and its environment on the campaign's domain."""
+    import sys
+
+    hydro = Path(sys.executable).with_name("hydro")
+    return [str(hydro), *args], dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID))
+
+
 class _Console:
     """``hydro operator --json`` on the campaign's domain, its stdin the key, its events
     read on a thread."""
 
     def __init__(self) -> None:
         import subprocess
-        import sys
 
-        hydro = Path(sys.executable).with_name("hydro")
-        env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID))
+        argv, env = _hydro("operator", "--json", "--wait", "60", "--heartbeat-hz", "0")
         self.proc = subprocess.Popen(
-            [str(hydro), "operator", "--json", "--wait", "60", "--heartbeat-hz", "0"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
             text=True, env=env,
         )  # fmt: skip
         self.events: list[dict[str, Any]] = []
@@ -452,7 +462,7 @@ class _Console:
             self.proc.stdin.write("q\n")
             self.proc.stdin.close()
             self.proc.wait(timeout=10)
-        except (OSError, ValueError, Exception):
+        except Exception:  # a console already gone, or one that does not quit: killed
             self.proc.kill()
 
 
@@ -477,13 +487,10 @@ def _estop(marks: dict[str, int]) -> None:
     """``hydro estop --json`` on the campaign's domain: its write instant (``fault``) and
     its start (``command``) into ``marks``; nothing when it failed."""
     import subprocess
-    import sys
 
-    hydro = Path(sys.executable).with_name("hydro")
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID))
+    argv, env = _hydro("estop", "--json")
     marks["command"] = time.time_ns()
-    done = subprocess.run([str(hydro), "estop", "--json"], capture_output=True, text=True,
-                          env=env, timeout=60)  # fmt: skip
+    done = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=60)
     try:
         written = json.loads(done.stdout.strip().splitlines()[-1])["written_ns"]
         marks["fault"] = int(written["/rig/estop"])
