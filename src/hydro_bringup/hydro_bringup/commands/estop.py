@@ -15,20 +15,19 @@ __all__ = ["register"]
 
 def cmd_estop(args: argparse.Namespace) -> int:
     """Press (or release, or reset) the e-stop of a running graph over DDS; ``hydro arm``."""
-    from hydro_runtime import messages as m
-    from hydro_runtime import topics as T
     from hydro_runtime.dds.oneshot import publish_once
+    from hydro_runtime.dds.operator import operator_messages
 
     if args.command == "arm":
         return _arm(args)
     if args.reset:
-        items = [(T.ESTOP, m.bool_msg(False)), (T.ESTOP_RESET, m.empty_msg())]
+        items = operator_messages("reset")
         what = "e-stop released and reset"
     elif args.release:
-        items = [(T.ESTOP, m.bool_msg(False))]
+        items = operator_messages("release")
         what = "e-stop released (the valve stays safe until `hydro estop --reset`)"
     else:
-        items = [(T.ESTOP, m.bool_msg(True))]
+        items = operator_messages("estop")
         what = "e-stop pressed: every node that drives the valve latches its safe state"
     written: dict[str, int] = {}
     matched = publish_once(items, args.wait, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0")),
@@ -48,9 +47,9 @@ def cmd_estop(args: argparse.Namespace) -> int:
 def _arm(args: argparse.Namespace) -> int:
     """``hydro arm``: one arm request; exit 0 once the valve follows the servo, 1 when the
     driver refused (its reason), did not answer or did not get to ACTIVE."""
-    from hydro_runtime import messages as m
     from hydro_runtime import topics as T
     from hydro_runtime.dds.oneshot import request_answer
+    from hydro_runtime.dds.operator import operator_messages
 
     def answer(sample: Any) -> str | None:
         for status in sample.status:
@@ -59,7 +58,7 @@ def _arm(args: argparse.Namespace) -> int:
         return None
 
     readers, answers, latency_s = request_answer(
-        (T.ARM, m.empty_msg()),
+        operator_messages("arm")[0],
         T.DIAGNOSTICS,
         answer,
         lambda text: text != T.ARM_GRANTED,  # granted: the walk to ACTIVE follows

@@ -45,7 +45,7 @@ def cmd_operator(args: argparse.Namespace) -> int:
 
         def beat() -> None:
             while not stop.wait(1.0 / args.heartbeat_hz):
-                link.beat()
+                link.send("beat")
 
         threading.Thread(target=beat, daemon=True).start()
     if not args.json:
@@ -59,7 +59,7 @@ def cmd_operator(args: argparse.Namespace) -> int:
                 continue
             if what == "quit":
                 break
-            t_ns = getattr(link, what)()
+            t_ns = link.send(what)
             _say(args, what, t_ns=t_ns)
     except KeyboardInterrupt:
         pass

@@ -12,6 +12,7 @@ from cyclonedds.domain import DomainParticipant
 from ..cdr import encoder_for
 from ..topics import Topic
 from .config import apply_default_config
+from .operator import ORDER_GAP_S
 from .transport import dds_reader, dds_writer, write_cdr
 
 __all__ = ["SETTLE_S", "publish_once", "request_answer"]
@@ -46,7 +47,7 @@ def publish_once(
         if written_ns is not None:
             written_ns[topic.name] = time.time_ns()
         write_cdr(w, data)
-        time.sleep(0.02)  # in order: the e-stop's new state before the reset
+        time.sleep(ORDER_GAP_S)  # in order: the e-stop's new state before the reset
     time.sleep(linger_s)
     return {t.name: n for (t, _), n in zip(items, count, strict=True)}
 

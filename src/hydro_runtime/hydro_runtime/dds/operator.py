@@ -1,7 +1,10 @@
-"""The operator's resident link to a running graph: one DDS participant whose writers of the
-operator's topics (e-stop, reset, arm, the dead-man heartbeat) stay matched, so a command is
-one write (microseconds) instead of a process start, imports and discovery (seconds on a
-busy rig PC). ``hydro operator`` runs it."""
+"""The operator's commands to a running graph, and the operator's resident link to it.
+
+:func:`operator_messages` is what each command sends, in order (``hydro estop`` publishes
+them once; ``hydro operator`` keeps a link). :class:`OperatorLink` is one DDS participant
+whose writers of the operator's topics (e-stop, reset, arm, the dead-man heartbeat) stay
+matched, so a command is one write (microseconds) instead of a process start, imports and
+discovery (seconds on a busy rig PC)."""
 
 from __future__ import annotations
 
@@ -16,12 +19,34 @@ from ..cdr import encoder_for
 from .config import apply_default_config
 from .transport import dds_writer, write_cdr
 
-__all__ = ["OperatorLink"]
+__all__ = ["OPERATOR_COMMANDS", "ORDER_GAP_S", "OperatorLink", "operator_messages"]
+
+#: between two messages of one command, on different topics, so they arrive in order [s]
+ORDER_GAP_S = 0.02
+#: the commands :func:`operator_messages` knows
+OPERATOR_COMMANDS = ("estop", "release", "reset", "arm", "beat")
+
+
+def operator_messages(command: str) -> list[tuple[T.Topic, Any]]:
+    """The messages of an operator command, in the order they go: ``estop`` presses the
+    e-stop (every node that drives the valve latches safe), ``release`` releases it (still
+    latched), ``reset`` releases it, then resets the latch (the valve stays disarmed),
+    ``arm`` asks the CAN driver to arm, ``beat`` is one dead-man heartbeat."""
+    if command == "estop":
+        return [(T.ESTOP, m.bool_msg(True))]
+    if command == "release":
+        return [(T.ESTOP, m.bool_msg(False))]
+    if command == "reset":
+        return [(T.ESTOP, m.bool_msg(False)), (T.ESTOP_RESET, m.empty_msg())]
+    if command == "arm":
+        return [(T.ARM, m.empty_msg())]
+    if command == "beat":
+        return [(T.OPERATOR_HEARTBEAT, m.empty_msg())]
+    raise ValueError(f"operator command {command!r}: one of {', '.join(OPERATOR_COMMANDS)}")
 
 
 class OperatorLink:
-    """Writers of :data:`~hydro_runtime.topics.OPERATOR_TOPICS` on ``domain_id``; each
-    command returns its write instant (wall clock [ns])."""
+    """Writers of :data:`~hydro_runtime.topics.OPERATOR_TOPICS` on ``domain_id``."""
 
     def __init__(self, domain_id: int = 0) -> None:
         apply_default_config()
@@ -36,27 +61,15 @@ class OperatorLink:
             for name, w in self._writers.items()
         }
 
-    def _write(self, topic: str, msg: Any) -> int:
-        data = self._encode[topic](msg)
-        t_ns = time.time_ns()
-        write_cdr(self._writers[topic], data)
-        return t_ns
-
-    def estop(self) -> int:
-        """Press the e-stop: every node that drives the valve latches its safe state."""
-        return self._write(T.ESTOP.name, m.bool_msg(True))
-
-    def reset(self) -> int:
-        """Release the e-stop, then reset the latch (the valve stays disarmed)."""
-        t_ns = self._write(T.ESTOP.name, m.bool_msg(False))
-        time.sleep(0.02)  # in order: the released state before the reset
-        self._write(T.ESTOP_RESET.name, m.empty_msg())
-        return t_ns
-
-    def arm(self) -> int:
-        """Ask the CAN driver to arm (one request, granted or refused)."""
-        return self._write(T.ARM.name, m.empty_msg())
-
-    def beat(self) -> int:
-        """One dead-man heartbeat."""
-        return self._write(T.OPERATOR_HEARTBEAT.name, m.empty_msg())
+    def send(self, command: str) -> int:
+        """Write ``command``'s messages (:func:`operator_messages`), in order; the first
+        one's write instant (wall clock [ns])."""
+        first = 0
+        for i, (topic, msg) in enumerate(operator_messages(command)):
+            if i:
+                time.sleep(ORDER_GAP_S)
+            data = self._encode[topic.name](msg)
+            t_ns = time.time_ns()
+            write_cdr(self._writers[topic.name], data)
+            first = first or t_ns
+        return first
