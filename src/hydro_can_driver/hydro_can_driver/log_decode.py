@@ -16,11 +16,13 @@ from canopen.nmt import NMT_STATES
 from canopen.sdo import constants as sdo
 from canopen.sdo.exceptions import SdoAbortedError
 
-from .cia import Nmt, ValveState, state_of
+from .cia import Nmt, ValveState, control_word, state_of
 
 __all__ = ["DecodedFrame", "decode_frame", "decode_log", "service_of"]
 
 _NMT_NAMES = {int(c): c.name.replace("_", " ").lower() for c in Nmt}
+#: the states a control word asks for (INIT: none of D, H, M)
+_ASKED = (ValveState.INIT, ValveState.DISABLED, ValveState.HOLD, ValveState.ACTIVE)
 #: the CiA 301 pre-defined connection set: function code (bits 7-10) -> service
 _FUNCTIONS = {
     0x1: "EMCY",  # 0x080 alone is SYNC
@@ -118,8 +120,8 @@ def _text(service: str, node: int | None, data: bytes, signals: dict[str, Any]) 
         state = state_of(int(signals["StatusWord"]))
         return f"valve {state.name if state is not None else 'in no DSM state'}"
     if "ControlWord" in signals:
-        word = int(signals["ControlWord"]) & 0x7
-        target = next((s.name for s in ValveState if int(s) & 0x7 == word and s.value & 8), "")
+        word = int(signals["ControlWord"]) & 0x7  # D H M, without the fault reset R
+        target = next((s.name for s in _ASKED if control_word(s) == word), "")
         return f"control word asks {target or f'0x{word:X}'}"
     return "" if signals else data.hex(" ")
 

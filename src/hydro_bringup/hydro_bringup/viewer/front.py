@@ -50,7 +50,7 @@ async def _pipe(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> N
         while data := await reader.read(_CHUNK):
             writer.write(data)
             await writer.drain()
-    except (ConnectionError, OSError):
+    except OSError:  # the peer went away (ConnectionError is one)
         pass
     finally:
         with contextlib.suppress(Exception):
@@ -93,8 +93,7 @@ class SubprotocolFront:
             await self._handshake(reader, writer)
         except asyncio.CancelledError:
             pass  # stop(): the connection ends with the front, a clean end of this task
-        except (ConnectionError, OSError, asyncio.IncompleteReadError,
-                asyncio.LimitOverrunError):  # fmt: skip
+        except (OSError, asyncio.IncompleteReadError, asyncio.LimitOverrunError):
             pass
         finally:
             with contextlib.suppress(Exception):
