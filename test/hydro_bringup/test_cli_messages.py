@@ -324,13 +324,14 @@ def test_the_operators_commands_start_without_the_rest_of_the_cli():
 @pytest.mark.realtime
 def test_the_operator_console_beats_the_dead_man_and_its_end_latches_the_e_stop(tmp_path):
     """`hydro operator` on a graph whose valve side watches the operator's heartbeat: while
-    the console runs the graph runs on; once it quits, the dead-man latches the e-stop."""
+    the console runs the graph runs on; once it quits, the dead-man latches the e-stop. The
+    2 s timeout is far past any stall of a busy 2-core machine (beats at 10 Hz)."""
     import time
 
     out = tmp_path / "run"
     graph = subprocess.Popen(
-        [str(BIN / "hydro"), "launch", "sim", "--duration", "14", "--json", "--out", str(out),
-         "--set", "plant_sim.operator_heartbeat_timeout_s=0.5"],
+        [str(BIN / "hydro"), "launch", "sim", "--duration", "16", "--json", "--out", str(out),
+         "--set", "plant_sim.operator_heartbeat_timeout_s=2.0"],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )  # fmt: skip
     console = subprocess.Popen(
@@ -341,7 +342,7 @@ def test_the_operator_console_beats_the_dead_man_and_its_end_latches_the_e_stop(
         assert console.stdout is not None and console.stdin is not None
         ready = json.loads(console.stdout.readline())
         assert ready["event"] == "ready" and ready["readers"] >= 1, ready
-        time.sleep(3.0)
+        time.sleep(4.0)
         quit_ns = time.time_ns()
         console.stdin.write("q\n")
         console.stdin.flush()

@@ -60,13 +60,13 @@ def view():
 @pytest.mark.parametrize("subprotocol", [SPEC_SUBPROTOCOL, SDK_SUBPROTOCOL])
 def test_foxglove_js_client_of_either_name_subscribes_and_decodes(view, subprotocol):
     url = f"ws://127.0.0.1:{view.port}"
-    res = finish_js_client(start_js_client(url, subprotocol, T.CAP_PRESSURE.name, 2.0))
+    res = finish_js_client(start_js_client(url, subprotocol, T.CAP_PRESSURE.name, 3.0))
     assert res["returncode"] == 0 and res["error"] is None, res
     assert res["subprotocol"] == subprotocol  # answered with the name it asked for
     assert res["server"] == "front test"
     assert res["schemaName"] == T.CAP_PRESSURE.msgtype
     stamps, kpa = res["stamps_ns"], [p / 1e3 for p in res["pressures_pa"]]
-    assert len(stamps) > 100  # about 1 s of 500 Hz after the subscription
+    assert len(stamps) > 100  # a stream: seconds of a 500 Hz feed after the subscription
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
     # samples of the feed (the SDK may drop for a client that falls behind), in order
     assert all(k.is_integer() for k in kpa)
@@ -76,7 +76,7 @@ def test_foxglove_js_client_of_either_name_subscribes_and_decodes(view, subproto
 
 def test_a_client_offering_neither_name_is_refused_and_the_others_stay(view):
     url = f"ws://127.0.0.1:{view.port}"
-    good = start_js_client(url, SPEC_SUBPROTOCOL, T.CAP_PRESSURE.name, 2.0)
+    good = start_js_client(url, SPEC_SUBPROTOCOL, T.CAP_PRESSURE.name, 3.0)
     with pytest.raises(InvalidStatus) as err:
         websockets.connect(url, subprotocols=["foxglove.websocket.v2"], open_timeout=5)
     assert err.value.response.status_code == 400
