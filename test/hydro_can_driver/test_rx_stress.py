@@ -10,6 +10,7 @@ import time
 import uuid
 
 import can
+import pytest
 
 from hydro_bringup.setups import NODE_CLASSES, load_setup
 from hydro_runtime import messages as m
@@ -68,6 +69,9 @@ def _devices(emu, channel: str, stop: threading.Event, sent: dict) -> None:
     bus.shutdown()
 
 
+SETPOINT_TIMEOUT_S = 1.0
+
+
 def _one_run(duration_s: float = 0.25) -> None:
     channel = f"stress-{uuid.uuid4().hex[:8]}"
     bus = {"can_interface": "virtual", "can_channel": channel}
@@ -76,14 +80,14 @@ def _one_run(duration_s: float = 0.25) -> None:
         {
             "rig_emulator": {**bus, "lock_piston": True},
             # the test's loops, not 1 kHz real-time ones, send the setpoints and the
-            # heartbeats (threads switched every microsecond): the deadlines are set long
-            # enough for them; what is tested is the receive thread against the node's
+            # heartbeats (threads switched every microsecond): the deadlines are the longest
+            # the parameters allow; what is tested is the receive thread against the node's
             "can_driver": {
                 **bus,
                 "rx_thread": True,
                 "arm_on_start": True,
-                "setpoint_timeout_s": 0.1,
-                "heartbeat_timeout_s": 1.0,
+                "setpoint_timeout_s": SETPOINT_TIMEOUT_S,
+                "heartbeat_timeout_s": 5.0,
             },
         },
     ).values
@@ -98,10 +102,13 @@ def _one_run(duration_s: float = 0.25) -> None:
     dev.start()
     # the run lasts duration_s after arming (a loaded machine takes longer to get there)
     end, give_up = time.monotonic() + duration_s, time.monotonic() + 10.0
+    last, gap_s = time.monotonic(), 0.0
     try:
         while time.monotonic() < end or (not drv.was_armed and time.monotonic() < give_up):
             if not drv.was_armed:
                 end = time.monotonic() + duration_s
+            now = time.monotonic()
+            gap_s, last = max(gap_s, now - last), now
             drv.tick()
             drv._on_command(m.joint_state(time.time_ns(), ["valve_spool"], [1e-5]))
             drv._report(m.OK, f"report {time.monotonic_ns()}")  # iterates the reject counter
@@ -131,7 +138,13 @@ def _one_run(duration_s: float = 0.25) -> None:
         f"pressure sensors TPDO1: {n} bytes, not 8" for n in sent["lengths"]
     }
     assert drv.stats["bus_errors"] == 0
-    assert drv.was_armed, (drv.arm_refused, drv.guard.latched, drv.target, drv._status)
+    if not drv.was_armed and gap_s >= SETPOINT_TIMEOUT_S:
+        # the test's loop stalled past the valve's deadline: the valve's fault is right
+        pytest.skip(
+            f"the test's loop stalled {gap_s:.3f} s, past the valve's setpoint deadline "
+            f"({SETPOINT_TIMEOUT_S} s): {drv.guard.latched}"
+        )
+    assert drv.was_armed, (drv.arm_refused, drv.guard.latched, drv.target, drv._status, gap_s)
 
 
 def test_notifier_path_under_load_20_times_in_a_row():
