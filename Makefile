@@ -14,7 +14,7 @@ OUT    ?= runs
 JS     := test/js
 JSSTAMP := $(JS)/node_modules/.hydro-installed
 
-.PHONY: demo test lint bench results docs-data clean venv js
+.PHONY: demo test lint bench mutations results docs-data clean venv js
 
 venv: $(STAMP)
 
@@ -43,7 +43,11 @@ lint: $(STAMP)
 # fixtures run once), then the real-time graphs one at a time on a machine left to them
 test: $(STAMP) lint js
 	$(PY) -m pytest -q -n 2 --dist loadfile -m "not realtime" --durations=10 test
-	$(PY) -m pytest -q -m realtime --durations=10 test
+	$(PY) -m pytest -q -m "realtime and not mutation" --durations=10 test
+
+# the real-time fault campaign judged: each detector taken out, its fault must fail (~5 min)
+mutations: $(STAMP)
+	$(PY) -m pytest -q -m mutation -rs test
 
 bench: $(STAMP)
 	$(PY) -m hydro_bringup.bench --out $(OUT)/bench

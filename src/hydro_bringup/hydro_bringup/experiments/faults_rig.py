@@ -45,7 +45,7 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -322,12 +322,20 @@ def _armed(logs: Path) -> bool:
 
 
 def _run_one(
-    d: Path, fault: str, target: str, how: str, freeze_ms: float, params: Any
+    d: Path,
+    fault: str,
+    target: str,
+    how: str,
+    freeze_ms: float,
+    params: Any,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> tuple[RigFaultRow | None, str]:
     """One launched run; returns the row (None: the fault was never applied) and why."""
     from ..setups import load_setup
 
     ov, port = emulated_rig(pendulum_overrides("proposed", -16.0, None), 50.0)
+    for node, values in (overrides or {}).items():
+        ov.setdefault(node, {}).update(values)
     graph = [EMULATOR, *RIG_GRAPH]
     if target == "control":
         graph = [EMULATOR, *contained(list(RIG_GRAPH))]
@@ -505,9 +513,11 @@ def run_rig_faults(
     params: Any = None,
     progress: Callable[[int, int, str], None] | None = None,
     only: tuple[str, ...] = (),
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> list[RigFaultRow]:
-    """``runs`` of each of :data:`RIG_FAULTS` (``only``: names containing one of these);
-    writes ``OUT/faults_rig.json``."""
+    """``runs`` of each of :data:`RIG_FAULTS` (``only``: names containing one of these;
+    ``overrides``: parameter values per node on top of the campaign's own); writes
+    ``OUT/faults_rig.json``."""
     faults = [f for f in RIG_FAULTS if not only or any(o in f[0] for o in only)]
     rows: list[RigFaultRow] = []
     total = runs * len(faults)
@@ -517,7 +527,7 @@ def run_rig_faults(
                 progress(i * len(faults) + k, total, f"{name}, run {i + 1}")
             d = out / f"{name.replace(' ', '_').lower()}_{i}"
             label = f"{name} {freeze_ms:g} ms" if how == "stop" else name
-            row, why = _run_one(d, label, target, how, freeze_ms, params)
+            row, why = _run_one(d, label, target, how, freeze_ms, params, overrides)
             if row is None:
                 row = RigFaultRow(label, i, None, 0.0, None, None, 0, False, why)
             row.run = i
