@@ -321,6 +321,36 @@ def test_the_operators_commands_start_without_the_rest_of_the_cli():
     assert "HEAVY []" in out.stdout, out.stdout[-500:]
 
 
+def test_the_cli_parses_and_helps_without_the_models():
+    """`hydro --help` and every command's --help build the whole parser with no model,
+    numba or scipy import (they come with the command that runs): the CLI answers at once."""
+    code = (
+        "import sys\n"
+        "from hydro_bringup.cli import build_parser\n"
+        "parser = build_parser()\n"
+        "sub = next(a for a in parser._actions if a.dest == 'command')\n"
+        "for name in sub.choices:\n"
+        "    try:\n"
+        "        parser.parse_args([name, '--help'])\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "print('COMMANDS', len(sub.choices))\n"
+        "heavy = [m for m in ('numpy', 'scipy', 'numba', 'hydro_model', 'hydro_plant_sim')\n"
+        "         if m in sys.modules]\n"
+        "print('HEAVY', heavy)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert "COMMANDS 19" in out.stdout and "--servo" in out.stdout, out.stdout[-500:]
+    assert "HEAVY []" in out.stdout, out.stdout[-500:]
+
+
+def test_a_parameter_error_is_still_one_line_and_exit_2(tmp_path):
+    """The CLI catches the model's ParamError without importing the model up front."""
+    from hydro_bringup.cli import main
+
+    assert main(["params", "check", "--set", "force_servo.kp_1_s=-5"]) == 2
+
+
 @pytest.mark.realtime
 def test_the_operator_console_beats_the_dead_man_and_its_end_latches_the_e_stop(tmp_path):
     """`hydro operator` on a graph whose valve side watches the operator's heartbeat: while

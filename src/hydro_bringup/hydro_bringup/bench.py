@@ -13,6 +13,8 @@
   every channel), alternately in one run: what the viewer costs the control loop
 * estop: the operator's e-stop from the resident ``hydro operator`` beside a CPU hog, 20
   runs on the emulated rig: the key to Enable = 0 on the bus (p50, p99)
+* cli: ``hydro --help``, ``hydro sim --help`` and ``hydro estop --help`` from a fresh
+  interpreter, median and max of 5 each, beside the bare interpreter's start
 * commissioning: identification from experiment bags against the SIL plant's truth, configured
   and perturbed plant, lockstep and emulated CAN rig in real time (docs/commissioning.md)
 * headroom: ``hydro launch sim`` and ``rig --emulate``, one process per node and in the
@@ -45,6 +47,7 @@ from .bench_runs import launch_runs
 
 __all__ = [
     "bench_bag_memory",
+    "bench_cli",
     "bench_dds",
     "bench_lockstep",
     "bench_rig",
@@ -313,6 +316,31 @@ def _drain_view(port: int, stop: Any, counter: dict[str, int]) -> None:
                     subscribed = True
 
 
+def bench_cli(out: Path, repeats: int = 5) -> dict[str, Any]:
+    """Wall time of the CLI answering ``--help`` (a new process each time) [s]."""
+    import statistics
+    import subprocess
+
+    del out
+    hydro = str(Path(sys.executable).with_name("hydro"))
+    cases = {
+        "python": [sys.executable, "-c", "pass"],
+        "help": [hydro, "--help"],
+        "sim_help": [hydro, "sim", "--help"],
+        "estop_help": [hydro, "estop", "--help"],
+    }
+    res: dict[str, Any] = {}
+    for name, argv in cases.items():
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            subprocess.run(argv, stdout=subprocess.DEVNULL, check=True)
+            times.append(time.perf_counter() - t0)
+        res[f"{name}_median_s"] = statistics.median(times)
+        res[f"{name}_max_s"] = max(times)
+    return res
+
+
 def bench_rig(out: Path, repeats: int = 5, duration_s: float = 10.0) -> dict[str, Any]:
     """``hydro launch rig --emulate``: the CAN path in real time (socketcand over TCP)."""
     return launch_runs(out, ["rig", "--emulate"], "rig", repeats, duration_s)
@@ -490,6 +518,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "commissioning",
             "view",
             "estop",
+            "cli",
             "headroom",
             "sweep",
         ),
@@ -532,6 +561,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "commissioning": bench_commissioning,
         "view": bench_view,
         "estop": bench_estop,
+        "cli": bench_cli,
         "soak": lambda o: bench_soak(o, args.soak_s, args.soak_parallel, args.soak_graphs),
         "headroom": lambda o: bench_headroom(o, args.headroom_code, args.headroom_repeats),
         "sweep": bench_sweep,

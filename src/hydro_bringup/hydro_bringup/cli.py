@@ -8,7 +8,6 @@ from collections.abc import Sequence
 
 from rich.markup import escape
 
-from hydro_model import ParamError
 from hydro_runtime.version import HYDRO_VERSION
 
 from .cli_parser import HydroParser
@@ -67,6 +66,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _is_param_error(exc: Exception) -> bool:
+    """A parameter error (checked here: the model is imported only by commands that use it)."""
+    model = sys.modules.get("hydro_model")
+    return model is not None and isinstance(exc, model.ParamError)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``hydro`` console script."""
     args = build_parser().parse_args(argv)
@@ -76,11 +81,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             args.params = on_base(args.params)
         return int(args.func(args))
-    except ParamError as exc:
-        console.print(f"[red]parameter error:[/red] {escape(str(exc))}")
-        return 2
     except FileExistsError as exc:
         console.print(f"[red]{escape(str(exc))}[/red]")
+        return 2
+    except Exception as exc:
+        if not _is_param_error(exc):
+            raise
+        console.print(f"[red]parameter error:[/red] {escape(str(exc))}")
         return 2
     except KeyboardInterrupt:
         console.print("[yellow]interrupted[/yellow]")

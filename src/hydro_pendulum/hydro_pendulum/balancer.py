@@ -25,9 +25,9 @@ import scipy.linalg as la
 
 from hydro_model import ChainParams, NominalParams, cylinder_geometry, linearized_chain, stiffness
 
-__all__ = ["BALANCER_LAWS", "Balancer", "BalancerSettings", "lqr_gain", "servo_chain_model"]
+from .laws import BALANCER_LAWS
 
-BALANCER_LAWS = ("paper", "paper_pd", "lqr")
+__all__ = ["BALANCER_LAWS", "Balancer", "BalancerSettings", "lqr_gain", "servo_chain_model"]
 
 
 @dataclass(frozen=True)

@@ -23,10 +23,9 @@ from hydro_model import NominalParams, casimir_potential, driving_force, input_g
 
 from .design import Tf, paper_design, pi_design
 from .filters import DiscreteFilter, tustin
+from .kinds import SERVO_KINDS
 
 __all__ = ["SERVO_KINDS", "ForceServo", "ServoOutput", "ServoSettings"]
-
-SERVO_KINDS = ("proposed", "conventional", "proposed_i")
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,6 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from ..setups import parse_set_args
 from ..ui import cell, console
 
 __all__ = [
@@ -52,6 +51,8 @@ _SUMMARY_ORDER = (
 
 
 def _overrides(items: Sequence[str]) -> dict[str, dict[str, Any]]:
+    from ..setups import parse_set_args
+
     return parse_set_args(items)
 
 

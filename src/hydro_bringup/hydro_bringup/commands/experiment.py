@@ -83,7 +83,7 @@ def register(
     sub: Any, add_setup_args: Callable[[argparse.ArgumentParser], None]
 ) -> argparse.ArgumentParser:
     """``hydro experiment`` on the subcommand parser ``sub``."""
-    from ..experiments.excite import EXPERIMENTS
+    from ..experiments.experiment_kinds import EXPERIMENTS
 
     p = sub.add_parser(
         "experiment",

@@ -14,8 +14,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from ..experiments.identify import IdentSettings
-from ..setups import load_setup
+from ..experiments.identify_settings import IdentSettings
 from ..ui import console, progress
 from .common import _add_setup_args, _fmt, _fresh_out, _overrides, _positive
 
@@ -54,6 +53,7 @@ def _sim(args: argparse.Namespace) -> int:
     ``hydro identify`` on its bag(s). OUT: chirp/ (and balance/), fit.yaml, the report."""
     from ..experiments.excite import run_experiment
     from ..experiments.fit_bag import fit_bags, fit_summary, overlay_text
+    from ..setups import load_setup
 
     out = Path(args.out)
     ov = _overrides(args.set)
@@ -316,6 +316,7 @@ def _builtin(args: argparse.Namespace) -> int:
     model (no node graph), eq. (8) fitted; what the plant's calibration was checked with."""
     from ..experiments.identify import identify
     from ..plots import factor_bode
+    from ..setups import load_setup
 
     setup = load_setup(args.params, _overrides(args.set))
     nom = setup.nominal

@@ -14,11 +14,10 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from hydro_pendulum.balancer import BALANCER_LAWS
+from hydro_pendulum.laws import BALANCER_LAWS
 from hydro_runtime.config_paths import rig_latch_file
-from hydro_servo.servo import SERVO_KINDS
+from hydro_servo.kinds import SERVO_KINDS
 
-from ..setups import load_setup
 from ..ui import console
 from .common import _add_setup_args, _fmt, _fresh_out, _overrides, _positive, print_summary
 
@@ -29,6 +28,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from ..analysis import summarize
     from ..experiments.runs import _merge, pendulum_overrides, run_metadata
     from ..launcher import SIM_GRAPH, launch
+    from ..setups import load_setup
 
     if args.container and args.transport != "dds":
         console.print("[red]--container runs on the DDS transport: drop --transport[/red]")
@@ -121,6 +121,7 @@ def _report_launch(
 ) -> int:
     from ..analysis import load_series
     from ..plots import run_figures
+    from ..setups import load_setup
     from ..timing import off_time, timing_figures
 
     summary: dict[str, Any] = {}
@@ -378,6 +379,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
     from ..analysis import summarize
     from ..experiments.runs import _merge, pendulum_overrides, run_metadata
     from ..launcher import EMULATOR, RIG_GRAPH, emulated_rig, launch
+    from ..setups import load_setup
 
     out = Path(args.out)
     _fresh_out(out, args.overwrite)

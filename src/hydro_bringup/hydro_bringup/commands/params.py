@@ -6,7 +6,6 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from ..setups import load_setup, on_base
 from ..ui import console
 from .common import (
     _add_setup_args,
@@ -17,6 +16,8 @@ __all__ = ["register"]
 
 
 def cmd_params_check(args: argparse.Namespace) -> int:
+    from ..setups import load_setup, on_base
+
     files = args.params
     if args.file:  # as --params: on config/rig.yaml unless --params-base none
         files = on_base([args.file]) if args.params_base == "rig" else [args.file]

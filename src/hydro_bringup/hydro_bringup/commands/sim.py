@@ -8,10 +8,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from hydro_pendulum.balancer import BALANCER_LAWS
-from hydro_servo.servo import SERVO_KINDS
+from hydro_pendulum.laws import BALANCER_LAWS
+from hydro_servo.kinds import SERVO_KINDS
 
-from ..setups import load_setup
 from ..ui import console, progress
 from .common import (
     _add_setup_args,
@@ -26,6 +25,7 @@ __all__ = ["register"]
 
 def _run_experiment(args: argparse.Namespace, kind: str) -> int:
     from ..experiments.runs import run_pendulum, run_step
+    from ..setups import load_setup
 
     overrides = _overrides(args.set)
     out = Path(args.out)

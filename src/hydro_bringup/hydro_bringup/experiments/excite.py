@@ -19,6 +19,7 @@ from hydro_runtime.recorder_node import RecorderNode
 
 from ..graph import contained
 from ..setups import NODE_CLASSES, load_setup
+from .experiment_kinds import EXPERIMENTS
 from .runs import CONTROL_START_S, _merge, lockstep_can, run_metadata
 
 __all__ = [
@@ -30,15 +31,6 @@ __all__ = [
     "run_experiment_dds",
 ]
 
-#: command name -> (mode, excitation) of the experiment node
-EXPERIMENTS: dict[str, tuple[str, str]] = {
-    "chirp": ("spool", "chirp"),
-    "steps": ("spool", "steps"),
-    "prbs": ("spool", "prbs"),
-    "force-chirp": ("force", "chirp"),
-    # the pendulum catch from -16 deg: balancer and servo move a free piston (b from Cc)
-    "balance": ("watch", "chirp"),
-}
 BALANCE_THETA0_DEG = -16.0
 BALANCE_S = 10.0
 

@@ -18,23 +18,9 @@ from hydro_model.identification import FactorFit, empirical_response, fit_uncert
 from hydro_plant_sim.params import PlantParams
 from hydro_plant_sim.plant import HydraulicPlant
 
+from .identify_settings import IdentSettings
+
 __all__ = ["IdentRecord", "IdentSettings", "identify", "run_chirp"]
-
-
-@dataclass(frozen=True)
-class IdentSettings:
-    """Excitation and fit settings (defaults: what the README reports)."""
-
-    rate_hz: float = 1000.0
-    duration_s: float = 40.0
-    f_start_hz: float = 1.0
-    f_stop_hz: float = 300.0
-    force_amplitude_n: float = 100.0
-    hold_gain_1_s: float = 20.0
-    band_hz: tuple[float, float] = (1.0, 20.0)
-    min_coherence: float = 0.95
-    pressure_pa: float = 3.5e6
-    gf_guard_pa: float = 1.0e5
 
 
 @dataclass(frozen=True)
