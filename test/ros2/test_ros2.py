@@ -352,6 +352,45 @@ def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
     assert summary["balanced"] is True, summary
 
 
+@pytest.mark.parametrize(
+    ("launch_file", "argument", "said"),
+    [
+        (
+            "sim.launch.py",
+            "servo:=foo",
+            "Valid options are: ['proposed', 'conventional', 'proposed_i']",
+        ),
+        ("sim.launch.py", "params_file:=/nope.yaml", "params_file:=/nope.yaml: no such file"),
+        ("sim.launch.py", "record:=maybe", "record:=maybe: expected true or false"),
+        ("rig.launch.py", "can_port:=http", "can_port:=http: expected a TCP port (1-65535)"),
+        ("rig.launch.py", "theta0:=nan", "theta0:=nan: expected a finite number"),
+    ],
+)
+def test_a_wrong_launch_argument_stops_the_launch_before_any_node(
+    env, tmp_path, launch_file, argument, said
+):
+    """`servo:=foo`, a missing params file, a flag or a number that does not read: one error
+    naming the argument (and the choices) and no node started."""
+    res = subprocess.run(
+        ["ros2", "launch", "hydro_bringup", launch_file, argument, f"bag:={tmp_path / 'b'}"],
+        env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    out = res.stdout + res.stderr
+    assert res.returncode != 0 and said in out, out[-2000:]
+    assert "process started" not in out and not (tmp_path / "b").exists(), out[-2000:]
+
+
+def test_an_existing_bag_stops_the_launch_before_any_node(env, tmp_path):
+    (tmp_path / "b").mkdir()
+    res = subprocess.run(
+        ["ros2", "launch", "hydro_bringup", "sim.launch.py", f"bag:={tmp_path / 'b'}"],
+        env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    out = res.stdout + res.stderr
+    assert res.returncode != 0 and "exists (the recorder creates it" in out, out[-2000:]
+    assert "process started" not in out
+
+
 def test_sigterm_to_ros2_launch_leaves_no_node_running(env, tmp_path):
     """``ros2 launch`` ends on SIGTERM without waiting for its nodes; each node sees its
     supervisor gone and stops (rclpy's loop), the recorder finishing the bag."""

@@ -23,10 +23,18 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from hydro_runtime.dds.config import loopback_env
+from hydro_servo.kinds import SERVO_KINDS
 
 from .graph import CONTAINER, CONTAINER_WAIT, CONTROLLERS, VALVE_SIDE_WAIT, waits
 
-__all__ = ["common_arguments", "controller_nodes", "node_action", "value", "valve_side"]
+__all__ = [
+    "check_arguments",
+    "common_arguments",
+    "controller_nodes",
+    "node_action",
+    "value",
+    "valve_side",
+]
 
 #: the paper: control starts at t = 0.1 s
 CONTROL_START_S = 0.1
@@ -48,7 +56,7 @@ def common_arguments(graph: str) -> list[DeclareLaunchArgument]:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     return [
         DeclareLaunchArgument(
-            "servo", default_value="proposed", description="force servo: proposed or conventional"
+            "servo", default_value="proposed", description="force servo", choices=list(SERVO_KINDS)
         ),
         DeclareLaunchArgument(
             "params_file",
@@ -107,6 +115,46 @@ def _truth(text: str) -> bool:
     if text.lower() in ("false", "0", "no", "off"):
         return False
     raise ValueError(f"expected true or false, got {text!r}")
+
+
+class LaunchArgumentError(ValueError):
+    """A launch argument no node could run with (raised before any node starts)."""
+
+
+def check_arguments(
+    context: LaunchContext,
+    flags: tuple[str, ...] = (),
+    numbers: tuple[str, ...] = (),
+    ports: tuple[str, ...] = (),
+) -> None:
+    """Every argument of :func:`common_arguments` (and the graph's own ``flags``, ``numbers``
+    and ``ports``) readable, the params files there, the bag not yet there: one error
+    naming the argument, before any node starts."""
+    problems = []
+    for name in ("record", "view", "container", *flags):
+        try:
+            _truth(value(context, name))
+        except ValueError:
+            problems.append(f"{name}:={value(context, name)}: expected true or false")
+    for name in ("theta0", *numbers):
+        try:
+            if not math.isfinite(float(value(context, name))):
+                raise ValueError
+        except ValueError:
+            problems.append(f"{name}:={value(context, name)}: expected a finite number")
+    for name in ("view_port", *ports):
+        text = value(context, name)
+        if not (text.isdigit() and 0 < int(text) < 65536):
+            problems.append(f"{name}:={text}: expected a TCP port (1-65535)")
+    for name in ("params_file", "overlay"):
+        path = value(context, name)
+        if (path or name == "params_file") and not Path(path).is_file():
+            problems.append(f"{name}:={path}: no such file")
+    bag = value(context, "bag")
+    if not problems and _truth(value(context, "record")) and Path(bag).exists():
+        problems.append(f"bag:={bag}: exists (the recorder creates it; choose a new name)")
+    if problems:
+        raise LaunchArgumentError("; ".join(problems))
 
 
 def _params_files(context: LaunchContext) -> list[Any]:

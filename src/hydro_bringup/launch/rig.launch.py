@@ -19,6 +19,7 @@ from launch.event_handlers import OnProcessIO
 
 from hydro_bringup.graph import EMULATOR
 from hydro_bringup.ros_launch import (
+    check_arguments,
     common_arguments,
     controller_nodes,
     node_action,
@@ -29,6 +30,8 @@ from hydro_runtime.config_paths import rig_latch_file
 
 
 def _nodes(context):
+    # a wrong argument stops the launch before any node starts
+    check_arguments(context, flags=("emulate", "arm"), numbers=("jitter_us",), ports=("can_port",))
     nodes, plant, record = controller_nodes(context)
     if value(context, "emulate").lower() in ("true", "1", "yes", "on"):
         bus = {"can_channel": "vcan0", "can_port": int(value(context, "can_port"))}

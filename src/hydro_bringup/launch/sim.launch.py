@@ -10,10 +10,11 @@ files.
 from launch import LaunchDescription
 from launch.actions import OpaqueFunction
 
-from hydro_bringup.ros_launch import common_arguments, controller_nodes, valve_side
+from hydro_bringup.ros_launch import check_arguments, common_arguments, controller_nodes, valve_side
 
 
 def _nodes(context):
+    check_arguments(context)  # a wrong argument stops the launch before any node starts
     nodes, plant, record = controller_nodes(context)
     return [*nodes, valve_side(context, "plant_sim", plant, record)]
 
