@@ -94,11 +94,17 @@ def test_sweep_rows_resume_and_report(spec_file, tmp_path, capsys):
     out = tmp_path / "sweep"
     # the first 4 runs, then "interrupted": the rerun does only the rest
     assert main(["sweep", str(spec_file), "--out", str(out), "--limit", "4", "--json"]) == 0
-    first = json.loads(capsys.readouterr().out)
+    printed = capsys.readouterr()
+    first = json.loads(printed.out)
     assert first["ran"] == 4 and first["failed"] == 0
+    # what it will do, before it does it, and an estimate once the first wave is in
+    assert f"4 runs planned, 0 already in {out}, 4 to run on 2 local worker(s)" in printed.err
+    assert "estimated from the first 2 run(s): " in printed.err and "for 2 runs" in printed.err
     assert main(["sweep", str(spec_file), "--out", str(out), "--json"]) == 0
-    second = json.loads(capsys.readouterr().out)
+    printed = capsys.readouterr()
+    second = json.loads(printed.out)
     assert second == {**second, "planned": 6, "skipped_done": 4, "ran": 2}
+    assert f"6 runs planned, 4 already in {out}, 2 to run" in printed.err
     table = pq.read_table(out / "results.parquet")  # pyarrow reads what the sweep wrote
     assert table.num_rows == 6
     cols = set(table.column_names)

@@ -12,14 +12,13 @@ from rich.markup import escape
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
-    Progress,
     TextColumn,
     TimeElapsedColumn,
     TimeRemainingColumn,
 )
 from rich.table import Table
 
-from ..ui import cell, console
+from ..ui import LinesProgress, cell, console
 
 __all__ = ["register"]
 
@@ -42,8 +41,16 @@ def run(args: argparse.Namespace) -> int:
         TimeRemainingColumn(),
     )
     failed = 0
-    with Progress(*columns, console=console, transient=True) as prog:
+    where = args.scheduler or f"{args.workers} local worker(s)"
+    with LinesProgress(*columns, console=console) as prog:
         task = prog.add_task(spec.name, total=None, rate="-", failed=0)
+
+        def announce(planned: int, to_run: int) -> None:
+            console.print(
+                f"sweep {escape(spec.name)}: {planned} runs planned, {planned - to_run} "
+                f"already in {escape(str(args.out))}, {to_run} to run on {escape(where)}",
+                soft_wrap=True,
+            )
 
         def tick(i: int, n: int, row: dict[str, Any]) -> None:
             nonlocal failed
@@ -51,6 +58,13 @@ def run(args: argparse.Namespace) -> int:
             t = prog.tasks[0]
             rate = f"{i / t.elapsed:.2f}" if t.elapsed else "-"
             prog.update(task, total=n, completed=i, rate=rate, failed=failed)
+            if i == min(args.workers, n) and t.elapsed and i < n:  # the first wave: a rate
+                left_s = (n - i) * t.elapsed / i
+                console.print(
+                    f"estimated from the first {i} run(s): {left_s / 60:.1f} min more "
+                    f"for {n - i} runs",
+                    soft_wrap=True,
+                )
 
         try:
             res = run_sweep(
@@ -61,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
                 args.limit,
                 tick,
                 retry_failed=args.retry_failed,
+                announce=announce,
             )
         except KeyboardInterrupt:
             console.print(

@@ -425,10 +425,12 @@ def run_sweep(
     progress: Callable[[int, int, dict[str, Any]], None] | None = None,
     flush_every: int = 20,
     retry_failed: bool = False,
+    announce: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     """Run every planned run not yet in ``out`` (the first ``limit`` of the plan only, if
     given; ``retry_failed``: the failed ones again too); rows stream to part files every
-    ``flush_every`` rows. Returns counts."""
+    ``flush_every`` rows. ``announce(planned, to_run)`` comes before the first run.
+    Returns counts."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "spec.yaml").write_text(yaml.safe_dump(_spec_doc(spec), sort_keys=False))
@@ -437,6 +439,8 @@ def run_sweep(
         plans = plans[:limit]
     done = {r["run_id"] for r in load_rows(out) if not (retry_failed and r["error"])}
     todo = [p for p in plans if p.run_id not in done]
+    if announce is not None:
+        announce(len(plans), len(todo))
     source = _dask(spec, todo, out, scheduler) if scheduler else _local(spec, todo, out, workers)
     pending: list[dict[str, Any]] = []
     failed = 0
