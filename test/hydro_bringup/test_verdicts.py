@@ -5,6 +5,9 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
+import numpy as np
+import pytest
+
 from hydro_bringup.commands.launch import (
     EXIT_BAG_INCOMPLETE,
     _launch_problems,
@@ -47,3 +50,37 @@ def test_an_e_stop_is_named_first_with_when_and_why():
     }
     problems = _launch_problems(_res(stats), summary)
     assert problems[0] == lines[0] and "the pendulum was not balanced" in problems
+
+
+def _run(theta_deg: np.ndarray, t: np.ndarray):
+    from hydro_bringup.analysis import RunSeries
+
+    z = np.zeros_like(t)
+    return RunSeries(
+        t, z, z, z + 2000.0, z, z, np.radians(theta_deg), z, t, z, t, z,
+        {"control_start_s": "0.1"}, {}, [],
+    )  # fmt: skip
+
+
+def _catch(t: np.ndarray) -> np.ndarray:
+    return -16.0 * np.exp(-t / 0.2)  # in the 1 deg band from 0.55 s on
+
+
+def test_a_pendulum_that_oscillates_after_it_settled_is_not_balanced():
+    from hydro_bringup.analysis import pendulum_metrics
+
+    t = np.arange(16_000) / 1000.0
+    calm = pendulum_metrics(_run(_catch(t), t))
+    assert calm["balanced"] is True and calm["oscillation"] is None
+    theta = _catch(t) + np.where((t >= 4) & (t < 12), 3.0 * np.sin(2 * np.pi * 1.2 * (t - 4)), 0)
+    m = pendulum_metrics(_run(theta, t))
+    assert m["settle_time_s"] > 11.0  # it did come back to the band, and stayed
+    assert m["balanced"] is False and m["oscillated_after_settling"] is True
+    osc = m["oscillation"]
+    assert osc["signal"] == "pendulum angle" and osc["unit"] == "deg"
+    assert 4.0 < osc["start_s"] < 6.5 and 5.0 < osc["duration_s"] <= 8.0  # the 2 s mean lags
+    assert osc["frequency_hz"] == pytest.approx(1.2, rel=0.1)
+    summary = {"experiment": "pendulum", "plant_ticks": 100, "samples": 100, **m}
+    problems = _launch_problems(_res({}), summary)
+    assert "the pendulum was not balanced (it oscillated after it had settled)" in problems
+    assert any(p.startswith("a sustained oscillation of the pendulum angle: +-") for p in problems)

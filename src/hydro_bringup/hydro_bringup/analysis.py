@@ -17,6 +17,7 @@ import numpy as np
 from hydro_runtime import topics as T
 from hydro_runtime.bag import DamagedFile, read_bag, read_custom_data
 from hydro_runtime.messages import parameters_of_event, stamp_ns
+from hydro_runtime.oscillation import OSCILLATION_SPECS, episodes
 from hydro_runtime.valve_command import parse_valve_command
 from hydro_runtime.version import HYDRO_VERSION, VERSION_KEY
 
@@ -32,6 +33,45 @@ __all__ = [
 ]
 
 SETTLE_DEG = 1.0
+#: the sustained-oscillation thresholds of the valve side's envelope (its defaults)
+_OSCILLATION = {spec.name: spec.default for spec in OSCILLATION_SPECS}
+
+
+def oscillation(r: RunSeries) -> tuple[dict[str, Any] | None, float | None]:
+    """The longest sustained oscillation of the pendulum angle or the driving force
+    (:mod:`hydro_runtime.oscillation`, the envelope's thresholds) as a summary entry, and
+    the start of the first angle oscillation [s] (None: none)."""
+    window = float(_OSCILLATION["oscillation_s"])
+    rate = 1.0 / sample_period_s(r.t_s) if r.t_s.size > 1 else 1000.0
+    found = []
+    angle_deg = float(_OSCILLATION["oscillation_angle_deg"])
+    angle = episodes(r.t_s, np.degrees(r.pendulum_rad), angle_deg, window, rate)
+    found += [("pendulum angle", "deg", e) for e in angle]
+    force = episodes(r.t_s, r.force_n, float(_OSCILLATION["oscillation_force_n"]), window, rate)
+    found += [("driving force", "N", e) for e in force]
+    if not found:
+        return None, None
+    signal, unit, longest = max(found, key=lambda f: f[2].duration_s)
+    entry = {
+        "signal": signal,
+        "amplitude": longest.amplitude,
+        "unit": unit,
+        "frequency_hz": longest.frequency_hz,
+        "start_s": longest.start_s,
+        "duration_s": longest.duration_s,
+        "swings": longest.swings,
+    }
+    return entry, (angle[0].start_s if angle else None)
+
+
+def oscillation_line(entry: dict[str, Any]) -> str:
+    """``a sustained oscillation of the pendulum angle: +-3.0 deg at 1.2 Hz for 12.0 s from
+    4.1 s``."""
+    return (
+        f"a sustained oscillation of the {entry['signal']}: +-{entry['amplitude']:.3g} "
+        f"{entry['unit']} at {entry['frequency_hz']:.2g} Hz for {entry['duration_s']:.1f} s "
+        f"from {entry['start_s']:.1f} s"
+    )
 
 
 def sample_period_s(t_s: np.ndarray) -> float:
@@ -257,8 +297,20 @@ def step_metrics(r: RunSeries) -> dict[str, Any]:
     }
 
 
+def _first_settled_s(t_s: np.ndarray, th_deg: np.ndarray, hold_s: float = 1.0) -> float | None:
+    """The first time from which |theta| stays below the band for ``hold_s``."""
+    inside = np.abs(th_deg) < SETTLE_DEG
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], inside.astype(np.int8), [0]))))
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):
+        if t_s[stop - 1] - t_s[start] >= hold_s:
+            return float(t_s[start])
+    return None
+
+
 def pendulum_metrics(r: RunSeries) -> dict[str, Any]:
-    """Balancing figures: settle time (|theta| < 1 deg from then on), swings, drift."""
+    """Balancing figures: settle time (|theta| < 1 deg from then on), swings, drift, the
+    longest sustained oscillation; a run whose pendulum oscillates after it first settled
+    is not balanced."""
     t0 = float(r.custom.get("control_start_s", "0"))
     th = np.degrees(r.pendulum_rad)
     outside = np.flatnonzero(np.abs(th) >= SETTLE_DEG)
@@ -277,8 +329,15 @@ def pendulum_metrics(r: RunSeries) -> dict[str, Any]:
     crossings = int(np.count_nonzero(np.diff(sgn))) if sgn.size > 1 else 0
     limit = float(r.custom.get("angle_limit_deg", "90"))
     gave_up = bool(np.any(np.abs(th) > limit))
+    osc, angle_osc_s = oscillation(r)
+    first = _first_settled_s(r.t_s, th)
+    relapsed = angle_osc_s is not None and first is not None and angle_osc_s >= first
     balanced = bool(
-        settle is not None and max_last < SETTLE_DEG and not gave_up and end - settle >= 1.0
+        settle is not None
+        and max_last < SETTLE_DEG
+        and not gave_up
+        and end - settle >= 1.0
+        and not relapsed
     )
     phi = np.degrees(r.joint_rad)
     late = r.cmd_t_s >= end / 2  # spool chatter once the catch is over
@@ -289,6 +348,8 @@ def pendulum_metrics(r: RunSeries) -> dict[str, Any]:
         "settle_time_s": settle,
         "max_abs_theta_deg_last_1s": max_last,
         "oscillations": crossings,
+        "oscillation": osc,
+        "oscillated_after_settling": relapsed,
         "max_abs_joint_deg": float(np.max(np.abs(phi))),
         "joint_deg_final": float(phi[-1]),
         "max_abs_piston_m": float(np.max(np.abs(r.piston_m))),

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -38,6 +38,7 @@ from hydro_model.nominal import NOMINAL_SPECS, SPOOL_LIMIT_SPEC
 from hydro_runtime import messages as m
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.dds.config import network_exposure
+from hydro_runtime.oscillation import OSCILLATION_SPECS, SWINGS, SwingCounter
 from hydro_runtime.safety import SAFETY_SPECS
 from hydro_runtime.topics import ARM_ANSWER, ARM_GRANTED, ARMED
 from hydro_runtime.valve_side import DEADMAN_SPEC, LATCH_SPEC, ValveSide
@@ -139,62 +140,8 @@ ENVELOPE_SPECS: tuple[ParamSpec, ...] = (
         100.0,
         default=0.0,
     ),
-    ParamSpec(
-        "oscillation_force_n",
-        "float",
-        "N",
-        "a force swinging by more than this either side of its mean ...",
-        1.0,
-        1e6,
-        default=800.0,
-    ),
-    ParamSpec(
-        "oscillation_angle_deg",
-        "float",
-        "deg",
-        "... or the pendulum by more than this ...",
-        0.01,
-        180.0,
-        default=1.5,
-    ),
-    ParamSpec(
-        "oscillation_s",
-        "float",
-        "s",
-        "... with 10 swings or more within this window is a "
-        "sustained oscillation: the safe state latches (0: off)",
-        0.0,
-        600.0,
-        default=6.0,
-    ),
+    *OSCILLATION_SPECS,
 )
-
-
-class _Swings:
-    """Counts a signal's swings past +-``amplitude`` around its slow mean within a window."""
-
-    def __init__(self, amplitude: float, window_ns: int, rate_hz: float) -> None:
-        self.amplitude = amplitude
-        self.window_ns = window_ns
-        self._mean: float | None = None
-        self._alpha = 1.0 / max(1.0, 2.0 * rate_hz)  # a 2 s mean
-        self._side = 0
-        self.swings: deque[int] = deque()
-
-    def add(self, t_ns: int, x: float) -> int:
-        """Take a sample; the swings within the window so far."""
-        if not math.isfinite(x):
-            return len(self.swings)
-        self._mean = x if self._mean is None else self._mean + self._alpha * (x - self._mean)
-        dev = x - self._mean
-        side = 1 if dev > self.amplitude else -1 if dev < -self.amplitude else 0
-        if side and side != self._side:
-            if self._side:
-                self.swings.append(t_ns)
-            self._side = side
-        while self.swings and t_ns - self.swings[0] > self.window_ns:
-            self.swings.popleft()
-        return len(self.swings)
 
 
 class CanDriverNode(ValveSide):
@@ -329,10 +276,10 @@ class CanDriverNode(ValveSide):
         self._last_diag = ""
         self._last_problem = ""
         self._deviation_since: int | None = None
-        self._force_swings = _Swings(
+        self._force_swings = SwingCounter(
             p["oscillation_force_n"], round(p["oscillation_s"] * 1e9), self.rate_hz
         )
-        self._angle_swings = _Swings(
+        self._angle_swings = SwingCounter(
             math.radians(p["oscillation_angle_deg"]), round(p["oscillation_s"] * 1e9), self.rate_hz
         )
         self._areas = (float(p["cap_area_m2"]), float(p["rod_area_m2"]))
@@ -578,7 +525,7 @@ class CanDriverNode(ValveSide):
         if p["oscillation_s"] > 0:
             force = self._areas[0] * cap - self._areas[1] * rod
             n = max(self._force_swings.add(t_ns, force), self._angle_swings.add(t_ns, pend))
-            if n >= 10:
+            if n >= SWINGS:
                 self._latch(f"a sustained oscillation: {n} swings within {p['oscillation_s']:g} s")
 
     # --- arming: the CiA 408 state machine -----------------------------------------------

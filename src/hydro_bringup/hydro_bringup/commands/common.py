@@ -158,6 +158,13 @@ def print_summary(summary: dict[str, Any], title: str) -> None:
     for key in _SUMMARY_ORDER:
         if key in summary:
             table.add_row(key, _fmt(summary[key]))
+    osc = summary.get("oscillation")
+    if osc:
+        table.add_row(
+            "sustained oscillation",
+            f"{osc['signal']} +-{osc['amplitude']:.3g} {osc['unit']}, "
+            f"{osc['frequency_hz']:.2g} Hz, {osc['duration_s']:.1f} s from {osc['start_s']:.1f} s",
+        )
     Console().print(table)
 
 

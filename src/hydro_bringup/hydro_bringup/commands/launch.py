@@ -332,7 +332,13 @@ def _launch_problems(res: Any, summary: dict[str, Any]) -> list[str]:
     if incomplete:
         out.append(incomplete)
     elif summary.get("experiment") == "pendulum" and summary.get("balanced") is False:
-        out.append("the pendulum was not balanced")
+        relapsed = summary.get("oscillated_after_settling")
+        after = " (it oscillated after it had settled)" if relapsed else ""
+        out.append("the pendulum was not balanced" + after)
+    if summary.get("oscillation") and not incomplete:
+        from ..analysis import oscillation_line
+
+        out.append(oscillation_line(summary["oscillation"]))
     if stats.get("balancer", {}).get("balancer_gave_up") and not incomplete:
         out.append("the balancer gave up: the pendulum passed the angle limit")
     out += _realtime_lines(res, summary, REALTIME_FAIL_FRACTION)

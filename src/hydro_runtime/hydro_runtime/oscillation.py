@@ -1,0 +1,129 @@
+"""Sustained oscillation: a signal swinging past +-amplitude around its slow mean
+:data:`SWINGS` times or more within a window.
+
+One detector, two users: the CAN driver's envelope counts swings online and latches the safe
+state; the run analysis finds the episodes in a bag (reported, and a run that oscillates
+after it settled is not balanced)."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from hydro_model import ParamSpec
+
+__all__ = ["OSCILLATION_SPECS", "SWINGS", "Episode", "SwingCounter", "episodes"]
+
+#: swings within ``oscillation_s`` that make an oscillation sustained
+SWINGS = 10
+
+OSCILLATION_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "oscillation_force_n",
+        "float",
+        "N",
+        "a force swinging by more than this either side of its mean ...",
+        1.0,
+        1e6,
+        default=800.0,
+    ),
+    ParamSpec(
+        "oscillation_angle_deg",
+        "float",
+        "deg",
+        "... or the pendulum by more than this ...",
+        0.01,
+        180.0,
+        default=1.5,
+    ),
+    ParamSpec(
+        "oscillation_s",
+        "float",
+        "s",
+        f"... with {SWINGS} swings or more within this window is a "
+        "sustained oscillation: the safe state latches (0: off)",
+        0.0,
+        600.0,
+        default=6.0,
+    ),
+)
+
+
+class SwingCounter:
+    """Counts a signal's swings past +-``amplitude`` around its slow mean (a 2 s
+    exponential mean) within a window of ``window_ns``."""
+
+    def __init__(self, amplitude: float, window_ns: int, rate_hz: float) -> None:
+        self.amplitude = amplitude
+        self.window_ns = window_ns
+        self._mean: float | None = None
+        self._alpha = 1.0 / max(1.0, 2.0 * rate_hz)
+        self._side = 0
+        self.swings: deque[int] = deque()
+        #: the last sample's distance from the slow mean
+        self.deviation = 0.0
+
+    def add(self, t_ns: int, x: float) -> int:
+        """Take a sample; the swings within the window so far."""
+        if not math.isfinite(x):
+            return len(self.swings)
+        self._mean = x if self._mean is None else self._mean + self._alpha * (x - self._mean)
+        dev = self.deviation = x - self._mean
+        side = 1 if dev > self.amplitude else -1 if dev < -self.amplitude else 0
+        if side and side != self._side:
+            if self._side:
+                self.swings.append(t_ns)
+            self._side = side
+        while self.swings and t_ns - self.swings[0] > self.window_ns:
+            self.swings.popleft()
+        return len(self.swings)
+
+
+@dataclass(frozen=True)
+class Episode:
+    """A sustained oscillation: from its first to its last swing."""
+
+    start_s: float
+    end_s: float
+    swings: int
+    amplitude: float  # the largest distance from the slow mean within it (signal's unit)
+    frequency_hz: float
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+
+def episodes(
+    t_s: Sequence[float], x: Sequence[float], amplitude: float, window_s: float, rate_hz: float
+) -> list[Episode]:
+    """The sustained oscillations of ``x`` sampled at ``t_s`` [s]: each maximal stretch in
+    which every :data:`SWINGS` consecutive swings lie within ``window_s``."""
+    counter = SwingCounter(amplitude, round(window_s * 1e9), rate_hz)
+    times: list[float] = []
+    devs: list[float] = []
+    for t, v in zip(t_s, x, strict=True):
+        t_ns = round(t * 1e9)
+        counter.add(t_ns, float(v))
+        devs.append(abs(counter.deviation))
+        if counter.swings and counter.swings[-1] == t_ns and (not times or times[-1] != t):
+            times.append(float(t))
+    out: list[Episode] = []
+    k, n = 0, len(times)
+    while k + SWINGS <= n:
+        if times[k + SWINGS - 1] - times[k] > window_s:
+            k += 1
+            continue
+        end = k + SWINGS - 1
+        while end + 1 < n and times[end + 1] - times[end + 2 - SWINGS] <= window_s:
+            end += 1
+        start_s, end_s = times[k], times[end]
+        inside = [d for t, d in zip(t_s, devs, strict=True) if start_s <= t <= end_s]
+        swings = end - k + 1
+        out.append(
+            Episode(start_s, end_s, swings, max(inside), (swings - 1) / 2 / (end_s - start_s))
+        )
+        k = end + 1
+    return out
