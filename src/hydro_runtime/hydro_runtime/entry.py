@@ -241,6 +241,9 @@ def serve_dds(nodes: Sequence[Node], ros: RosArgs, name: str, node_name: str | N
         for node in nodes:
             node.shutdown()
         return 1
+    # the full collection before the loop (tens of ms, more on a busy machine) while no
+    # peer waits for this process yet: once matched, the graph's clock may start at once
+    transport.settle()
     wanted = parse_wait_spec(os.environ.get("HYDRO_WAIT", ""))
     if wanted:
         timeout = float(os.environ.get("HYDRO_PEER_TIMEOUT_S", "20"))

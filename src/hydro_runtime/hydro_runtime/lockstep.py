@@ -59,8 +59,9 @@ class _Ctx:
         callback: Callable[[Any], None],
         wake: bool = True,
         on_malformed: Callable[[Exception], None] | None = None,
+        max_age_s: float | None = None,
     ) -> None:
-        del wake, on_malformed  # delivery is synchronous here, of message objects
+        del wake, on_malformed, max_age_s  # delivery is synchronous here, of message objects
         node = self._node
         self._g.endpoints.append(Endpoint(node.NAME, topic.name, False, observer=node.OBSERVER))
         self._g._subs[topic.name].append(callback)

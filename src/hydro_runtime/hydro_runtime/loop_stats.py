@@ -21,6 +21,8 @@ class LoopStats:
     jitter: Histogram = field(default_factory=Histogram)
     late_max_ns: int = 0
     malformed: dict[str, int] = field(default_factory=dict)  # per topic: samples not decoded
+    #: per topic: samples older than the subscription's ``max_age_s`` when taken, dropped
+    too_old: dict[str, int] = field(default_factory=dict)
 
     def malformed_handler(
         self,
@@ -59,5 +61,6 @@ class LoopStats:
             "skipped_ticks": self.skipped,
             "late_max_us": self.late_max_ns / 1e3,
             "malformed_samples": dict(self.malformed),
+            "samples_too_old": dict(self.too_old),
             **self.jitter.summary_us("period_jitter"),
         }

@@ -47,6 +47,7 @@ class Context(Protocol):
         callback: Callable[[Any], None],
         wake: bool = True,
         on_malformed: Callable[[Exception], None] | None = None,
+        max_age_s: float | None = None,
     ) -> None:
         """Declare a subscription; ``callback(msg)`` runs in the node's thread.
 
@@ -54,6 +55,9 @@ class Context(Protocol):
         delivered with the next waking topic or tick (a hint for real-time transports).
         ``on_malformed(error)``: a sample off the wire that does not decode (the transport
         counts and logs it, and never delivers it); lockstep has no wire.
+        ``max_age_s``: a sample written longer ago than this when the node takes it (a
+        backlog after a stall of the node) is dropped undecoded and counted, so the node
+        resumes on fresh samples at once; lockstep has no backlog.
         """
 
     def log(self, level: str, text: str) -> None:

@@ -110,7 +110,9 @@ class RclpyContext:
         callback: Callable[[Any], None],
         wake: bool = True,
         on_malformed: Callable[[Exception], None] | None = None,
+        max_age_s: float | None = None,
     ) -> None:
+        del max_age_s  # rclpy hands over one message at a time: the node skips what is old
         bad = self.stats.malformed_handler(topic.name, self.log, on_malformed)
         self._add(topic, delivering(topic.msgtype, callback, bad), wake, _ros_qos(topic))
 

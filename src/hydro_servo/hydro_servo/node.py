@@ -130,10 +130,12 @@ class ServoNode(Node):
         self._pub = ctx.publisher(T.VALVE_COMMAND)
         self._diag = ctx.publisher(T.DIAGNOSTICS)
         # the plant publishes cap, rod, then joint states: the last one wakes the servo
-        ctx.subscribe(T.CAP_PRESSURE, self._on_cap, wake=False)
-        ctx.subscribe(T.ROD_PRESSURE, self._on_rod, wake=False)
-        ctx.subscribe(T.FORCE_REF, self._on_ref, wake=False)
-        ctx.subscribe(T.JOINT_STATES, self._on_js)
+        # a backlog (the process was stalled) is stale: the transport drops it undecoded
+        fresh = self.timeout_ns / 1e9
+        ctx.subscribe(T.CAP_PRESSURE, self._on_cap, wake=False, max_age_s=fresh)
+        ctx.subscribe(T.ROD_PRESSURE, self._on_rod, wake=False, max_age_s=fresh)
+        ctx.subscribe(T.FORCE_REF, self._on_ref, wake=False, max_age_s=fresh)
+        ctx.subscribe(T.JOINT_STATES, self._on_js, max_age_s=fresh)
         ctx.subscribe(T.ESTOP, self._on_estop)
         ctx.subscribe(T.ESTOP_RESET, self._on_reset)
         self._last_cmd_mono = ctx.monotonic_ns()

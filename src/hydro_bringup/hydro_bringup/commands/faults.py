@@ -117,12 +117,14 @@ def _realtime(args: argparse.Namespace, out: Path) -> int:
 
 def _realtime_rig(args: argparse.Namespace, out: Path) -> int:
     from ..experiments.faults_rig import BACK_WITHIN_MS, run_rig_faults
+    from ..setups import parse_set_args
 
     only = tuple(filter(None, [args.only])) if args.only else ()
     freeze = args.freeze_ms if args.freeze_ms is not None else 200.0
+    ov = parse_set_args(args.set)
     rows = _with_progress(
         "real-time faults, emulated rig",
-        lambda tick: run_rig_faults(out, args.runs, freeze, args.params, tick, only),
+        lambda tick: run_rig_faults(out, args.runs, freeze, args.params, tick, only, ov),
     )
     if args.json:
         print(json.dumps([asdict(r) for r in rows], indent=2))

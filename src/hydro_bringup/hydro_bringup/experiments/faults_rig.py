@@ -158,6 +158,19 @@ class _Listener:
         self._thread.join(timeout=2.0)
         self._bus.shutdown()
 
+    def save(self, path: Path) -> Path:
+        """Every frame seen, as a CAN log python-can's writers know by the suffix
+        (``hydro can decode PATH`` reads it back)."""
+        with can.Logger(str(path)) as log:
+            for f in self.frames:
+                log.on_message_received(
+                    can.Message(
+                        timestamp=f.t_ns / 1e9, arbitration_id=f.can_id, data=f.data,
+                        is_extended_id=False,
+                    )
+                )  # fmt: skip
+        return path
+
 
 def _first(
     frames: list[_Frame], since_ns: int, can_id: int, ok: Callable[[bytes], bool], run: int = 1
@@ -413,6 +426,9 @@ def _run_one(
     finally:
         if "listener" in box:
             box["listener"].close()
+            # what the judge saw, for a person to read: the frames and the instants
+            box["listener"].save(d / "bus.asc")
+            (d / "marks.json").write_text(json.dumps(marks, indent=2))
         if "console" in box:
             box["console"].close()
     if "fault" not in marks or "listener" not in box:

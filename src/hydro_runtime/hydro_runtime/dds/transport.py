@@ -185,11 +185,23 @@ class Member:
         callback: Callable[[Any], None],
         wake: bool = True,
         on_malformed: Callable[[Exception], None] | None = None,
+        max_age_s: float | None = None,
     ) -> None:
         bad = self.stats.malformed_handler(topic.name, self.log, on_malformed)
+        too_old = None
+        if max_age_s is not None:
+            counts = self.stats.too_old
+
+            def too_old(n: int, name: str = topic.name) -> None:
+                counts[name] = counts.get(name, 0) + n
+
         self.readers.append(
-            self.transport._add_reader(topic, callback, raw=False, wake=wake, on_malformed=bad)
-        )
+            self.transport._add_reader(
+                topic, callback, raw=False, wake=wake, on_malformed=bad,
+                max_age_ns=None if max_age_s is None else round(max_age_s * 1e9),
+                on_too_old=too_old,
+            )
+        )  # fmt: skip
 
     def subscribe_raw(
         self,
@@ -266,7 +278,8 @@ class DdsTransport:
         self._wakeup = GuardCondition(self.dp)  # a message posted from another thread
         self.waitset.attach(self._wakeup)
         self._topics: dict[str, DdsTopic] = {}
-        self._readers: list[tuple[DataReader, Topic, Callable[..., None], bool]] = []
+        #: (reader, topic, deliver, raw, max_age_ns, on_too_old) of every subscription
+        self._readers: list[tuple[Any, ...]] = []
         self.writers: list[DataWriter] = []
         self._writer_topics: list[str] = []
         self._conditions: list[ReadCondition] = []
@@ -349,6 +362,8 @@ class DdsTransport:
         depth: int | None = None,
         best_effort: bool = False,
         on_malformed: Callable[[Exception], None] | None = None,
+        max_age_ns: int | None = None,
+        on_too_old: Callable[[int], None] | None = None,
     ) -> DataReader:
         qos = dds_qos(topic.qos.for_reader(depth, best_effort), topic.msgtype)
         r = DataReader(self.dp, self._topic(topic), Qos(*qos, _IGNORE_LOCAL))
@@ -359,7 +374,7 @@ class DdsTransport:
         if wake:
             self._conditions.append(ReadCondition(r, _MASK))
             self.waitset.attach(self._conditions[-1])
-        self._readers.append((r, topic, deliver, raw))
+        self._readers.append((r, topic, deliver, raw, max_age_ns, on_too_old))
         local = self._local.setdefault(self._name(topic), [])
         if raw:  # an in-process observer of the topic (the recorder's own parameters)
             encode = encoder_for(topic.msgtype)
@@ -427,19 +442,26 @@ class DdsTransport:
 
     def _drain(self) -> int:
         n = 0
-        for reader, _topic, deliver, raw in self._readers:
+        for reader, _topic, deliver, raw, max_age_ns, on_too_old in self._readers:
             samples = ddspy_take(reader._ref, _MASK, 64)
             if isinstance(samples, int):
                 continue
+            oldest = None if max_age_ns is None else time.time_ns() - max_age_ns
+            dropped = 0
             for data, info in samples:
                 if not info.valid_data:
                     continue
                 n += 1
+                if oldest is not None and info.source_timestamp < oldest:
+                    dropped += 1  # a backlog: not worth decoding
+                    continue
                 if raw:
                     deliver(data, time.time_ns())
                 else:
                     deliver(data)
                 self._flush()
+            if dropped and on_too_old is not None:
+                on_too_old(dropped)
         self._flush()  # what another thread published meanwhile
         return n
 
@@ -454,6 +476,14 @@ class DdsTransport:
         """Ask the loop to finish (signal handler)."""
         self._stop = True
 
+    def settle(self) -> None:
+        """What exists now (modules, types, parameters) lives as long as the process: out
+        of the collector's sight, a full collection no longer walks it (docs/realtime.md).
+        Before the peers wait (the full collection takes tens of ms); :meth:`spin` freezes
+        again what came since."""
+        gc.collect()
+        gc.freeze()
+
     def spin(self, duration_s: float | None = None) -> None:
         """Tick every node at its rate until stopped (SIGINT/SIGTERM) or ``duration_s``
         elapsed."""
@@ -461,10 +491,7 @@ class DdsTransport:
         signal.signal(signal.SIGINT, self.stop)
         self._loop_thread = threading.get_ident()
         members = self.members
-        # what exists now (modules, types, parameters) lives as long as the process: out of
-        # the collector's sight, a full collection no longer walks it (docs/realtime.md)
-        gc.collect()
-        gc.freeze()
+        self.settle()
         start = time.monotonic_ns()
         epoch = time.time_ns() - start  # system time of a monotonic instant
         end = start + round(duration_s * 1e9) if duration_s else None
