@@ -119,6 +119,22 @@ def publish(
 #: with OUT for its output directory, the JSON it writes under OUT, the key to keep)
 SOURCES: dict[str, tuple[tuple[str, ...], str, str | None]] = {
     "faults": (("hydro", "faults", "--out", "OUT"), "faults.json", None),
+    "faults_rig": (
+        (
+            "hydro",
+            "faults",
+            "--realtime",
+            "--graph",
+            "rig",
+            "--emulate",
+            "--runs",
+            "10",
+            "--out",
+            "OUT",
+        ),
+        "faults_rig.json",
+        None,
+    ),
     "results": (("hydro", "results", "--out", "OUT"), "results.json", None),
     "identify": (
         ("hydro", "identify", "--sim", "--builtin", "--out", "OUT"),
@@ -354,6 +370,32 @@ def faults_table(repo: Path | None = None) -> str:
         ),
     )
     return body + "\n\n" + _source(runs)
+
+
+def _faults_rig_table(repo: Path | None) -> str:
+    """The real-time rig campaign, every published run together: per fault the runs that
+    could be judged, those within the limit, and the range of the time to safe (the servo's
+    freeze: back on its commands after SIGCONT); each run's command below."""
+    from .experiments.faults_rig import BACK_WITHIN_MS
+
+    runs = load("faults_rig", repo)
+    by_fault: dict[str, list[dict[str, Any]]] = {}
+    for run in runs:
+        for row in run["result"]:
+            by_fault.setdefault(row["fault"], []).append(row)
+    rows = []
+    for fault, rs in by_fault.items():
+        judged = [r for r in rs if not r["note"].startswith(("not judged", "no fault"))]
+        back = fault.startswith("servo")
+        key = "back_after_resume_ms" if back else "to_safe_ms"
+        limit = BACK_WITHIN_MS if back else max(r["limit_ms"] for r in rs)
+        within = sum(1 for r in judged if r[key] is not None and r[key] <= limit)
+        rows.append((fault, f"{len(judged)} of {len(rs)}", str(within),
+                     _span(r[key] for r in judged), _g(limit)))  # fmt: skip
+    header = ("fault", "runs judged", "within the limit", "to safe [ms] (servo: back)",
+              "limit [ms]")  # fmt: skip
+    commands = "; ".join(f"`{r['command']}`" for r in runs)
+    return _table(header, rows) + "\n\n" + _source(runs) + f" _Commands: {commands}._"
 
 
 def _faults_glance(repo: Path | None) -> str:
@@ -846,6 +888,7 @@ def _view_table(repo: Path | None) -> str:
 #: view name -> renderer (``repo`` -> markdown)
 VIEWS: dict[str, Callable[[Path | None], str]] = {
     "faults.table": faults_table,
+    "faults_rig.table": _faults_rig_table,
     "results.comparison": lambda repo: _results(repo, "comparison"),
     "results.k_theta": lambda repo: _results(repo, "k_theta"),
     "results.delay_margin": lambda repo: _results(repo, "delay_margin"),

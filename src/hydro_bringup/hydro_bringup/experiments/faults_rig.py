@@ -428,7 +428,10 @@ def _run_one(
             box["listener"].close()
             # what the judge saw, for a person to read: the frames and the instants
             box["listener"].save(d / "bus.asc")
-            (d / "marks.json").write_text(json.dumps(marks, indent=2))
+            frames = box["listener"].frames
+            # the log's times count from its first frame: the instants in the same terms
+            first = {"first_frame_ns": frames[0].t_ns} if frames else {}
+            (d / "marks.json").write_text(json.dumps({**marks, **first}, indent=2))
         if "console" in box:
             box["console"].close()
     if "fault" not in marks or "listener" not in box:
