@@ -177,6 +177,8 @@ recorder:
     chunk_size_bytes: 65536        # [assumed] small chunks
     on_recorder_failure: stop      # a failed bag write (disk full, I/O error): stop = ERROR on
                                    # /diagnostics and the e-stop latched; warn = ERROR only
+    min_free_mb: 100.0             # [assumed] refused at start below it; a failure (as above)
+                                   #   once the free space holds less than 4 split periods more
 
 can_driver:
   ros__parameters:

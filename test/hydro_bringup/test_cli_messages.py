@@ -113,6 +113,25 @@ def test_launch_rig_without_a_can_device_fails_and_says_why(tmp_path):
     assert "cannot open the CAN bus socketcan:can0" in text
 
 
+@pytest.mark.realtime
+def test_a_recorder_without_disk_space_stops_the_launch_at_start_and_says_why(tmp_path):
+    """A node that refuses its parameters at start: the launch names it and its reason."""
+    proc = subprocess.run(
+        [str(BIN / "hydro"), "launch", "sim", "--duration", "1", "--out", str(tmp_path / "r"),
+         "--set", "recorder.min_free_mb=1e7"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    text = " ".join(proc.stderr.split())
+    assert proc.returncode == 1 and "node 'recorder' exited with code 2 during start-up" in text
+    assert "MB free for" in text and "less than min_free_mb = 1e+07 MB" in text, text[-800:]
+
+
+def test_a_recorder_without_disk_space_is_a_parameter_error_in_lockstep(tmp_path, capsys):
+    args = ["sim", "pendulum", "--duration", "1", "--out", str(tmp_path / "r")]
+    assert main([*args, "--set", "recorder.min_free_mb=1e7"]) == 2
+    assert "parameter error: recorder:" in " ".join(capsys.readouterr().err.split())
+
+
 def test_analyze_names_a_truncated_file_and_uses_the_rest(tmp_path, capsys):
     run = tmp_path / "run"
     assert main(["sim", "pendulum", "--duration", "3", "--out", str(run)]) == 0

@@ -125,3 +125,43 @@ def test_the_recorder_reports_a_failed_write_and_by_default_latches_the_e_stop(t
     g.shutdown()
     with Reader(tmp_path / "bag") as r:
         assert r.message_count > 0  # what was finished before the failure
+
+
+def test_a_disk_without_room_for_min_free_mb_is_refused_at_start(tmp_path):
+    s = load_setup(PARAMS, {"recorder": {"bag_path": str(tmp_path / "bag"), "min_free_mb": 1e7}})
+    with pytest.raises(ValueError, match=r"MB free for .*less than min_free_mb = 1e\+07 MB"):
+        RecorderNode(s.values["recorder"])
+    assert not (tmp_path / "bag").exists()  # nothing created
+
+
+def test_a_filling_disk_is_a_failure_a_split_period_before_it_is_full(tmp_path, monkeypatch):
+    """The free space (here what statvfs would say, patched) against min_free_mb and the
+    next split periods' data: reported, and the e-stop latched, while nothing is lost."""
+    import hydro_runtime.recorder_node as rn
+
+    free = {"bytes": 10**12}
+    monkeypatch.setattr(rn, "free_bytes", lambda path: free["bytes"])
+    s = load_setup(
+        PARAMS,
+        {"recorder": {"bag_path": str(tmp_path / "bag"), "split_period_s": 0.5}},
+    )
+    plant = NODE_CLASSES["plant_sim"](s.values["plant_sim"])
+    rec = RecorderNode(s.values["recorder"])
+    listener = _Listener()
+    g = LockstepGraph([plant, rec, listener], open_inputs=[T.VALVE_COMMAND.name])  # no servo
+    g.run(1.2)  # two checks with room to spare
+    assert not rec.failure and not plant.guard.latched
+    per_split = rec.bytes_in / 1.2 * 0.5
+    free["bytes"] = 100 * 10**6 + round(2 * per_split)  # room for two more periods, not four
+    t_low = g.t_ns
+    while not rec.failure and g.t_ns - t_low < 2 * 10**9:
+        g.run(0.01)
+    assert rec.failure.startswith("disk nearly full: 100.") and "min_free_mb 100" in rec.failure
+    assert g.t_ns - t_low <= 0.5e9 + 0.02e9  # within one split period
+    assert listener.errors and "disk nearly full" in listener.errors[0]
+    g.run(0.05)
+    assert plant.guard.latched and "e-stop" in plant.guard.latched
+    g.shutdown()
+    assert rec.summary()["bag_messages_lost"] == 0
+    with Reader(tmp_path / "bag") as r:
+        assert r.message_count == sum(rec.writer.counts.values())  # every message kept

@@ -122,7 +122,8 @@ def _write_params(path: Path, values: Mapping[str, Mapping[str, Any]]) -> None:
 
 
 def _start_error(p: NodeProc) -> str:
-    """The reason a node gave for not starting (its log's last ``cannot start`` line)."""
+    """The reason a node gave for not starting: its log's last ``cannot start`` line, else
+    its last line in its own name (a parameter the node refused: ``NAME: why``)."""
     if p.log is None:
         return ""
     try:
@@ -130,7 +131,10 @@ def _start_error(p: NodeProc) -> str:
     except OSError:
         return ""
     said = [ln.split("cannot start:", 1)[1].strip() for ln in lines if "cannot start:" in ln]
-    return said[-1] if said else ""
+    if said:
+        return said[-1]
+    own = [ln.split(": ", 1)[1].strip() for ln in lines if ln.startswith(f"{p.name}: ")]
+    return own[-1] if own else ""
 
 
 def launch(

@@ -3,18 +3,23 @@
 A failed write (a disk full, an I/O error, a file-size limit) is a rig event: within a tick
 of the recorder (10 ms) an ERROR on ``/diagnostics`` and, with ``on_recorder_failure: stop``
 (the default), the e-stop latched, so the rig does not run on unrecorded. The files finished
-before the failure stand.
+before the failure stand. The disk is watched before it fills: at start the bag's file
+system must have ``min_free_mb`` free, and every split period the free space must hold at
+least :data:`SPLITS_AHEAD` more of what the last period recorded (and ``min_free_mb``),
+else that is reported as a failure while nothing is lost yet.
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 import signal
 import threading
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
-from hydro_model.paramspec import ParamSpec
+from hydro_model.paramspec import ParamError, ParamSpec
 
 from . import messages as m
 from .bag import BackgroundBagWriter, BagWriter, ThreadedBagWriter
@@ -28,7 +33,19 @@ from .topics import CONTROL_TOPICS, DIAGNOSTICS, ESTOP, TOPICS, Topic
 #: waited (latched topics can be old when they reach a late reader, and do not count)
 _AGED = frozenset(t.name for t in CONTROL_TOPICS)
 
-__all__ = ["RecorderNode", "main"]
+__all__ = ["SPLITS_AHEAD", "RecorderNode", "free_bytes", "main"]
+
+#: split periods' worth of data the free space must hold beyond ``min_free_mb``
+SPLITS_AHEAD = 4
+
+
+def free_bytes(path: str | Path) -> int:
+    """Free bytes (for an unprivileged writer) on the file system that holds ``path`` (or
+    its nearest existing parent)."""
+    p = Path(path).absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return shutil.disk_usage(p).free
 
 
 class RecorderNode(Node):
@@ -64,6 +81,16 @@ class RecorderNode(Node):
             choices=("stop", "warn"),
             default="stop",
         ),
+        ParamSpec(
+            "min_free_mb",
+            "float",
+            "MB",
+            "free space the bag's file system keeps: refused at start below it, and a "
+            "failure once a split period from it (0: not watched)",
+            0.0,
+            1e7,
+            default=100.0,
+        ),
     )
 
     def __init__(
@@ -83,6 +110,17 @@ class RecorderNode(Node):
         #: readers' queue (2000 samples, 2 s at 1 kHz) the bag has lost messages
         self.input_age_max_ns = 0
         self.failure = ""  # the write failure reported, if any
+        self._min_free = round(float(self.params["min_free_mb"]) * 1e6)
+        self.bytes_in = 0  # CDR bytes handed to the writer (more than MCAP keeps: a bound)
+        self._checked_bytes = 0
+        self._next_check_ns: int | None = None
+        if self._min_free:
+            free = free_bytes(self.params["bag_path"])
+            if free < self._min_free:
+                raise ParamError(
+                    f"recorder: {free / 1e6:.0f} MB free for {self.params['bag_path']}, "
+                    f"less than min_free_mb = {self._min_free / 1e6:g} MB"
+                )
 
     def setup(self, ctx: Context) -> None:
         if threading.current_thread() is threading.main_thread():
@@ -123,6 +161,7 @@ class RecorderNode(Node):
                 age = t_ns - stamp_of(data)
                 if age > self.input_age_max_ns:
                     self.input_age_max_ns = age
+            self.bytes_in += len(data)
             writer.write(name, t_ns, bytes(data))
 
         return on_raw
@@ -137,7 +176,9 @@ class RecorderNode(Node):
             t_ns = ctx.now_ns()
             if aged:
                 self.input_age_max_ns = max(self.input_age_max_ns, t_ns - stamp_ns(msg))
-            writer.write(name, t_ns, encode(msg))
+            data = encode(msg)
+            self.bytes_in += len(data)
+            writer.write(name, t_ns, data)
 
         return on_msg
 
@@ -155,6 +196,29 @@ class RecorderNode(Node):
         failed = getattr(self.writer, "failed", "")
         if failed and not self.failure:
             self._report_failure(failed)
+        if self._min_free and not self.failure:
+            self._watch_space()
+
+    def _watch_space(self) -> None:
+        """Every split period: the free space against what the next periods will take."""
+        assert self.ctx is not None
+        now = self.ctx.monotonic_ns()
+        period = round(float(self.params["split_period_s"]) * 1e9)
+        if self._next_check_ns is None:
+            self._next_check_ns = now + period
+            return
+        if now < self._next_check_ns:
+            return
+        self._next_check_ns = now + period
+        split = self.bytes_in - self._checked_bytes
+        self._checked_bytes = self.bytes_in
+        free = free_bytes(self.params["bag_path"])
+        need = self._min_free + SPLITS_AHEAD * split
+        if free < need:
+            self._report_failure(
+                f"disk nearly full: {free / 1e6:.1f} MB free, {split / 1e6:.2f} MB recorded "
+                f"a split period, min_free_mb {self._min_free / 1e6:g}"
+            )
 
     def _report_failure(self, why: str) -> None:
         assert self.ctx is not None
@@ -179,6 +243,7 @@ class RecorderNode(Node):
             "recorder_input_age_max_us": self.input_age_max_ns / 1e3,
             "bag_failed": self.failure or getattr(self.writer, "failed", ""),
             "bag_messages_lost": getattr(self.writer, "lost", 0),
+            "bag_bytes_in": self.bytes_in,
         }
 
 
