@@ -417,6 +417,30 @@ def test_sigterm_to_ros2_launch_leaves_no_node_running(env, tmp_path):
     assert summary["samples"] > 0
 
 
+def test_the_recorders_end_ends_the_launch_and_every_node(env, tmp_path):
+    """The graph does not run unrecorded: the recorder killed, `ros2 launch` shuts down and
+    every other node stops as on Ctrl-C."""
+    import psutil
+
+    bag = tmp_path / "bag"
+    proc = Proc(
+        ["ros2", "launch", "hydro_bringup", "sim.launch.py", "record:=true", f"bag:={bag}"],
+        env,
+        tmp_path / "launch.log",
+    )
+    proc.wait_for("plant_sim: ready", 90)
+    nodes = proc.nodes()
+    (recorder,) = [n for n in nodes if "__node:=recorder" in " ".join(n.cmdline())]
+    time.sleep(1.0)
+    recorder.kill()
+    out = proc.wait(60)
+    _, alive = psutil.wait_procs([n for n in nodes if n.pid != recorder.pid], timeout=30)
+    for p in alive:
+        p.kill()
+    assert not alive, [p.cmdline() for p in alive]
+    assert "process[recorder-1] was required: shutting down launched system" in out, out[-3000:]
+
+
 def test_sim_launch_container_one_process_every_node_seen_by_ros2cli(env, tmp_path):
     """container:=true: the plant, servo and balancer in one process; ros2cli lists each
     node, and the recorder (a process of its own, on rclpy) records every sample (where it

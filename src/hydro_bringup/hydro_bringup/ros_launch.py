@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ament_index_python.packages import get_package_share_directory
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, Shutdown
 from launch.launch_context import LaunchContext
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
@@ -190,8 +190,13 @@ def node_action(
         **_stats(context, name),
         **loopback_env(),
     }
+    extra: dict[str, Any] = {}
     if name == "recorder":
         env["HYDRO_NICE"] = "10"  # the recorder may lag (deep queues); the control loop may not
+        # the rig does not run on unrecorded: the recorder's end (a failure, a kill) ends
+        # the launch, every node stopping as on Ctrl-C
+        why = "the recorder stopped: the graph does not run unrecorded"
+        extra["on_exit"] = [Shutdown(reason=why)]
     return Node(
         package=PACKAGES[name],
         executable=name,
@@ -199,6 +204,7 @@ def node_action(
         parameters=[*files, params] if params else files,
         additional_env=env,
         output="screen",
+        **extra,
     )
 
 
