@@ -391,27 +391,39 @@ def test_an_existing_bag_stops_the_launch_before_any_node(env, tmp_path):
     assert "process started" not in out
 
 
-def test_sigterm_to_ros2_launch_leaves_no_node_running(env, tmp_path):
-    """``ros2 launch`` ends on SIGTERM without waiting for its nodes; each node sees its
-    supervisor gone and stops (rclpy's loop), the recorder finishing the bag."""
-    import psutil
-
-    bag = tmp_path / "bag"
+def _recording_sim_launch(env, bag: Path, log: Path) -> tuple[Proc, list[Any]]:
+    """``sim.launch.py`` recording to ``bag``, its four nodes ready and running 1 s."""
     proc = Proc(
         ["ros2", "launch", "hydro_bringup", "sim.launch.py", "record:=true", f"bag:={bag}"],
         env,
-        tmp_path / "launch.log",
+        log,
     )
     proc.wait_for("plant_sim: ready", 90)
     nodes = proc.nodes()
     assert len(nodes) == 4
     time.sleep(1.0)
-    proc.proc.send_signal(signal.SIGTERM)  # to launch alone, as a service manager does
-    proc.wait(30)
+    return proc, nodes
+
+
+def _none_left(nodes: list[Any]) -> None:
+    """Every one of ``nodes`` ends within 30 s (those left are killed: no orphan graph runs
+    into the next tests)."""
+    import psutil
+
     _, alive = psutil.wait_procs(nodes, timeout=30)
-    for p in alive:  # left running: no orphan graph into the next tests
+    for p in alive:
         p.kill()
     assert not alive, [p.cmdline() for p in alive]
+
+
+def test_sigterm_to_ros2_launch_leaves_no_node_running(env, tmp_path):
+    """``ros2 launch`` ends on SIGTERM without waiting for its nodes; each node sees its
+    supervisor gone and stops (rclpy's loop), the recorder finishing the bag."""
+    bag = tmp_path / "bag"
+    proc, nodes = _recording_sim_launch(env, bag, tmp_path / "launch.log")
+    proc.proc.send_signal(signal.SIGTERM)  # to launch alone, as a service manager does
+    proc.wait(30)
+    _none_left(nodes)
     assert (bag / "metadata.yaml").exists()
     summary = _analyze(bag, tmp_path / "analysis", env)
     assert summary["samples"] > 0
@@ -420,24 +432,11 @@ def test_sigterm_to_ros2_launch_leaves_no_node_running(env, tmp_path):
 def test_the_recorders_end_ends_the_launch_and_every_node(env, tmp_path):
     """The graph does not run unrecorded: the recorder killed, `ros2 launch` shuts down and
     every other node stops as on Ctrl-C."""
-    import psutil
-
-    bag = tmp_path / "bag"
-    proc = Proc(
-        ["ros2", "launch", "hydro_bringup", "sim.launch.py", "record:=true", f"bag:={bag}"],
-        env,
-        tmp_path / "launch.log",
-    )
-    proc.wait_for("plant_sim: ready", 90)
-    nodes = proc.nodes()
+    proc, nodes = _recording_sim_launch(env, tmp_path / "bag", tmp_path / "launch.log")
     (recorder,) = [n for n in nodes if "__node:=recorder" in " ".join(n.cmdline())]
-    time.sleep(1.0)
     recorder.kill()
     out = proc.wait(60)
-    _, alive = psutil.wait_procs([n for n in nodes if n.pid != recorder.pid], timeout=30)
-    for p in alive:
-        p.kill()
-    assert not alive, [p.cmdline() for p in alive]
+    _none_left([n for n in nodes if n.pid != recorder.pid])
     assert "process[recorder-1] was required: shutting down launched system" in out, out[-3000:]
 
 
