@@ -43,6 +43,27 @@ def test_identify_builtin_json(builtin, nominal):
     # lower bound (README, "Plant model"); a plant change that resolves it must say so there
     assert result["u2"] == pytest.approx(1e-4, rel=1e-3)
     assert (out / "identify_bode.png").stat().st_size > 10_000
+    # where eq. (8) holds: past the fitted band's upper edge the hoses take over
+    assert result["band_hz"][1] * 0.5 < result["valid_up_to_hz"] < 60.0
+
+
+def test_the_valid_band_ends_where_the_measurement_leaves_eq_8():
+    """Data of eq. (8) with an extra lag at 50 Hz (what the fit leaves out): valid up to
+    where the lag's phase passes 10 deg (50 tan(10 deg) = 8.8 Hz); without it, everywhere;
+    incoherent bins do not count."""
+    import numpy as np
+
+    from hydro_model.identification import factor_response, fit_uncertainty_factor, valid_up_to_hz
+
+    rate = 1000.0
+    f = np.linspace(0.5, 400.0, 800)
+    h = factor_response(f, 2.7e-3, 0.029, 1.3, 6.0, rate)
+    fit = fit_uncertainty_factor(f, h, np.ones_like(f), rate, band_hz=(1.0, 20.0))
+    assert valid_up_to_hz(f, h, np.ones_like(f), fit) == pytest.approx(400.0, abs=1.0)
+    lagged = h / (1 + 1j * f / 50.0)
+    assert valid_up_to_hz(f, lagged, np.ones_like(f), fit) == pytest.approx(8.8, abs=0.6)
+    coh = np.where(f > 5.0, 0.5, 1.0)  # nothing coherent beyond 5 Hz: nothing fails there
+    assert valid_up_to_hz(f, lagged, coh, fit) <= 5.0
 
 
 def test_identify_table_output(ident, capsys):

@@ -30,8 +30,10 @@ def bode_fit(
     coherence: np.ndarray,
     band_hz: tuple[float, float],
     title: str,
+    valid_hz: float | None = None,
 ) -> Path:
-    """Bode plot of the measured ``v -> C_f`` factor against the fit and Table II."""
+    """Bode plot of the measured ``v -> C_f`` factor against the fit and Table II;
+    ``valid_hz``: the fit's valid band ends there (a dotted line, said in the legend)."""
     fig, (ax_m, ax_p, ax_c) = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
     for h, style, label in (
         (measured, ".", "SIL plant (measured)"),
@@ -43,12 +45,20 @@ def bode_fit(
     for ax in (ax_m, ax_p, ax_c):
         ax.axvspan(*band_hz, color="0.9", zorder=-1)
         ax.grid(True, which="both", alpha=0.3)
+        if valid_hz is not None:
+            label = (
+                f"eq. (8) within 1 dB, 10 deg up to {valid_hz:.3g} Hz; above: hose and "
+                "valve dynamics it leaves out"
+                if ax is ax_m
+                else None
+            )
+            ax.axvline(valid_hz, color="k", ls=":", lw=1.0, label=label)
     ax_c.semilogx(f_hz, coherence, "k.", ms=2)
     ax_m.set_ylabel("|unc| [dB]")
     ax_p.set_ylabel("phase [deg]")
     ax_c.set_ylabel("coherence")
     ax_c.set_xlabel("frequency [Hz]  (shaded: fitted band)")
-    ax_m.legend()
+    ax_m.legend(fontsize=7)
     ax_m.set_title(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -70,8 +80,9 @@ def factor_bode(
     """:func:`bode_fit` of the uncertainty factor itself: the measured ``v -> C_f`` response
     with the fit's leakage pole and the ZOH integrator divided out, against the fitted and
     the ``nominal`` ``(u1, u2, u3)`` of eq. (8), up to ``f_max_hz``."""
-    from hydro_model.identification import factor_response
+    from hydro_model.identification import factor_response, valid_up_to_hz
 
+    valid = valid_up_to_hz(f_hz, response, coherence, fit)
     sel = (f_hz > 0) & (f_hz <= f_max_hz)
     f = f_hz[sel]
     s = 2j * np.pi * f
@@ -86,6 +97,7 @@ def factor_bode(
         coherence[sel],
         fit.band_hz,
         title,
+        valid,
     )
 
 

@@ -18,7 +18,13 @@ import numpy as np
 import scipy.optimize as so
 import scipy.signal as sg
 
-__all__ = ["FactorFit", "empirical_response", "factor_response", "fit_uncertainty_factor"]
+__all__ = [
+    "FactorFit",
+    "empirical_response",
+    "factor_response",
+    "fit_uncertainty_factor",
+    "valid_up_to_hz",
+]
 
 
 @dataclass(frozen=True)
@@ -111,3 +117,29 @@ def fit_uncertainty_factor(
     ]
     ci = (lo_hi[0], lo_hi[1], lo_hi[2])
     return FactorFit(u1, u2, u3, lam, rate_hz, band_hz, int(sel.sum()), rms, ci)
+
+
+def valid_up_to_hz(
+    f_hz: np.ndarray,
+    response: np.ndarray,
+    coherence: np.ndarray,
+    fit: FactorFit,
+    min_coherence: float = 0.95,
+    mag_db: float = 1.0,
+    phase_deg: float = 10.0,
+) -> float | None:
+    """How far up eq. (8) as fitted describes the measured ``response``: the last frequency
+    from the fitted band's lower edge on at which every coherent bin (coherence at least
+    ``min_coherence``) is within ``mag_db`` and ``phase_deg`` of the fit (None: not even the
+    first). Above it the measurement holds dynamics eq. (8) leaves out (hoses, valve)."""
+    f = np.asarray(f_hz)
+    sel = (f >= fit.band_hz[0]) & (np.asarray(coherence) >= min_coherence)
+    fit_h = factor_response(f[sel], fit.u1, fit.u2, fit.u3, fit.leak_rate_1_s, fit.rate_hz)
+    ratio = np.asarray(response)[sel] / fit_h
+    bad = (np.abs(20 * np.log10(np.abs(ratio))) > mag_db) | (
+        np.abs(np.degrees(np.angle(ratio))) > phase_deg
+    )
+    if not bad.any():
+        return float(f[sel][-1]) if sel.any() else None
+    first = int(np.argmax(bad))
+    return float(f[sel][first - 1]) if first > 0 else None

@@ -252,13 +252,18 @@ def _report(d: Path, result: Any, summary: dict[str, Any]) -> str:
     if chambers:
         md += ["", "![chambers](identify_chambers.png)"]
     if result.fit is not None:
+        from hydro_model.identification import valid_up_to_hz
+
         _bode_png(d / "identify_bode.png", result)
         fit = result.fit
+        valid = valid_up_to_hz(result.f_hz, result.response, result.coherence, fit)
         md += [
             "",
             f"eq. (8): mean coherence in {fit.band_hz[0]:g}-{fit.band_hz[1]:g} Hz "
             f"{result.mean_coherence_in_band:.3f}; fit in time "
             f"{fit_percent(result.nrmse_time)} (100 (1 - NRMSE))",
+            "",
+            valid_band_line(valid, fit.band_hz[0]),
             "",
             "![Bode](identify_bode.png)",
         ]
@@ -311,6 +316,17 @@ def _bode_png(path: Path, result: Any) -> None:
     )
 
 
+def valid_band_line(valid_hz: float | None, start_hz: float) -> str:
+    """What the Bode figure's dotted line says, for the console."""
+    if valid_hz is None:
+        return "eq. (8) as fitted is not within 1 dB, 10 deg of the measurement at any coherent bin"
+    return (
+        f"eq. (8) as fitted is within 1 dB, 10 deg of the measurement from {start_hz:g} to "
+        f"{valid_hz:.3g} Hz; above, the measured factor holds hose and valve dynamics it "
+        "leaves out (the Bode figure's dotted line)"
+    )
+
+
 def _builtin(args: argparse.Namespace) -> int:
     """``hydro identify --sim --builtin``: the built-in chirp in ``v`` on the locked plant
     model (no node graph), eq. (8) fitted; what the plant's calibration was checked with."""
@@ -342,10 +358,14 @@ def _builtin(args: argparse.Namespace) -> int:
         settings.f_stop_hz,
         f"v -> C_f uncertainty factor, fitted at {fit.rate_hz:g} Hz",
     )
+    from hydro_model.identification import valid_up_to_hz
+
+    valid = valid_up_to_hz(f, h, coh, fit, settings.min_coherence)
     result = {
         **fit.as_dict(),
         "table2": {"u1": nom.u1_s, "u2": nom.u2, "u3": nom.u3},
         **_against_table2(fit, nom),
+        "valid_up_to_hz": valid,
         "figure": str(png),
     }
     (out / "identify.json").write_text(json.dumps(result, indent=2) + "\n")
@@ -370,6 +390,7 @@ def _builtin(args: argparse.Namespace) -> int:
         f"u2: the zero 1/(u1 u2) lies above the {fit.rate_hz / 2:g} Hz Nyquist "
         "frequency and is not resolved at this rate"
     )
+    console.print(valid_band_line(valid, fit.band_hz[0]), soft_wrap=True)
     console.print(f"figure: {png}\njson:   {out / 'identify.json'}")
     return 0
 
