@@ -74,6 +74,34 @@ def test_force_axis_shows_the_balancing_range_not_the_saturated_reference(time_f
     assert -200 < lo < -100 and 100 < hi < 200
 
 
+def test_a_clipped_force_axis_says_so_and_marks_where(time_fig):
+    force = next(ax for ax in time_fig.axes if ax.get_ylabel() == "force [N]")
+    lo, _ = force.get_ylim()
+    assert force.get_title(loc="right") == "axis clipped (red marks): F^d -5000 to 100 N"
+    marks = [ln for ln in force.lines if ln.get_marker() == "v"]
+    assert len(marks) == 1 and np.allclose(marks[0].get_ydata(), lo)
+    assert len(marks[0].get_xdata()) == 5  # the five saturated samples, each marked
+
+
+def test_the_phase_colours_span_the_motion_not_the_whole_run():
+    s = _series()
+    t = s.t_s
+    caught = np.radians(-16.0) * np.exp(-t / 0.1)  # over within half a second of 3 s
+    fig = phase_figure(RunSeries(**{**s.__dict__, "pendulum_rad": caught}), "Pendulum")
+    (sc,) = fig.axes[0].collections
+    assert 0.3 < sc.norm.vmax < 1.0
+    bar = fig.axes[-1]
+    assert "later: the top colour" in bar.get_ylabel()
+    fig.canvas.draw()  # the legend: inside the trajectory's panel, each entry with its marker
+    legend = fig.axes[0].get_legend()
+    renderer = fig.canvas.get_renderer()
+    box, panel = legend.get_window_extent(renderer), fig.axes[0].get_window_extent(renderer)
+    assert panel.x0 <= box.x0 and box.x1 <= panel.x1
+    assert [h.get_marker() for h in legend.legend_handles] == ["o", "x"]
+    full = phase_figure(s, "Pendulum")  # moving to its end: the whole run
+    assert full.axes[0].collections[0].norm.vmax == pytest.approx(t[-1])
+
+
 def test_pressures_piston_end_stops_and_wrapped_angles_are_shown(time_fig):
     by_label = {ax.get_ylabel(): ax for ax in time_fig.axes}
     assert {"p+ (cap)", "p- (rod)"} <= set(_labels(by_label["pressure [MPa]"]))

@@ -154,6 +154,31 @@ def _robust_limits(*arrays: np.ndarray, pad: float = 0.15) -> tuple[float, float
     return float(lo - pad * span), float(hi + pad * span)
 
 
+def _mark_clipped(
+    ax: Any, curves: list[tuple[str, np.ndarray, np.ndarray]], lim: tuple[float, float], unit: str
+) -> None:
+    """Where a curve leaves the axis (robust limits): red triangles at the edge, and the
+    range it reaches said in the panel's title."""
+    said = []
+    for name, t, y in curves:
+        out_lo, out_hi = y < lim[0], y > lim[1]
+        if not (out_lo.any() or out_hi.any()):
+            continue
+        for out, edge, mark in ((out_lo, lim[0], "v"), (out_hi, lim[1], "^")):
+            if out.any():
+                ax.plot(t[out], np.full(int(out.sum()), edge), mark, color="r", ms=4,
+                        clip_on=False, label=None)  # fmt: skip
+        said.append(f"{name} {np.nanmin(y):.4g} to {np.nanmax(y):.4g} {unit}")
+    if said:
+        ax.set_title("axis clipped (red marks): " + ", ".join(said), fontsize=8, loc="right")
+
+
+def _motion_end_s(t_s: np.ndarray, theta_deg: np.ndarray, rate_deg_s: np.ndarray) -> float:
+    """When the pendulum's motion is over: the last instant outside 1 deg or 5 deg/s."""
+    moving = np.flatnonzero((np.abs(theta_deg) >= 1.0) | (np.abs(rate_deg_s) >= 5.0))
+    return float(t_s[moving[-1]]) if moving.size else float(t_s[-1])
+
+
 def _events(axes: Any, events: dict[str, float | None]) -> None:
     """Vertical markers on every panel, labelled on the first."""
     styles = {"control start": ("k", ":"), "settled": ("g", "--"), "gave up": ("r", "-")}
@@ -205,6 +230,7 @@ def time_figure(series: Any, title: str, summary: dict[str, Any]) -> Any:
     lim = _robust_limits(s.force_n[after], s.ref_n[s.ref_t_s >= t0] if s.ref_n.size else s.ref_n)
     if lim is not None:
         ax.set_ylim(*lim)
+        _mark_clipped(ax, [("F", s.t_s, s.force_n), ("F^d", s.ref_t_s, s.ref_n)], lim, "N")
     ax.set_ylabel("force [N]")
     ax = axes[2]
     ax.plot(s.t_s, s.cap_pa / 1e6, lw=0.8, label="p+ (cap)")
@@ -283,17 +309,25 @@ def phase_figure(series: Any, title: str) -> Any:
     vel = s.rate(s.piston_m) * 1e3
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
     ax = axes[0]
-    sc = ax.scatter(th, thdot, c=s.t_s, s=2, cmap="viridis")
-    ax.plot([th[0]], [thdot[0]], "go", label="start")
-    ax.plot([0], [0], "rx", label="upright, at rest")
+    # the colours span the motion (a catch is over in a second of a 10 s run); later is
+    # the colour scale's end
+    t_end = min(float(s.t_s[-1]), max(0.2, 1.2 * _motion_end_s(s.t_s, th, thdot)))
+    sc = ax.scatter(th, thdot, c=s.t_s, s=2, cmap="viridis", vmin=float(s.t_s[0]), vmax=t_end)
+    ax.plot([th[0]], [thdot[0]], "go", ms=6, label="start")
+    ax.plot([0], [0], "rx", ms=8, mew=2, label="upright, at rest")
     ax.set_xlabel("pendulum angle theta [deg]")
     ax.set_ylabel("theta rate [deg/s]")
-    fig.colorbar(sc, ax=ax, label="time [s]")
+    later = t_end < float(s.t_s[-1])
+    fig.colorbar(sc, ax=ax, label="time [s]" + (" (later: the top colour)" if later else ""),
+                 extend="max" if later else "neither")  # fmt: skip
     ax = axes[1]
     ax.plot(s.t_s, vel, lw=0.8, label="piston velocity")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("piston velocity [mm/s]")
-    return _finish(fig, axes, title)
+    _finish(fig, axes, title)
+    # the trajectory's legend inside its panel: outside, the colour bar would cover it
+    axes[0].legend(loc="upper right", fontsize=8, framealpha=0.8)
+    return fig
 
 
 def run_figures(series: Any, out: Path, summary: dict[str, Any] | None = None) -> list[Path]:
