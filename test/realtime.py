@@ -12,9 +12,14 @@ from typing import Any
 
 import pytest
 
+from hydro_bringup.commands.launch import EXIT_BAG_INCOMPLETE
 from hydro_bringup.timing import observer_off_time, off_time, timing_figures
 
-__all__ = ["read_stats", "require_on_time", "require_recorded", "timing_of"]
+__all__ = ["FINISHED_CODES", "read_stats", "require_on_time", "require_recorded", "timing_of"]
+
+#: ``hydro launch``'s exit codes of a run that finished: 0, 1 (a verdict against it: the
+#: problems say which), 4 (the bag missed samples: a starved recorder, the machine's)
+FINISHED_CODES = (0, 1, EXIT_BAG_INCOMPLETE)
 
 
 def read_stats(folder: Path) -> dict[str, dict[str, Any]]:

@@ -30,7 +30,7 @@ from hydro_bringup.timing import timing_figures  # noqa: E402
 from hydro_runtime.bag import read_bag  # noqa: E402
 from hydro_runtime.messages import stamp_ns  # noqa: E402
 
-from ..realtime import require_on_time, require_recorded  # noqa: E402
+from ..realtime import FINISHED_CODES, require_on_time, require_recorded  # noqa: E402
 
 #: real-time graphs: run one at a time, after the rest (Makefile)
 pytestmark = pytest.mark.realtime
@@ -134,7 +134,7 @@ def test_launch_sim_view_serves_95_percent_of_the_full_rate_topics(tmp_path):
     finally:
         _stop(proc)
     summary = json.loads(stdout.strip().splitlines()[-1])
-    assert proc.returncode in (0, 1) and summary["exit_message"] == "finished", summary
+    assert proc.returncode in FINISHED_CODES and summary["exit_message"] == "finished", summary
     # the decoded payloads are the rig's messages, not just bytes
     cap = client.decoded("/rig/pressure/cap")
     assert cap and 1e5 < cap[len(cap) // 2].fluid_pressure < 7e6

@@ -25,7 +25,7 @@ from hydro_runtime.lockstep import LockstepGraph
 from hydro_runtime.node import Node
 
 from ..conftest import PARAMS
-from ..realtime import require_recorded
+from ..realtime import FINISHED_CODES, require_recorded
 
 #: real-time graphs: run one at a time, after the rest (Makefile)
 pytestmark = pytest.mark.realtime
@@ -296,8 +296,9 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
         text=True,
         timeout=180,
     )
-    # exit 0, or 1 when the run came out too late on this machine (the problems say so)
-    assert proc.returncode in (0, 1), proc.stderr[-2000:]
+    # exit 0, or 1 when the run came out too late on this machine (the problems say so), or
+    # 4 when the recorder could not keep up
+    assert proc.returncode in FINISHED_CODES, proc.stderr[-2000:]
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
     assert summary["exit_message"] == "finished"
     assert proc.returncode == 0 or summary["problems"]

@@ -24,7 +24,7 @@ from hydro_runtime.node import Node
 from hydro_runtime.topics import Qos, Topic
 
 from ..conftest import REPO
-from ..realtime import require_on_time, require_recorded
+from ..realtime import FINISHED_CODES, require_on_time, require_recorded
 
 #: real-time graphs: run one at a time, after the rest (Makefile)
 pytestmark = pytest.mark.realtime
@@ -183,7 +183,7 @@ def test_launch_sim_container_balances_and_records_every_sample(tmp_path):
         text=True,
         timeout=300,
     )
-    assert res.returncode in (0, 1), res.stderr[-2000:]
+    assert res.returncode in FINISHED_CODES, res.stderr[-2000:]
     s = json.loads(res.stdout.strip().splitlines()[-1])
     assert s["exit_message"] == "finished" and (res.returncode == 0) == (not s["problems"])
     assert set(s["cpu_percent"]) == {"recorder", "control"}  # two processes

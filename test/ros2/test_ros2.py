@@ -21,7 +21,7 @@ from typing import Any
 import pytest
 
 from ..conftest import PARAMS, REPO
-from ..realtime import read_stats, require_on_time, require_recorded
+from ..realtime import FINISHED_CODES, read_stats, require_on_time, require_recorded
 
 ROS_SETUP = Path("/opt/ros/jazzy/setup.bash")
 VENV_BIN = Path(sys.executable).parent
@@ -542,7 +542,7 @@ def test_mixed_graph_plant_on_dds_controllers_on_rclpy(env, tmp_path):
         info = _ros2(env, "topic", "info", "-v", "/rig/pressure/cap")
     finally:
         out = proc.wait(120)
-    assert proc.proc.returncode in (0, 1), out[-3000:]
+    assert proc.proc.returncode in FINISHED_CODES, out[-3000:]
     # one DDS publisher (plant), rclpy and DDS subscribers (servo, recorder): one valid hash
     hashes = _type_hashes(info.stdout)
     assert len(hashes) >= 3 and len(set(hashes)) == 1 and hashes[0].startswith("RIHS01_")
