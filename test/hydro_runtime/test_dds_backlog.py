@@ -38,7 +38,7 @@ class Taker(Node):
         self.got: dict[str, list[float]] = {AGED.name: [], ALL.name: []}
 
     def setup(self, ctx):
-        for topic, age in ((AGED, 0.5), (ALL, None)):
+        for topic, age in ((AGED, 2.0), (ALL, None)):
             ctx.subscribe(topic, lambda msg, n=topic.name: self.got[n].append(msg.fluid_pressure),
                           max_age_s=age)  # fmt: skip
 
@@ -65,7 +65,7 @@ def test_samples_older_than_max_age_are_dropped_and_counted_fresh_ones_delivered
                 write_cdr(w, encode(m.fluid_pressure(time.time_ns(), "p", float(v))))
 
     write(range(30))  # the node is stalled: 30 samples queue
-    time.sleep(1.0)  # older than 0.5 s by now (fresh ones come well within it)
+    time.sleep(3.0)  # older than 2 s by now (fresh ones come well within it)
     transport._drain()
     assert node.got[AGED.name] == [] and node.got[ALL.name] == [float(v) for v in range(30)]
     assert transport.members[0].stats.too_old == {AGED.name: 30}
