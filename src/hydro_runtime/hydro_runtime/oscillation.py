@@ -99,17 +99,19 @@ class Episode:
 def episodes(
     t_s: Sequence[float], x: Sequence[float], amplitude: float, window_s: float, rate_hz: float
 ) -> list[Episode]:
-    """The sustained oscillations of ``x`` sampled at ``t_s`` [s]: each maximal stretch in
-    which every :data:`SWINGS` consecutive swings lie within ``window_s``."""
+    """The sustained oscillations of ``x`` sampled at ``t_s`` [s] (:class:`SwingCounter`
+    run over it): each maximal stretch in which every :data:`SWINGS` consecutive swings lie
+    within ``window_s``."""
     counter = SwingCounter(amplitude, round(window_s * 1e9), rate_hz)
-    times: list[float] = []
+    at: list[int] = []  # the sample index of each swing
     devs: list[float] = []
-    for t, v in zip(t_s, x, strict=True):
+    for i, (t, v) in enumerate(zip(t_s, x, strict=True)):
         t_ns = round(t * 1e9)
         counter.add(t_ns, float(v))
         devs.append(abs(counter.deviation))
-        if counter.swings and counter.swings[-1] == t_ns and (not times or times[-1] != t):
-            times.append(float(t))
+        if counter.swings and counter.swings[-1] == t_ns:
+            at.append(i)
+    times = [float(t_s[i]) for i in at]
     out: list[Episode] = []
     k, n = 0, len(times)
     while k + SWINGS <= n:
@@ -119,11 +121,11 @@ def episodes(
         end = k + SWINGS - 1
         while end + 1 < n and times[end + 1] - times[end + 2 - SWINGS] <= window_s:
             end += 1
-        start_s, end_s = times[k], times[end]
-        inside = [d for t, d in zip(t_s, devs, strict=True) if start_s <= t <= end_s]
         swings = end - k + 1
+        span = times[end] - times[k]
         out.append(
-            Episode(start_s, end_s, swings, max(inside), (swings - 1) / 2 / (end_s - start_s))
-        )
+            Episode(times[k], times[end], swings, max(devs[at[k] : at[end] + 1]),
+                    (swings - 1) / 2 / span)
+        )  # fmt: skip
         k = end + 1
     return out
