@@ -76,13 +76,14 @@ def factor_bode(
     nominal: tuple[float, float, float],
     f_max_hz: float,
     title: str,
+    valid_hz: float | None = None,
 ) -> Path:
     """:func:`bode_fit` of the uncertainty factor itself: the measured ``v -> C_f`` response
     with the fit's leakage pole and the ZOH integrator divided out, against the fitted and
-    the ``nominal`` ``(u1, u2, u3)`` of eq. (8), up to ``f_max_hz``."""
-    from hydro_model.identification import factor_response, valid_up_to_hz
+    the ``nominal`` ``(u1, u2, u3)`` of eq. (8), up to ``f_max_hz``; ``valid_hz``: where the
+    fit stops describing the measurement (``hydro_model.identification.valid_up_to_hz``)."""
+    from hydro_model.identification import factor_response
 
-    valid = valid_up_to_hz(f_hz, response, coherence, fit)
     sel = (f_hz > 0) & (f_hz <= f_max_hz)
     f = f_hz[sel]
     s = 2j * np.pi * f
@@ -97,7 +98,7 @@ def factor_bode(
         coherence[sel],
         fit.band_hz,
         title,
-        valid,
+        valid_hz,
     )
 
 
@@ -174,8 +175,11 @@ def _mark_clipped(
 
 
 def _motion_end_s(t_s: np.ndarray, theta_deg: np.ndarray, rate_deg_s: np.ndarray) -> float:
-    """When the pendulum's motion is over: the last instant outside 1 deg or 5 deg/s."""
-    moving = np.flatnonzero((np.abs(theta_deg) >= 1.0) | (np.abs(rate_deg_s) >= 5.0))
+    """When the pendulum's motion is over: the last instant outside the settle band
+    (1 deg) or faster than 5 deg/s."""
+    from .analysis import SETTLE_DEG
+
+    moving = np.flatnonzero((np.abs(theta_deg) >= SETTLE_DEG) | (np.abs(rate_deg_s) >= 5.0))
     return float(t_s[moving[-1]]) if moving.size else float(t_s[-1])
 
 

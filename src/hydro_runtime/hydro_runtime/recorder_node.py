@@ -113,6 +113,7 @@ class RecorderNode(Node):
         self._min_free = round(float(self.params["min_free_mb"]) * 1e6)
         self.bytes_in = 0  # CDR bytes handed to the writer (more than MCAP keeps: a bound)
         self._checked_bytes = 0
+        self._check_period_ns = round(float(self.params["split_period_s"]) * 1e9)
         self._next_check_ns: int | None = None
         if self._min_free:
             free = free_bytes(self.params["bag_path"])
@@ -203,13 +204,12 @@ class RecorderNode(Node):
         """Every split period: the free space against what the next periods will take."""
         assert self.ctx is not None
         now = self.ctx.monotonic_ns()
-        period = round(float(self.params["split_period_s"]) * 1e9)
         if self._next_check_ns is None:
-            self._next_check_ns = now + period
+            self._next_check_ns = now + self._check_period_ns
             return
         if now < self._next_check_ns:
             return
-        self._next_check_ns = now + period
+        self._next_check_ns = now + self._check_period_ns
         split = self.bytes_in - self._checked_bytes
         self._checked_bytes = self.bytes_in
         free = free_bytes(self.params["bag_path"])

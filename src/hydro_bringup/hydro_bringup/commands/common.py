@@ -158,13 +158,10 @@ def print_summary(summary: dict[str, Any], title: str) -> None:
     for key in _SUMMARY_ORDER:
         if key in summary:
             table.add_row(key, _fmt(summary[key]))
-    osc = summary.get("oscillation")
-    if osc:
-        table.add_row(
-            "sustained oscillation",
-            f"{osc['signal']} +-{osc['amplitude']:.3g} {osc['unit']}, "
-            f"{osc['frequency_hz']:.2g} Hz, {osc['duration_s']:.1f} s from {osc['start_s']:.1f} s",
-        )
+    if summary.get("oscillation"):
+        from ..analysis import oscillation_line
+
+        table.add_row("oscillation", oscillation_line(summary["oscillation"]))
     Console().print(table)
 
 

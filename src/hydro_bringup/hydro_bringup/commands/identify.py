@@ -254,9 +254,9 @@ def _report(d: Path, result: Any, summary: dict[str, Any]) -> str:
     if result.fit is not None:
         from hydro_model.identification import valid_up_to_hz
 
-        _bode_png(d / "identify_bode.png", result)
         fit = result.fit
         valid = valid_up_to_hz(result.f_hz, result.response, result.coherence, fit)
+        _bode_png(d / "identify_bode.png", result, valid)
         md += [
             "",
             f"eq. (8): mean coherence in {fit.band_hz[0]:g}-{fit.band_hz[1]:g} Hz "
@@ -299,7 +299,7 @@ def _chamber_png(path: Path, result: Any) -> bool:
     return True
 
 
-def _bode_png(path: Path, result: Any) -> None:
+def _bode_png(path: Path, result: Any, valid_hz: float | None) -> None:
     from ..plots import factor_bode
 
     fit = result.fit
@@ -313,6 +313,7 @@ def _bode_png(path: Path, result: Any) -> None:
         (base.u1_s, base.u2, base.u3),
         0.5 * fit.rate_hz,
         "v -> C_f uncertainty factor from the bag(s)",
+        valid_hz,
     )
 
 
@@ -348,6 +349,9 @@ def _builtin(args: argparse.Namespace) -> int:
         fit, (f, h, coh) = identify(
             nom, setup.plant, setup.chain, settings, lambda x: prog.update(task, completed=x)
         )
+    from hydro_model.identification import valid_up_to_hz
+
+    valid = valid_up_to_hz(f, h, coh, fit, settings.min_coherence)
     png = factor_bode(
         out / "identify_bode.png",
         f,
@@ -357,10 +361,8 @@ def _builtin(args: argparse.Namespace) -> int:
         (nom.u1_s, nom.u2, nom.u3),
         settings.f_stop_hz,
         f"v -> C_f uncertainty factor, fitted at {fit.rate_hz:g} Hz",
+        valid,
     )
-    from hydro_model.identification import valid_up_to_hz
-
-    valid = valid_up_to_hz(f, h, coh, fit, settings.min_coherence)
     result = {
         **fit.as_dict(),
         "table2": {"u1": nom.u1_s, "u2": nom.u2, "u3": nom.u3},

@@ -66,7 +66,7 @@ from hydro_runtime.topics import ARMED
 
 from ..graph import EMULATOR, RIG_GRAPH, contained
 from ..launcher import NodeProc, emulated_rig, launch
-from .runs import pendulum_overrides, run_metadata
+from .runs import _merge, pendulum_overrides, run_metadata
 
 __all__ = [
     "ESTOP_WITHIN_MS",
@@ -347,8 +347,7 @@ def _run_one(
     from ..setups import load_setup
 
     ov, port = emulated_rig(pendulum_overrides("proposed", -16.0, None), 50.0)
-    for node, values in (overrides or {}).items():
-        ov.setdefault(node, {}).update(values)
+    ov = _merge(ov, overrides or {})
     graph = [EMULATOR, *RIG_GRAPH]
     if target == "control":
         graph = [EMULATOR, *contained(list(RIG_GRAPH))]
