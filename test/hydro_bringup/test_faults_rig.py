@@ -161,6 +161,9 @@ def test_the_operators_estop_is_judged_on_the_drivers_frames_within_100_ms(p):
     frames = [f for f in _driver_run(p, 40) if f.t_ns < T0]
     late = judge_frames("operator e-stop", 0, "operator", frames, T0, None, p)
     assert late.note == "not judged: no frame after the fault (the run had ended)"
+    from hydro_bringup.experiments.faults_rig import is_judged
+
+    assert not is_judged(late.note) and is_judged(never.note) and is_judged(row.note)
 
 
 @pytest.mark.realtime
@@ -170,12 +173,11 @@ def test_hydro_estop_disables_the_valve_on_the_bus_of_the_emulated_rig(tmp_path)
     where the rig was running when the e-stop came (judged), Enable = 0 or the safe setpoint
     on the bus within 100 ms of the key or the command's write (26.7 ms at worst beside a
     CPU hog on the 2-core development machine: bench --only estop)."""
-    from hydro_bringup.experiments.faults_rig import run_rig_faults
+    from hydro_bringup.experiments.faults_rig import is_judged, run_rig_faults
 
     rows = run_rig_faults(tmp_path, runs=1, only=("operator e-stop", "hydro estop"))
     assert [r.fault for r in rows] == ["operator e-stop", "hydro estop"]
-    judged = [r for r in rows if not (r.to_safe_ms is None and r.note.startswith(
-        ("not judged", "no fault")))]  # fmt: skip
+    judged = [r for r in rows if is_judged(r.note)]
     if not judged:
         pytest.skip(f"the e-stop's time: {'; '.join(r.note for r in rows)}")
     for row in judged:

@@ -18,7 +18,7 @@ from typing import Any
 
 import pytest
 
-from hydro_bringup.experiments.faults_rig import RIG_FAULTS, limit_ms
+from hydro_bringup.experiments.faults_rig import RIG_FAULTS, is_judged, limit_ms
 
 from ..conftest import PARAMS
 
@@ -105,7 +105,7 @@ def test_the_campaign_fails_a_fault_whose_detector_is_taken_out(fault, tmp_path,
     notes = []
     for k in range(TRIES):
         (row,) = run_rig_faults(tmp_path / str(k), runs=1, only=(fault,), overrides=overrides)
-        if not row.note.startswith(("not judged", "no fault")):
+        if is_judged(row.note):
             assert not row.passed or row.to_safe_ms > shipped, (row, shipped)
             return
         notes.append(row.note)

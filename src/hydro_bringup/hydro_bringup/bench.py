@@ -251,7 +251,7 @@ def bench_estop(
 
     import numpy as np
 
-    from .experiments.faults_rig import ESTOP_WITHIN_MS, run_rig_faults
+    from .experiments.faults_rig import ESTOP_WITHIN_MS, is_judged, run_rig_faults
 
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if hog else None
     try:
@@ -260,7 +260,8 @@ def bench_estop(
         if busy is not None:
             busy.kill()
             busy.wait()
-    safe = sorted(r.to_safe_ms for r in rows if r.to_safe_ms is not None)
+    judged = [r for r in rows if is_judged(r.note)]
+    safe = sorted(r.to_safe_ms for r in judged if r.to_safe_ms is not None)
     start = sorted(r.command_to_write_ms for r in rows if r.command_to_write_ms is not None)
 
     def q(vals: list[float], frac: float) -> float | None:
@@ -270,8 +271,8 @@ def bench_estop(
         "fault": fault,
         "tries": tries,
         "cpu_hog": hog,
-        "judged": len(safe),
-        "not_judged": [r.note for r in rows if r.to_safe_ms is None],
+        "judged": len(judged),
+        "not_judged": [r.note for r in rows if not is_judged(r.note)],
         "limit_ms": ESTOP_WITHIN_MS,
         "to_disabled_ms_p50": q(safe, 0.5),
         "to_disabled_ms_p99": q(safe, 0.99),

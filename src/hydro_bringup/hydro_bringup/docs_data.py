@@ -376,7 +376,7 @@ def _faults_rig_table(repo: Path | None) -> str:
     """The real-time rig campaign, every published run together: per fault the runs that
     could be judged, those within the limit, and the range of the time to safe (the servo's
     freeze: back on its commands after SIGCONT); each run's command below."""
-    from .experiments.faults_rig import BACK_WITHIN_MS
+    from .experiments.faults_rig import BACK_WITHIN_MS, is_judged
 
     runs = load("faults_rig", repo)
     by_fault: dict[str, list[dict[str, Any]]] = {}
@@ -385,7 +385,7 @@ def _faults_rig_table(repo: Path | None) -> str:
             by_fault.setdefault(row["fault"], []).append(row)
     rows = []
     for fault, rs in by_fault.items():
-        judged = [r for r in rs if not r["note"].startswith(("not judged", "no fault"))]
+        judged = [r for r in rs if is_judged(r["note"])]
         back = fault.startswith("servo")
         key = "back_after_resume_ms" if back else "to_safe_ms"
         limit = BACK_WITHIN_MS if back else max(r["limit_ms"] for r in rs)

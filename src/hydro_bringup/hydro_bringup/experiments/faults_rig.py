@@ -73,6 +73,7 @@ __all__ = [
     "RIG_FAULTS",
     "RigFaultRow",
     "device_limit_ms",
+    "is_judged",
     "judge_frames",
     "limit_ms",
     "run_rig_faults",
@@ -170,6 +171,16 @@ class _Listener:
                     )
                 )  # fmt: skip
         return path
+
+
+#: how the notes of a run that could not be timed begin (the rig had latched, the run had
+#: ended, the fault was never applied)
+NOT_JUDGED = ("not judged", "no fault")
+
+
+def is_judged(note: str) -> bool:
+    """Whether a row with this note timed its fault (passed or failed)."""
+    return not note.startswith(NOT_JUDGED)
 
 
 def _first(
