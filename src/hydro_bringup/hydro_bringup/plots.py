@@ -46,9 +46,11 @@ def bode_fit(
         ax.axvspan(*band_hz, color="0.9", zorder=-1)
         ax.grid(True, which="both", alpha=0.3)
         if valid_hz is not None:
+            from hydro_model.identification import VALID_MAG_DB, VALID_PHASE_DEG
+
             label = (
-                f"eq. (8) within 1 dB, 10 deg up to {valid_hz:.3g} Hz; above: hose and "
-                "valve dynamics it leaves out"
+                f"eq. (8) within {VALID_MAG_DB:g} dB, {VALID_PHASE_DEG:g} deg up to "
+                f"{valid_hz:.3g} Hz; above: hose and valve dynamics it leaves out"
                 if ax is ax_m
                 else None
             )

@@ -19,6 +19,8 @@ import scipy.optimize as so
 import scipy.signal as sg
 
 __all__ = [
+    "VALID_MAG_DB",
+    "VALID_PHASE_DEG",
     "FactorFit",
     "empirical_response",
     "factor_response",
@@ -119,14 +121,19 @@ def fit_uncertainty_factor(
     return FactorFit(u1, u2, u3, lam, rate_hz, band_hz, int(sel.sum()), rms, ci)
 
 
+#: how close to the fit a measured bin must be for :func:`valid_up_to_hz`
+VALID_MAG_DB = 1.0
+VALID_PHASE_DEG = 10.0
+
+
 def valid_up_to_hz(
     f_hz: np.ndarray,
     response: np.ndarray,
     coherence: np.ndarray,
     fit: FactorFit,
     min_coherence: float = 0.95,
-    mag_db: float = 1.0,
-    phase_deg: float = 10.0,
+    mag_db: float = VALID_MAG_DB,
+    phase_deg: float = VALID_PHASE_DEG,
 ) -> float | None:
     """How far up eq. (8) as fitted describes the measured ``response``: the last frequency
     from the fitted band's lower edge on at which every coherent bin (coherence at least

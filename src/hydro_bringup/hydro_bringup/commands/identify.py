@@ -319,10 +319,13 @@ def _bode_png(path: Path, result: Any, valid_hz: float | None) -> None:
 
 def valid_band_line(valid_hz: float | None, start_hz: float) -> str:
     """What the Bode figure's dotted line says, for the console."""
+    from hydro_model.identification import VALID_MAG_DB, VALID_PHASE_DEG
+
+    close = f"within {VALID_MAG_DB:g} dB, {VALID_PHASE_DEG:g} deg of the measurement"
     if valid_hz is None:
-        return "eq. (8) as fitted is not within 1 dB, 10 deg of the measurement at any coherent bin"
+        return f"eq. (8) as fitted is not {close} at any coherent bin"
     return (
-        f"eq. (8) as fitted is within 1 dB, 10 deg of the measurement from {start_hz:g} to "
+        f"eq. (8) as fitted is {close} from {start_hz:g} to "
         f"{valid_hz:.3g} Hz; above, the measured factor holds hose and valve dynamics it "
         "leaves out (the Bode figure's dotted line)"
     )
