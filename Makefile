@@ -43,7 +43,7 @@ lint: $(STAMP)
 # fixtures run once), then the real-time graphs one at a time on a machine left to them
 test: $(STAMP) lint js
 	$(PY) -m pytest -q -n 2 --dist loadfile -m "not realtime" --durations=10 test
-	$(PY) -m pytest -q -m "realtime and not mutation" --durations=10 test
+	$(PY) -m pytest -q -rs -m "realtime and not mutation" --durations=10 test
 
 # the real-time fault campaign judged: each detector taken out, its fault must fail (~5 min)
 mutations: $(STAMP)

@@ -1,12 +1,15 @@
 """Real-time tests assert what holds on any machine always, and what depends on the machine's
-speed only where the run kept time by its own measured figures (:mod:`hydro_bringup.timing`):
-otherwise the test skips and its reason gives those figures. A run that kept time and
-still misses fails."""
+speed inside :func:`judged_on_time` (:func:`judged_recorded`): where such an assertion misses
+and the run did not keep time by its own measured figures (:mod:`hydro_bringup.timing`), the
+test skips and its reason gives the miss and those figures. A run that kept time and still
+misses fails; one that held passes, off time or not."""
 
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+import warnings
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +18,7 @@ import pytest
 from hydro_bringup.commands.launch import EXIT_BAG_INCOMPLETE
 from hydro_bringup.timing import observer_off_time, off_time, timing_figures
 
-__all__ = ["FINISHED_CODES", "read_stats", "require_on_time", "require_recorded", "timing_of"]
+__all__ = ["FINISHED_CODES", "judged_on_time", "judged_recorded", "read_stats", "timing_of"]
 
 #: ``hydro launch``'s exit codes of a run that finished: 0, 1 (a verdict against it: the
 #: problems say which), 4 (the bag missed samples: a starved recorder, the machine's)
@@ -36,19 +39,38 @@ def timing_of(run: Mapping[str, Any]) -> dict[str, Any]:
     return timing_figures(run)
 
 
-def require_on_time(run: Mapping[str, Any], what: str) -> None:
-    """Skip, naming the figures, unless ``run`` kept real time; ``what``: what is then not
-    judged."""
+def _judged(what: str, reasons: list[str]) -> Iterator[None]:
+    """Run the block's assertions; a miss skips with ``reasons`` when there are any (the
+    machine's, not the code's), else it fails. A block that holds passes, with a warning
+    when it held on a run that ``reasons`` say was off time."""
+    try:
+        yield
+    except AssertionError as miss:
+        if not reasons:
+            raise
+        said = " ".join(str(miss).split())[:300]
+        pytest.skip(f"{what}: not judged ({said}), {'; '.join(reasons)}")
+    if reasons:
+        warnings.warn(f"{what}: held although {'; '.join(reasons)}", stacklevel=3)
+
+
+@contextmanager
+def judged_on_time(run: Mapping[str, Any], what: str) -> Iterator[None]:
+    """Assertions that hold where ``run`` kept real time: a miss on a run that did not keep
+    it skips, naming the miss and the figures; a miss on time fails; ``what``: what the
+    block judges."""
     figures = timing_of(run)
     assert "late_fraction" in figures, f"no valve-side timing figures in the run: {figures}"
     reasons = off_time(figures)
     if reasons:
-        pytest.skip(f"{what}: not judged, the run did not keep real time ({'; '.join(reasons)})")
+        reasons = [f"the run did not keep real time ({'; '.join(reasons)})"]
+    yield from _judged(what, reasons)
 
 
-def require_recorded(run: Mapping[str, Any], what: str, observer: str = "recorder") -> None:
-    """Skip, naming the figure, when the recorder (or the viewer) was starved of CPU long
-    enough to lose messages; else it must have every message published."""
-    reasons = observer_off_time(timing_of(run), observer)
-    if reasons:
-        pytest.skip(f"{what}: not judged, {'; '.join(reasons)}")
+@contextmanager
+def judged_recorded(
+    run: Mapping[str, Any], what: str, observer: str = "recorder"
+) -> Iterator[None]:
+    """Assertions that hold where the recorder (or the viewer) kept up: a miss skips when it
+    was starved of CPU long enough to lose messages, naming the figure; else it fails."""
+    yield from _judged(what, observer_off_time(timing_of(run), observer))

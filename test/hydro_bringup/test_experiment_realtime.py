@@ -15,7 +15,7 @@ import pytest
 
 from hydro_bringup.cli import main
 
-from ..realtime import require_on_time, require_recorded
+from ..realtime import judged_on_time, judged_recorded
 
 #: real-time graphs: run one at a time, after the rest (Makefile)
 pytestmark = pytest.mark.realtime
@@ -56,22 +56,22 @@ def test_a_real_time_chirp_on_the_emulated_rig_fits_as_in_lockstep(tmp_path, cap
     assert match["commands"] - match["on_own_sample"] <= lost_samples
     ref_match = command_match(load_series(ls / "bag"))
     assert ref_match["on_own_sample"] == ref_match["commands"]
-    require_recorded(rep, "every published sample in the bag")
-    assert counts[CAP_PRESSURE.name] == driver["samples"] > 10_000
     assert match["commands"] > 5000
-    assert match["on_own_sample"] == match["commands"]
-    # the fit needs the excitation as planned: a run off time excites what it could
-    require_on_time(rep, "the fit against lockstep")
+    with judged_recorded(rep, "every published sample in the bag"):
+        assert counts[CAP_PRESSURE.name] == driver["samples"] > 10_000
+        assert match["on_own_sample"] == match["commands"]
     fits = {}
     for name, d in (("rt", rt), ("ls", ls)):
         assert main(["identify", str(d / "bag"), "--out", str(d / "fit.yaml"), "--json"]) == 0
         fits[name] = _json(capsys)
     got, ref = fits["rt"], fits["ls"]
     assert got["commands"][0] == match
-    assert got["mean_coherence_in_band"] > 0.95
-    assert got["u3"] == pytest.approx(ref["u3"], rel=0.03)
-    assert got["u1"] == pytest.approx(ref["u1"], rel=0.03)
-    for side in ("cap", "rod"):  # b K per edge: a locked bag's products
-        p_rt = got["chambers"][side]["products_bK_a_bK_b_bG"]
-        p_ls = ref["chambers"][side]["products_bK_a_bK_b_bG"]
-        assert p_rt[:2] == pytest.approx(p_ls[:2], rel=0.03), side
+    # the fit needs the excitation as planned: a run off time excites what it could
+    with judged_on_time(rep, "the fit against lockstep"):
+        assert got["mean_coherence_in_band"] > 0.95
+        assert got["u3"] == pytest.approx(ref["u3"], rel=0.03)
+        assert got["u1"] == pytest.approx(ref["u1"], rel=0.03)
+        for side in ("cap", "rod"):  # b K per edge: a locked bag's products
+            p_rt = got["chambers"][side]["products_bK_a_bK_b_bG"]
+            p_ls = ref["chambers"][side]["products_bK_a_bK_b_bG"]
+            assert p_rt[:2] == pytest.approx(p_ls[:2], rel=0.03), side

@@ -30,7 +30,7 @@ from hydro_bringup.timing import timing_figures  # noqa: E402
 from hydro_runtime.bag import read_bag  # noqa: E402
 from hydro_runtime.messages import stamp_ns  # noqa: E402
 
-from ..realtime import FINISHED_CODES, require_on_time, require_recorded  # noqa: E402
+from ..realtime import FINISHED_CODES, judged_on_time, judged_recorded  # noqa: E402
 
 #: real-time graphs: run one at a time, after the rest (Makefile)
 pytestmark = pytest.mark.realtime
@@ -140,20 +140,23 @@ def test_launch_sim_view_serves_95_percent_of_the_full_rate_topics(tmp_path):
     assert cap and 1e5 < cap[len(cap) // 2].fluid_pressure < 7e6
     js = client.decoded("/rig/joint_states")
     assert js and len(js[len(js) // 2].position) == 4  # piston, joint, pendulum, spool
-    require_on_time(summary, "the full-rate share of the bag")
-    require_recorded(summary, "the full-rate share of the bag")
-    require_recorded(summary, "the full-rate share of the bag", "viewer")
     recorded: dict[str, list[int]] = {t: [] for t in topics}
     for rec in read_bag(out / "bag", topics):
         recorded[rec.topic].append(stamp_ns(rec.msg))
     t0 = min(recorded["/rig/pressure/cap"]) + 2_000_000_000  # a 5 s window inside the run
     window = (t0, t0 + 5_000_000_000)
-    for topic in topics:
-        got = {stamp_ns(m) for m in client.decoded(topic)}
-        want = [s for s in recorded[topic] if window[0] <= s < window[1]]
-        assert len(want) > 4500  # full rate: 1 kHz
-        seen = sum(s in got for s in want)
-        assert seen >= 0.95 * len(want), f"{topic}: {seen} of {len(want)}"
+    what = "the full-rate share of the bag"
+    with (
+        judged_on_time(summary, what),
+        judged_recorded(summary, what),
+        judged_recorded(summary, what, "viewer"),
+    ):
+        for topic in topics:
+            got = {stamp_ns(m) for m in client.decoded(topic)}
+            want = [s for s in recorded[topic] if window[0] <= s < window[1]]
+            assert len(want) > 4500  # full rate: 1 kHz
+            seen = sum(s in got for s in want)
+            assert seen >= 0.95 * len(want), f"{topic}: {seen} of {len(want)}"
 
 
 def test_replay_view_streams_a_bag_at_its_recorded_rate(tmp_path):
@@ -238,14 +241,16 @@ def test_hydro_view_joins_a_running_graph_and_stops_on_ctrl_c(tmp_path):
         gaps = [b - a for a, b in itertools.pairwise(stamps)]
         assert min(gaps, default=10_000_000) >= 10_000_000  # at most 100 Hz, by the stamps
     viewer_stats = json.loads((tmp_path / "viewer.json").read_text())
-    require_on_time(summary, "the viewer's full rate")
-    require_recorded({"timing": timing_figures({"viewer": viewer_stats})}, "the viewer's rate",
-                     "viewer")  # fmt: skip
-    for served in (caps, casimir):
-        stamps = sorted(stamp_ns(m) for m in served)
-        span_s = (stamps[-1] - stamps[0]) / 1e9
-        # 100 Hz over the span the client saw (a sample a 10 ms step of the 1 kHz stamps)
-        assert span_s > 3.0 and len(stamps) >= 0.95 * 100 * span_s, (len(stamps), span_s)
+    viewer_timing = {"timing": timing_figures({"viewer": viewer_stats})}
+    with (
+        judged_on_time(summary, "the viewer's full rate"),
+        judged_recorded(viewer_timing, "the viewer's rate", "viewer"),
+    ):
+        for served in (caps, casimir):
+            stamps = sorted(stamp_ns(m) for m in served)
+            span_s = (stamps[-1] - stamps[0]) / 1e9
+            # 100 Hz over the span the client saw (a sample a 10 ms step of the 1 kHz stamps)
+            assert span_s > 3.0 and len(stamps) >= 0.95 * 100 * span_s, (len(stamps), span_s)
 
 
 def test_foxglove_js_clients_of_both_names_get_the_decimated_rate(tmp_path):
@@ -283,9 +288,9 @@ def test_foxglove_js_clients_of_both_names_get_the_decimated_rate(tmp_path):
         assert res["stamps_ns"] and all(1e5 < p < 7e6 for p in res["pressures_pa"])
         gaps = [b - a for a, b in itertools.pairwise(res["stamps_ns"])]
         assert min(gaps, default=10_000_000) >= 10_000_000, name  # at most 100 Hz
-    require_on_time(summary, "the JS clients' full 100 Hz")
-    require_recorded(summary, "the JS clients' full 100 Hz", "viewer")
-    for name, res in got.items():
-        stamps = res["stamps_ns"]
-        span_s = (stamps[-1] - stamps[0]) / 1e9
-        assert span_s > 3.0 and len(stamps) >= 0.95 * 100 * span_s, (name, len(stamps), span_s)
+    what = "the JS clients' full 100 Hz"
+    with judged_on_time(summary, what), judged_recorded(summary, what, "viewer"):
+        for name, res in got.items():
+            stamps = res["stamps_ns"]
+            span_s = (stamps[-1] - stamps[0]) / 1e9
+            assert span_s > 3.0 and len(stamps) >= 0.95 * 100 * span_s, (name, len(stamps), span_s)

@@ -25,7 +25,7 @@ from hydro_runtime.lockstep import LockstepGraph
 from hydro_runtime.node import Node
 
 from ..conftest import PARAMS
-from ..realtime import FINISHED_CODES, require_recorded
+from ..realtime import FINISHED_CODES, judged_recorded
 
 #: real-time graphs: run one at a time, after the rest (Makefile)
 pytestmark = pytest.mark.realtime
@@ -323,8 +323,8 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
         "valve disabled" in driver_log
     )
     _check_can_log(can_log, drv, out / "bag")
-    require_recorded(summary, "every sample in the bag")
-    assert summary["message_counts"]["/rig/joint_states"] == drv["samples"]
+    with judged_recorded(summary, "every sample in the bag"):
+        assert summary["message_counts"]["/rig/joint_states"] == drv["samples"]
 
 
 def _check_can_log(path, drv, bag):

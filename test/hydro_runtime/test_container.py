@@ -24,7 +24,7 @@ from hydro_runtime.node import Node
 from hydro_runtime.topics import Qos, Topic
 
 from ..conftest import REPO
-from ..realtime import FINISHED_CODES, require_on_time, require_recorded
+from ..realtime import FINISHED_CODES, judged_on_time, judged_recorded
 
 #: real-time graphs: run one at a time, after the rest (Makefile)
 pytestmark = pytest.mark.realtime
@@ -192,17 +192,17 @@ def test_launch_sim_container_balances_and_records_every_sample(tmp_path):
     from hydro_runtime.bag import read_bag
 
     assert set(node_parameters(out / "bag")) == {"plant_sim", "force_servo", "balancer", "recorder"}
-    require_recorded(s, "every sample in the bag")
     # the recorder got every sensor sample and every command over DDS
     counts: dict[str, int] = {}
     for rec in read_bag(out / "bag", ["/rig/pressure/cap", "/rig/joint_states", "/valve/command"]):
         counts[rec.topic] = counts.get(rec.topic, 0) + 1
     plant = json.loads((out / "stats" / "plant_sim.json").read_text())
     servo = json.loads((out / "stats" / "force_servo.json").read_text())
-    assert counts["/rig/pressure/cap"] == counts["/rig/joint_states"] == plant["plant_ticks"]
-    assert counts["/valve/command"] == servo["servo_commands"] + servo["servo_stops"]
-    require_on_time(s, "balance in real time")
-    assert s["balanced"] is True and res.returncode == 0, s["problems"]
+    with judged_recorded(s, "every sample in the bag"):
+        assert counts["/rig/pressure/cap"] == counts["/rig/joint_states"] == plant["plant_ticks"]
+        assert counts["/valve/command"] == servo["servo_commands"] + servo["servo_stops"]
+    with judged_on_time(s, "balance in real time"):
+        assert s["balanced"] is True and res.returncode == 0, s["problems"]
 
 
 class _Stalls(Node):

@@ -21,7 +21,7 @@ from typing import Any
 import pytest
 
 from ..conftest import PARAMS, REPO
-from ..realtime import FINISHED_CODES, read_stats, require_on_time, require_recorded
+from ..realtime import FINISHED_CODES, judged_on_time, judged_recorded, read_stats
 
 ROS_SETUP = Path("/opt/ros/jazzy/setup.bash")
 VENV_BIN = Path(sys.executable).parent
@@ -348,8 +348,8 @@ def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
     assert params["plant_sim"]["initial_pendulum_rad"] == pytest.approx(-0.2792526803190927)
     stats = read_stats(tmp_path / "stats")
     assert set(stats) == {"plant_sim", "force_servo", "balancer", "recorder"}
-    require_on_time(stats, "balance under ros2 launch")
-    assert summary["balanced"] is True, summary
+    with judged_on_time(stats, "balance under ros2 launch"):
+        assert summary["balanced"] is True, summary.get("problems")
 
 
 @pytest.mark.parametrize(
@@ -466,10 +466,10 @@ def test_sim_launch_container_one_process_every_node_seen_by_ros2cli(env, tmp_pa
     assert set(params) == {"plant_sim", "force_servo", "balancer", "recorder"}
     assert params["force_servo"]["enable_after_s"] == pytest.approx(0.1)  # the launch file's
     stats = read_stats(tmp_path / "stats")
-    require_recorded(stats, "every sample in the bag")
-    assert summary["samples"] == stats["plant_sim"]["plant_ticks"]
-    require_on_time(stats, "balance in the container")
-    assert summary["balanced"] is True, summary
+    with judged_recorded(stats, "every sample in the bag"):
+        assert summary["samples"] == stats["plant_sim"]["plant_ticks"]
+    with judged_on_time(stats, "balance in the container"):
+        assert summary["balanced"] is True, summary.get("problems")
 
 
 def test_rig_launch_emulated_runs_the_can_path(env, tmp_path):
@@ -496,18 +496,19 @@ def test_rig_launch_emulated_runs_the_can_path(env, tmp_path):
     assert params["rig_emulator"]["can_interface"] == "socketcand_server"
     stats = read_stats(tmp_path / "stats")
     assert stats["can_driver"]["samples"] > 0 and stats["can_driver"]["rejected_frames"] == {}
-    require_recorded(stats, "every sample in the bag")
     # every sample the driver published while its loop ran (its statistics, recorded at the
     # loop's end) is in the bag; the ones its receive thread sent while every process was
     # stopping at once may not be
     from hydro_bringup.analysis import node_stats
 
     at_stop = node_stats(bag)["can_driver"]["samples"]
-    assert at_stop <= summary["samples"] <= stats["can_driver"]["samples"]
+    assert summary["samples"] <= stats["can_driver"]["samples"]
+    with judged_recorded(stats, "every sample in the bag"):
+        assert at_stop <= summary["samples"], (at_stop, summary["samples"])
     # the driver, servo, balancer and recorder on rclpy; the emulated rig (the hardware's
     # stand-in) on hydro's DDS transport: under rclpy its clock jittered by 28-33 ms
-    require_on_time(stats, "balance on the emulated rig under ros2 launch")
-    assert summary["balanced"], summary.get("problems")
+    with judged_on_time(stats, "balance on the emulated rig under ros2 launch"):
+        assert summary["balanced"], summary.get("problems")
 
 
 def _launch_hydro(env, out: Path, transport: str, duration: float | None) -> Proc:
@@ -551,14 +552,14 @@ def test_mixed_graph_plant_on_dds_controllers_on_rclpy(env, tmp_path):
     summary = json.loads(next(ln for ln in out.splitlines()[::-1] if ln.startswith("{")))
     assert summary["exit_message"] == "finished"
     assert (proc.proc.returncode == 0) == (not summary["problems"])
-    require_recorded(summary, "every sample in the bag")
     counts = summary["message_counts"]
-    for topic in ("/rig/pressure/cap", "/rig/pressure/rod", "/rig/joint_states"):
-        assert counts[topic] == summary["plant_ticks"], counts
+    with judged_recorded(summary, "every sample in the bag"):
+        for topic in ("/rig/pressure/cap", "/rig/pressure/rod", "/rig/joint_states"):
+            assert counts[topic] == summary["plant_ticks"], counts
     assert summary["control_lost"] == {}
-    require_on_time(summary, "balance on the mixed graph")
-    assert summary["plant_ticks"] >= summary["expected_samples"]
-    assert summary["balanced"] is True, summary
+    with judged_on_time(summary, "balance on the mixed graph"):
+        assert summary["plant_ticks"] >= summary["expected_samples"]
+        assert summary["balanced"] is True, summary.get("problems")
 
 
 def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
@@ -614,9 +615,11 @@ def test_sim_launch_view_serves_foxglove_from_rclpy(env, tmp_path):
     assert caps and 1e5 < caps[-1].fluid_pressure < 7e6
     assert casimir
     stats = read_stats(tmp_path / "stats")
-    require_on_time(stats, "the viewer's full rate")
-    require_recorded(stats, "the viewer's full rate", "viewer")
-    for served in (caps, casimir):  # 1 kHz (a slow test client may see the SDK drop some)
-        stamps = sorted(stamp_ns(m) for m in served)
-        span_s = (stamps[-1] - stamps[0]) / 1e9
-        assert span_s > 3.0 and len(stamps) > 0.75 * 1000 * span_s, (len(stamps), span_s)
+    with (
+        judged_on_time(stats, "the viewer's full rate"),
+        judged_recorded(stats, "the viewer's full rate", "viewer"),
+    ):
+        for served in (caps, casimir):  # 1 kHz (a slow test client may see the SDK drop some)
+            stamps = sorted(stamp_ns(m) for m in served)
+            span_s = (stamps[-1] - stamps[0]) / 1e9
+            assert span_s > 3.0 and len(stamps) > 0.75 * 1000 * span_s, (len(stamps), span_s)
