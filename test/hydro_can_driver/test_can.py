@@ -541,3 +541,74 @@ def test_a_reset_is_refused_while_its_cause_is_still_reported():
     g.run(0.01)
     assert not drv.guard.latched and not drv.armed  # released, disarmed
     g.shutdown()
+
+
+def _srv(name: str, **fields):
+    from hydro_runtime.messages import typestore
+
+    return typestore().types[name](**fields)
+
+
+def _transition(label: str):
+    return _srv(
+        "lifecycle_msgs/srv/ChangeState_Request",
+        transition=_srv("lifecycle_msgs/msg/Transition", id=0, label=label),
+    )
+
+
+def test_the_lifecycle_services_arm_and_disarm_with_the_arm_checks():
+    """ros2 lifecycle's calls, in lockstep: inactive until activate; activate is an arm
+    request (refused with the reason, never pending); deactivate disarms; shutdown for good."""
+    _emu, drv, probe, g = _rig(arm_on_start=False, arm_pressure_window_pa=[8.0e6, 9.0e6])
+    g.run(0.05)
+
+    def state() -> str:
+        return g.call("/can_driver/get_state", None).current_state.label
+
+    def offered() -> list[str]:
+        got = g.call("/can_driver/get_available_transitions", None).available_transitions
+        return [d.transition.label for d in got]
+
+    assert state() == "inactive" and offered() == ["activate", "shutdown"]
+    assert g.call("/can_driver/change_state", _transition("activate")).success is False
+    assert any("activate refused: pressures" in t for _, n, lv, t in g.logs if lv == "warn")
+    drv.params["arm_pressure_window_pa"] = [1e5, 9e6]  # the checks would pass now
+    g.run(0.05)
+    assert state() == "inactive" and not drv.armed  # the refusal was not kept pending
+    assert g.call("/can_driver/change_state", _transition("activate")).success is True
+    assert state() == "activating"
+    g.run(0.02)
+    assert state() == "active" and drv.armed and offered() == ["deactivate", "shutdown"]
+    assert g.call("/can_driver/change_state", _transition("configure")).success is False
+    assert g.call("/can_driver/change_state", _transition("deactivate")).success is True
+    g.run(0.01)
+    assert state() == "inactive" and not drv.armed
+    assert _setpoints(probe, g.t_ns - 5 * MS)[-1][1] == 0x1  # disabled on the bus
+    assert g.call("/can_driver/change_state", _transition("shutdown")).success is True
+    assert state() == "finalized" and offered() == []
+    assert "shut down" in drv.arm_blocker()
+    states = g.call("/can_driver/get_available_states", None).available_states
+    assert [s.id for s in states][:4] == [1, 2, 3, 4]
+    g.shutdown()
+
+
+def test_the_estop_service_latches_and_its_reset_leaves_the_valve_disarmed():
+    emu, drv, probe, g = _rig()
+    g.run(0.1)
+    assert drv.armed
+    said = g.call("/can_driver/estop", None)
+    assert said.success and "e-stop: the estop service was called" in said.message
+    g.run(0.01)
+    assert not drv.armed and emu.valve.state in (ValveState.DISABLED, ValveState.HOLD)
+    probe._estop.publish(m.bool_msg(True))  # a second source, held
+    g.run(0.01)
+    refused = g.call("/can_driver/estop_reset", None)
+    assert not refused.success and "e-stop" in refused.message
+    probe._estop.publish(m.bool_msg(False))
+    g.run(0.01)
+    released = g.call("/can_driver/estop_reset", None)
+    assert released.success and "disarmed (activate to arm)" in released.message
+    g.run(0.05)
+    assert not drv.guard.latched and not drv.armed  # a reset never re-arms
+    assert g.call("/can_driver/get_state", None).current_state.label == "inactive"
+    g.shutdown()

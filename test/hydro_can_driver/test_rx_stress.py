@@ -44,6 +44,9 @@ class RealTimeContext:
     def subscribe(self, topic, callback, wake=True, on_malformed=None):
         pass
 
+    def service(self, service, handler):
+        pass
+
     def log(self, level, text):
         pass
 

@@ -29,6 +29,7 @@ class _Ctx:
         self.t_ns = 0
         self.subs: dict[str, list] = defaultdict(list)
         self.published: dict[str, list] = defaultdict(list)
+        self.services: dict[str, object] = {}
 
     def now_ns(self) -> int:
         return self.t_ns
@@ -47,6 +48,9 @@ class _Ctx:
 
     def subscribe(self, topic, callback, wake: bool = True, on_malformed=None) -> None:
         self.subs[topic.name].append(callback)
+
+    def service(self, service, handler) -> None:
+        self.services[service.name] = handler
 
     def log(self, level: str, text: str) -> None:
         pass

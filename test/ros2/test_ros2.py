@@ -588,6 +588,62 @@ def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
         proc.stop(120)
 
 
+def _lifecycle(env, *args: str) -> str:
+    """``ros2 lifecycle ARGS``: what it said (a refusal goes to stderr, with exit code 1)."""
+    res = _ros2(env, "lifecycle", *args, "--no-daemon")
+    _clean(res.stderr)
+    return (res.stdout + res.stderr).strip()
+
+
+def _trigger(env, service: str) -> str:
+    res = _ros2(env, "service", "call", service, "std_srvs/srv/Trigger")
+    assert res.returncode == 0, res.stderr
+    return res.stdout
+
+
+@pytest.mark.parametrize("transport", ["dds", "rclpy"])
+def test_ros2_lifecycle_and_services_manage_the_can_driver(env, tmp_path, transport):
+    """The real ros2cli against the CAN driver on either transport (hydro launch: hydro's
+    DDS; ros2 launch: rclpy), on the emulated rig: a managed node; the e-stop service
+    latches and answers with the state reached; activate is refused while latched, with
+    the reason in the driver's log; shutdown finalizes it. On any machine: a stall that
+    latches the rig before the e-stop changes only the latch's reason."""
+    if transport == "dds":
+        cmd = [str(VENV_BIN / "hydro"), "launch", "rig", "--emulate", "--out",
+               str(tmp_path / "run")]  # fmt: skip
+        ready = r"processes running"
+    else:
+        cmd = ["ros2", "launch", "hydro_bringup", "rig.launch.py", "emulate:=true",
+               "record:=false"]  # fmt: skip
+        ready = "can_driver: ready"
+    proc = Proc(cmd, env, tmp_path / "launch.log")
+    try:
+        proc.wait_for(ready, 120)
+        assert _lifecycle(env, "nodes").split() == ["/can_driver"]
+        assert _lifecycle(env, "get", "/can_driver") in ("active [3]", "activating [13]",
+                                                        "inactive [2]")  # fmt: skip
+        said = _trigger(env, "/can_driver/estop")
+        assert "success=True" in said and "message='latched: " in said, said
+        assert _lifecycle(env, "get", "/can_driver") == "inactive [2]"
+        listed = _lifecycle(env, "list", "/can_driver")
+        assert re.findall(r"^- (\w+) \[(\d)\]", listed, re.M) == [("activate", "3"),
+                                                                   ("shutdown", "6")]  # fmt: skip
+        assert _lifecycle(env, "set", "/can_driver", "activate") == "Transitioning failed"
+        reset = _trigger(env, "/can_driver/estop_reset")
+        assert "success=" in reset and "message='" in reset, reset
+        assert _lifecycle(env, "set", "/can_driver", "shutdown") == "Transitioning successful"
+        assert _lifecycle(env, "get", "/can_driver") == "finalized [4]"
+        assert _lifecycle(env, "set", "/can_driver", "activate").startswith(
+            "Unknown transition requested"
+        )
+    finally:
+        out = proc.stop(120)
+    # the node's log: on the console under ros2 launch, in the run's logs under hydro launch
+    logs = out + "".join(f.read_text() for f in (tmp_path / "run" / "logs").glob("*.log"))
+    assert "activate refused: latched: " in logs, logs[-3000:]
+    assert "Traceback" not in logs, logs[-3000:]
+
+
 def test_sim_launch_view_serves_foxglove_from_rclpy(env, tmp_path):
     """``view:=true``: the viewer runs as a ROS 2 node (rclpy) and serves the topics, on any
     machine; every sample of 4 s where the graph kept time and the viewer kept up."""

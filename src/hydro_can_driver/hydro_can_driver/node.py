@@ -38,6 +38,7 @@ from hydro_model.nominal import NOMINAL_SPECS, SPOOL_LIMIT_SPEC
 from hydro_runtime import messages as m
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.dds.config import network_exposure
+from hydro_runtime.lifecycle import ACTIVATE, ACTIVATING, ACTIVE, DEACTIVATE, FINALIZED, INACTIVE
 from hydro_runtime.oscillation import OSCILLATION_SPECS, SWINGS, SwingCounter
 from hydro_runtime.safety import SAFETY_SPECS
 from hydro_runtime.topics import ARM_ANSWER, ARM_GRANTED, ARMED
@@ -266,6 +267,7 @@ class CanDriverNode(ValveSide):
         self.late = 0
         self.target = ValveState.DISABLED  # what the control word asks for
         self.armed = False  # the valve is ACTIVE for the servo
+        self.finalized = False  # shut down through the lifecycle: never armed again
         self.was_armed = False
         self.arm_refused = ""
         self._arm_once = bool(p["arm_on_start"])
@@ -532,6 +534,8 @@ class CanDriverNode(ValveSide):
     def arm_blocker(self) -> str:
         """Why the valve may not be armed now (``""``: it may)."""
         lo, hi = self.params["arm_pressure_window_pa"]
+        if self.finalized:
+            return "the node was shut down (lifecycle finalized): restart it"
         if self.exposure and not self.params["arm_on_exposed_network"]:
             return (
                 f"DDS is open to the network without DDS Security ({self.exposure}); use a "
@@ -604,24 +608,53 @@ class CanDriverNode(ValveSide):
             return "still silent: " + ", ".join(sorted(self._silent))
         return ""
 
-    def reset_requested(self) -> None:
+    def reset_requested(self) -> str:
         """A reset: refused while its cause is still reported (:meth:`reset_cause`); with
         the valve in a fault state, its own reset first (the control word's R rising); the
         latch is released once the valve reports it left the fault, and the reset refused
-        if it stays there (its cause is still present)."""
+        if it stays there (its cause is still present). ``""``: released."""
         assert self.ctx is not None
         with self._lock:
             cause = self.reset_cause() if self.guard.latched else ""
             if cause:
                 self.ctx.log("warn", f"reset refused: {cause}")
                 self._report(m.ERROR, f"reset refused: {cause}")
-                return
+                return f"refused: {cause}"
             state = state_of(self._status)
             if not self.guard.estop_held and state is not None and state.fault:
                 self._reset_pending = True
                 self._valve_reset_until = self.ctx.monotonic_ns() + 20 * self.period_ns
-                return
-        super().reset_requested()
+                return (
+                    f"under way: the valve resets its {state.name} first; the latch is "
+                    "released once it leaves it (see /diagnostics)"
+                )
+        return super().reset_requested()
+
+    # --- the managed-node interface (hydro_runtime.lifecycle) ----------------------------
+    #: its bus and devices are configured at start: no configure or cleanup
+    LIFECYCLE_TRANSITIONS = (ACTIVATE, DEACTIVATE, 6, 7)
+
+    def lifecycle_state(self) -> int:
+        """finalized after a shutdown; active while armed, activating while the valve walks
+        to ACTIVE; inactive otherwise (disarmed, refused, latched)."""
+        if self.finalized:
+            return FINALIZED
+        if self.armed:
+            return ACTIVE
+        return ACTIVATING if self.target == ValveState.ACTIVE else INACTIVE
+
+    def lifecycle_transition(self, transition_id: int) -> str:
+        """activate: one arm request (its refusal the answer); deactivate: disarm;
+        shutdown: disarm for good."""
+        assert self.ctx is not None
+        if transition_id == ACTIVATE:
+            return "" if self.request_arm() else self.arm_refused
+        with self._lock:
+            self._disarm()
+            self.finalized = self.finalized or transition_id != DEACTIVATE
+        what = "deactivated" if transition_id == DEACTIVATE else "shut down (finalized)"
+        self.ctx.log("info", f"{what}: the valve is disabled")
+        return ""
 
     def _valve_reset_done(self, now: int) -> None:
         """A valve reset under way: the valve left its fault (the latch is released), or it

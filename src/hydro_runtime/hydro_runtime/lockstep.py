@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from .node import Node
+from .services import Service
 from .topics import Topic
 from .wiring import Endpoint, check_wiring
 
@@ -66,6 +67,9 @@ class _Ctx:
         self._g.endpoints.append(Endpoint(node.NAME, topic.name, False, observer=node.OBSERVER))
         self._g._subs[topic.name].append(callback)
 
+    def service(self, service: Service, handler: Callable[[Any], Any]) -> None:
+        self._g.services[f"/{self._node.NAME}/{service.name}"] = handler
+
     def log(self, level: str, text: str) -> None:
         self._g.logs.append((self._g.t_ns, self._node.NAME, level, text))
 
@@ -90,6 +94,8 @@ class LockstepGraph:
         self._types: dict[str, str] = {}
         #: every node's writers and readers, checked once all are attached (:mod:`.wiring`)
         self.endpoints: list[Endpoint] = []
+        #: the nodes' services by full name (``/can_driver/get_state``): :meth:`call`
+        self.services: dict[str, Callable[[Any], Any]] = {}
         attached: list[Node] = []
         try:
             for node in self.nodes:
@@ -103,6 +109,12 @@ class LockstepGraph:
         for node in self.nodes:
             node.announce()
         self.wall_s = 0.0
+
+    def call(self, name: str, request: Any) -> Any:
+        """Call the service ``name`` (``/NODE/SERVICE``) between two ticks: its response."""
+        if name not in self.services:
+            raise KeyError(f"no service {name}; offered: {sorted(self.services)}")
+        return self.services[name](request)
 
     def tap(self, topic: Topic, callback: Callable[[Any], None]) -> None:
         """Observe ``topic``'s messages from outside the graph (analysis of a run kept in

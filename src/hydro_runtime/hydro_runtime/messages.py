@@ -8,7 +8,7 @@ from functools import cache
 from typing import Any
 
 import numpy as np
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 __all__ = [
@@ -32,8 +32,19 @@ OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
 @cache
 def typestore() -> Typestore:
-    """The ROS 2 Jazzy type store (common_interfaces definitions)."""
-    return get_typestore(Stores.ROS2_JAZZY)
+    """The ROS 2 Jazzy type store (common_interfaces definitions), with the request and
+    response types of the nodes' services (:data:`hydro_runtime.services.DEFINITIONS`)."""
+    from .services import DEFINITIONS
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict[str, Any] = {}
+    for srvtype, parts in DEFINITIONS.items():
+        for suffix, text in zip(("_Request", "_Response"), parts, strict=True):
+            # rosbags reads a .msg text as pkg/msg/Name: the fields, named as a service's
+            ((_, fields),) = get_types_from_msg(text, srvtype + suffix).items()
+            types[srvtype + suffix] = fields
+    store.register(types)
+    return store
 
 
 _T = typestore().types

@@ -15,6 +15,7 @@ from typing import Any, ClassVar, Protocol
 
 from hydro_model.paramspec import ParamSpec
 
+from .services import Service
 from .topics import Topic
 
 __all__ = ["LINGER_QUIET_S", "Context", "Node", "Publisher", "linger"]
@@ -59,6 +60,11 @@ class Context(Protocol):
         backlog after a stall of the node) is dropped undecoded and counted, so the node
         resumes on fresh samples at once; lockstep has no backlog.
         """
+
+    def service(self, service: Service, handler: Callable[[Any], Any]) -> None:
+        """Offer ``service`` (its name relative to the node's); ``handler(request)`` returns
+        the response, message objects of the service's types, and runs in the node's
+        thread."""
 
     def log(self, level: str, text: str) -> None:
         """Log a line (``info``, ``warn``, ``error``)."""

@@ -24,9 +24,11 @@ from hydro_model.paramspec import ParamError, ParamSpec
 from .cdr import delivering, encoder_for
 from .entry import RosArgs, parse_wait_spec, resolve_params, write_stats
 from .loop_stats import LoopStats
+from .messages import deserialize, serialize
 from .node import Node, linger
 from .params_file import node_fqn
 from .process_policy import apply_process_policy, process_settings
+from .services import Service
 from .supervision import ParentWatch
 from .topics import Topic
 
@@ -132,6 +134,20 @@ class RclpyContext:
             wake,
             _ros_qos(topic, depth, best_effort),
         )
+
+    def service(self, service: Service, handler: Callable[[Any], Any]) -> None:
+        """A service of the ROS node; the request and response cross as CDR, so ``handler``
+        sees the message objects it sees on every transport."""
+        from rclpy.serialization import deserialize_message, serialize_message
+
+        srv = _ros_type(service.srvtype)
+
+        def serve(request: Any, response: Any) -> Any:
+            del response
+            req = deserialize(serialize_message(request), service.request_type)
+            return deserialize_message(serialize(handler(req), service.response_type), srv.Response)
+
+        self.ros.create_service(srv, f"~/{service.name}", serve)
 
     def log(self, level: str, text: str) -> None:
         # one call site per severity: rclpy keys a logger's severity by its caller's line

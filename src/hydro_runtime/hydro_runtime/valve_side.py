@@ -27,9 +27,12 @@ from typing import Any
 from hydro_model.paramspec import ParamSpec
 
 from . import topics as T
+from .lifecycle import serve_lifecycle
+from .messages import typestore
 from .node import Context, Node
 from .safety import ValveGuard
 from .sensor_topics import SensorPublisher
+from .services import ESTOP_RESET_SERVICE, ESTOP_SERVICE
 from .stats import Histogram
 from .valve_command import parse_valve_command
 
@@ -132,6 +135,11 @@ class ValveSide(Node):
             ctx.subscribe(T.ARM, self._on_arm)
         if self._deadman_ns:
             ctx.subscribe(T.OPERATOR_HEARTBEAT, self._on_operator_heartbeat, wake=False)
+        trigger = typestore().types[ESTOP_SERVICE.response_type]
+        ctx.service(ESTOP_SERVICE, lambda _: trigger(success=True, message=self.estop_called()))
+        ctx.service(ESTOP_RESET_SERVICE, lambda _: trigger(*self.reset_called()))
+        if self.ARMS:
+            serve_lifecycle(ctx.service, self, ctx.log)
 
     def _on_operator_heartbeat(self, msg: Any) -> None:
         del msg
@@ -190,12 +198,33 @@ class ValveSide(Node):
         del msg
         self.reset_requested()
 
-    def reset_requested(self) -> None:
-        """``/rig/estop_reset``: release the latch (refused while the e-stop is held)."""
+    def reset_requested(self) -> str:
+        """``/rig/estop_reset``: release the latch (refused while the e-stop is held);
+        ``""`` when released, else why not (or what is still under way)."""
         refused = self.guard.reset()
         if refused and self.ctx is not None:
             self.ctx.log("warn", refused)
         self.on_guard_change()
+        return refused
+
+    def estop_called(self) -> str:
+        """The e-stop service, a source of its own: latches; the state reached."""
+        before = self.guard.latched
+        self.guard.fault(f"e-stop: the {ESTOP_SERVICE.name} service was called")
+        self.on_guard_change()
+        since = " (before the call)" if before else ""
+        return f"latched: {self.guard.latched}{since}; the valve is safe"
+
+    def reset_called(self) -> tuple[bool, str]:
+        """The reset service: (released, the state reached or why not)."""
+        if not self.guard.latched:
+            return True, "nothing was latched"
+        refused = self.reset_requested()
+        if refused or self.guard.latched:
+            return False, refused or f"still latched: {self.guard.latched}"
+        return True, "latch released; the valve is disarmed" + (
+            " (activate to arm)" if self.ARMS else ""
+        )
 
     def _on_arm(self, msg: Any) -> None:
         del msg

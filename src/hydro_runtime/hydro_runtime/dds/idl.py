@@ -16,7 +16,7 @@ from rosbags.interfaces import Nodetype
 
 from ..messages import typestore
 
-__all__ = ["dds_topic_name", "dds_type_name", "idl_type", "type_hash"]
+__all__ = ["dds_topic_name", "dds_type_name", "idl_service_type", "idl_type", "type_hash"]
 
 _BASE: dict[str, Any] = {
     "bool": bool,
@@ -73,6 +73,18 @@ def idl_type(msgtype: str) -> type[IdlStruct]:
     if not spec:  # ROS 2 gives empty messages one uint8 member
         spec = {"structure_needs_at_least_one_member": t.uint8}
     cls = make_idl_struct(msgtype.split("/")[-1] + "_", dds_type_name(msgtype), spec)
+    return final(cls)
+
+
+@cache
+def idl_service_type(msgtype: str) -> type[IdlStruct]:
+    """The IdlStruct of a service's request or response as rmw_cyclonedds puts it on the
+    wire: the 16-byte request header (client id, sequence number) before the fields, under
+    the message's own DDS type name (Cyclone checks a sample's bytes against it)."""
+    _, fields = typestore().fielddefs[msgtype]
+    spec = {"request_client_id": t.uint64, "request_sequence_number": t.int64}
+    spec.update({name: _field_type(node) for name, node in fields})
+    cls = make_idl_struct(msgtype.split("/")[-1] + "_wire_", dds_type_name(msgtype), spec)
     return final(cls)
 
 

@@ -46,11 +46,13 @@ from ..cdr import delivering, encoder_for
 from ..loop_stats import LoopStats
 from ..node import Node, linger
 from ..process_policy import apply_process_policy, process_settings
+from ..services import Service
 from ..supervision import ParentWatch
 from ..topics import Qos as RosQos
 from ..topics import Topic
 from .config import apply_default_config
 from .idl import dds_topic_name, idl_type, type_hash
+from .services import ServiceServer
 
 __all__ = [
     "DdsTransport",
@@ -203,6 +205,11 @@ class Member:
             )
         )  # fmt: skip
 
+    def service(self, service: Service, handler: Callable[[Any], Any]) -> None:
+        server = self.transport._add_service(self.name, service, handler, self.log)
+        self.readers.append(server.reader)
+        self.writers.append(server.writer)
+
     def subscribe_raw(
         self,
         topic: Topic,
@@ -283,6 +290,7 @@ class DdsTransport:
         self.writers: list[DataWriter] = []
         self._writer_topics: list[str] = []
         self._conditions: list[ReadCondition] = []
+        self._services: list[ServiceServer] = []  # the nodes' services
         self._local: dict[str, _LocalSubs] = {}
         self._pending: deque[tuple[_LocalSubs, Any]] = deque()  # to local subscribers
         self._outbox: deque[tuple[_Pub, Any]] = deque()  # to DDS
@@ -383,6 +391,20 @@ class DdsTransport:
             local.append(callback)
         return r
 
+    def _add_service(
+        self,
+        node_name: str,
+        service: Service,
+        handler: Callable[[Any], Any],
+        log: Callable[[str, str], None],
+    ) -> ServiceServer:
+        full_name = f"{self.namespace.rstrip('/')}/{node_name}/{service.name}"
+        server = ServiceServer(self.dp, full_name, service, handler, log)
+        self._conditions.append(ReadCondition(server.reader, _MASK))
+        self.waitset.attach(self._conditions[-1])
+        self._services.append(server)
+        return server
+
     def _wake(self) -> None:
         """A message was published off the loop's thread (the CAN driver's receive thread):
         wake the loop to hand it over."""
@@ -462,6 +484,9 @@ class DdsTransport:
                 self._flush()
             if dropped and on_too_old is not None:
                 on_too_old(dropped)
+        for server in self._services:
+            if server.take(_MASK):
+                self._flush()  # what a handler published
         self._flush()  # what another thread published meanwhile
         return n
 
