@@ -402,3 +402,46 @@ def test_hydro_arm_prints_the_drivers_refusal_and_exits_1(tmp_path):
     )  # fmt: skip
     text = " ".join((res.stdout + res.stderr).split())
     assert res.returncode == 1 and "no valve side listens on /rig/arm" in text, text
+
+
+def test_hydro_estop_reset_prints_each_valve_sides_answer(tmp_path):
+    """On any machine: `hydro estop` latches the emulated rig; `hydro estop --reset` calls
+    the CAN driver's estop_reset service (hydro's DDS transport serves it) and prints its
+    answer with the latency: released and disarmed, or refused with the reason (a cause a
+    stalled machine can leave, exit 1). With no valve side on the domain it exits 1."""
+    env = dict(os.environ, ROS_DOMAIN_ID="96")
+    out = tmp_path / "rig"
+    launch = subprocess.Popen(
+        [str(BIN / "hydro"), "launch", "rig", "--emulate", "--no-rt", "--duration", "40", "--out",
+         str(out)],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
+    try:
+        log = out / "logs" / "control.log"
+        end = time.monotonic() + 90
+        while time.monotonic() < end and b"ready" not in (
+            log.read_bytes() if log.is_file() else b""
+        ):
+            time.sleep(0.2)
+
+        def hydro(*args: str) -> tuple[int, str]:
+            res = subprocess.run([str(BIN / "hydro"), *args], env=env, capture_output=True,
+                                 text=True, timeout=120)  # fmt: skip
+            return res.returncode, " ".join((res.stdout + res.stderr).split())
+
+        code, text = hydro("estop", "--wait", "20")
+        assert code == 0 and "e-stop pressed" in text, text
+        code, text = hydro("estop", "--reset", "--wait", "20")
+        assert "e-stop released" in text, text
+        # released at once, or after the valve's own fault reset (asked again: by then it
+        # is not latched), or refused with the reason
+        said = re.search(r"can_driver: (reset refused: .+|latch released; the valve is disarmed "
+                         r"\(activate to arm\)|not latched; the valve is disarmed) \(\d+ ms\)",
+                         text)  # fmt: skip
+        assert said and (code == 0) == (not said[1].startswith("reset refused")), (code, text)
+        assert "plant_sim" not in text  # no SIL plant on the rig's graph
+    finally:
+        os.killpg(launch.pid, signal.SIGTERM)
+        launch.wait(timeout=60)
+    code, text = hydro("estop", "--reset", "--wait", "1")
+    assert code == 1 and "no node listens on /rig/estop" in text, text

@@ -14,6 +14,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from hydro_runtime.valve_side import VALVE_SIDE_NODES
+
 __all__ = [
     "OBSERVERS",
     "OBSERVER_LAG_LIMIT_S",
@@ -34,7 +36,7 @@ OFF_TIME_FRACTION = 0.01
 OBSERVER_LAG_LIMIT_S = 1.0
 
 #: the nodes whose ``late_fraction`` counts cycles without a fresh command
-VALVE_SIDES = ("plant_sim", "can_driver")
+VALVE_SIDES = VALVE_SIDE_NODES
 #: nodes that only read the graph: their stalls cost the bag or the view, not control
 OBSERVERS = ("recorder", "viewer")
 

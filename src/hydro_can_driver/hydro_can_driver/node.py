@@ -42,7 +42,7 @@ from hydro_runtime.lifecycle import ACTIVATE, ACTIVATING, ACTIVE, DEACTIVATE, FI
 from hydro_runtime.oscillation import OSCILLATION_SPECS, SWINGS, SwingCounter
 from hydro_runtime.safety import SAFETY_SPECS
 from hydro_runtime.topics import ARM_ANSWER, ARM_GRANTED, ARMED
-from hydro_runtime.valve_side import DEADMAN_SPEC, LATCH_SPEC, ValveSide
+from hydro_runtime.valve_side import DEADMAN_SPEC, LATCH_SPEC, UNDER_WAY, ValveSide
 
 from .bus import (
     BUS_SPECS,
@@ -625,7 +625,7 @@ class CanDriverNode(ValveSide):
                 self._reset_pending = True
                 self._valve_reset_until = self.ctx.monotonic_ns() + 20 * self.period_ns
                 return (
-                    f"under way: the valve resets its {state.name} first; the latch is "
+                    f"{UNDER_WAY}the valve resets its {state.name} first; the latch is "
                     "released once it leaves it (see /diagnostics)"
                 )
         return super().reset_requested()

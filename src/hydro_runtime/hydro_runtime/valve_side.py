@@ -36,7 +36,7 @@ from .services import ESTOP_RESET_SERVICE, ESTOP_SERVICE
 from .stats import Histogram
 from .valve_command import parse_valve_command
 
-__all__ = ["DEADMAN_SPEC", "LATCH_SPEC", "LatchFile", "ValveSide"]
+__all__ = ["DEADMAN_SPEC", "LATCH_SPEC", "UNDER_WAY", "VALVE_SIDE_NODES", "LatchFile", "ValveSide"]
 
 LATCH_SPEC = ParamSpec(
     "latch_file",
@@ -55,6 +55,10 @@ DEADMAN_SPEC = ParamSpec(
     60.0,
     default=0.0,
 )
+#: how a reset answer that is still under way begins (the valve resets its own fault first)
+UNDER_WAY = "under way: "
+#: the nodes that drive the valve (their NAMEs): the SIL plant, the CAN driver
+VALVE_SIDE_NODES = ("plant_sim", "can_driver")
 #: how a latch read back at start is told apart
 _RESTORED = " (latched before a restart)"
 
@@ -218,7 +222,7 @@ class ValveSide(Node):
     def reset_called(self) -> tuple[bool, str]:
         """The reset service: (released, the state reached or why not)."""
         if not self.guard.latched:
-            return True, "nothing was latched"
+            return True, "not latched" + ("; the valve is disarmed" if self.ARMS else "")
         refused = self.reset_requested()
         if refused or self.guard.latched:
             return False, refused or f"still latched: {self.guard.latched}"

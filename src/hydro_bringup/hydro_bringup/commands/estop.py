@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import time
 from typing import Any
 
 from ..ui import console
@@ -21,8 +22,8 @@ def cmd_estop(args: argparse.Namespace) -> int:
     if args.command == "arm":
         return _arm(args)
     if args.reset:
-        items = operator_messages("reset")
-        what = "e-stop released and reset"
+        items = operator_messages("release")
+        what = "e-stop released"
     elif args.release:
         items = operator_messages("release")
         what = "e-stop released (the valve stays safe until `hydro estop --reset`)"
@@ -41,7 +42,44 @@ def cmd_estop(args: argparse.Namespace) -> int:
         )
         return 1
     console.print(f"{what} ({', '.join(f'{k}: {v} readers' for k, v in matched.items())})")
-    return 0
+    return _reset(args) if args.reset else 0
+
+
+def _reset(args: argparse.Namespace) -> int:
+    """The reset: each valve side's ``estop_reset`` service, its answer and latency printed;
+    exit 1 when one refused, none answered or none offers it."""
+    from hydro_runtime.dds.oneshot import call_services
+    from hydro_runtime.messages import typestore
+    from hydro_runtime.services import ESTOP_RESET_SERVICE
+    from hydro_runtime.valve_side import UNDER_WAY, VALVE_SIDE_NODES
+
+    request = typestore().types[ESTOP_RESET_SERVICE.request_type]()
+    domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    nodes = list(VALVE_SIDE_NODES)
+    answers = call_services(nodes, ESTOP_RESET_SERVICE, request, args.wait, args.wait, domain)
+    for _ in range(20):  # a valve resetting its own fault first: asked again until it is done
+        under_way = [n for n, (r, _) in answers.items() if r and r.message.startswith(UNDER_WAY)]
+        if not under_way:
+            break
+        time.sleep(0.05)
+        answers.update(
+            call_services(under_way, ESTOP_RESET_SERVICE, request, args.wait, args.wait, domain)
+        )
+    if not answers:
+        console.print(f"[red]no valve side offers {ESTOP_RESET_SERVICE.name} within "
+                      f"{args.wait:g} s[/red]")  # fmt: skip
+        return 1
+    code = 0
+    for node, (response, took_s) in answers.items():
+        if response is None:
+            console.print(f"[red]{node}: no answer within {args.wait:g} s[/red]")
+            code = 1
+        elif response.success:
+            console.print(f"{node}: {response.message} ({1e3 * took_s:.0f} ms)")
+        else:
+            console.print(f"[red]{node}: reset {response.message} ({1e3 * took_s:.0f} ms)[/red]")
+            code = 1
+    return code
 
 
 def _arm(args: argparse.Namespace) -> int:
@@ -96,8 +134,9 @@ def register(sub: Any) -> None:
         "estop",
         help="press, release or reset the e-stop of a running graph",
         description="Publishes /rig/estop (true: the valve side latches its safe state). "
-        "--release publishes false; --reset publishes false, then /rig/estop_reset, which "
-        "releases the latch and restarts the servo bumplessly.",
+        "--release publishes false; --reset publishes false, then calls each valve side's "
+        "estop_reset service and prints its answer: the latch released (the servo restarts "
+        "bumplessly; the CAN driver stays disarmed) or why not (exit 1).",
     )
     g = p.add_mutually_exclusive_group()
     g.add_argument("--release", action="store_true", help="release the e-stop (stays latched)")

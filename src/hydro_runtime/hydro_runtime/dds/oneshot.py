@@ -1,5 +1,6 @@
 """Publish one message to a running graph over DDS (``hydro estop``): wait for its readers,
-write, and stay long enough for reliable delivery; or (``hydro arm``) wait for the answer."""
+write, and stay long enough for reliable delivery; or (``hydro arm``) wait for the answer;
+or call a service of each node that offers it (``hydro estop --reset``)."""
 
 from __future__ import annotations
 
@@ -10,12 +11,14 @@ from typing import Any
 from cyclonedds.domain import DomainParticipant
 
 from ..cdr import encoder_for
+from ..services import Service
 from ..topics import Topic
 from .config import apply_default_config
 from .operator import ORDER_GAP_S
+from .services import ServiceClient
 from .transport import dds_reader, dds_writer, write_cdr
 
-__all__ = ["SETTLE_S", "publish_once", "request_answer"]
+__all__ = ["SETTLE_S", "call_services", "publish_once", "request_answer"]
 
 #: discovery has settled once the number of matched readers held this long [s]
 SETTLE_S = 0.5
@@ -101,3 +104,33 @@ def request_answer(
             break
         time.sleep(0.005)
     return readers, got, latency
+
+
+def call_services(
+    nodes: list[str],
+    service: Service,
+    request: Any,
+    wait_s: float = 3.0,
+    answer_s: float = 3.0,
+    domain_id: int = 0,
+) -> dict[str, tuple[Any | None, float]]:
+    """Call ``service`` of each of ``nodes`` that offers it: once one is ready (within
+    ``wait_s``), the others have :data:`SETTLE_S` more. Returns, per node that offered it,
+    its response (None: none within ``answer_s``) and the seconds the call took."""
+    apply_default_config()
+    dp = DomainParticipant(domain_id)
+    clients = {n: ServiceClient(dp, f"/{n}/{service.name}", service) for n in nodes}
+    end = time.monotonic() + wait_s
+    while time.monotonic() < end:
+        if all(c.ready() for c in clients.values()):
+            break
+        if any(c.ready() for c in clients.values()):
+            end = min(end, time.monotonic() + SETTLE_S)
+        time.sleep(0.02)
+    out: dict[str, tuple[Any | None, float]] = {}
+    for name, client in clients.items():
+        if client.ready():
+            t0 = time.monotonic()
+            response = client.call(request, answer_s)
+            out[name] = (response, time.monotonic() - t0)
+    return out

@@ -4,7 +4,8 @@ rmw_cyclonedds carries a service ``/NODE/NAME`` of type ``pkg/srv/Srv`` on two t
 requests on ``rq/NODE/NAMERequest`` (``pkg::srv::dds_::Srv_Request_``), replies on
 ``rr/NODE/NAMEReply`` (``..._Response_``). Each sample is the message in plain CDR with a
 16-byte header before it: the client's id (uint64) and the request's sequence number
-(int64); a reply echoes both, and a client takes only the replies with its id. The server's
+(int64); a reply echoes both, and a client takes only the replies with its id
+(:class:`ServiceClient`: ``hydro estop --reset``). The server's
 reader and writer carry ``serviceid=ID;`` in their USER_DATA (a client waits until it has
 matched both); a client's carry ``clientid=ID;``, and a reply waits (at most 100 ms, as
 rmw_cyclonedds's) until the writer has matched that client's reply reader, off the node's
@@ -19,7 +20,7 @@ from collections.abc import Callable
 from typing import Any
 
 from cyclonedds._clayer import ddspy_take
-from cyclonedds.core import Policy, Qos
+from cyclonedds.core import InstanceState, Policy, Qos, SampleState, ViewState
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
@@ -29,11 +30,12 @@ from ..messages import deserialize, serialize
 from ..services import Service
 from .idl import idl_service_type
 
-__all__ = ["REPLY_WAIT_NS", "ServiceServer", "request_header", "service_topics"]
+__all__ = ["REPLY_WAIT_NS", "ServiceClient", "ServiceServer", "request_header", "service_topics"]
 
 #: a reply waits this long at most for the client's reply reader to match [ns]
 REPLY_WAIT_NS = 100_000_000
 _HEADER = 16
+_ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 _U64 = (1 << 64) - 1
 
 
@@ -47,6 +49,17 @@ def request_header(data: bytes) -> tuple[bytes, bytes]:
     if len(data) < 4 + _HEADER:
         raise ValueError(f"a service sample of {len(data)} bytes has no request header")
     return data[4 : 4 + _HEADER], data[:4] + data[4 + _HEADER :]
+
+
+def _qos(userdata: bytes) -> Qos:
+    """rmw's services QoS: reliable, volatile, the last 10 (and XCDR1)."""
+    return Qos(
+        Policy.Reliability.Reliable(100_000_000),
+        Policy.History.KeepLast(10),
+        Policy.Durability.Volatile,
+        Policy.DataRepresentation(use_cdrv0_representation=True),
+        Policy.Userdata(userdata),
+    )
 
 
 def _userdata(entity: Any, key: str) -> str | None:
@@ -77,7 +90,7 @@ class ServiceServer:
         self._handler = handler
         self._log = log
         rq, rr = service_topics(full_name)
-        qos = self._qos(f"serviceid={os.urandom(8).hex()};".encode())
+        qos = _qos(f"serviceid={os.urandom(8).hex()};".encode())
         self.reader = DataReader(dp, DdsTopic(dp, rq, idl_service_type(service.request_type)), qos)
         self.writer = DataWriter(dp, DdsTopic(dp, rr, idl_service_type(service.response_type)), qos)
         #: replies waiting for their client's reply reader: (deadline [ns], request writer
@@ -85,17 +98,6 @@ class ServiceServer:
         self._waiting: list[tuple[int, int, bytes]] = []
         self.served = 0
         self.malformed = 0
-
-    @staticmethod
-    def _qos(userdata: bytes) -> Qos:
-        """rmw's services QoS: reliable, volatile, the last 10 (and XCDR1)."""
-        return Qos(
-            Policy.Reliability.Reliable(100_000_000),
-            Policy.History.KeepLast(10),
-            Policy.Durability.Volatile,
-            Policy.DataRepresentation(use_cdrv0_representation=True),
-            Policy.Userdata(userdata),
-        )
 
     def take(self, mask: int) -> int:
         """Serve every waiting request (and retry the replies still waiting); the requests
@@ -163,3 +165,46 @@ class ServiceServer:
             else:
                 self._log("warn", f"{self.full_name}: the client's reply reader never matched")
         self._waiting = still
+
+
+class ServiceClient:
+    """A client of the service ``full_name`` (as rclpy's on rmw_cyclonedds)."""
+
+    def __init__(self, dp: DomainParticipant, full_name: str, service: Service) -> None:
+        self.service = service
+        self.full_name = full_name
+        cid = os.urandom(8)
+        qos = _qos(f"clientid={cid.hex()};".encode())
+        rq, rr = service_topics(full_name)
+        self.writer = DataWriter(dp, DdsTopic(dp, rq, idl_service_type(service.request_type)), qos)
+        self.reader = DataReader(dp, DdsTopic(dp, rr, idl_service_type(service.response_type)), qos)
+        self._id = cid
+        self._seq = 0
+
+    def ready(self) -> bool:
+        """The service's request reader and reply writer are both matched."""
+        return bool(
+            self.writer.get_publication_matched_status().current_count
+            and self.reader.get_subscription_matched_status().current_count
+        )
+
+    def call(self, request: Any, timeout_s: float) -> Any | None:
+        """Send ``request`` and wait up to ``timeout_s`` for its response (None: none)."""
+        from .transport import write_cdr
+
+        self._seq += 1
+        header = self._id + self._seq.to_bytes(8, "little", signed=True)
+        enc = serialize(request, self.service.request_type)
+        write_cdr(self.writer, enc[:4] + header + enc[4:])
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            samples = ddspy_take(self.reader._ref, _ANY, 16)
+            if not isinstance(samples, int):
+                for data, info in samples:
+                    if not info.valid_data:
+                        continue
+                    got, body = request_header(bytes(data))
+                    if got == header:
+                        return deserialize(body, self.service.response_type)
+            time.sleep(0.002)
+        return None
