@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 from hydro_bringup.setups import NODE_CLASSES, load_setup
@@ -140,3 +141,56 @@ def test_holding_ends_after_hold_timeout_s():
     rig, servo = _run(_no_ref_until(1000), hold_timeout_s=0.01)
     stops = [t for t, u, why in rig.commands if not u]
     assert stops and stops[0] == 11 * MS and servo.hold_samples == 11
+
+
+def _balancing_graph():
+    from hydro_bringup.experiments.runs import pendulum_overrides
+
+    v = load_setup(PARAMS, pendulum_overrides("proposed", -10.0, None)).values
+    nodes = [NODE_CLASSES[n](v[n]) for n in ("plant_sim", "balancer", "force_servo")]
+    graph = LockstepGraph(nodes)
+    commands: list[float] = []
+    angles: list[float] = []
+    graph.tap(T.VALVE_COMMAND, lambda msg: commands.append(float(msg.position[0])))
+    graph.tap(T.JOINT_STATES, lambda msg: angles.append(float(msg.position[2])))
+    params: list[tuple[str, dict]] = []
+    graph.tap(T.PARAMETERS, lambda msg: params.append((msg.node, m.parameters_of_event(msg))))
+    named = dict(zip(("plant", "balancer", "servo"), nodes, strict=True))
+    return graph, named, commands, angles, params
+
+
+def test_live_tuning_takes_new_gains_bumplessly_and_records_them():
+    """ros2 param set's path, in lockstep: new Kp and Tr for the servo and a new LQR weight
+    for the balancer while the pendulum balances: the spool command does not jump, the
+    pendulum stays up, the new values are published (the bag keeps both sets)."""
+    graph, nodes, commands, angles, params = _balancing_graph()
+    servo, balancer = nodes["servo"], nodes["balancer"]
+    graph.run(3.0)
+    k0 = len(commands)
+    before = [abs(b - a) for a, b in itertools.pairwise(commands[-200:])]
+    kp = servo.params["kp_1_s"] * 1.5
+    assert servo.retune({"kp_1_s": kp, "tr_s": servo.params["tr_s"] * 1.2}) == ""
+    assert balancer.retune({"lqr_r": balancer.params["lqr_r"] * 2.0}) == ""
+    graph.run(3.0)
+    assert servo.servo.settings.kp_1_s == kp and servo.params["kp_1_s"] == kp
+    after = [abs(b - a) for a, b in itertools.pairwise(commands[k0 - 1 : k0 + 21])]
+    assert max(after) <= 3 * max(before) + 1e-9, (max(after), max(before))
+    assert abs(math.degrees(angles[-1])) < 1.0  # still balanced
+    assert servo.summary()["servo_retunes"] == 1 and servo.summary()["servo_restarts"] == 0
+    # published again (the first set went out when the graph was built, before the tap)
+    servo_sets = [p for n, p in params if n == "/force_servo"]
+    assert len(servo_sets) == 1 and servo_sets[0]["kp_1_s"] == kp
+    graph.shutdown()
+
+
+def test_live_tuning_refuses_read_only_unknown_and_bad_values_and_changes_nothing():
+    graph, nodes, _, _, _ = _balancing_graph()
+    servo = nodes["servo"]
+    kp = servo.params["kp_1_s"]
+    assert "read-only while force_servo runs" in servo.retune({"servo": "conventional"})
+    assert "no parameter 'kp'" in servo.retune({"kp": 1.0})
+    assert "out of range" in servo.retune({"kp_1_s": 20.0, "td_s": -1.0})  # all or none
+    assert servo.params["kp_1_s"] == kp and servo.servo.settings.kp_1_s == kp
+    assert "needs 5 weights" in nodes["balancer"].retune({"lqr_q": [1.0, 2.0]})
+    assert "has no live tuning" in nodes["plant"].retune({})
+    graph.shutdown()

@@ -280,6 +280,32 @@ def test_ros2_run_takes_p_and_shows_parameters(env, tmp_path):
     _clean(out)
 
 
+def test_ros2_param_set_tunes_the_servo_while_it_runs(env, tmp_path):
+    """Live tuning from the real ros2cli: a tunable gain is taken (logged, described as
+    tunable), a read-only parameter and an out-of-range value are refused with the reason."""
+    proc = Proc(
+        ["ros2", "run", "hydro_servo", "force_servo", "--ros-args", "--params-file", str(PARAMS)],
+        {**env, "HYDRO_DURATION_S": "60"},
+        tmp_path / "servo.log",
+    )
+    try:
+        proc.wait_for("force_servo: ready", 60)
+        ok = _ros2(env, "param", "set", "/force_servo", "kp_1_s", "20.0")
+        assert ok.stdout.strip() == "Set parameter successful", ok.stdout + ok.stderr
+        got = _ros2(env, "param", "get", "/force_servo", "kp_1_s")
+        assert got.stdout.strip() == "Double value is: 20.0", got.stdout
+        proc.wait_for(r"retuned: kp_1_s = 20\.0", 30)
+        bad = _ros2(env, "param", "set", "/force_servo", "kp_1_s", "-3.0")
+        assert "out of range" in bad.stdout + bad.stderr, bad.stdout + bad.stderr
+        ro = _ros2(env, "param", "set", "/force_servo", "servo", "conventional")
+        assert "read-only" in (ro.stdout + ro.stderr).lower(), ro.stdout + ro.stderr
+        desc = _ros2(env, "param", "describe", "/force_servo", "kp_1_s").stdout
+        assert "Read only" not in desc and "tunable while running" in desc, desc
+    finally:
+        out = proc.stop(group=True)
+    _clean(out)
+
+
 @pytest.mark.parametrize("transport", ["rclpy", "dds"])
 def test_unknown_p_key_is_a_clear_error_on_both_transports(env, transport):
     res = subprocess.run(

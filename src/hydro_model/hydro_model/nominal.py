@@ -65,6 +65,7 @@ TR_SPEC = ParamSpec(
     "1/(Tr s + 1): servo design and the balancer's inner-loop model",
     1e-4,
     10.0,
+    tunable=True,
 )
 
 

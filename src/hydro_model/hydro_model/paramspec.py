@@ -23,7 +23,9 @@ class ParamSpec:
     """One declared parameter.
 
     ``kind`` is one of ``float``, ``int``, ``bool``, ``str``, ``float_list``, ``str_list``.
-    ``lo``/``hi`` bound numbers (inclusive); ``choices`` bound strings.
+    ``lo``/``hi`` bound numbers (inclusive); ``choices`` bound strings. ``tunable``: the
+    node takes a new value while it runs (``ros2 param set``); every other parameter is
+    read-only once the node has started.
     """
 
     name: str
@@ -34,6 +36,7 @@ class ParamSpec:
     hi: float | None = None
     choices: tuple[str, ...] = ()
     default: Any = None
+    tunable: bool = False
 
     def allowed(self) -> str:
         """Human-readable allowed range, for error messages and help text."""

@@ -97,12 +97,8 @@ class Balancer:
     def __init__(self, settings: BalancerSettings, chain: ChainParams, nom: NominalParams) -> None:
         if settings.law not in BALANCER_LAWS:
             raise ValueError(f"balancer law {settings.law!r}; expected one of {BALANCER_LAWS}")
-        self.s = settings
-        self.k = (
-            lqr_gain(chain, nom, settings.lqr_q, settings.lqr_r, settings.tr_s)[0]
-            if settings.law == "lqr"
-            else np.zeros(5)
-        )
+        self._chain, self._nom = chain, nom
+        self.retune(settings)
         self._phi_rate = _Rate(settings.rate_hz, settings.velocity_cutoff_hz)
         self._theta_rate = _Rate(settings.rate_hz, settings.velocity_cutoff_hz)
         self.gave_up = False
@@ -110,6 +106,16 @@ class Balancer:
         dt = 1.0 / settings.rate_hz
         self._out_alpha = dt / (1.0 / (2 * math.pi * fc) + dt) if fc > 0 else 1.0
         self._out: float | None = None
+
+    def retune(self, settings: BalancerSettings) -> None:
+        """Take ``settings``' gains, weights and limits (the LQR gain designed for them);
+        the rate estimates and the output filter are built once, in ``__init__``."""
+        self.s = settings
+        self.k = (
+            lqr_gain(self._chain, self._nom, settings.lqr_q, settings.lqr_r, settings.tr_s)[0]
+            if settings.law == "lqr"
+            else np.zeros(5)
+        )
 
     def update(self, phi_rad: float, theta_rad: float, force_n: float = 0.0) -> float:
         """Desired driving force ``F^d`` [N] for the sampled angles and measured force."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
@@ -27,8 +28,16 @@ __all__ = ["BALANCER_SPECS", "BalancerNode", "main"]
 
 BALANCER_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("law", "str", "", "balancer law", choices=BALANCER_LAWS),
-    ParamSpec("k_theta_n_deg", "float", "N/deg", "paper law gain K_theta", -1e5, 1e5),
-    ParamSpec("k_theta_dot_n_s_deg", "float", "N*s/deg", "paper_pd damping gain", -1e5, 1e5),
+    ParamSpec("k_theta_n_deg", "float", "N/deg", "paper law gain K_theta", -1e5, 1e5, tunable=True),
+    ParamSpec(
+        "k_theta_dot_n_s_deg",
+        "float",
+        "N*s/deg",
+        "paper_pd damping gain",
+        -1e5,
+        1e5,
+        tunable=True,
+    ),
     ParamSpec(
         "lqr_q",
         "float_list",
@@ -36,9 +45,10 @@ BALANCER_SPECS: tuple[ParamSpec, ...] = (
         "LQR state weights (phi, theta [rad], phi_dot, theta_dot [rad/s], F [N])",
         0.0,
         1e12,
+        tunable=True,
     ),
-    ParamSpec("lqr_r", "float", "1/N^2", "LQR force weight", 1e-12, 1e12),
-    ParamSpec("force_limit_n", "float", "N", "|F^d| limit", 0.0, 1e5),
+    ParamSpec("lqr_r", "float", "1/N^2", "LQR force weight", 1e-12, 1e12, tunable=True),
+    ParamSpec("force_limit_n", "float", "N", "|F^d| limit", 0.0, 1e5, tunable=True),
     ParamSpec("angle_limit_deg", "float", "deg", "give up beyond this |theta|", 1.0, 90.0),
     ParamSpec("velocity_cutoff_hz", "float", "Hz", "rate-estimate low-pass cutoff", 0.1, 1e3),
     ParamSpec(
@@ -93,6 +103,24 @@ class BalancerNode(Node):
         self.dropped = 0
         self.published = 0  # F^d messages
         self._delay: deque[tuple[int, float]] = deque()
+
+    def apply_tuning(self, params: Mapping[str, Any]) -> str:
+        """New gains, LQR weights, force limit or Tr: the law's gain designed again; the
+        rate estimates and the output filter keep their state (no jump but the gain's)."""
+        if len(params["lqr_q"]) != 5:
+            return "balancer: parameter 'lqr_q' needs 5 weights"
+        self.balancer.retune(
+            dataclasses.replace(
+                self.balancer.s,
+                k_theta_n_deg=params["k_theta_n_deg"],
+                k_theta_dot_n_s_deg=params["k_theta_dot_n_s_deg"],
+                lqr_q=tuple(params["lqr_q"]),
+                lqr_r=params["lqr_r"],
+                force_limit_n=params["force_limit_n"],
+                tr_s=params["tr_s"],
+            )
+        )
+        return ""
 
     def setup(self, ctx: Context) -> None:
         self._pub = ctx.publisher(T.FORCE_REF)

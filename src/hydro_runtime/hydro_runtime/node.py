@@ -133,6 +133,7 @@ class Node(ABC):
         assert self.ctx is not None, "announce() after attach()"
         name = node_name or self.NAME
         fqn = name if name.startswith("/") else "/" + name
+        self._announced_as = fqn
         self._parameters_pub.publish(parameter_event(self.ctx.now_ns(), fqn, self.params))
 
     @abstractmethod
@@ -159,6 +160,38 @@ class Node(ABC):
             values["loop"] = json.dumps(dict(extra))  # the transport's tick-loop figures
         msg = diagnostic_array(self.ctx.now_ns(), [(0, f"{self.NAME}: statistics", "", values)])
         self.ctx.publisher(DIAGNOSTICS).publish(msg)
+
+    def retune(self, changes: Mapping[str, Any]) -> str:
+        """Live tuning (``ros2 param set``): take the new values of tunable parameters, all
+        or none. Each is checked against its spec, then :meth:`apply_tuning` takes them; the
+        node publishes its parameters again (the bag keeps both sets, stamped). Returns ""
+        when applied, else why not."""
+        from hydro_model.paramspec import ParamError
+
+        specs = {s.name: s for s in self.SPECS}
+        new = dict(self.params)
+        try:
+            for name, value in changes.items():
+                spec = specs.get(name)
+                if spec is None:
+                    return f"{self.NAME} has no parameter {name!r}"
+                if not spec.tunable:
+                    return f"{name!r} is read-only while {self.NAME} runs (restart it)"
+                new[name] = spec.check(value, self.NAME)
+        except ParamError as exc:
+            return str(exc)
+        why = self.apply_tuning(new)
+        if not why:
+            self.params = new
+            if self.ctx is not None:
+                self.announce(getattr(self, "_announced_as", None))
+        return why
+
+    def apply_tuning(self, params: Mapping[str, Any]) -> str:
+        """Run on ``params`` from now on (only tunable values differ from :attr:`params`):
+        "" when taken, else why not. The base class has no tunable parameter."""
+        del params
+        return f"{self.NAME} has no live tuning"
 
     def clock_started(self) -> bool:
         """A node that is the clock of a timed run may hold the run's duration until its

@@ -33,11 +33,34 @@ __all__ = ["SERVO_SPECS", "ServoNode", "main"]
 
 SERVO_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("servo", "str", "", "which force servo runs", choices=SERVO_KINDS),
-    ParamSpec("kp_1_s", "float", "1/s", "feedback gain Kp on C_f (same for both servos)", 0.1, 1e4),
-    TR_SPEC,
-    ParamSpec("td_s", "float", "s", "conventional: pseudo-derivative time constant Td", 1e-4, 10.0),
     ParamSpec(
-        "ki_1_s2", "float", "1/s^2", "proposed_i: integral gain Ki on C_f", 0.0, 1e6, default=300.0
+        "kp_1_s",
+        "float",
+        "1/s",
+        "feedback gain Kp on C_f (same for both servos)",
+        0.1,
+        1e4,
+        tunable=True,
+    ),
+    TR_SPEC,
+    ParamSpec(
+        "td_s",
+        "float",
+        "s",
+        "conventional: pseudo-derivative time constant Td",
+        1e-4,
+        10.0,
+        tunable=True,
+    ),
+    ParamSpec(
+        "ki_1_s2",
+        "float",
+        "1/s^2",
+        "proposed_i: integral gain Ki on C_f",
+        0.0,
+        1e6,
+        default=300.0,
+        tunable=True,
     ),
     ParamSpec("prewarp_hz", "float", "Hz", "Tustin prewarping frequency", 0.1, 1e4),
     ParamSpec("gf_guard_pa", "float", "Pa", "smallest pressure drop used in g_f", 1.0, 1e6),
@@ -86,20 +109,7 @@ class ServoNode(Node):
         super().__init__(params)
         p = self.params
         self.nominal = NominalParams.from_values(p)
-        self.servo = ForceServo(
-            self.nominal,
-            ServoSettings(
-                p["servo"],
-                p["kp_1_s"],
-                p["tr_s"],
-                p["td_s"],
-                self.rate_hz,
-                p["spool_limit_m"],
-                p["gf_guard_pa"],
-                p["prewarp_hz"],
-                p["ki_1_s2"],
-            ),
-        )
+        self.servo = self._servo(p)
         self.timeout_ns = round(p["input_timeout_s"] * 1e9)
         self.enable_ns = round(p["enable_after_s"] * 1e9)
         self._samples = SampleAssembler()
@@ -120,11 +130,43 @@ class ServoNode(Node):
         self._restart = False  # the next start is a restart: begin at the measured force
         self._blend: tuple[float, int] | None = None  # (measured force at restart, stamp)
         self.restarts = 0
+        self.retunes = 0  # live tunings taken
+        self._retuned = False  # the next start is a retuned servo's (not a reset's)
+        self._rehold = False  # retuned while holding: the new filters start at the hold
         self.stops = 0
         self.skipped_old = 0
         self._ref_seen = False  # a fresh F^d has arrived once: the balancer has taken over
         self._hold: tuple[float, int] | None = None  # (measured force held, first stamp)
         self.hold_samples = 0
+
+    def _servo(self, p: Mapping[str, Any]) -> ForceServo:
+        return ForceServo(
+            self.nominal,
+            ServoSettings(
+                p["servo"],
+                p["kp_1_s"],
+                p["tr_s"],
+                p["td_s"],
+                self.rate_hz,
+                p["spool_limit_m"],
+                p["gf_guard_pa"],
+                p["prewarp_hz"],
+                p["ki_1_s2"],
+            ),
+        )
+
+    def apply_tuning(self, params: Mapping[str, Any]) -> str:
+        """New gains (Kp, Tr, Td, Ki): a new servo, started bumplessly at the next sample as
+        after a reset (filters in steady state for the measured force, the reference
+        blending from it to F^d with ``restart_blend_s``)."""
+        self.servo = self._servo(params)
+        if self._enabled and self._ref_seen:
+            self._enabled = False
+            self._restart = self._retuned = True
+        elif self._hold is not None:
+            self._rehold = True
+        self.retunes += 1
+        return ""
 
     def setup(self, ctx: Context) -> None:
         self._pub = ctx.publisher(T.VALVE_COMMAND)
@@ -240,7 +282,10 @@ class ServoNode(Node):
                 self._blend = (f0, stamp)
                 self._restart = False
                 self._enabled = True
-                self.restarts += 1
+                if self._retuned:
+                    self._retuned = False
+                else:
+                    self.restarts += 1
             elif not self._enabled:
                 # the filters run from the first sample on, so a reference step that
                 # coincides with the start of control reaches the feedforward as a step
@@ -274,6 +319,9 @@ class ServoNode(Node):
             self.servo.reset(f0, s_m)  # filters in steady state for the measured force
             self._enabled = True
             self._hold = (f0, stamp)
+        elif self._rehold:  # a retuned servo holds the same force from steady state
+            self.servo.reset(self._hold[0], parts[2])
+            self._rehold = False
         if stamp - self._hold[1] > round(self.params["hold_timeout_s"] * 1e9):
             return None
         self.hold_samples += 1
@@ -314,6 +362,7 @@ class ServoNode(Node):
         return {
             "servo_commands": self.commands,
             "servo_restarts": self.restarts,
+            "servo_retunes": self.retunes,
             "servo_stops": self.stops,
             "servo_skipped_old": self.skipped_old,
             "servo_saturated": self.saturated,
