@@ -280,12 +280,14 @@ def test_ros2_run_takes_p_and_shows_parameters(env, tmp_path):
     _clean(out)
 
 
-def test_ros2_param_set_tunes_the_servo_while_it_runs(env, tmp_path):
-    """Live tuning from the real ros2cli: a tunable gain is taken (logged, described as
-    tunable), a read-only parameter and an out-of-range value are refused with the reason."""
+@pytest.mark.parametrize("transport", ["rclpy", "dds"])
+def test_ros2_param_set_tunes_the_servo_while_it_runs(env, tmp_path, transport):
+    """Live tuning from the real ros2cli on both transports (hydro's DDS serves rclpy's
+    parameter services): a tunable gain is taken (logged, described as tunable), a
+    read-only parameter and an out-of-range value are refused with the reason."""
     proc = Proc(
         ["ros2", "run", "hydro_servo", "force_servo", "--ros-args", "--params-file", str(PARAMS)],
-        {**env, "HYDRO_DURATION_S": "60"},
+        {**env, "HYDRO_DURATION_S": "60", "HYDRO_TRANSPORT": transport},
         tmp_path / "servo.log",
     )
     try:

@@ -20,10 +20,12 @@ __all__ = [
     "joint_state",
     "msgdef",
     "parameter_event",
+    "parameter_value",
     "parameters_of_event",
     "serialize",
     "stamp_ns",
     "typestore",
+    "value_of",
     "wrench_x",
 ]
 
@@ -137,7 +139,8 @@ def diagnostic_array(t_ns: int, statuses: Sequence[tuple[int, str, str, dict[str
     )
 
 
-def _parameter_value(value: Any) -> Any:
+def parameter_value(value: Any) -> Any:
+    """``rcl_interfaces/ParameterValue`` of a parameter's value (None: not set)."""
     fields: dict[str, Any] = {
         "type": _NOT_SET,
         "bool_value": False,
@@ -162,7 +165,7 @@ def _parameter_value(value: Any) -> Any:
         fields.update(type=_STRING_ARRAY, string_array_value=list(value))  # or empty
     elif isinstance(value, list | tuple):
         fields.update(type=_DOUBLE_ARRAY, double_array_value=np.asarray(value, dtype=np.float64))
-    else:
+    elif value is not None:
         raise TypeError(f"parameter value {value!r} has no ROS 2 parameter type here")
     return ParameterValue(**fields)
 
@@ -173,14 +176,15 @@ def parameter_event(t_ns: int, node: str, params: Mapping[str, Any]) -> Any:
         stamp=Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000),
         node=node,
         new_parameters=[
-            Parameter(name=k, value=_parameter_value(v)) for k, v in sorted(params.items())
+            Parameter(name=k, value=parameter_value(v)) for k, v in sorted(params.items())
         ],
         changed_parameters=[],
         deleted_parameters=[],
     )
 
 
-def _value_of(v: Any) -> Any:
+def value_of(v: Any) -> Any:
+    """Inverse of :func:`parameter_value`."""
     kind = int(v.type)
     if kind == _BOOL:
         return bool(v.bool_value)
@@ -199,7 +203,7 @@ def _value_of(v: Any) -> Any:
 
 def parameters_of_event(msg: Any) -> dict[str, Any]:
     """Inverse of :func:`parameter_event`: ``{name: value}``."""
-    return {p.name: _value_of(p.value) for p in msg.new_parameters}
+    return {p.name: value_of(p.value) for p in msg.new_parameters}
 
 
 def serialize(msg: Any, msgtype: str) -> bytes:

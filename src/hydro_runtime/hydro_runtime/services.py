@@ -22,6 +22,7 @@ __all__ = [
     "GET_AVAILABLE_TRANSITIONS",
     "GET_STATE",
     "LIFECYCLE_SERVICES",
+    "PARAMETER_SERVICES",
     "Service",
 ]
 
@@ -38,6 +39,27 @@ DEFINITIONS: dict[str, tuple[str, str]] = {
         "lifecycle_msgs/TransitionDescription[] available_transitions",
     ),
     "std_srvs/srv/Trigger": (_EMPTY, "bool success\nstring message"),
+    "rcl_interfaces/srv/GetParameters": (
+        "string[] names",
+        "rcl_interfaces/ParameterValue[] values",
+    ),
+    "rcl_interfaces/srv/SetParameters": (
+        "rcl_interfaces/Parameter[] parameters",
+        "rcl_interfaces/SetParametersResult[] results",
+    ),
+    "rcl_interfaces/srv/SetParametersAtomically": (
+        "rcl_interfaces/Parameter[] parameters",
+        "rcl_interfaces/SetParametersResult result",
+    ),
+    "rcl_interfaces/srv/ListParameters": (
+        "string[] prefixes\nuint64 depth",
+        "rcl_interfaces/ListParametersResult result",
+    ),
+    "rcl_interfaces/srv/DescribeParameters": (
+        "string[] names",
+        "rcl_interfaces/ParameterDescriptor[] descriptors",
+    ),
+    "rcl_interfaces/srv/GetParameterTypes": ("string[] names", "uint8[] types"),
 }
 
 
@@ -75,6 +97,19 @@ GET_AVAILABLE_TRANSITIONS = Service(
     "the transitions the node accepts in its present state",
 )
 LIFECYCLE_SERVICES = (GET_STATE, CHANGE_STATE, GET_AVAILABLE_STATES, GET_AVAILABLE_TRANSITIONS)
+
+#: rclcpp's and rclpy's parameter services (``ros2 param``), for the DDS transport
+PARAMETER_SERVICES = tuple(
+    Service(name, f"rcl_interfaces/srv/{srv}", "the node's parameters (ros2 param)")
+    for name, srv in (
+        ("get_parameters", "GetParameters"),
+        ("set_parameters", "SetParameters"),
+        ("set_parameters_atomically", "SetParametersAtomically"),
+        ("list_parameters", "ListParameters"),
+        ("describe_parameters", "DescribeParameters"),
+        ("get_parameter_types", "GetParameterTypes"),
+    )
+)
 
 ESTOP_SERVICE = Service(
     "estop",

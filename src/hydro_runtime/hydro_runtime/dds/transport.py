@@ -45,6 +45,7 @@ from cyclonedds.util import duration
 from ..cdr import delivering, encoder_for
 from ..loop_stats import LoopStats
 from ..node import Node, linger
+from ..parameter_services import serve_parameters
 from ..process_policy import apply_process_policy, process_settings
 from ..services import Service
 from ..supervision import ParentWatch
@@ -66,6 +67,8 @@ __all__ = [
 
 _MASK = SampleState.Any | ViewState.Any | InstanceState.Any
 _MAX_CATCH_UP = 100  # periods
+#: the nodes' services are polled this often [ns] (rclpy's transport: the same)
+SERVICE_POLL_NS = 20_000_000
 _IGNORE_LOCAL = Policy.IgnoreLocal.Participant
 
 
@@ -291,6 +294,7 @@ class DdsTransport:
         self._writer_topics: list[str] = []
         self._conditions: list[ReadCondition] = []
         self._services: list[ServiceServer] = []  # the nodes' services
+        self._services_due = 0
         self._local: dict[str, _LocalSubs] = {}
         self._pending: deque[tuple[_LocalSubs, Any]] = deque()  # to local subscribers
         self._outbox: deque[tuple[_Pub, Any]] = deque()  # to DDS
@@ -301,6 +305,7 @@ class DdsTransport:
         self.members = [Member(self, n, name) for n, name in zip(nodes, names, strict=True)]
         for mb in self.members:
             mb.node.attach(mb)
+            serve_parameters(mb.service, mb.node, mb.log)  # ros2 param, as on rclpy
         prefix = self.namespace.rstrip("/")
         for mb in self.members:
             mb.node.announce(f"{prefix}/{mb.name}")
@@ -400,10 +405,20 @@ class DdsTransport:
     ) -> ServiceServer:
         full_name = f"{self.namespace.rstrip('/')}/{node_name}/{service.name}"
         server = ServiceServer(self.dp, full_name, service, handler, log)
-        self._conditions.append(ReadCondition(server.reader, _MASK))
-        self.waitset.attach(self._conditions[-1])
-        self._services.append(server)
+        self._services.append(server)  # polled, not waited on (_serve)
         return server
+
+    def _serve(self) -> None:
+        """Every :data:`SERVICE_POLL_NS`: the services' requests (a poll of each reader costs
+        microseconds; every wake of a 1 kHz loop would pay it for requests that come
+        seldom)."""
+        now = time.monotonic_ns()
+        if now < self._services_due:
+            return
+        self._services_due = now + SERVICE_POLL_NS
+        for server in self._services:
+            if server.take(_MASK):
+                self._flush()  # what a handler published
 
     def _wake(self) -> None:
         """A message was published off the loop's thread (the CAN driver's receive thread):
@@ -484,9 +499,7 @@ class DdsTransport:
                 self._flush()
             if dropped and on_too_old is not None:
                 on_too_old(dropped)
-        for server in self._services:
-            if server.take(_MASK):
-                self._flush()  # what a handler published
+        self._serve()
         self._flush()  # what another thread published meanwhile
         return n
 
