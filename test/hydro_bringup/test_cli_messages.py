@@ -222,6 +222,7 @@ def _launch_and_interrupt(out: Path, after: str | None) -> subprocess.CompletedP
     )
     assert proc.stdout is not None
     seen = []
+    t0 = time.monotonic()
     if after is None:
         time.sleep(1.0)
     else:
@@ -230,8 +231,13 @@ def _launch_and_interrupt(out: Path, after: str | None) -> subprocess.CompletedP
             if after in line:
                 time.sleep(1.0)
                 break
+    alive = proc.poll() is None
+    t_signal = time.monotonic() - t0
     proc.send_signal(signal.SIGINT)
     rest, _ = proc.communicate(timeout=120)
+    # when each thing happened: a run that ended on its own instead shows why
+    seen.append(f"\n[test: SIGINT {t_signal:.1f} s after the start, process alive: {alive}, "
+                f"exited {time.monotonic() - t0:.1f} s after the start]\n")  # fmt: skip
     return subprocess.CompletedProcess(proc.args, proc.returncode, "".join(seen) + rest)
 
 
@@ -240,7 +246,7 @@ def _launch_and_interrupt(out: Path, after: str | None) -> subprocess.CompletedP
 def test_ctrl_c_says_interrupted_and_exits_130(after, tmp_path):
     res = _launch_and_interrupt(tmp_path / "run", after)
     text = " ".join(res.stdout.split())
-    assert res.returncode == 130, text[-2000:]
+    assert res.returncode == 130, text[-2500:]
     assert "interrupted" in text
     assert "None" not in text  # no table of figures that were never measured
     if after is not None:  # a bag of what ran, readable
