@@ -48,7 +48,8 @@ def _judged(what: str, reasons: list[str]) -> Iterator[None]:
     except AssertionError as miss:
         if not reasons:
             raise
-        said = " ".join(str(miss).split())[:300]
+        said = (str(miss).strip().splitlines() or ["?"])[0][:300]  # the message, not pytest's
+        # explanation of the expression after it
         pytest.skip(f"{what}: not judged ({said}), {'; '.join(reasons)}")
     if reasons:
         warnings.warn(f"{what}: held although {'; '.join(reasons)}", stacklevel=3)

@@ -157,6 +157,12 @@ class Proc:
         return self.wait(timeout)
 
 
+def _verdict(summary: dict) -> str:
+    """What a summary says about balance, in a line."""
+    keys = ("problems", "settle_time_s", "max_abs_theta_deg_last_1s", "oscillations")
+    return ", ".join(f"{k} {summary[k]}" for k in keys if summary.get(k) is not None)
+
+
 def _analyze(bag: Path, out: Path, env: dict[str, str]) -> dict:
     res = subprocess.run(
         [str(VENV_BIN / "hydro"), "analyze", str(bag), "--out", str(out), "--json"],
@@ -377,7 +383,7 @@ def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
     stats = read_stats(tmp_path / "stats")
     assert set(stats) == {"plant_sim", "force_servo", "balancer", "recorder"}
     with judged_on_time(stats, "balance under ros2 launch"):
-        assert summary["balanced"] is True, summary.get("problems")
+        assert summary["balanced"] is True, f"not balanced: {_verdict(summary)}"
 
 
 @pytest.mark.parametrize(
@@ -497,7 +503,7 @@ def test_sim_launch_container_one_process_every_node_seen_by_ros2cli(env, tmp_pa
     with judged_recorded(stats, "every sample in the bag"):
         assert summary["samples"] == stats["plant_sim"]["plant_ticks"]
     with judged_on_time(stats, "balance in the container"):
-        assert summary["balanced"] is True, summary.get("problems")
+        assert summary["balanced"] is True, f"not balanced: {_verdict(summary)}"
 
 
 def test_rig_launch_emulated_runs_the_can_path(env, tmp_path):
@@ -536,7 +542,7 @@ def test_rig_launch_emulated_runs_the_can_path(env, tmp_path):
     # the driver, servo, balancer and recorder on rclpy; the emulated rig (the hardware's
     # stand-in) on hydro's DDS transport: under rclpy its clock jittered by 28-33 ms
     with judged_on_time(stats, "balance on the emulated rig under ros2 launch"):
-        assert summary["balanced"], summary.get("problems")
+        assert summary["balanced"], f"not balanced: {_verdict(summary)}"
 
 
 def _launch_hydro(env, out: Path, transport: str, duration: float | None) -> Proc:
@@ -587,7 +593,7 @@ def test_mixed_graph_plant_on_dds_controllers_on_rclpy(env, tmp_path):
     assert summary["control_lost"] == {}
     with judged_on_time(summary, "balance on the mixed graph"):
         assert summary["plant_ticks"] >= summary["expected_samples"]
-        assert summary["balanced"] is True, summary.get("problems")
+        assert summary["balanced"] is True, f"not balanced: {_verdict(summary)}"
 
 
 def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
