@@ -314,6 +314,27 @@ def test_ros2_param_set_tunes_the_servo_while_it_runs(env, tmp_path, transport):
     _clean(out)
 
 
+def test_a_live_retune_of_a_running_graph_is_in_the_bag_and_the_summary(env, tmp_path):
+    """`ros2 param set` on `hydro launch sim` (DDS): the bag keeps the servo's second set of
+    parameters, stamped, and the run's summary lists the change (on any machine)."""
+    from hydro_bringup.analysis import parameter_changes
+
+    out = tmp_path / "run"
+    proc = _launch_hydro(env, out, "dds", None)
+    try:
+        proc.wait_for(r"processes running \(4 nodes\)", 120)
+        res = _ros2(env, "param", "set", "/force_servo", "kp_1_s", "20.0")
+        assert res.stdout.strip() == "Set parameter successful", res.stdout + res.stderr
+        time.sleep(1.0)
+    finally:
+        output = proc.stop(120)
+    summary = json.loads(next(ln for ln in output.splitlines()[::-1] if ln.startswith("{")))
+    changes = [c for c in summary["parameter_changes"] if c["node"] == "force_servo"]
+    assert [(c["name"], c["to"]) for c in changes] == [("kp_1_s", 20.0)], changes
+    assert 0.0 < changes[0]["t_s"] < summary["duration_s"]
+    assert parameter_changes(out / "bag") and changes[0]["from"] != 20.0
+
+
 @pytest.mark.parametrize("transport", ["rclpy", "dds"])
 def test_unknown_p_key_is_a_clear_error_on_both_transports(env, transport):
     res = subprocess.run(

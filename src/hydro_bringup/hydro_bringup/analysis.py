@@ -7,7 +7,7 @@ rate, areas, reference); everything else comes from the recorded topics.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,8 +24,10 @@ from hydro_runtime.version import HYDRO_VERSION, VERSION_KEY
 __all__ = [
     "RunSeries",
     "load_series",
+    "parameter_changes",
     "pendulum_metrics",
     "recorded_nominal",
+    "retune_line",
     "sample_period_s",
     "series_from_messages",
     "step_metrics",
@@ -128,6 +130,36 @@ def node_parameters(
     for rec in read_bag(bag, [T.PARAMETERS.name], damaged):
         out[rec.msg.node.lstrip("/")] = parameters_of_event(rec.msg)
     return out
+
+
+def parameter_changes(
+    bag: str | Path, t0_ns: int | None = None, damaged: list[DamagedFile] | None = None
+) -> list[dict[str, Any]]:
+    """Every parameter a node changed while it ran (live tuning: ``ros2 param set``), from
+    its later ``/hydro/parameters`` messages against the one before: ``{t_s, node, name,
+    from, to}``, ``t_s`` from ``t0_ns`` (the first sample; None: the epoch)."""
+    last: dict[str, dict[str, Any]] = {}
+    out: list[dict[str, Any]] = []
+    for rec in read_bag(bag, [T.PARAMETERS.name], damaged):
+        node = rec.msg.node.lstrip("/")
+        values = parameters_of_event(rec.msg)
+        before = last.get(node)
+        if before is not None:
+            t_ns = int(rec.msg.stamp.sec) * 1_000_000_000 + int(rec.msg.stamp.nanosec)
+            t_s = (t_ns - (t0_ns or 0)) / 1e9
+            out.extend(
+                {"t_s": round(t_s, 3), "node": node, "name": k, "from": before.get(k), "to": v}
+                for k, v in sorted(values.items())
+                if before.get(k) != v
+            )
+        last[node] = values
+    return out
+
+
+def retune_line(change: Mapping[str, Any]) -> str:
+    """One parameter change, for the console."""
+    c = change
+    return f"{c['t_s']:.3f} s: {c['node']} {c['name']} {c['from']} -> {c['to']}"
 
 
 #: the nodes whose recorded parameters hold the nominal model a run's controllers used
@@ -384,6 +416,7 @@ def summarize(
         "recorded_with": c.get(VERSION_KEY, "hydro before 0.2.0 (no version in the bag)"),
     }
     out["stop_commands"] = r.stop_commands
+    out["parameter_changes"] = parameter_changes(bag, r.t0_ns)
     if r.damaged:
         out["damaged_files"] = [
             {"file": Path(d.path).name, "messages_read": d.messages_read, "reason": d.reason}

@@ -162,6 +162,11 @@ def print_summary(summary: dict[str, Any], title: str) -> None:
         from ..analysis import oscillation_line
 
         table.add_row("oscillation", oscillation_line(summary["oscillation"]))
+    if summary.get("parameter_changes"):
+        from ..analysis import retune_line
+
+        for change in summary["parameter_changes"]:
+            table.add_row("retuned", retune_line(change))
     Console().print(table)
 
 
