@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -365,16 +366,13 @@ def test_opening_socketcand_without_a_server_fails_at_once():
     assert time.monotonic() - t0 < 5.0  # far from the 10 s of retries, on any machine
 
 
-def test_hydro_arm_prints_the_drivers_refusal_and_exits_1(tmp_path):
-    """On any machine: `hydro arm` against the emulated rig whose pressure window the rig
-    cannot meet gets the driver's answer (refused, with the reason) and exits 1; with no
-    valve side on the domain it exits 1 at once, saying so."""
-    env = dict(os.environ, ROS_DOMAIN_ID="94")
-    out = tmp_path / "rig"
-    window = "can_driver.arm_pressure_window_pa=[8.0e6, 9.0e6]"
+@contextlib.contextmanager
+def _emulated_rig(out, env, duration_s: float, *args: str):
+    """`hydro launch rig --emulate` (no real-time scheduling) until its driver is ready;
+    stopped (SIGTERM to its group) at the end of the block."""
     launch = subprocess.Popen(
-        [str(BIN / "hydro"), "launch", "rig", "--emulate", "--no-rt", "--duration", "30", "--out",
-         str(out), "--set", window],
+        [str(BIN / "hydro"), "launch", "rig", "--emulate", "--no-rt", "--duration",
+         str(duration_s), "--out", str(out), *args],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )  # fmt: skip
     try:
@@ -384,6 +382,19 @@ def test_hydro_arm_prints_the_drivers_refusal_and_exits_1(tmp_path):
             log.read_bytes() if log.is_file() else b""
         ):
             time.sleep(0.2)
+        yield
+    finally:
+        os.killpg(launch.pid, signal.SIGTERM)
+        launch.wait(timeout=60)
+
+
+def test_hydro_arm_prints_the_drivers_refusal_and_exits_1(tmp_path):
+    """On any machine: `hydro arm` against the emulated rig whose pressure window the rig
+    cannot meet gets the driver's answer (refused, with the reason) and exits 1; with no
+    valve side on the domain it exits 1 at once, saying so."""
+    env = dict(os.environ, ROS_DOMAIN_ID="94")
+    window = "can_driver.arm_pressure_window_pa=[8.0e6, 9.0e6]"
+    with _emulated_rig(tmp_path / "rig", env, 30, "--set", window):
         res = subprocess.run(
             [str(BIN / "hydro"), "arm", "--wait", "20"],
             env=env, capture_output=True, text=True, timeout=120,
@@ -393,9 +404,6 @@ def test_hydro_arm_prints_the_drivers_refusal_and_exits_1(tmp_path):
         # the window cannot be met; a machine stall that latched the rig refuses it too
         assert re.search(r"arm refused: (pressures \S+ / \S+ Pa outside \[8e\+06, 9e\+06\] Pa"
                          r"|latched: .+) \(\d+ ms\)", text), text  # fmt: skip
-    finally:
-        os.killpg(launch.pid, signal.SIGTERM)
-        launch.wait(timeout=60)
     res = subprocess.run(
         [str(BIN / "hydro"), "arm", "--wait", "1"],
         env=dict(os.environ, ROS_DOMAIN_ID="95"), capture_output=True, text=True, timeout=60,
@@ -410,25 +418,13 @@ def test_hydro_estop_reset_prints_each_valve_sides_answer(tmp_path):
     answer with the latency: released and disarmed, or refused with the reason (a cause a
     stalled machine can leave, exit 1). With no valve side on the domain it exits 1."""
     env = dict(os.environ, ROS_DOMAIN_ID="96")
-    out = tmp_path / "rig"
-    launch = subprocess.Popen(
-        [str(BIN / "hydro"), "launch", "rig", "--emulate", "--no-rt", "--duration", "40", "--out",
-         str(out)],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-    )  # fmt: skip
-    try:
-        log = out / "logs" / "control.log"
-        end = time.monotonic() + 90
-        while time.monotonic() < end and b"ready" not in (
-            log.read_bytes() if log.is_file() else b""
-        ):
-            time.sleep(0.2)
 
-        def hydro(*args: str) -> tuple[int, str]:
-            res = subprocess.run([str(BIN / "hydro"), *args], env=env, capture_output=True,
-                                 text=True, timeout=120)  # fmt: skip
-            return res.returncode, " ".join((res.stdout + res.stderr).split())
+    def hydro(*args: str) -> tuple[int, str]:
+        res = subprocess.run([str(BIN / "hydro"), *args], env=env, capture_output=True,
+                             text=True, timeout=120)  # fmt: skip
+        return res.returncode, " ".join((res.stdout + res.stderr).split())
 
+    with _emulated_rig(tmp_path / "rig", env, 40):
         code, text = hydro("estop", "--wait", "20")
         assert code == 0 and "e-stop pressed" in text, text
         code, text = hydro("estop", "--reset", "--wait", "20")
@@ -440,8 +436,5 @@ def test_hydro_estop_reset_prints_each_valve_sides_answer(tmp_path):
                          text)  # fmt: skip
         assert said and (code == 0) == (not said[1].startswith("reset refused")), (code, text)
         assert "plant_sim" not in text  # no SIL plant on the rig's graph
-    finally:
-        os.killpg(launch.pid, signal.SIGTERM)
-        launch.wait(timeout=60)
     code, text = hydro("estop", "--reset", "--wait", "1")
     assert code == 1 and "no node listens on /rig/estop" in text, text

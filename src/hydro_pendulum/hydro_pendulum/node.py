@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
@@ -80,21 +79,7 @@ class BalancerNode(Node):
         if len(p["lqr_q"]) != 5:
             raise ValueError("balancer: parameter 'lqr_q' needs 5 weights")
         self.balancer = Balancer(
-            BalancerSettings(
-                p["law"],
-                p["k_theta_n_deg"],
-                p["k_theta_dot_n_s_deg"],
-                tuple(p["lqr_q"]),
-                p["lqr_r"],
-                p["force_limit_n"],
-                p["angle_limit_deg"],
-                p["velocity_cutoff_hz"],
-                self.rate_hz,
-                p["tr_s"],
-                p["output_cutoff_hz"],
-            ),
-            ChainParams.from_values(p),
-            NominalParams.from_values(p),
+            self._settings(p), ChainParams.from_values(p), NominalParams.from_values(p)
         )
         self.nominal = NominalParams.from_values(p)
         self._cap = float("nan")
@@ -109,18 +94,23 @@ class BalancerNode(Node):
         rate estimates and the output filter keep their state (no jump but the gain's)."""
         if len(params["lqr_q"]) != 5:
             return "balancer: parameter 'lqr_q' needs 5 weights"
-        self.balancer.retune(
-            dataclasses.replace(
-                self.balancer.s,
-                k_theta_n_deg=params["k_theta_n_deg"],
-                k_theta_dot_n_s_deg=params["k_theta_dot_n_s_deg"],
-                lqr_q=tuple(params["lqr_q"]),
-                lqr_r=params["lqr_r"],
-                force_limit_n=params["force_limit_n"],
-                tr_s=params["tr_s"],
-            )
-        )
+        self.balancer.retune(self._settings(params))
         return ""
+
+    def _settings(self, p: Mapping[str, Any]) -> BalancerSettings:
+        return BalancerSettings(
+            p["law"],
+            p["k_theta_n_deg"],
+            p["k_theta_dot_n_s_deg"],
+            tuple(p["lqr_q"]),
+            p["lqr_r"],
+            p["force_limit_n"],
+            p["angle_limit_deg"],
+            p["velocity_cutoff_hz"],
+            self.rate_hz,
+            p["tr_s"],
+            p["output_cutoff_hz"],
+        )
 
     def setup(self, ctx: Context) -> None:
         self._pub = ctx.publisher(T.FORCE_REF)
