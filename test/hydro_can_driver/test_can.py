@@ -570,6 +570,8 @@ def test_the_lifecycle_services_arm_and_disarm_with_the_arm_checks():
         return [d.transition.label for d in got]
 
     assert state() == "inactive" and offered() == ["activate", "shutdown"]
+    # a transition of another state is refused, as rclcpp refuses it
+    assert g.call("/can_driver/change_state", _transition("deactivate")).success is False
     assert g.call("/can_driver/change_state", _transition("activate")).success is False
     assert any("activate refused: pressures" in t for _, n, lv, t in g.logs if lv == "warn")
     drv.params["arm_pressure_window_pa"] = [1e5, 9e6]  # the checks would pass now
