@@ -219,6 +219,10 @@ def _launch_and_interrupt(out: Path, after: str | None) -> subprocess.CompletedP
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
+        # as from a terminal: a runner started in the background (a shell's `&`) ignores
+        # SIGINT, and a Python started with SIGINT ignored keeps it ignored until the
+        # launcher sets its own handler
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     assert proc.stdout is not None
     seen = []
