@@ -54,13 +54,17 @@ class Source(Node):
 
     def setup(self, ctx):
         self._a = ctx.publisher(A)
-        c = ctx.publisher(C)
+        self._c = ctx.publisher(C)
         ctx.subscribe(B, lambda msg: self.echo_ticks.append((int(msg.fluid_pressure), self.k)))
-        threading.Timer(0.2, lambda: c.publish(m.fluid_pressure(0, "thread", 7.0))).start()
+        self.thread: threading.Thread | None = None
 
     def tick(self):
         self._a.publish(m.fluid_pressure(self.ctx.now_ns(), "src", float(self.k)))
         self.k += 1
+        if self.k == 10:  # while the loop runs (a timer from setup could fire after it)
+            sample = m.fluid_pressure(0, "thread", 7.0)
+            self.thread = threading.Thread(target=lambda: self._c.publish(sample))
+            self.thread.start()
 
 
 class Echo(Node):
@@ -124,7 +128,10 @@ def test_container_delivers_in_process_once_and_still_on_dds():
     # each echo came back before the source's next tick: in the process, not over the wire
     assert all(done == k + 1 for k, done in source.echo_ticks)
     assert len(source.echo_ticks) == n
-    # a message published on another thread woke the loop and was delivered
+    # a message published on another thread (as the CAN driver's receive thread) reached the
+    # process's own subscriber, once
+    assert source.thread is not None
+    source.thread.join(5)
     assert echo.on_c == [7.0]
     # and every message also went out on DDS
     time.sleep(0.2)
