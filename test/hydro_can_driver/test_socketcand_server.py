@@ -388,43 +388,28 @@ def _emulated_rig(out, env, duration_s: float, *args: str):
         launch.wait(timeout=60)
 
 
-def test_hydro_arm_prints_the_drivers_refusal_and_exits_1(tmp_path):
-    """On any machine: `hydro arm` against the emulated rig whose pressure window the rig
-    cannot meet gets the driver's answer (refused, with the reason) and exits 1; with no
-    valve side on the domain it exits 1 at once, saying so."""
+def test_hydro_arm_estop_and_reset_print_the_drivers_answers(tmp_path):
+    """On any machine, one emulated rig whose pressure window it cannot meet: `hydro arm`
+    gets the driver's refusal with the reason (exit 1); `hydro estop` latches it; `hydro
+    estop --reset` calls the CAN driver's estop_reset service (hydro's DDS transport serves
+    it) and prints its answer with the latency: released and disarmed, or refused with the
+    reason (a cause a stalled machine can leave, exit 1). With no valve side on the domain
+    both exit 1 at once, saying so."""
     env = dict(os.environ, ROS_DOMAIN_ID="94")
+
+    def hydro(*args: str, domain: str = "94") -> tuple[int, str]:
+        res = subprocess.run([str(BIN / "hydro"), *args], env={**env, "ROS_DOMAIN_ID": domain},
+                             capture_output=True, text=True, timeout=120)  # fmt: skip
+        return res.returncode, " ".join((res.stdout + res.stderr).split())  # console: stderr
+
     window = "can_driver.arm_pressure_window_pa=[8.0e6, 9.0e6]"
-    with _emulated_rig(tmp_path / "rig", env, 30, "--set", window):
-        res = subprocess.run(
-            [str(BIN / "hydro"), "arm", "--wait", "20"],
-            env=env, capture_output=True, text=True, timeout=120,
-        )  # fmt: skip
-        text = " ".join((res.stdout + res.stderr).split())  # the console is stderr
-        assert res.returncode == 1, text
-        # the window cannot be met; a machine stall that latched the rig refuses it too
+    with _emulated_rig(tmp_path / "rig", env, 40, "--set", window):
+        code, text = hydro("arm", "--wait", "20")
+        assert code == 1, text
+        # the window cannot be met; a machine stall that latched the rig refuses it too, and
+        # so do devices whose first PDOs have not come yet (the driver is ready before them)
         assert re.search(r"arm refused: (pressures \S+ / \S+ Pa outside \[8e\+06, 9e\+06\] Pa"
-                         r"|latched: .+) \(\d+ ms\)", text), text  # fmt: skip
-    res = subprocess.run(
-        [str(BIN / "hydro"), "arm", "--wait", "1"],
-        env=dict(os.environ, ROS_DOMAIN_ID="95"), capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
-    text = " ".join((res.stdout + res.stderr).split())
-    assert res.returncode == 1 and "no valve side listens on /rig/arm" in text, text
-
-
-def test_hydro_estop_reset_prints_each_valve_sides_answer(tmp_path):
-    """On any machine: `hydro estop` latches the emulated rig; `hydro estop --reset` calls
-    the CAN driver's estop_reset service (hydro's DDS transport serves it) and prints its
-    answer with the latency: released and disarmed, or refused with the reason (a cause a
-    stalled machine can leave, exit 1). With no valve side on the domain it exits 1."""
-    env = dict(os.environ, ROS_DOMAIN_ID="96")
-
-    def hydro(*args: str) -> tuple[int, str]:
-        res = subprocess.run([str(BIN / "hydro"), *args], env=env, capture_output=True,
-                             text=True, timeout=120)  # fmt: skip
-        return res.returncode, " ".join((res.stdout + res.stderr).split())
-
-    with _emulated_rig(tmp_path / "rig", env, 40):
+                         r"|latched: .+|devices not alive: .+) \(\d+ ms\)", text), text  # fmt: skip
         code, text = hydro("estop", "--wait", "20")
         assert code == 0 and "e-stop pressed" in text, text
         code, text = hydro("estop", "--reset", "--wait", "20")
@@ -436,5 +421,7 @@ def test_hydro_estop_reset_prints_each_valve_sides_answer(tmp_path):
                          text)  # fmt: skip
         assert said and (code == 0) == (not said[1].startswith("reset refused")), (code, text)
         assert "plant_sim" not in text  # no SIL plant on the rig's graph
-    code, text = hydro("estop", "--reset", "--wait", "1")
+    code, text = hydro("arm", "--wait", "1", domain="95")
+    assert code == 1 and "no valve side listens on /rig/arm" in text, text
+    code, text = hydro("estop", "--reset", "--wait", "1", domain="95")
     assert code == 1 and "no node listens on /rig/estop" in text, text

@@ -286,14 +286,13 @@ def test_ros2_run_takes_p_and_shows_parameters(env, tmp_path):
     _clean(out)
 
 
-@pytest.mark.parametrize("transport", ["rclpy", "dds"])
-def test_ros2_param_set_tunes_the_servo_while_it_runs(env, tmp_path, transport):
-    """Live tuning from the real ros2cli on both transports (hydro's DDS serves rclpy's
-    parameter services): a tunable gain is taken (logged, described as tunable), a
-    read-only parameter and an out-of-range value are refused with the reason."""
+def test_ros2_param_set_tunes_the_servo_while_it_runs(env, tmp_path):
+    """Live tuning from the real ros2cli under rclpy (hydro's DDS: the ros2cli test of the
+    DDS graph): a tunable gain is taken (logged, described as tunable), a read-only
+    parameter and an out-of-range value are refused with the reason."""
     proc = Proc(
         ["ros2", "run", "hydro_servo", "force_servo", "--ros-args", "--params-file", str(PARAMS)],
-        {**env, "HYDRO_DURATION_S": "60", "HYDRO_TRANSPORT": transport},
+        {**env, "HYDRO_DURATION_S": "60", "HYDRO_TRANSPORT": "rclpy"},
         tmp_path / "servo.log",
     )
     try:
@@ -312,27 +311,6 @@ def test_ros2_param_set_tunes_the_servo_while_it_runs(env, tmp_path, transport):
     finally:
         out = proc.stop(group=True)
     _clean(out)
-
-
-def test_a_live_retune_of_a_running_graph_is_in_the_bag_and_the_summary(env, tmp_path):
-    """`ros2 param set` on `hydro launch sim` (DDS): the bag keeps the servo's second set of
-    parameters, stamped, and the run's summary lists the change (on any machine)."""
-    from hydro_bringup.analysis import parameter_changes
-
-    out = tmp_path / "run"
-    proc = _launch_hydro(env, out, "dds", None)
-    try:
-        proc.wait_for(r"processes running \(4 nodes\)", 120)
-        res = _ros2(env, "param", "set", "/force_servo", "kp_1_s", "20.0")
-        assert res.stdout.strip() == "Set parameter successful", res.stdout + res.stderr
-        time.sleep(1.0)
-    finally:
-        output = proc.stop(120)
-    summary = json.loads(next(ln for ln in output.splitlines()[::-1] if ln.startswith("{")))
-    changes = [c for c in summary["parameter_changes"] if c["node"] == "force_servo"]
-    assert [(c["name"], c["to"]) for c in changes] == [("kp_1_s", 20.0)], changes
-    assert 0.0 < changes[0]["t_s"] < summary["duration_s"]
-    assert parameter_changes(out / "bag") and changes[0]["from"] != 20.0
 
 
 @pytest.mark.parametrize("transport", ["rclpy", "dds"])
@@ -618,11 +596,16 @@ def test_mixed_graph_plant_on_dds_controllers_on_rclpy(env, tmp_path):
 
 
 def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
+    """ros2cli against `hydro launch sim` (hydro's DDS transport): nodes, every topic with
+    its type hash and data; live tuning with `ros2 param set` (taken, or refused with the
+    reason), the change in the bag and in the run's summary."""
+    from hydro_bringup.analysis import parameter_changes
     from hydro_runtime.topics import ARM, ESTOP, ESTOP_RESET, OPERATOR_HEARTBEAT, TOPICS
 
     # until stopped: on a slow machine each ros2cli call takes seconds, a fixed duration
     # could end the graph before the last topic is echoed
-    proc = _launch_hydro(env, tmp_path / "dds", "dds", None)
+    out = tmp_path / "dds"
+    proc = _launch_hydro(env, out, "dds", None)
     try:
         proc.wait_for(r"processes running \(4 nodes\)", 120)
         nodes = _ros2(env, "node", "list")
@@ -639,8 +622,21 @@ def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
             echo = _ros2(env, "topic", "echo", "--once", topic.name)
             assert echo.returncode == 0 and echo.stdout.strip(), (topic.name, echo.stderr)
             _clean(echo.stderr)
+        res = _ros2(env, "param", "set", "/force_servo", "kp_1_s", "20.0")
+        assert res.stdout.strip() == "Set parameter successful", res.stdout + res.stderr
+        got = _ros2(env, "param", "get", "/force_servo", "kp_1_s")
+        assert got.stdout.strip() == "Double value is: 20.0", got.stdout
+        bad = _ros2(env, "param", "set", "/force_servo", "servo", "conventional")
+        assert "Setting parameter failed: 'servo' is read-only" in bad.stdout + bad.stderr, bad
+        time.sleep(0.5)
     finally:
-        proc.stop(120)
+        output = proc.stop(120)
+    summary = json.loads(next(ln for ln in output.splitlines()[::-1] if ln.startswith("{")))
+    changes = [c for c in summary["parameter_changes"] if c["node"] == "force_servo"]
+    assert [(c["name"], c["to"]) for c in changes] == [("kp_1_s", 20.0)], changes
+    assert 0.0 < changes[0]["t_s"] < summary["duration_s"]
+    in_bag = parameter_changes(out / "bag")  # stamped on the epoch without a first sample
+    assert [(c["node"], c["name"], c["to"]) for c in in_bag] == [("force_servo", "kp_1_s", 20.0)]
 
 
 def _lifecycle(env, *args: str) -> str:
