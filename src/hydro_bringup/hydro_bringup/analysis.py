@@ -416,7 +416,10 @@ def summarize(
         "recorded_with": c.get(VERSION_KEY, "hydro before 0.2.0 (no version in the bag)"),
     }
     out["stop_commands"] = r.stop_commands
-    out["parameter_changes"] = parameter_changes(bag, r.t0_ns)
+    # a run kept in memory has no bag, and so no second set of parameters; a damaged bag
+    # is read as far as it goes (load_series said so already)
+    recorded = (Path(bag) / "metadata.yaml").is_file()
+    out["parameter_changes"] = parameter_changes(bag, r.t0_ns, []) if recorded else []
     if r.damaged:
         out["damaged_files"] = [
             {"file": Path(d.path).name, "messages_read": d.messages_read, "reason": d.reason}
