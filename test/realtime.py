@@ -52,7 +52,7 @@ def _judged(what: str, reasons: list[str]) -> Iterator[None]:
         # explanation of the expression after it
         pytest.skip(f"{what}: not judged ({said}), {'; '.join(reasons)}")
     if reasons:
-        warnings.warn(f"{what}: held although {'; '.join(reasons)}", stacklevel=3)
+        warnings.warn(f"{what}: held although {'; '.join(reasons)}", stacklevel=4)
 
 
 @contextmanager
