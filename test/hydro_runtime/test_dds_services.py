@@ -15,7 +15,7 @@ from hydro_runtime.messages import typestore
 from hydro_runtime.node import Node
 from hydro_runtime.services import ESTOP_SERVICE
 
-DOMAIN = 48
+DOMAIN = 53
 
 
 class Answers(Node):
