@@ -120,7 +120,6 @@ def _one_run(duration_s: float = 0.25) -> None:
     finally:
         stop.set()
         dev.join()
-        cycles = sent["cycles"]
         # every frame the devices sent is handled before the driver stops (3 PDOs a cycle
         # and the heartbeats), the garbled ones too
         until = time.monotonic() + 5.0
@@ -131,9 +130,10 @@ def _one_run(duration_s: float = 0.25) -> None:
     assert not drv.master.listening  # stopped cleanly
     samples = ctx.published.get("/rig/pressure/cap", [])
     # a sample of every cycle in which both sensors sent their PDO (a device sends on its
-    # event timer: a tick that catches up after a late one sends none)
+    # event timer: a tick that catches up after a late one sends none, so how many of the
+    # cycles had one depends on the machine); enough of them to exercise the receive thread
     pdos = min(dev.tpdo_tx for dev in emu.sensors)
-    assert pdos >= 0.5 * cycles and len(samples) >= 0.95 * pdos - 5, (len(samples), pdos, sent)
+    assert pdos >= 20 and len(samples) >= 0.95 * pdos - 5, (len(samples), pdos, sent)
     stamps = [m.stamp_ns(x) for x in samples]
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
     assert sum(drv.rejected.values()) == sent["garbled"]
