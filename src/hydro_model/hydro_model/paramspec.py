@@ -38,6 +38,11 @@ class ParamSpec:
     default: Any = None
     tunable: bool = False
 
+    def described(self) -> str:
+        """Its meaning with the unit, and whether it is tunable (ROS parameter descriptors)."""
+        unit = f" [{self.unit}]" if self.unit else ""
+        return f"{self.doc}{unit}{' (tunable while running)' if self.tunable else ''}"
+
     def allowed(self) -> str:
         """Human-readable allowed range, for error messages and help text."""
         if self.choices:

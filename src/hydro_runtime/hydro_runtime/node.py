@@ -164,8 +164,17 @@ class Node(ABC):
     def retune(self, changes: Mapping[str, Any]) -> str:
         """Live tuning (``ros2 param set``): take the new values of tunable parameters, all
         or none. Each is checked against its spec, then :meth:`apply_tuning` takes them; the
-        node publishes its parameters again (the bag keeps both sets, stamped). Returns ""
-        when applied, else why not."""
+        node publishes its parameters again (the bag keeps both sets, stamped) and logs the
+        change or the refusal. Returns "" when applied, else why not."""
+        why = self._retune(changes)
+        if self.ctx is not None:
+            said = ", ".join(f"{k} = {v}" for k, v in changes.items())
+            self.ctx.log(
+                "warn" if why else "info", f"retune refused: {why}" if why else f"retuned: {said}"
+            )
+        return why
+
+    def _retune(self, changes: Mapping[str, Any]) -> str:
         from hydro_model.paramspec import ParamError
 
         specs = {s.name: s for s in self.SPECS}

@@ -21,11 +21,7 @@ __all__ = ["serve_parameters"]
 _TYPES = {"bool": 1, "int": 2, "float": 3, "str": 4, "float_list": 8, "str_list": 9}
 
 
-def serve_parameters(
-    service: Callable[[Service, Callable[[Any], Any]], None],
-    node: Node,
-    log: Callable[[str, str], None],
-) -> None:
+def serve_parameters(service: Callable[[Service, Callable[[Any], Any]], None], node: Node) -> None:
     """Declare ``node``'s parameter services through ``service`` (the context's)."""
     types = typestore().types
     specs = {s.name: s for s in node.SPECS}
@@ -45,22 +41,14 @@ def serve_parameters(
         results = []
         for p in req.parameters:
             why = node.retune({p.name: value_of(p.value)})
-            said(p.name, value_of(p.value), why)
             results.append(result_t(successful=not why, reason=why))
         return response("set_parameters", results=results)
 
     def set_atomically(req: Any) -> Any:
         changes = {p.name: value_of(p.value) for p in req.parameters}
         why = node.retune(changes)
-        said(", ".join(changes), list(changes.values()), why)
         result = result_t(successful=not why, reason=why)
         return response("set_parameters_atomically", result=result)
-
-    def said(names: str, value: Any, why: str) -> None:
-        if why:
-            log("warn", f"retune refused: {why}")
-        else:
-            log("info", f"retuned: {names} = {value}")
 
     def listed(req: Any) -> Any:
         names = sorted(
@@ -74,16 +62,11 @@ def serve_parameters(
         out = []
         for n in req.names:
             spec = specs.get(n)
-            unit = f" [{spec.unit}]" if spec is not None and spec.unit else ""
             out.append(
                 descriptor_t(
                     name=n,
                     type=_TYPES.get(spec.kind, 0) if spec is not None else 0,
-                    description=(
-                        f"{spec.doc}{unit}{' (tunable while running)' if spec.tunable else ''}"
-                        if spec is not None
-                        else ""
-                    ),
+                    description=spec.described() if spec is not None else "",
                     additional_constraints=spec.allowed() if spec is not None else "",
                     read_only=spec is None or not spec.tunable,
                     dynamic_typing=False,

@@ -172,9 +172,8 @@ class RclpyContext:
 def _descriptor(spec: ParamSpec) -> Any:
     from rcl_interfaces.msg import ParameterDescriptor
 
-    unit = f" [{spec.unit}]" if spec.unit else ""
     return ParameterDescriptor(
-        description=f"{spec.doc}{unit}{' (tunable while running)' if spec.tunable else ''}",
+        description=spec.described(),
         additional_constraints=spec.allowed(),
         read_only=not spec.tunable,
     )
@@ -193,9 +192,9 @@ def _declare(ros: Any, specs: Sequence[ParamSpec], params: dict[str, Any]) -> No
         ros.declare_parameter(spec.name, value, _descriptor(spec), ignore_override=True)
 
 
-def _retuning(node: Node, ctx: RclpyContext) -> Callable[[list[Any]], Any]:
+def _retuning(node: Node) -> Callable[[list[Any]], Any]:
     """``ros2 param set`` on a tunable parameter: :meth:`Node.retune` takes it (all of one
-    call or none), logged either way; the read-only ones rclpy refuses itself."""
+    call or none); the read-only ones rclpy refuses itself."""
     from rcl_interfaces.msg import SetParametersResult
 
     def on_set(parameters: list[Any]) -> Any:
@@ -205,8 +204,6 @@ def _retuning(node: Node, ctx: RclpyContext) -> Callable[[list[Any]], Any]:
             for p in parameters
         }  # fmt: skip
         why = node.retune(changes)
-        said = ", ".join(f"{k} = {v}" for k, v in changes.items())
-        ctx.log("warn" if why else "info", f"retune refused: {why}" if why else f"retuned: {said}")
         return SetParametersResult(successful=not why, reason=why)
 
     return on_set
@@ -252,7 +249,7 @@ def run_rclpy(cls: type[Node], ros_args: RosArgs, argv: Sequence[str]) -> int:
         _declare(ros, cls.SPECS, params)
         node.attach(ctx)
         node.announce(fqn)
-        ros.add_on_set_parameters_callback(_retuning(node, ctx))
+        ros.add_on_set_parameters_callback(_retuning(node))
     except Exception as exc:
         print(f"{name}: cannot start: {type(exc).__name__}: {exc}", file=sys.stderr)
         _finish(ros, node, rclpy)

@@ -305,7 +305,7 @@ class DdsTransport:
         self.members = [Member(self, n, name) for n, name in zip(nodes, names, strict=True)]
         for mb in self.members:
             mb.node.attach(mb)
-            serve_parameters(mb.service, mb.node, mb.log)  # ros2 param, as on rclpy
+            serve_parameters(mb.service, mb.node)  # ros2 param, as on rclpy
         prefix = self.namespace.rstrip("/")
         for mb in self.members:
             mb.node.announce(f"{prefix}/{mb.name}")
