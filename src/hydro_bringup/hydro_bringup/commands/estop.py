@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import time
 from typing import Any
 
 from ..ui import console
@@ -56,15 +55,9 @@ def _reset(args: argparse.Namespace) -> int:
     request = typestore().types[ESTOP_RESET_SERVICE.request_type]()
     domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
     nodes = list(VALVE_SIDE_NODES)
-    answers = call_services(nodes, ESTOP_RESET_SERVICE, request, args.wait, args.wait, domain)
-    for _ in range(20):  # a valve resetting its own fault first: asked again until it is done
-        under_way = [n for n, (r, _) in answers.items() if r and r.message.startswith(UNDER_WAY)]
-        if not under_way:
-            break
-        time.sleep(0.05)
-        answers.update(
-            call_services(under_way, ESTOP_RESET_SERVICE, request, args.wait, args.wait, domain)
-        )
+    # a valve resetting its own fault first answers "under way": asked again until done
+    answers = call_services(nodes, ESTOP_RESET_SERVICE, request, args.wait, args.wait, domain,
+                            again=lambda r: r.message.startswith(UNDER_WAY))  # fmt: skip
     if not answers:
         console.print(f"[red]no valve side offers {ESTOP_RESET_SERVICE.name} within "
                       f"{args.wait:g} s[/red]")  # fmt: skip

@@ -113,10 +113,14 @@ def call_services(
     wait_s: float = 3.0,
     answer_s: float = 3.0,
     domain_id: int = 0,
+    again: Callable[[Any], bool] = lambda response: False,
+    tries: int = 20,
 ) -> dict[str, tuple[Any | None, float]]:
     """Call ``service`` of each of ``nodes`` that offers it: once one is ready (within
-    ``wait_s``), the others have :data:`SETTLE_S` more. Returns, per node that offered it,
-    its response (None: none within ``answer_s``) and the seconds the call took."""
+    ``wait_s``), the others have :data:`SETTLE_S` more; a node whose response ``again``
+    holds for is called again (50 ms apart, at most ``tries`` calls). Returns, per node that
+    offered it, its last response (None: none within ``answer_s``) and the seconds its last
+    call took."""
     apply_default_config()
     dp = DomainParticipant(domain_id)
     clients = {n: ServiceClient(dp, f"/{n}/{service.name}", service) for n in nodes}
@@ -129,8 +133,12 @@ def call_services(
         time.sleep(0.02)
     out: dict[str, tuple[Any | None, float]] = {}
     for name, client in clients.items():
-        if client.ready():
+        for k in range(tries if client.ready() else 0):
+            if k:
+                time.sleep(0.05)
             t0 = time.monotonic()
             response = client.call(request, answer_s)
             out[name] = (response, time.monotonic() - t0)
+            if response is None or not again(response):
+                break
     return out
