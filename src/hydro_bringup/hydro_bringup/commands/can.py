@@ -52,7 +52,10 @@ def cmd_can_decode(args: argparse.Namespace) -> int:
         if first > 1e9:  # a clock of the epoch (a real-time run), not a simulated one
             start = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(first))
             title += f" from {start}.{int(first % 1 * 1e6):06d}"
-    table = Table(title=title)
+    # the title on a line of its own: a table's title wraps to the table's width, which
+    # would break a long path (and the count after it) over lines
+    console.print(title, soft_wrap=True, markup=False, highlight=False)
+    table = Table()
     for col in ("service", "Rx", "Tx"):
         table.add_column(col, justify="left" if col == "service" else "right")
     for service in sorted({s for s, _ in counts}):
