@@ -105,9 +105,11 @@ def test_killed_recorder_loses_at_most_one_split_period(tmp_path):
     assert written - len(values) <= rate * (split_s + 0.1), (written, len(values))
 
 
-def test_files_split_on_message_time_whatever_the_rate(tmp_path):
+def test_files_split_on_message_time_whatever_the_rate(tmp_path, monkeypatch):
     """Lockstep writes 10 s of messages in well under a second of wall time: still one
-    file per split period of message time."""
+    file per split period of message time. The wall-clock guard (its own test below) is
+    held off: on a loaded machine the fill can take longer than a split period."""
+    monkeypatch.setattr(BagWriter, "_wall_due", lambda self: False)
     bag = tmp_path / "fast"
     w = BagWriter(bag, T.TOPICS, split_period_s=1.0)
     _fill(w, 10_000)  # 10 s at 1 kHz, written as fast as it goes
