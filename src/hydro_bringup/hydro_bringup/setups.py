@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -93,13 +94,30 @@ class Setup:
         return float(self.values["plant_sim"]["rate_hz"])
 
 
+def _stamp(path: str | Path) -> tuple[int, int]:
+    """A file's modification time [ns] and size (0, 0 when it cannot be read: the parse
+    then says why)."""
+    try:
+        st = Path(path).stat()
+    except OSError:
+        return 0, 0
+    return st.st_mtime_ns, st.st_size
+
+
+@lru_cache(maxsize=32)
+def _parsed(files: tuple[tuple[str, int, int], ...]) -> ParamStack:
+    """The parameter files parsed, once per content stamp (a sweep loads the same files
+    for every run)."""
+    return ParamStack.load([f[0] for f in files])
+
+
 def load_setup(
     params: ParamsArg = None, overrides: Mapping[str, Mapping[str, Any]] | None = None
 ) -> Setup:
     """Load and validate every node's parameters (:class:`ParamStack` rules): the files in
     order, then ``overrides[node][key]`` (``--set node.key=value``)."""
     paths = params_paths(params)
-    stack = ParamStack.load(paths)
+    stack = _parsed(tuple((str(p), *_stamp(p)) for p in paths))
     stack.check_sections(NODE_SPECS)
     overrides = overrides or {}
     unknown = sorted(set(overrides) - set(NODE_CLASSES))

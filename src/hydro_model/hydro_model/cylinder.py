@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+from . import packed as pk
 from .nominal import NominalParams
 
 __all__ = [
@@ -29,11 +30,7 @@ __all__ = [
 
 def volumes(p: NominalParams, s_m: float) -> tuple[float, float]:
     """Chamber volumes ``V+(s), V-(s)`` [m^3], eq. (1)."""
-    half = 0.5 * p.stroke_m
-    return (
-        p.cap_pipe_volume_m3 + p.cap_area_m2 * (half + s_m),
-        p.rod_pipe_volume_m3 + p.rod_area_m2 * (half - s_m),
-    )
+    return pk.volumes_nv(p.packed, s_m)
 
 
 #: the metering edges, in the order :func:`edge_gains` returns them
@@ -63,19 +60,7 @@ def orifice_gains(
     gives zero. Pressure drops below ``guard_pa`` are raised to it, so the gains stay
     positive when a pressure reaches ``P`` or 0 (the guard of docs/theory.md sec. 2).
     """
-    if direction == 0.0:
-        return 0.0, 0.0
-    cap_sup, cap_tank, rod_sup, rod_tank = edge_gains(p)
-    ps = p.supply_pressure_pa
-    if direction > 0.0:
-        return (
-            cap_sup * math.sqrt(max(ps - p_cap_pa, guard_pa)),
-            rod_tank * math.sqrt(max(p_rod_pa, guard_pa)),
-        )
-    return (
-        cap_tank * math.sqrt(max(p_cap_pa, guard_pa)),
-        rod_sup * math.sqrt(max(ps - p_rod_pa, guard_pa)),
-    )
+    return pk.orifice_gains_nv(p.packed, p_cap_pa, p_rod_pa, direction, guard_pa)
 
 
 def flows(p: NominalParams, p_cap_pa: float, p_rod_pa: float, u_m: float) -> tuple[float, float]:
@@ -86,7 +71,7 @@ def flows(p: NominalParams, p_cap_pa: float, p_rod_pa: float, u_m: float) -> tup
 
 def driving_force(p: NominalParams, p_cap_pa: float, p_rod_pa: float) -> float:
     """Driving force ``F = A+ p+ - A- p-`` [N]."""
-    return p.cap_area_m2 * p_cap_pa - p.rod_area_m2 * p_rod_pa
+    return pk.driving_force_nv(p.packed, p_cap_pa, p_rod_pa)
 
 
 def stiffness(p: NominalParams, s_m: float) -> float:
@@ -100,11 +85,7 @@ def stiffness(p: NominalParams, s_m: float) -> float:
 
 def casimir_potential(p: NominalParams, s_m: float) -> float:
     """``K(s)`` with ``K' = k`` and ``K(0) = 0`` [N], closed form of docs/theory.md sec. 2."""
-    vc, vr = volumes(p, s_m)
-    vc0, vr0 = volumes(p, 0.0)
-    return p.cap_bulk_modulus_pa * p.cap_area_m2 * math.log(
-        vc / vc0
-    ) - p.rod_bulk_modulus_pa * p.rod_area_m2 * math.log(vr / vr0)
+    return pk.casimir_potential_nv(p.packed, s_m)
 
 
 def casimir(p: NominalParams, s_m: float, p_cap_pa: float, p_rod_pa: float) -> float:
@@ -121,12 +102,7 @@ def input_gain(
     guard_pa: float = 0.0,
 ) -> float:
     """``g_f = b+ A+ B+/V+ + b- A- B-/V-`` [N/(m*s)], eq. (6); ``dC_f/dt = g_f u``."""
-    b_cap, b_rod = orifice_gains(p, p_cap_pa, p_rod_pa, direction, guard_pa)
-    vc, vr = volumes(p, s_m)
-    return (
-        p.cap_bulk_modulus_pa * p.cap_area_m2 * b_cap / vc
-        + p.rod_bulk_modulus_pa * p.rod_area_m2 * b_rod / vr
-    )
+    return pk.input_gain_nv(p.packed, s_m, p_cap_pa, p_rod_pa, direction, guard_pa)
 
 
 def nominal_rhs(

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 from .paramspec import ParamSpec, fields_from
@@ -129,3 +130,20 @@ class NominalParams:
     def uncertainty(self) -> UncertaintyFactor:
         """The identified uncertainty factor (u1, u2, u3)."""
         return UncertaintyFactor(self.u1_s, self.u2, self.u3)
+
+    @cached_property
+    def packed(self) -> tuple[float, ...]:
+        """The cylinder's values as the formulas of :mod:`hydro_model.packed` read them."""
+        from .cylinder import edge_gains
+
+        return (
+            self.cap_area_m2,
+            self.rod_area_m2,
+            self.cap_pipe_volume_m3,
+            self.rod_pipe_volume_m3,
+            0.5 * self.stroke_m,
+            self.cap_bulk_modulus_pa,
+            self.rod_bulk_modulus_pa,
+            self.supply_pressure_pa,
+            *edge_gains(self),
+        )

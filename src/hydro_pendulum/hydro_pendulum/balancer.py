@@ -25,6 +25,7 @@ import scipy.linalg as la
 
 from hydro_model import ChainParams, NominalParams, cylinder_geometry, linearized_chain, stiffness
 
+from . import law_step as S
 from .laws import BALANCER_LAWS
 
 __all__ = ["BALANCER_LAWS", "Balancer", "BalancerSettings", "lqr_gain", "servo_chain_model"]
@@ -73,24 +74,6 @@ def lqr_gain(
     return (b.T @ p) / r
 
 
-class _Rate:
-    """Finite difference of a sampled angle, low-pass filtered (first order)."""
-
-    def __init__(self, rate_hz: float, cutoff_hz: float) -> None:
-        dt = 1.0 / rate_hz
-        tau = 1.0 / (2 * math.pi * cutoff_hz)
-        self.alpha = dt / (tau + dt)
-        self.dt = dt
-        self.prev: float | None = None
-        self.value = 0.0
-
-    def update(self, x: float) -> float:
-        if self.prev is not None:
-            self.value += self.alpha * ((x - self.prev) / self.dt - self.value)
-        self.prev = x
-        return self.value
-
-
 class Balancer:
     """One balancer law with its limits and rate estimates."""
 
@@ -98,43 +81,41 @@ class Balancer:
         if settings.law not in BALANCER_LAWS:
             raise ValueError(f"balancer law {settings.law!r}; expected one of {BALANCER_LAWS}")
         self._chain, self._nom = chain, nom
-        self.retune(settings)
-        self._phi_rate = _Rate(settings.rate_hz, settings.velocity_cutoff_hz)
-        self._theta_rate = _Rate(settings.rate_hz, settings.velocity_cutoff_hz)
-        self.gave_up = False
-        fc = settings.output_cutoff_hz
         dt = 1.0 / settings.rate_hz
+        tau = 1.0 / (2 * math.pi * settings.velocity_cutoff_hz)
+        fc = settings.output_cutoff_hz
+        # the rate estimates and the output filter: built once, kept across retunes
+        self._rate_alpha = dt / (tau + dt)
         self._out_alpha = dt / (1.0 / (2 * math.pi * fc) + dt) if fc > 0 else 1.0
-        self._out: float | None = None
+        self.state = np.zeros(S.N_STATE)
+        self.retune(settings)
+
+    @property
+    def gave_up(self) -> bool:
+        """The pendulum went past the angle limit once: ``F^d = 0`` from then on."""
+        return bool(self.state[S.S_GAVE_UP])
 
     def retune(self, settings: BalancerSettings) -> None:
         """Take ``settings``' gains, weights and limits (the LQR gain designed for them);
-        the rate estimates and the output filter are built once, in ``__init__``."""
+        the rate estimates and the output filter keep their state."""
         self.s = settings
         self.k = (
             lqr_gain(self._chain, self._nom, settings.lqr_q, settings.lqr_r, settings.tr_s)[0]
             if settings.law == "lqr"
             else np.zeros(5)
         )
+        cfg = np.zeros(S.N_CFG)
+        cfg[S.C_LAW] = BALANCER_LAWS.index(settings.law)
+        cfg[S.C_K_THETA] = settings.k_theta_n_deg
+        cfg[S.C_K_THETA_DOT] = settings.k_theta_dot_n_s_deg
+        cfg[S.C_FORCE_LIMIT] = settings.force_limit_n
+        cfg[S.C_ANGLE_LIMIT] = settings.angle_limit_deg
+        cfg[S.C_RATE_ALPHA] = self._rate_alpha
+        cfg[S.C_DT] = 1.0 / settings.rate_hz
+        cfg[S.C_OUT_ALPHA] = self._out_alpha
+        self.cfg = cfg
 
     def update(self, phi_rad: float, theta_rad: float, force_n: float = 0.0) -> float:
-        """Desired driving force ``F^d`` [N] for the sampled angles and measured force."""
-        dphi = self._phi_rate.update(phi_rad)
-        dtheta = self._theta_rate.update(theta_rad)
-        if self.gave_up or abs(math.degrees(theta_rad)) > self.s.angle_limit_deg:
-            self.gave_up = True
-            return 0.0
-        if self.s.law == "paper":
-            f = self.s.k_theta_n_deg * math.degrees(theta_rad)
-        elif self.s.law == "paper_pd":
-            f = self.s.k_theta_n_deg * math.degrees(theta_rad) + (
-                self.s.k_theta_dot_n_s_deg * math.degrees(dtheta)
-            )
-        else:
-            f = -float(self.k @ np.array([phi_rad, theta_rad, dphi, dtheta, force_n]))
-        lim = self.s.force_limit_n
-        f = max(-lim, min(lim, f))
-        if self._out_alpha < 1.0:  # first-order low-pass: F_F would amplify this noise
-            self._out = f if self._out is None else self._out + self._out_alpha * (f - self._out)
-            f = self._out
-        return f
+        """Desired driving force ``F^d`` [N] for the sampled angles and measured force
+        (:func:`hydro_pendulum.law_step.balancer_step`)."""
+        return float(S.balancer_step(self.cfg, self.k, self.state, phi_rad, theta_rad, force_n))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -14,7 +14,7 @@ from hydro_model.cylinder import edge_gains
 from . import dynamics as dyn
 from .params import PlantParams
 
-__all__ = ["Ahead", "HydraulicPlant", "Measurement", "TrueState"]
+__all__ = ["Ahead", "HydraulicPlant", "Measurement", "TrueState", "quantize", "sensor_values"]
 
 
 @dataclass(frozen=True)
@@ -149,6 +149,7 @@ class HydraulicPlant:
         self._rng = np.random.default_rng(params.seed)
         self._noise = np.empty((0, 3))
         self._noise_i = 0
+        self._sensor_cfg: np.ndarray | None = None
         self.reset()
         self._warm_up()
 
@@ -256,26 +257,59 @@ class HydraulicPlant:
         self._noise_i += 1
         return row
 
+    @property
+    def sensor_cfg(self) -> np.ndarray:
+        """What :func:`sensor_values` reads of the parameters (noise and resolutions)."""
+        p = self.params
+        return np.array(
+            [
+                p.pressure_noise_pa,
+                p.pressure_resolution_pa,
+                p.position_resolution_m,
+                p.encoder_resolution_rad,
+                p.spool_noise_m,
+            ]
+        )
+
     def measure(self) -> Measurement:
         """Sample every sensor: noise and quantisation as configured, seeded RNG."""
-        p = self.params
+        if self._sensor_cfg is None:
+            self._sensor_cfg = self.sensor_cfg
         z = self._draw()
-        s, _ = self.piston()
-        x = self.x
+        cap, rod, piston, joint, pendulum, spool = sensor_values(
+            self.x, self.prm, self.cap_port, self.rod_port, z, self._sensor_cfg
+        )
         return Measurement(
             t_s=self.t_s,
-            cap_pressure_pa=_quant(
-                x[self.cap_port] + p.pressure_noise_pa * z[0], p.pressure_resolution_pa
-            ),
-            rod_pressure_pa=_quant(
-                x[self.rod_port] + p.pressure_noise_pa * z[1], p.pressure_resolution_pa
-            ),
-            piston_m=_quant(s, p.position_resolution_m),
-            joint_rad=_quant(float(x[2]), p.encoder_resolution_rad),
-            pendulum_rad=_quant(float(x[3]), p.encoder_resolution_rad),
-            spool_m=float(x[0]) + p.spool_noise_m * z[2],
+            cap_pressure_pa=float(cap),
+            rod_pressure_pa=float(rod),
+            piston_m=float(piston),
+            joint_rad=float(joint),
+            pendulum_rad=float(pendulum),
+            spool_m=float(spool),
         )
 
 
-def _quant(value: float, quantum: float) -> float:
-    return float(value) if quantum <= 0.0 else round(float(value) / quantum) * quantum
+def quantize(value: float, quantum: float) -> float:
+    """``value`` rounded to a multiple of ``quantum`` (half to even; ``quantum <= 0``: as
+    it is)."""
+    return value if quantum <= 0.0 else round(value / quantum) * quantum
+
+
+def sensor_values(
+    x: Any, prm: Any, cap_port: int, rod_port: int, z: Any, cfg: Any
+) -> tuple[float, float, float, float, float, float]:
+    """One sensor sample of state ``x``: pressures at the cylinder ports [Pa], piston [m],
+    joint and pendulum angles [rad], spool [m]; noise ``z`` (three standard normals),
+    ``cfg`` as :attr:`HydraulicPlant.sensor_cfg`. Written once for the node and for batched
+    runs (which compile it with numba); a finite state only."""
+    noise_pa, res_pa, res_m, res_rad, spool_noise_m = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4]
+    s = dyn.cylinder_geometry(prm, x[2])[0]
+    return (
+        quantize(x[cap_port] + noise_pa * z[0], res_pa),
+        quantize(x[rod_port] + noise_pa * z[1], res_pa),
+        quantize(s, res_m),
+        quantize(x[2], res_rad),
+        quantize(x[3], res_rad),
+        x[0] + spool_noise_m * z[2],
+    )

@@ -18,6 +18,7 @@ import numpy as np
 import scipy.signal as sg
 
 from .design import Tf
+from .law import filter_step
 
 __all__ = ["DiscreteFilter", "tustin"]
 
@@ -60,10 +61,4 @@ class DiscreteFilter:
 
     def step(self, x: float) -> float:
         """Filter one sample."""
-        b, a, z = self.b, self.a, self.z
-        y = b[0] * x + (z[0] if z.size else 0.0)
-        for i in range(z.size - 1):
-            z[i] = b[i + 1] * x + z[i + 1] - a[i + 1] * y
-        if z.size:
-            z[-1] = b[-1] * x - a[-1] * y
-        return float(y)
+        return float(filter_step(self.b, self.a, self.z, x))

@@ -19,8 +19,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hydro_model import NominalParams, casimir_potential, driving_force, input_gain
+import numpy as np
 
+from hydro_model import NominalParams, casimir_potential
+
+from . import law as L
 from .design import Tf, paper_design, pi_design
 from .filters import DiscreteFilter, tustin
 from .kinds import SERVO_KINDS
@@ -64,7 +67,7 @@ class ForceServo:
         self.nominal = nominal
         self.settings = settings
         st = settings
-        self.integral_n_s = 0.0  # proposed_i: Ki int e [N/s]
+        self.state = np.zeros(1)  # proposed_i: Ki int e [N/s] (law.servo_step's state)
         self.ref_model: DiscreteFilter | None = None
         if st.kind == "proposed":
             design = paper_design(nominal.uncertainty, st.kp_1_s, st.tr_s)
@@ -82,6 +85,7 @@ class ForceServo:
             self.ff = DiscreteFilter(*tustin(inverse, st.rate_hz, st.prewarp_hz))
             self.kp = st.kp_1_s
             self.ki = st.ki_1_s2
+            self._pack()
             return
         else:
             self.feedback_tf = Tf.const(st.kp_1_s)
@@ -92,6 +96,26 @@ class ForceServo:
         self.kp = self.feedback_tf.gain
         self.ki = 0.0
         self.ff = DiscreteFilter(*tustin(self.feedforward_tf, st.rate_hz, st.prewarp_hz))
+        self._pack()
+
+    def _pack(self) -> None:
+        """The arrays :func:`hydro_servo.law.servo_step` reads."""
+        st = self.settings
+        cfg = np.zeros(L.N_CFG)
+        cfg[L.C_KP] = self.kp
+        cfg[L.C_KI] = self.ki
+        cfg[L.C_RATE] = st.rate_hz
+        cfg[L.C_LIMIT] = st.spool_limit_m
+        cfg[L.C_GUARD] = st.gf_guard_pa
+        cfg[L.C_REF_MODEL] = 0.0 if self.ref_model is None else 1.0
+        self.cfg = cfg
+        self.nv = np.asarray(self.nominal.packed, dtype=float)
+        self._no_filter = np.zeros(1), np.ones(1), np.zeros(0)
+
+    @property
+    def integral_n_s(self) -> float:
+        """``proposed_i``: the integral term ``Ki int e`` [N/s] (0 for the other kinds)."""
+        return float(self.state[0])
 
     def reset(self, f_ref_n: float, s_m: float) -> None:
         """Start from steady state for the reference ``f_ref_n`` at piston ``s_m``."""
@@ -99,37 +123,41 @@ class ForceServo:
         self.ff.reset(r0)
         if self.ref_model is not None:
             self.ref_model.reset(r0)
-            self.integral_n_s = 0.0
+            self.state[0] = 0.0
 
     def update(self, f_ref_n: float, s_m: float, p_cap_pa: float, p_rod_pa: float) -> ServoOutput:
-        """One sample: measured ``s``, ``p+``, ``p-`` and the desired force ``F^d``."""
-        nom = self.nominal
-        k = casimir_potential(nom, s_m)
-        force = driving_force(nom, p_cap_pa, p_rod_pa)
-        r = f_ref_n + k
-        y = k + force
-        v, e = self.law(r, y)
-        g = input_gain(
-            nom, s_m, p_cap_pa, p_rod_pa, 1.0 if v >= 0 else -1.0, self.settings.gf_guard_pa
+        """One sample: measured ``s``, ``p+``, ``p-`` and the desired force ``F^d``
+        (:func:`hydro_servo.law.servo_step`)."""
+        rm = self.ref_model
+        rm_b, rm_a, rm_z = (rm.b, rm.a, rm.z) if rm is not None else self._no_filter
+        ff = self.ff
+        u, v, r, y, force, sat = L.servo_step(
+            self.cfg,
+            self.nv,
+            ff.b,
+            ff.a,
+            ff.z,
+            rm_b,
+            rm_a,
+            rm_z,
+            self.state,
+            f_ref_n,
+            s_m,
+            p_cap_pa,
+            p_rod_pa,
         )
-        u = v / g
-        lim = self.settings.spool_limit_m
-        sat = abs(u) > lim
-        if sat:
-            u = lim if u > 0 else -lim
-        self.integrate(e, sat, u)
-        return ServoOutput(u, v, r, y, force, sat)
+        return ServoOutput(float(u), float(v), float(r), float(y), float(force), bool(sat))
 
     def law(self, r_n: float, y_n: float) -> tuple[float, float]:
-        """One sample of the control law in Casimir coordinates: ``v`` [N/s] from ``r`` and
-        ``y``, and the reference model's error ``e`` [N] (``proposed_i``; else 0)."""
-        if self.ref_model is None:
-            return self.ff.step(r_n) - self.kp * y_n, 0.0
-        e = self.ref_model.step(r_n) - y_n
-        return self.ff.step(r_n) + self.kp * e + self.integral_n_s, e
+        """One sample of the control law (:func:`hydro_servo.law.law_step`): ``v`` [N/s]
+        and the reference model's error ``e`` [N] (``proposed_i``; else 0)."""
+        rm = self.ref_model
+        rm_b, rm_a, rm_z = (rm.b, rm.a, rm.z) if rm is not None else self._no_filter
+        v, e = L.law_step(self.cfg, self.ff.b, self.ff.a, self.ff.z, rm_b, rm_a, rm_z,
+                          self.state, r_n, y_n)  # fmt: skip
+        return float(v), float(e)
 
     def integrate(self, e_n: float, saturated: bool, u: float) -> None:
         """``proposed_i``: advance ``Ki int e``, except while the spool saturates in the
         direction the error pushes (conditional integration: no windup)."""
-        if self.ref_model is not None and not (saturated and e_n * u > 0.0):
-            self.integral_n_s += self.ki * e_n / self.settings.rate_hz
+        L.integrate_step(self.cfg, self.state, e_n, saturated, u)
