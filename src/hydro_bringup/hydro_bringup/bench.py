@@ -116,6 +116,59 @@ def bench_sweep(out: Path, workers: int = 2) -> dict[str, Any]:
     return res
 
 
+def bench_batch(
+    out: Path, workers: int = 2, batch: int = 50, limit: int | None = None
+) -> dict[str, Any]:
+    """The shipped robustness spec on ``workers`` local processes twice: every run as its
+    node graph in lockstep, then in batches of ``batch`` runs (:mod:`.experiments.batch`);
+    wall time of each, the ratio, and whether every run id has the same metrics (its
+    ``balanced`` flag among them). ``limit``: the first runs of the plan only."""
+    from .experiments.sweep import load_rows, load_spec, rows_agree, run_sweep
+    from .setups import find_config
+
+    spec = load_spec(find_config("sweeps/robustness.yaml"))
+    dirs = {"graph": out / "batch_graph", "batched": out / "batch_batched"}
+    for d in dirs.values():
+        shutil.rmtree(d, ignore_errors=True)
+    print(f"sweep {spec.name}: every run its node graph, {workers} processes", flush=True)
+    graph = run_sweep(spec, dirs["graph"], workers=workers, limit=limit)
+    print(f"sweep {spec.name}: batches of {batch} runs, {workers} processes", flush=True)
+    batched = run_sweep(spec, dirs["batched"], workers=workers, limit=limit, batch=batch)
+    rows = {name: {r["run_id"]: r for r in load_rows(d)} for name, d in dirs.items()}
+    agree = rows_agree(list(rows["graph"].values()), list(rows["batched"].values()))
+    common = sorted(rows["graph"].keys() & rows["batched"].keys())
+    ticks = round(spec.duration_s * load_setup_rate())
+    return {
+        "spec": spec.name,
+        "runs": graph["ran"],
+        "workers": workers,
+        "batch": batch,
+        "graph_wall_s": graph["wall_s"],
+        "batched_wall_s": batched["wall_s"],
+        "speedup": graph["wall_s"] / batched["wall_s"],
+        "batched_us_per_run_tick": batched["wall_s"]
+        * workers
+        / max(1, batched["ran"])
+        / ticks
+        * 1e6,
+        "graph_failed": graph["failed"],
+        "batched_failed": batched["failed"],
+        "run_ids_in_both": agree["common"],
+        "identical_metrics": agree["identical"],
+        "identical_balanced": sum(
+            rows["graph"][k]["balanced"] == rows["batched"][k]["balanced"] for k in common
+        ),
+        "differing_run_ids": agree["differing"][:20],
+    }
+
+
+def load_setup_rate() -> float:
+    """The configured node rate [Hz]."""
+    from .setups import load_setup
+
+    return load_setup(None).rate_hz
+
+
 def bench_can(out: Path, ticks: int = 10_000) -> dict[str, Any]:
     """CAN driver throughput: CPU time of its cycles at the rig's frame pattern.
 
@@ -522,8 +575,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             "cli",
             "headroom",
             "sweep",
+            "batch",
         ),
         default=None,
+    )
+    parser.add_argument(
+        "--batch-limit", type=int, default=None, help="batch: the first N runs of the plan only"
     )
     parser.add_argument(
         "--headroom-code",
@@ -566,6 +623,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "soak": lambda o: bench_soak(o, args.soak_s, args.soak_parallel, args.soak_graphs),
         "headroom": lambda o: bench_headroom(o, args.headroom_code, args.headroom_repeats),
         "sweep": bench_sweep,
+        "batch": lambda o: bench_batch(o, limit=args.batch_limit),
     }
     for name, fn in benches.items():
         if args.only and args.only != name:

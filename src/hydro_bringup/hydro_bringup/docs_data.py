@@ -218,6 +218,7 @@ SOURCES: dict[str, tuple[tuple[str, ...], str, str | None]] = {
             "transports",
             "view",
             "sweep",
+            "batch",
         )
     },
 }
@@ -827,6 +828,35 @@ def _sweep_bench(repo: Path | None) -> str:
     return _table(header, rows) + "\n\n" + _source(runs)
 
 
+def _batch_bench(repo: Path | None) -> str:
+    """The shipped robustness spec as node graphs and batched (``--only batch``)."""
+    runs = load("batch", repo)
+    rows = [
+        (
+            r["date"][:10],
+            r["result"]["runs"],
+            _g(r["result"]["graph_wall_s"], 4),
+            f"{r['result']['batch']}: {_g(r['result']['batched_wall_s'], 4)}",
+            _g(r["result"]["speedup"], 3),
+            _g(r["result"]["batched_us_per_run_tick"], 3),
+            r["result"]["identical_metrics"],
+            r["result"]["identical_balanced"],
+        )
+        for r in runs
+    ]
+    header = (
+        "run",
+        "runs",
+        "node graphs [s]",
+        "batched (runs per batch: s)",
+        "speed-up",
+        "batched [us per run and tick]",
+        "identical metrics",
+        "identical balanced",
+    )
+    return _table(header, rows) + "\n\n" + _source(runs)
+
+
 def _transports_table(repo: Path | None) -> str:
     """The sim graph on hydro's DDS transport and on rclpy, alternating (``--only
     transports``), every run."""
@@ -904,6 +934,7 @@ VIEWS: dict[str, Callable[[Path | None], str]] = {
     "can.figures": lambda repo: _figures_table(repo, "can", _CAN_FIGURES),
     "identify.table": _identify_table,
     "sweep.bench": _sweep_bench,
+    "batch.bench": _batch_bench,
     "transports.runs": _transports_table,
     "view.runs": _view_table,
     "commissioning.errors": _commissioning_errors,

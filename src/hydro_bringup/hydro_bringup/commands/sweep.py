@@ -41,7 +41,10 @@ def run(args: argparse.Namespace) -> int:
         TimeRemainingColumn(),
     )
     failed = 0
+    estimated = False
     where = args.scheduler or f"{args.workers} local worker(s)"
+    if args.batch > 1:
+        where += f", in batches of {args.batch} runs"
     with LinesProgress(*columns, console=console) as prog:
         task = prog.add_task(spec.name, total=None, rate="-", failed=0)
 
@@ -53,12 +56,14 @@ def run(args: argparse.Namespace) -> int:
             )
 
         def tick(i: int, n: int, row: dict[str, Any]) -> None:
-            nonlocal failed
+            nonlocal failed, estimated
             failed += bool(row["error"])
             t = prog.tasks[0]
             rate = f"{i / t.elapsed:.2f}" if t.elapsed else "-"
             prog.update(task, total=n, completed=i, rate=rate, failed=failed)
-            if i == min(args.workers, n) and t.elapsed and i < n:  # the first wave: a rate
+            wave = min(args.workers * max(1, args.batch), n)  # the first wave: a rate
+            if not estimated and i >= wave and t.elapsed and i < n:
+                estimated = True
                 left_s = (n - i) * t.elapsed / i
                 console.print(
                     f"estimated from the first {i} run(s): {left_s / 60:.1f} min more "
@@ -76,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
                 tick,
                 retry_failed=args.retry_failed,
                 announce=announce,
+                batch=args.batch,
             )
         except KeyboardInterrupt:
             console.print(
@@ -147,6 +153,15 @@ def register(sub: Any) -> None:
         help="run on this Dask distributed scheduler instead of local processes",
     )
     p.add_argument("--limit", type=int, default=None, help="only the first N runs of the plan")
+    p.add_argument(
+        "--batch",
+        type=_workers,
+        default=1,
+        metavar="K",
+        help="advance K runs of one servo together in compiled code, one task per batch "
+        "(pendulum sweeps without bags; a run the batch does not model runs as its node "
+        "graph; the rows are the same); 1: every run its own node graph",
+    )
     p.add_argument(
         "--retry-failed", action="store_true", help="run the failed rows of DIR again too"
     )

@@ -23,7 +23,7 @@ from hydro_runtime import topics as T
 from hydro_runtime.lockstep import LockstepGraph
 from hydro_runtime.recorder_node import RecorderNode
 
-from ..analysis import load_series, series_from_messages, summarize
+from ..analysis import RunSeries, load_series, series_from_messages, summarize
 from ..plots import run_figures
 from ..setups import NODE_CLASSES, ParamsArg, Setup, load_setup
 
@@ -43,12 +43,13 @@ CONTROL_START_S = 0.1  # the paper: control starts at t = 0.1 s
 
 @dataclass(frozen=True)
 class ExperimentResult:
-    """Where a run wrote its outputs, and its summary."""
+    """Where a run wrote its outputs, and its summary (a run kept in memory: its series)."""
 
     out: Path
     bag: Path
     summary: dict[str, Any]
     figures: list[Path]
+    series: RunSeries | None = None
 
 
 def _merge(
@@ -169,7 +170,7 @@ def _run(
         summary = summarize(bag, rtf, series, with_stats=False)
         for node in nodes:
             summary.update({k: val for k, val in node.summary().items() if k != "loop"})
-        return ExperimentResult(Path(out) if out is not None else Path(), bag, summary, [])
+        return ExperimentResult(Path(out) if out is not None else Path(), bag, summary, [], series)
     assert out is not None
     series = load_series(bag)
     summary = summarize(bag, rtf, series)  # the nodes' own figures come from the bag too

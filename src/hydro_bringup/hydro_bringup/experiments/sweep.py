@@ -33,10 +33,14 @@ __all__ = [
     "SweepSpec",
     "load_rows",
     "load_spec",
+    "plan_overrides",
     "plan_runs",
+    "result_row",
     "rows_agree",
     "run_one",
     "run_sweep",
+    "run_task",
+    "tasks_of",
     "uniform_link",
 ]
 
@@ -275,24 +279,36 @@ def uniform_link(plant: Mapping[str, Any]) -> dict[str, float]:
     return {"link_com_m": length / 2.0, "link_inertia_kgm2": mass * length**2 / 3.0}
 
 
-def run_one(spec: SweepSpec, plan: RunPlan, out: str | None = None) -> dict[str, Any]:
-    """One run of the sweep as a result row; never raises (a failure is a row with its
-    error text). Picklable, for the process pool and for Dask workers."""
-    from .runs import run_pendulum, run_step
-
-    row: dict[str, Any] = {
-        "run_id": plan.run_id,
-        "servo": plan.servo,
-        "sample": plan.sample,
-        "seed": plan.seed,
-        **{k.replace(".", "__"): v for k, v in plan.values.items()},
-    }
+def plan_overrides(spec: SweepSpec, plan: RunPlan) -> dict[str, dict[str, Any]]:
+    """The parameter overrides of one planned run: the spec's fixed values, the plant's
+    noise seed and the drawn values (a uniform link's centre and inertia following)."""
     ov: dict[str, dict[str, Any]] = _merge(spec.fixed, {"plant_sim": {"seed": plan.seed}})
     for key, value in plan.values.items():
         node, name = key.split(".", 1)
         ov.setdefault(node, {})[name] = value
     if spec.uniform_link:
         ov.setdefault("plant_sim", {}).update(uniform_link(ov["plant_sim"]))
+    return ov
+
+
+def result_row(plan: RunPlan) -> dict[str, Any]:
+    """A result row's identity: run id, servo, sample, seed and the drawn values."""
+    return {
+        "run_id": plan.run_id,
+        "servo": plan.servo,
+        "sample": plan.sample,
+        "seed": plan.seed,
+        **{k.replace(".", "__"): v for k, v in plan.values.items()},
+    }
+
+
+def run_one(spec: SweepSpec, plan: RunPlan, out: str | None = None) -> dict[str, Any]:
+    """One run of the sweep as a result row; never raises (a failure is a row with its
+    error text). Picklable, for the process pool and for Dask workers."""
+    from .runs import run_pendulum, run_step
+
+    row = result_row(plan)
+    ov = plan_overrides(spec, plan)
     deadline = time.monotonic() + spec.timeout_s
 
     def watchdog(_: float) -> None:
@@ -385,33 +401,55 @@ def consolidate(out: Path) -> Path:
     return target
 
 
+def run_task(spec: SweepSpec, plans: Sequence[RunPlan], out: str | None) -> list[dict[str, Any]]:
+    """The rows of one task: one run as its node graph, or a batch
+    (:func:`~hydro_bringup.experiments.batch.run_batch`) for several. Picklable."""
+    if len(plans) == 1:
+        return [run_one(spec, plans[0], out)]
+    from .batch import run_batch
+
+    return run_batch(spec, plans, out)
+
+
+def tasks_of(todo: Sequence[RunPlan], batch: int) -> list[list[RunPlan]]:
+    """The runs in tasks: one each (``batch`` <= 1), else up to ``batch`` runs of one
+    servo each, in plan order."""
+    if batch <= 1:
+        return [[p] for p in todo]
+    by_servo: dict[str, list[RunPlan]] = {}
+    for p in todo:
+        by_servo.setdefault(p.servo, []).append(p)
+    return [g[i : i + batch] for g in by_servo.values() for i in range(0, len(g), batch)]
+
+
 def _local(
-    spec: SweepSpec, todo: Sequence[RunPlan], out: Path, workers: int
+    spec: SweepSpec, tasks: Sequence[Sequence[RunPlan]], out: Path, workers: int
 ) -> Iterable[dict[str, Any]]:
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # spawn: no inherited threads or numba state from the parent; each worker imports once
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-        futures = [pool.submit(run_one, spec, p, str(out)) for p in todo]
+        futures = [pool.submit(run_task, spec, t, str(out)) for t in tasks]
         try:
             for fut in as_completed(futures):
-                yield fut.result()
+                yield from fut.result()
         finally:
             for fut in futures:
                 fut.cancel()
 
 
 def _dask(
-    spec: SweepSpec, todo: Sequence[RunPlan], out: Path, scheduler: str
+    spec: SweepSpec, tasks: Sequence[Sequence[RunPlan]], out: Path, scheduler: str
 ) -> Iterable[dict[str, Any]]:
     from dask.distributed import Client, as_completed
 
     with Client(scheduler, timeout="30s") as client:
-        futures = client.map(run_one, [spec] * len(todo), todo, [str(out)] * len(todo), pure=False)
+        n = len(tasks)
+        futures = client.map(run_task, [spec] * n, list(tasks), [str(out)] * n, pure=False)
         try:
             for fut in as_completed(futures):
-                yield fut.result()
+                yield from fut.result()
         finally:
             client.cancel(futures)
 
@@ -426,22 +464,27 @@ def run_sweep(
     flush_every: int = 20,
     retry_failed: bool = False,
     announce: Callable[[int, int], None] | None = None,
+    batch: int = 1,
+    plans: Sequence[RunPlan] | None = None,
 ) -> dict[str, Any]:
     """Run every planned run not yet in ``out`` (the first ``limit`` of the plan only, if
     given; ``retry_failed``: the failed ones again too); rows stream to part files every
     ``flush_every`` rows. ``announce(planned, to_run)`` comes before the first run.
+    ``batch`` > 1: runs of one servo go in batches of that many (:mod:`.batch`), one task
+    each. ``plans``: these runs instead of the spec's plan (a sensitivity study's points).
     Returns counts."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "spec.yaml").write_text(yaml.safe_dump(_spec_doc(spec), sort_keys=False))
-    plans = plan_runs(spec)
+    plans = list(plans) if plans is not None else plan_runs(spec)
     if limit is not None:
         plans = plans[:limit]
     done = {r["run_id"] for r in load_rows(out) if not (retry_failed and r["error"])}
     todo = [p for p in plans if p.run_id not in done]
     if announce is not None:
         announce(len(plans), len(todo))
-    source = _dask(spec, todo, out, scheduler) if scheduler else _local(spec, todo, out, workers)
+    tasks = tasks_of(todo, batch)
+    source = _dask(spec, tasks, out, scheduler) if scheduler else _local(spec, tasks, out, workers)
     pending: list[dict[str, Any]] = []
     failed = 0
     t0 = time.perf_counter()
@@ -466,6 +509,7 @@ def run_sweep(
         "wall_s": wall,
         "runs_per_s": len(todo) / wall if wall > 0 else math.nan,
         "workers": workers if not scheduler else scheduler,
+        "batch": batch,
     }
 
 
