@@ -27,6 +27,7 @@ from .commands import (
     results,
     sim,
     sweep,
+    tune,
     view,
 )
 from .commands.common import _add_setup_args
@@ -56,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.register(sub, _add_setup_args)
     faults.register(sub, _add_setup_args)
     sweep.register(sub)
+    tune.register(sub)
     view.register(sub, _add_setup_args)
     replay.register(sub)
     results.register(sub)
