@@ -189,6 +189,27 @@ SOURCES: dict[str, tuple[tuple[str, ...], str, str | None]] = {
         "report/report.json",
         None,
     ),
+    "sensitivity": (
+        (
+            "hydro",
+            "sensitivity",
+            "config/sweeps/robustness.yaml",
+            "--out",
+            "OUT",
+            "--n",
+            "256",
+        ),
+        "sensitivity.json",
+        None,
+    ),
+    **{
+        f"tune_{servo}": (
+            ("hydro", "tune", "config/sweeps/robustness.yaml", "--servo", servo, "--out", "OUT"),
+            "tune.json",
+            None,
+        )
+        for servo in ("proposed", "proposed_i")
+    },
     "paper_law": (
         (
             "hydro",
@@ -251,6 +272,12 @@ FIGURES: dict[str, dict[str, str]] = {
         "report/map_plant_sim__valve_natural_frequency_hz__vs__plant_sim__cap_bulk_modulus_pa"
         ".png": "robustness_map_valve_bulk.png",
     },
+    "sensitivity": {
+        f"sensitivity_{servo}.png": f"sensitivity_{servo}.png"
+        for servo in ("proposed", "conventional", "proposed_i")
+    },
+    "tune_proposed": {"tune.png": "tune_proposed.png"},
+    "tune_proposed_i": {"tune.png": "tune_proposed_i.png"},
     "paper_law": {
         "report/map_plant_sim__link_length_m__vs__balancer__k_theta_n_deg.png": (
             "paper_law_map_length_gain.png"
@@ -857,6 +884,61 @@ def _batch_bench(repo: Path | None) -> str:
     return _table(header, rows) + "\n\n" + _source(runs)
 
 
+def _sensitivity_table(repo: Path | None) -> str:
+    """Sobol' indices of the balanced flag per servo, the newest run (``hydro
+    sensitivity``): each parameter's total and first-order index, ranked by the total."""
+    runs = load("sensitivity", repo)
+    res = runs[-1]["result"]
+    names = res["parameters"]
+    servos = list(res["servos"])
+    header = ["parameter", *(f"{s}: ST / S1 (+-95 %)" for s in servos)]
+
+    def one(servo: str, p: str) -> str:
+        idx = res["servos"][servo]["balanced"]
+        if "constant" in idx:
+            return "constant"
+        v = idx[p]
+        return f"{v['ST']:.2f}+-{v['ST_conf']:.2f} / {v['S1']:.2f}+-{v['S1_conf']:.2f}"
+
+    first = res["servos"][servos[0]]["balanced"]
+    order = sorted(names, key=lambda p: -first[p]["ST"]) if "constant" not in first else names
+    rows = [(p.split(".", 1)[1], *(one(s, p) for s in servos)) for p in order]
+    note = f"N = {res['n']}: {res['runs_per_servo']} runs per servo, {res['wall_s']:.0f} s"
+    return _table(header, rows) + f"\n\n{note}. " + _source(runs)
+
+
+def _tune_table(repo: Path | None) -> str:
+    """``hydro tune`` per servo, the newest run of each: the gains and both fractions."""
+
+    def _share(x: float) -> str:
+        return f"{100 * x:.1f} %"
+
+    blocks = []
+    for servo in ("proposed", "proposed_i"):
+        try:
+            runs = load(f"tune_{servo}", repo)
+        except FileNotFoundError:
+            continue
+        r = runs[-1]["result"]
+        gains = ", ".join(
+            f"{k} {r['configured'][k]:.4g} -> {r['tuned'][k]:.4g}" for k in r["gains"]
+        )
+        blocks.append(
+            (
+                servo,
+                gains,
+                f"{_share(r['train_balanced_configured'])} -> {_share(r['train_balanced_tuned'])}",
+                f"{_share(r['held_out_balanced_configured'])} -> "
+                f"{_share(r['held_out_balanced_tuned'])}",
+                f"{r['evaluations']} / {r['wall_s']:.0f} s",
+                _source(runs),
+            )
+        )
+    header = ("servo", "gains (configured -> tuned)", "balanced, training plants",
+              "balanced, held-out plants", "candidates / time")  # fmt: skip
+    return _table(header, [b[:5] for b in blocks]) + "\n\n" + " ".join(b[5] for b in blocks)
+
+
 def _transports_table(repo: Path | None) -> str:
     """The sim graph on hydro's DDS transport and on rclpy, alternating (``--only
     transports``), every run."""
@@ -935,6 +1017,8 @@ VIEWS: dict[str, Callable[[Path | None], str]] = {
     "identify.table": _identify_table,
     "sweep.bench": _sweep_bench,
     "batch.bench": _batch_bench,
+    "sensitivity.balanced": _sensitivity_table,
+    "tune.table": _tune_table,
     "transports.runs": _transports_table,
     "view.runs": _view_table,
     "commissioning.errors": _commissioning_errors,

@@ -126,7 +126,7 @@ class HydraulicPlant:
     integrates with ``substeps`` RK4 steps; ``measure()`` samples the sensors.
     """
 
-    _NOISE_BLOCK = 4096
+    NOISE_BLOCK = 4096
 
     def __init__(
         self,
@@ -251,11 +251,16 @@ class HydraulicPlant:
     # --- sensors ---------------------------------------------------------------------
     def _draw(self) -> np.ndarray:
         if self._noise_i >= len(self._noise):
-            self._noise = self._rng.standard_normal((self._NOISE_BLOCK, 3))
+            self._noise = self._rng.standard_normal((self.NOISE_BLOCK, 3))
             self._noise_i = 0
         row = self._noise[self._noise_i]
         self._noise_i += 1
         return row
+
+    @property
+    def rng(self) -> np.random.Generator:
+        """The sensors' noise stream (blocks of ``NOISE_BLOCK`` x 3 standard normals)."""
+        return self._rng
 
     @property
     def sensor_cfg(self) -> np.ndarray:

@@ -25,27 +25,20 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["BatchResult", "PendulumBatch", "batch_unsupported", "run_batch"]
+from hydro_plant_sim.plant import HydraulicPlant
+
+__all__ = ["SIGNALS", "PendulumBatch", "batch_unsupported", "run_batch", "series_of"]
 
 #: the signals kept per run and tick, in this order
 SIGNALS = ("cap_pa", "rod_pa", "piston_m", "joint_rad", "pendulum_rad", "spool_m", "ref_n", "cmd_m")
-_NOISE_BLOCK = 4096  # as HydraulicPlant draws its noise
+_NOISE_BLOCK = HydraulicPlant.NOISE_BLOCK  # as the plant draws its noise
 A = np.ndarray
-
-
-@dataclass(frozen=True)
-class BatchResult:
-    """What a batch gives per run: its signals ``(len(SIGNALS), ticks)`` and summary."""
-
-    signals: np.ndarray
-    summary: dict[str, Any]
 
 
 @cache
@@ -192,7 +185,7 @@ class PendulumBatch:
         self.n = len(values)
         self.period_ns = plants[0].period_ns
         hp = [p.plant for p in plants]
-        self._rngs = [p._rng for p in hp]
+        self._rngs = [p.rng for p in hp]
         sizes = {p.x.size for p in hp}
         kinds = {s.params["servo"] for s in servos}
         if len(sizes) != 1 or len(kinds) != 1:
@@ -216,7 +209,7 @@ class PendulumBatch:
         rm = [
             _filter_arrays(f.ref_model)
             if f.ref_model is not None
-            else (*f._no_filter[:2], np.zeros(0))
+            else (np.zeros(1), np.ones(1), np.zeros(0))  # none: y = 0 x
             for f in fs
         ]
         self.ff_b, self.ff_a, self.ff_zi = (np.stack([t[j] for t in ff]) for j in range(3))
