@@ -164,14 +164,15 @@ def derivative(x: np.ndarray, u_cmd: float, prm: np.ndarray, locked: bool, dx: n
             dvch = -prm[P_AR] * sd
         oq = op + n + 1
         ou = oq + n
-        # line momentum, with steady and unsteady wall friction
+        # line momentum, with steady and unsteady wall friction (pi of each node once)
+        pa = b * (math.exp(x[op] / b) - 1.0)
         for i in range(n):
-            pa = b * (math.exp(x[op + i] / b) - 1.0)
             pb = b * (math.exp(x[op + i + 1] / b) - 1.0)
             q = x[oq + i]
             dq_u = q - x[ou + i]
             dx[oq + i] = (pa - pb - res * q - res_u * dq_u) / inert
             dx[ou + i] = dq_u / tau_u
+            pa = pb
         # node continuity
         dx[op] = b / (0.5 * vseg) * (qin - x[oq])
         for i in range(1, n):
