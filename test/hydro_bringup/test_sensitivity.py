@@ -76,6 +76,9 @@ def test_hydro_sensitivity_writes_the_study_and_resumes(tmp_path, capsys):
     assert main(args) == 0
     res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert res["runs_per_servo"] == 16 and res["failed"] == {"proposed": 0}
+    rows = load_rows(out)
+    balanced = sum(r["balanced"] == 1.0 for r in rows) / len(rows)
+    assert res["balanced_fraction"] == {"proposed": pytest.approx(balanced)}
     assert len(load_rows(out)) == 16
     names = {"plant_sim.hose_length_m", "plant_sim.viscous_friction_ns_m"}
     for indices in res["servos"]["proposed"].values():

@@ -69,6 +69,12 @@ def test_hydro_tune_writes_a_study_and_an_overlay_that_loads(tmp_path, capsys):
     assert res["train_plants"] == 3 and res["held_out_plants"] == 2 and res["evaluations"] == 3
     assert res["train_balanced_tuned"] >= res["train_balanced_configured"]
     assert res["runs"] == 3 * 3 + 2 * 2
+    # the force step with each gain set: the configured gains' is the configured servo's
+    from hydro_bringup.experiments.runs import run_step
+
+    step = run_step(None, "proposed", 500.0, 1.0, record=False).summary
+    assert res["step_error_rel_configured"] == step["steady_state_error_rel"]
+    assert 0.0 <= res["step_error_rel_tuned"] < 0.2 and res["step_rise_time_s_tuned"] > 0
     hist = json.loads((out / "tune.json").read_text())["history"]
     assert len(hist) == 3 and hist[0]["values"] == res["configured"]
     setup = load_setup([find_config("rig.yaml"), out / "overlay.yaml"])

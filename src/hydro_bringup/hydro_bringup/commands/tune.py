@@ -10,7 +10,7 @@ from typing import Any
 from rich.markup import escape
 from rich.table import Table
 
-from ..ui import console
+from ..ui import cell, console
 
 __all__ = ["register"]
 
@@ -63,6 +63,16 @@ def run(args: argparse.Namespace) -> int:
         f"balanced, {res['held_out_plants']} held-out plants",
         f"{res['held_out_balanced_configured']:.1%}",
         f"{res['held_out_balanced_tuned']:.1%}",
+    )
+    table.add_row(
+        "500 N step: error after 1 s",
+        f"{res['step_error_rel_configured']:.3%}",
+        f"{res['step_error_rel_tuned']:.3%}",
+    )
+    table.add_row(
+        "500 N step: rise time 10-90 %",
+        cell(res["step_rise_time_s_configured"], 3),
+        cell(res["step_rise_time_s_tuned"], 3),
     )
     console.print(table)
     overlay = Path(args.out) / "overlay.yaml"

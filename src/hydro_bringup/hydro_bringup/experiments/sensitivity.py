@@ -186,10 +186,12 @@ def run_sensitivity(
         "batch": batch,
         "servos": {},
         "failed": {},
+        "balanced_fraction": {},
     }
     for servo in servos:
         rows = [by_id[p.run_id] for p in plans if p.servo == servo]
         result["failed"][servo] = sum(bool(r["error"]) for r in rows)
+        result["balanced_fraction"][servo] = float(np.mean(outcome(rows, "balanced", 0.0)))
         result["servos"][servo] = analyze(problem, rows, spec.duration_s, spec.seed)
     (out / "sensitivity.json").write_text(json.dumps(result, indent=1) + "\n")
     (out / "sensitivity.md").write_text(markdown(result) + "\n")

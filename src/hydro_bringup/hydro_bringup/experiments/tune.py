@@ -98,12 +98,7 @@ class _Runner:
         self.runs = 0
 
     def rows(self, gains: Mapping[str, float], plans: Sequence[RunPlan]) -> list[dict[str, Any]]:
-        fixed = {k: dict(v) for k, v in self.spec.fixed.items()}
-        for key, value in gains.items():
-            fixed.setdefault("force_servo", {})[key] = value
-            if key == "tr_s":
-                fixed.setdefault("balancer", {})[key] = value
-        spec = dataclasses.replace(self.spec, fixed=fixed)
+        spec = dataclasses.replace(self.spec, fixed=_gain_overrides(gains, self.spec.fixed))
         size = math.ceil(len(plans) / self.workers)
         chunks = [list(plans[i : i + size]) for i in range(0, len(plans), size)]
         futures = [self.pool.submit(run_task, spec, c, None) for c in chunks]
@@ -112,6 +107,31 @@ class _Runner:
 
     def close(self) -> None:
         self.pool.shutdown(cancel_futures=True)
+
+
+def _gain_overrides(gains: Mapping[str, float], fixed: Mapping[str, Any]) -> dict[str, Any]:
+    """The parameter overrides that run ``gains`` (``tr_s``: servo and balancer)."""
+    ov: dict[str, Any] = {k: dict(v) for k, v in fixed.items()}
+    for key, value in gains.items():
+        ov.setdefault("force_servo", {})[key] = value
+        if key == "tr_s":
+            ov.setdefault("balancer", {})[key] = value
+    return ov
+
+
+def step_figures(servo: str, gains: Mapping[str, float], spec: SweepSpec) -> dict[str, Any]:
+    """The paper's force step with ``gains`` (500 N, piston locked, 1 s, the configured
+    plant): the static error (last 0.2 s), rise time and overshoot, what tuning for the
+    pendulum costs the force servo."""
+    from .runs import run_step
+
+    ov = _gain_overrides(gains, {k: v for k, v in spec.fixed.items() if k != "plant_sim"})
+    s = run_step(None, servo, 500.0, 1.0, overrides=ov, record=False).summary
+    return {
+        "error_rel": s["steady_state_error_rel"],
+        "rise_time_s": s["rise_time_s"],
+        "overshoot_rel": s["overshoot_rel"],
+    }
 
 
 def _limits(keys: Sequence[str]) -> dict[str, tuple[float, float]]:
@@ -145,7 +165,8 @@ def run_tune(
     on_step: Callable[[int, dict[str, float], Score, bool], None] | None = None,
 ) -> dict[str, Any]:
     """Search ``servo``'s gains over the first ``train`` samples of ``spec``, check the
-    result on the rest; write ``tune.json``, ``overlay.yaml`` and ``tune.png``."""
+    result on the rest and on the force step (:func:`step_figures`); write ``tune.json``,
+    ``overlay.yaml`` and ``tune.png``."""
     from ..setups import load_setup
 
     if servo not in TUNED:
@@ -172,6 +193,9 @@ def run_tune(
         tuned_held = evaluate_rows(runner.rows(best, held_out))
     finally:
         runner.close()
+    steps = {
+        name: step_figures(servo, g, spec) for name, g in (("configured", start), ("tuned", best))
+    }
     result: dict[str, Any] = {
         "spec": spec.name,
         "servo": servo,
@@ -186,6 +210,7 @@ def run_tune(
         "held_out_balanced_tuned": tuned_held[0],
         "held_out_settle_median_configured_s": -nominal_held[1],
         "held_out_settle_median_tuned_s": -tuned_held[1],
+        **{f"step_{k}_{name}": v for name, fig in steps.items() for k, v in fig.items()},
         "evaluations": len(history),
         "runs": runner.runs,
         "wall_s": time.perf_counter() - t0,
