@@ -25,6 +25,7 @@ setup(
         ("share/" + package_name + "/config", [f for f in glob("config/*") if isfile(f)]),
         ("share/" + package_name + "/config/foxglove", glob("config/foxglove/*.json")),
         ("share/" + package_name + "/config/sweeps", glob("config/sweeps/*.yaml")),
+        ("share/" + package_name + "/config/overlays", glob("config/overlays/*.yaml")),
         ("share/" + package_name + "/config/canopen", glob("config/canopen/*.eds")),
     ],
     install_requires=["setuptools"],

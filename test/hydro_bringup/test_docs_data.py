@@ -18,6 +18,9 @@ PUBLISHED = {
     "docs/results.md: results.comparison",
     "docs/robustness.md: robustness.servos",
     "docs/robustness.md: robustness.thirds",
+    "docs/robustness.md: batch.bench",
+    "docs/robustness.md: sensitivity.balanced",
+    "docs/robustness.md: tune.table",
 }
 
 

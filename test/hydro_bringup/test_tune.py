@@ -83,3 +83,20 @@ def test_hydro_tune_writes_a_study_and_an_overlay_that_loads(tmp_path, capsys):
     assert (out / "tune.png").stat().st_size > 10_000
     assert main(["tune", str(spec), "--servo", "nope", "--out", str(out)]) == 2
     assert main(["tune", str(spec), "--servo", "proposed", "--out", str(out), "--train", "5"]) == 2
+
+
+@pytest.mark.parametrize("servo", ["proposed", "proposed_i"])
+def test_the_shipped_overlays_load_on_the_configuration_and_name_their_servo(servo):
+    setup = load_setup([find_config("rig.yaml"), find_config(f"overlays/tuned_{servo}.yaml")])
+    assert setup.values["force_servo"]["servo"] == servo
+    assert setup.values["balancer"]["tr_s"] == setup.values["force_servo"]["tr_s"]
+    assert setup.values["force_servo"]["kp_1_s"] != load_setup(None).values["force_servo"]["kp_1_s"]
+
+
+def test_the_tuned_proposed_i_keeps_the_force_step_within_its_target():
+    from hydro_bringup.experiments.runs import run_step
+
+    params = [find_config("rig.yaml"), find_config("overlays/tuned_proposed_i.yaml")]
+    tuned = run_step(None, "proposed_i", 500.0, 1.0, params=params, record=False).summary
+    paper = run_step(None, "proposed", 500.0, 1.0, record=False).summary
+    assert tuned["steady_state_error_rel"] <= 5e-4 < paper["steady_state_error_rel"]

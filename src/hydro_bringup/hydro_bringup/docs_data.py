@@ -930,13 +930,18 @@ def _tune_table(repo: Path | None) -> str:
                 f"{_share(r['train_balanced_configured'])} -> {_share(r['train_balanced_tuned'])}",
                 f"{_share(r['held_out_balanced_configured'])} -> "
                 f"{_share(r['held_out_balanced_tuned'])}",
+                f"{100 * r['step_error_rel_configured']:.3f} % -> "
+                f"{100 * r['step_error_rel_tuned']:.3f} %",
+                f"{1e3 * r['step_rise_time_s_configured']:.0f} -> "
+                f"{1e3 * r['step_rise_time_s_tuned']:.0f}",
                 f"{r['evaluations']} / {r['wall_s']:.0f} s",
                 _source(runs),
             )
         )
     header = ("servo", "gains (configured -> tuned)", "balanced, training plants",
-              "balanced, held-out plants", "candidates / time")  # fmt: skip
-    return _table(header, [b[:5] for b in blocks]) + "\n\n" + " ".join(b[5] for b in blocks)
+              "balanced, held-out plants", "500 N step: error after 1 s",
+              "step rise [ms]", "candidates / time")  # fmt: skip
+    return _table(header, [b[:-1] for b in blocks]) + "\n\n" + " ".join(b[-1] for b in blocks)
 
 
 def _transports_table(repo: Path | None) -> str:

@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     overlay = Path(args.out) / "overlay.yaml"
     console.print(
         f"{res['evaluations']} candidates, {res['runs']} runs in {res['wall_s']:.0f} s; "
-        f"overlay {overlay}: --params config/rig.yaml --params {overlay}",
+        f"overlay {overlay}: --params {overlay} (layered on config/rig.yaml)",
         soft_wrap=True,
     )
     return 0

@@ -7,7 +7,7 @@ factor's exponent when no move improves; a candidate's score is its balanced fra
 the training set, then the lower median settle time. Every candidate runs as a batch
 (:mod:`.batch`) on a pool of processes kept for the whole search. The best gains are then
 run, with the configured ones, on the held-out set, and written as a parameter overlay
-(``--params config/rig.yaml --params DIR/overlay.yaml``). ``tr_s`` is the force loop's
+(``--params DIR/overlay.yaml``, layered on config/rig.yaml). ``tr_s`` is the force loop's
 time constant for the servo and for the balancer's model of it alike.
 """
 
@@ -149,8 +149,8 @@ def _overlay(servo: str, gains: Mapping[str, float], spec: SweepSpec) -> str:
         doc["balancer"] = {"ros__parameters": {"tr_s": gains["tr_s"]}}
     head = (
         f"# hydro tune {spec.name} --servo {servo}: the gains with the largest balanced\n"
-        "# fraction over the spec's training plants. Use on top of the configuration:\n"
-        "#   --params config/rig.yaml --params THIS_FILE\n"
+        "# fraction over the spec's training plants, layered on config/rig.yaml:\n"
+        f"#   hydro sim pendulum --servo {servo} --params THIS_FILE\n"
     )
     return head + yaml.safe_dump(doc, sort_keys=False)
 
