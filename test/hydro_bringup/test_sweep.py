@@ -155,7 +155,11 @@ def test_dask_scheduler_and_two_workers_give_the_local_metrics(spec_file, tmp_pa
     spec = load_spec(spec_file)
     with local_dask_cluster(workers=2) as addr:
         res = run_sweep(spec, tmp_path / "dask", scheduler=addr)
+        batched = run_sweep(spec, tmp_path / "dask_batched", scheduler=addr, batch=3)
     assert res["ran"] == 6 and res["failed"] == 0
+    assert batched["ran"] == 6 and batched["batch"] == 3  # one task per servo's batch
+    agree = rows_agree(load_rows(tmp_path / "dask"), load_rows(tmp_path / "dask_batched"))
+    assert agree == {"common": 6, "identical": 6, "differing": []}
     local = run_sweep(spec, tmp_path / "local", workers=2)
     assert local["ran"] == 6
     assert _metrics(load_rows(tmp_path / "dask")) == _metrics(load_rows(tmp_path / "local"))
