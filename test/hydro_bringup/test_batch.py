@@ -146,3 +146,18 @@ def test_tasks_hold_one_servo_each_in_plan_order():
     assert all(len({p.servo for p in t}) == 1 for t in tasks)
     assert sorted(p.run_id for t in tasks for p in t) == sorted(p.run_id for p in plans)
     assert tasks_of(plans, 1) == [[p] for p in plans]
+
+
+def test_a_batch_refuses_runs_of_different_shapes():
+    a = load_setup(None, pendulum_overrides("proposed", THETA0_DEG, None)).values
+    b = load_setup(None, pendulum_overrides("proposed_i", THETA0_DEG, None)).values
+    with pytest.raises(ValueError, match="servo kind"):
+        PendulumBatch([a, b])
+    c = load_setup(None, _merge(pendulum_overrides("proposed", THETA0_DEG, None),
+                                {"plant_sim": {"hose_segments": 6}})).values  # fmt: skip
+    with pytest.raises(ValueError, match="state size"):
+        PendulumBatch([a, c])
+    late = {"balancer": {"reference_delay_samples": 2}}
+    delayed = load_setup(None, _merge(pendulum_overrides("proposed", THETA0_DEG, None), late))
+    with pytest.raises(ValueError, match="delayed F"):
+        PendulumBatch([delayed.values])

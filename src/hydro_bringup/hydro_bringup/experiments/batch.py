@@ -166,7 +166,8 @@ def _filter_arrays(f: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 class PendulumBatch:
     """Runs of the pendulum graph, one per entry of ``values`` (each a setup's node values),
-    advanced together. All runs must share their array shapes (hose segments, servo kind)."""
+    advanced together. All runs share their array shapes and tick (hose segments, servo
+    kind, rate): :func:`run_batch` groups them so."""
 
     def __init__(self, values: Sequence[dict[str, dict[str, Any]]]) -> None:
         from hydro_pendulum.node import BalancerNode
@@ -188,8 +189,11 @@ class PendulumBatch:
         self._rngs = [p.rng for p in hp]
         sizes = {p.x.size for p in hp}
         kinds = {s.params["servo"] for s in servos}
-        if len(sizes) != 1 or len(kinds) != 1:
-            raise ValueError(f"a batch shares one state size and servo kind: {sizes}, {kinds}")
+        ticks = {p.period_ns for p in plants}
+        if len(sizes) != 1 or len(kinds) != 1 or len(ticks) != 1:
+            raise ValueError(
+                f"a batch shares one state size, servo kind and rate: {sizes}, {kinds}, {ticks}"
+            )
         self.x = np.stack([p.x for p in hp])
         self.prm = np.stack([p.prm for p in hp])
         self.locked = np.array([p.locked for p in hp])
@@ -298,7 +302,8 @@ def run_batch(spec: Any, plans: Sequence[Any], out: str | None = None) -> list[d
             batched.append((plan, setup))
     groups: dict[tuple[Any, ...], list[tuple[Any, Any]]] = {}
     for plan, setup in batched:
-        key = (plan.servo, setup.values["plant_sim"]["hose_segments"])
+        plant = setup.values["plant_sim"]
+        key = (plan.servo, plant["hose_segments"], plant["rate_hz"])  # one shape, one tick
         groups.setdefault(key, []).append((plan, setup))
     for members in groups.values():
         t0 = time.perf_counter()
