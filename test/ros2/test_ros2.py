@@ -598,7 +598,7 @@ def test_mixed_graph_plant_on_dds_controllers_on_rclpy(env, tmp_path):
 def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
     """ros2cli against `hydro launch sim` (hydro's DDS transport): nodes, every topic with
     its type hash and data; live tuning with `ros2 param set` (taken, or refused with the
-    reason), the change in the bag and in the run's summary."""
+    reason), the change on /parameter_events, in the bag and in the run's summary."""
     from hydro_bringup.analysis import parameter_changes
     from hydro_runtime.topics import ARM, ESTOP, ESTOP_RESET, OPERATOR_HEARTBEAT, TOPICS
 
@@ -622,8 +622,21 @@ def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
             echo = _ros2(env, "topic", "echo", "--once", topic.name)
             assert echo.returncode == 0 and echo.stdout.strip(), (topic.name, echo.stderr)
             _clean(echo.stderr)
-        res = _ros2(env, "param", "set", "/force_servo", "kp_1_s", "20.0")
+        # ROS 2's /parameter_events, as an rclpy node would publish it, read by ros2cli
+        events = subprocess.Popen(
+            ["ros2", "topic", "echo", "--once", "--filter", "m.node == '/force_servo'",
+             "/parameter_events"],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        try:
+            time.sleep(3.0)  # the echo's reader matched before the change
+            res = _ros2(env, "param", "set", "/force_servo", "kp_1_s", "20.0")
+            event, _ = events.communicate(timeout=60)
+        finally:
+            events.kill()
         assert res.stdout.strip() == "Set parameter successful", res.stdout + res.stderr
+        assert "node: /force_servo" in event and "name: kp_1_s" in event, event
+        assert "double_value: 20.0" in event.split("changed_parameters:")[1], event
         got = _ros2(env, "param", "get", "/force_servo", "kp_1_s")
         assert got.stdout.strip() == "Double value is: 20.0", got.stdout
         bad = _ros2(env, "param", "set", "/force_servo", "servo", "conventional")

@@ -170,15 +170,15 @@ def parameter_value(value: Any) -> Any:
     return ParameterValue(**fields)
 
 
-def parameter_event(t_ns: int, node: str, params: Mapping[str, Any]) -> Any:
-    """``rcl_interfaces/ParameterEvent`` listing every parameter ``node`` runs with."""
+def parameter_event(t_ns: int, node: str, params: Mapping[str, Any], changed: bool = False) -> Any:
+    """``rcl_interfaces/ParameterEvent`` listing every parameter ``node`` runs with (as its
+    new parameters), or, ``changed``, the values just changed."""
+    listed = [Parameter(name=k, value=parameter_value(v)) for k, v in sorted(params.items())]
     return ParameterEvent(
         stamp=Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000),
         node=node,
-        new_parameters=[
-            Parameter(name=k, value=parameter_value(v)) for k, v in sorted(params.items())
-        ],
-        changed_parameters=[],
+        new_parameters=[] if changed else listed,
+        changed_parameters=listed if changed else [],
         deleted_parameters=[],
     )
 

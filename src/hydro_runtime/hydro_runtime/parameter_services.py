@@ -21,8 +21,13 @@ __all__ = ["serve_parameters"]
 _TYPES = {"bool": 1, "int": 2, "float": 3, "str": 4, "float_list": 8, "str_list": 9}
 
 
-def serve_parameters(service: Callable[[Service, Callable[[Any], Any]], None], node: Node) -> None:
-    """Declare ``node``'s parameter services through ``service`` (the context's)."""
+def serve_parameters(
+    service: Callable[[Service, Callable[[Any], Any]], None],
+    node: Node,
+    changed: Callable[[dict[str, Any]], None] | None = None,
+) -> None:
+    """Declare ``node``'s parameter services through ``service`` (the context's);
+    ``changed(values)``: after each change taken (``/parameter_events``)."""
     types = typestore().types
     specs = {s.name: s for s in node.SPECS}
     by_name = {s.name.removeprefix("rcl_interfaces/srv/"): s for s in PARAMETER_SERVICES}
@@ -40,13 +45,18 @@ def serve_parameters(service: Callable[[Service, Callable[[Any], Any]], None], n
     def set_each(req: Any) -> Any:  # rclpy's semantics: each parameter on its own
         results = []
         for p in req.parameters:
-            why = node.retune({p.name: value_of(p.value)})
+            value = {p.name: value_of(p.value)}
+            why = node.retune(value)
+            if not why and changed is not None:
+                changed({k: node.params[k] for k in value})
             results.append(result_t(successful=not why, reason=why))
         return response("set_parameters", results=results)
 
     def set_atomically(req: Any) -> Any:
         changes = {p.name: value_of(p.value) for p in req.parameters}
         why = node.retune(changes)
+        if not why and changed is not None:
+            changed({k: node.params[k] for k in changes})
         result = result_t(successful=not why, reason=why)
         return response("set_parameters_atomically", result=result)
 

@@ -20,6 +20,7 @@ __all__ = [
     "OPERATOR_HEARTBEAT",
     "OPERATOR_TOPICS",
     "PARAMETERS",
+    "PARAMETER_EVENTS",
     "ROD_PRESSURE",
     "SENSOR_TOPICS",
     "TOPICS",
@@ -128,6 +129,14 @@ PARAMETERS = Topic(
     "rcl_interfaces/msg/ParameterEvent",
     Qos(True, 1, True),
     "every parameter each node runs with (one latched message per node, node = its name)",
+)
+#: ROS 2's own parameter events (rclpy nodes publish theirs; hydro's DDS transport publishes
+#: each change a node takes, so ``ros2 param`` tools and rqt see live tuning on either)
+PARAMETER_EVENTS = Topic(
+    "/parameter_events",
+    "rcl_interfaces/msg/ParameterEvent",
+    Qos(True, 1000),
+    "ROS 2 parameter events: each parameter change a node takes",
 )
 
 JOINT_NAMES = ("piston", "joint", "pendulum", "valve_spool")

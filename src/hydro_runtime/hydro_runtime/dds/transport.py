@@ -44,13 +44,14 @@ from cyclonedds.util import duration
 
 from ..cdr import delivering, encoder_for
 from ..loop_stats import LoopStats
+from ..messages import parameter_event
 from ..node import Node, linger
 from ..parameter_services import serve_parameters
 from ..process_policy import apply_process_policy, process_settings
 from ..services import Service
 from ..supervision import ParentWatch
+from ..topics import PARAMETER_EVENTS, Topic
 from ..topics import Qos as RosQos
-from ..topics import Topic
 from .config import apply_default_config
 from .idl import dds_topic_name, idl_type, type_hash
 from .services import ServiceServer
@@ -303,14 +304,21 @@ class DdsTransport:
         self.namespace = "/" + namespace.strip("/")
         self._stop = False
         self.members = [Member(self, n, name) for n, name in zip(nodes, names, strict=True)]
+        prefix = self.namespace.rstrip("/")
         for mb in self.members:
             mb.node.attach(mb)
-            serve_parameters(mb.service, mb.node)  # ros2 param, as on rclpy
-        prefix = self.namespace.rstrip("/")
+            # ros2 param, and its changes on /parameter_events, as on rclpy
+            serve_parameters(mb.service, mb.node, self._parameter_events(mb, f"{prefix}/{mb.name}"))
         for mb in self.members:
             mb.node.announce(f"{prefix}/{mb.name}")
         self._flush()
         self._announce()
+
+    @staticmethod
+    def _parameter_events(mb: Member, fqn: str) -> Callable[[dict[str, Any]], None]:
+        """What publishes a member's parameter changes on ``/parameter_events``."""
+        pub = mb.publisher(PARAMETER_EVENTS)
+        return lambda values: pub.publish(parameter_event(mb.now_ns(), fqn, values, True))
 
     @property
     def node(self) -> Node:
