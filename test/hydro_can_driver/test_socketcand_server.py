@@ -315,7 +315,10 @@ def test_launch_rig_emulate_runs_the_graph_over_tcp(tmp_path):
     # the line that watches the bus, with the port it needs, works as printed (test_docs)
     printed = " ".join(proc.stderr.split())
     assert "cantools monitor config/rig.dbc -i socketcand -c vcan0 --bus-kwargs " in printed
-    assert (out / "time_response.png").is_file()  # a launched run writes its figures too
+    # a launched run writes its figures too, from its bag: where the recorder kept up (a
+    # recorder starved of CPU can close a bag without a complete sample)
+    with judged_recorded(summary, "the run's figures from its bag"):
+        assert (out / "time_response.png").is_file(), summary.get("problems")
     for log in (out / "logs").glob("*.log"):  # the emulator stops first: no traceback anywhere
         assert "Traceback" not in log.read_text(), log.name
     driver_log = (out / "logs" / "control.log").read_text()  # the container's
