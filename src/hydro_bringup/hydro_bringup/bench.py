@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import sys
@@ -159,6 +160,32 @@ def bench_batch(
             rows["graph"][k]["balanced"] == rows["batched"][k]["balanced"] for k in common
         ),
         "differing_run_ids": agree["differing"][:20],
+    }
+
+
+def bench_plant(out: Path, calls: int = 5000, repeats: int = 5) -> dict[str, Any]:
+    """The SIL plant's compiled tick alone (``dynamics.rk4_tick``, the configured plant, a
+    moving spool): best of ``repeats`` x ``calls`` [us per call] - the floor of a batched
+    run's cost per run and tick."""
+    del out
+    from hydro_plant_sim import dynamics
+
+    from .setups import NODE_CLASSES, load_setup
+
+    plant = NODE_CLASSES["plant_sim"](load_setup(None).values["plant_sim"]).plant
+    x = plant.x.copy()
+    x[0] = 1e-4
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            dynamics.rk4_tick(x, 1e-4, plant.prm, False, plant.tick_s, plant.params.substeps)
+        best = min(best, (time.perf_counter() - t0) / calls)
+    return {
+        "rk4_tick_us": best * 1e6,
+        "substeps": plant.params.substeps,
+        "states": int(x.size),
+        "hose_segments": plant.n_seg,
     }
 
 
@@ -576,6 +603,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "headroom",
             "sweep",
             "batch",
+            "plant",
         ),
         default=None,
     )
@@ -624,6 +652,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "headroom": lambda o: bench_headroom(o, args.headroom_code, args.headroom_repeats),
         "sweep": bench_sweep,
         "batch": lambda o: bench_batch(o, limit=args.batch_limit),
+        "plant": bench_plant,
     }
     for name, fn in benches.items():
         if args.only and args.only != name:

@@ -240,6 +240,7 @@ SOURCES: dict[str, tuple[tuple[str, ...], str, str | None]] = {
             "view",
             "sweep",
             "batch",
+            "plant",
         )
     },
 }
@@ -856,8 +857,13 @@ def _sweep_bench(repo: Path | None) -> str:
 
 
 def _batch_bench(repo: Path | None) -> str:
-    """The shipped robustness spec as node graphs and batched (``--only batch``)."""
+    """The shipped robustness spec as node graphs and batched (``--only batch``), and the
+    plant's tick alone (``--only plant``) when published."""
     runs = load("batch", repo)
+    try:
+        plant = load("plant", repo)
+    except FileNotFoundError:
+        plant = []
     rows = [
         (
             r["date"][:10],
@@ -881,7 +887,15 @@ def _batch_bench(repo: Path | None) -> str:
         "identical metrics",
         "identical balanced",
     )
-    return _table(header, rows) + "\n\n" + _source(runs)
+    text = _table(header, rows) + "\n\n" + _source(runs)
+    if plant:
+        p = plant[-1]["result"]
+        text += (
+            f"\n\nThe plant's compiled tick alone (`dynamics.rk4_tick`, {p['substeps']} RK4 "
+            f"substeps of {p['states']} states): {_span(r['result']['rk4_tick_us'] for r in plant)}"
+            " us a call, best of 5 x 5000. " + _source(plant)
+        )
+    return text
 
 
 def _sensitivity_table(repo: Path | None) -> str:
