@@ -258,8 +258,9 @@ def test_ros_discovery_info_names_the_node():
     line = next(x for x in out.splitlines() if x.startswith("plant_two"))
     _, readers, writers = line.split()
     # readers: command, estop, estop reset, the requests of 8 services (e-stop, reset, 6
-    # parameter services); writers: 3 sensors, diagnostics, parameters, 8 services' replies
-    assert int(readers) == 11 and int(writers) == 13
+    # parameter services); writers: 3 sensors, diagnostics, parameters, parameter events,
+    # 8 services' replies
+    assert int(readers) == 11 and int(writers) == 14
 
 
 def test_launch_sigterm_stops_all_and_finalises_the_bag(tmp_path):
