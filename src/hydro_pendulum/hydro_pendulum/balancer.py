@@ -87,7 +87,7 @@ class Balancer:
         # the rate estimates and the output filter: built once, kept across retunes
         self._rate_alpha = dt / (tau + dt)
         self._out_alpha = dt / (1.0 / (2 * math.pi * fc) + dt) if fc > 0 else 1.0
-        self.state = np.zeros(S.N_STATE)
+        self.state = [0.0] * S.N_STATE  # floats: a numpy element at a time is slow
         self.retune(settings)
 
     @property
@@ -113,9 +113,10 @@ class Balancer:
         cfg[S.C_RATE_ALPHA] = self._rate_alpha
         cfg[S.C_DT] = 1.0 / settings.rate_hz
         cfg[S.C_OUT_ALPHA] = self._out_alpha
-        self.cfg = cfg
+        self.cfg = [float(c) for c in cfg]
+        self.gain = [float(g) for g in self.k]
 
     def update(self, phi_rad: float, theta_rad: float, force_n: float = 0.0) -> float:
         """Desired driving force ``F^d`` [N] for the sampled angles and measured force
         (:func:`hydro_pendulum.law_step.balancer_step`)."""
-        return float(S.balancer_step(self.cfg, self.k, self.state, phi_rad, theta_rad, force_n))
+        return float(S.balancer_step(self.cfg, self.gain, self.state, phi_rad, theta_rad, force_n))

@@ -149,7 +149,7 @@ class HydraulicPlant:
         self._rng = np.random.default_rng(params.seed)
         self._noise = np.empty((0, 3))
         self._noise_i = 0
-        self._sensor_cfg: np.ndarray | None = None
+        self._sensor_cfg: tuple[float, ...] | None = None
         self.reset()
         self._warm_up()
 
@@ -279,7 +279,7 @@ class HydraulicPlant:
     def measure(self) -> Measurement:
         """Sample every sensor: noise and quantisation as configured, seeded RNG."""
         if self._sensor_cfg is None:
-            self._sensor_cfg = self.sensor_cfg
+            self._sensor_cfg = tuple(float(v) for v in self.sensor_cfg)  # floats: fast here
         z = self._draw()
         cap, rod, piston, joint, pendulum, spool = sensor_values(
             self.x, self.prm, self.cap_port, self.rod_port, z, self._sensor_cfg
@@ -298,7 +298,8 @@ class HydraulicPlant:
 def quantize(value: float, quantum: float) -> float:
     """``value`` rounded to a multiple of ``quantum`` (half to even; ``quantum <= 0``: as
     it is)."""
-    return value if quantum <= 0.0 else round(value / quantum) * quantum
+    v = float(value)  # a numpy scalar rounds slowly
+    return v if quantum <= 0.0 else round(v / quantum) * quantum
 
 
 def sensor_values(

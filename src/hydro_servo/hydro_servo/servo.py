@@ -67,7 +67,7 @@ class ForceServo:
         self.nominal = nominal
         self.settings = settings
         st = settings
-        self.state = np.zeros(1)  # proposed_i: Ki int e [N/s] (law.servo_step's state)
+        self.state = [0.0]  # proposed_i: Ki int e [N/s] (law.servo_step's state)
         self.ref_model: DiscreteFilter | None = None
         if st.kind == "proposed":
             design = paper_design(nominal.uncertainty, st.kp_1_s, st.tr_s)
@@ -108,8 +108,10 @@ class ForceServo:
         cfg[L.C_LIMIT] = st.spool_limit_m
         cfg[L.C_GUARD] = st.gf_guard_pa
         cfg[L.C_REF_MODEL] = 0.0 if self.ref_model is None else 1.0
-        self.cfg = cfg
-        self.nv = np.asarray(self.nominal.packed, dtype=float)
+        # Python floats for the node (numpy scalars are slow one at a time); a batch
+        # stacks them into arrays
+        self.cfg = [float(c) for c in cfg]
+        self.nv = list(self.nominal.packed)
         self._no_filter = np.zeros(1), np.ones(1), np.zeros(0)
 
     @property

@@ -202,13 +202,13 @@ class PendulumBatch:
         self.cap_port, self.rod_port = hp[0].cap_port, hp[0].rod_port
         self.sensor_cfg = np.stack([p.sensor_cfg for p in hp])
         bal = [b.balancer for b in balancers]
-        self.b_cfg = np.stack([b.cfg for b in bal])
-        self.b_gain = np.stack([np.asarray(b.k, dtype=float) for b in bal])
-        self.b_state = np.stack([b.state for b in bal])
+        self.b_cfg = np.array([b.cfg for b in bal], dtype=float)
+        self.b_gain = np.stack([np.asarray(b.gain, dtype=float) for b in bal])
+        self.b_state = np.array([b.state for b in bal], dtype=float)
         self.b_nv = np.stack([np.asarray(b.nominal.packed) for b in balancers])
         fs = [s.servo for s in servos]
-        self.s_cfg = np.stack([f.cfg for f in fs])
-        self.s_nv = np.stack([f.nv for f in fs])
+        self.s_cfg = np.array([f.cfg for f in fs], dtype=float)
+        self.s_nv = np.array([f.nv for f in fs], dtype=float)
         ff = [_filter_arrays(f.ff) for f in fs]
         rm = [
             _filter_arrays(f.ref_model)
@@ -220,7 +220,7 @@ class PendulumBatch:
         self.rm_b, self.rm_a, self.rm_zi = (np.stack([t[j] for t in rm]) for j in range(3))
         self.ff_z = np.zeros_like(self.ff_zi)
         self.rm_z = np.zeros_like(self.rm_zi)
-        self.s_state = np.stack([f.state for f in fs])
+        self.s_state = np.array([f.state for f in fs], dtype=float)
         self.enable_ns = np.array([s.enable_ns for s in servos], dtype=np.int64)
         self.limit_m = np.array([p.guard.limit_m for p in plants])
         self.u_held = np.zeros(self.n)
