@@ -125,7 +125,7 @@ def bench_batch(
     wall time of each, the ratio, and whether every run id has the same metrics (its
     ``balanced`` flag among them). ``limit``: the first runs of the plan only."""
     from .experiments.sweep import load_rows, load_spec, rows_agree, run_sweep
-    from .setups import find_config
+    from .setups import find_config, load_setup
 
     spec = load_spec(find_config("sweeps/robustness.yaml"))
     dirs = {"graph": out / "batch_graph", "batched": out / "batch_batched"}
@@ -138,7 +138,7 @@ def bench_batch(
     rows = {name: {r["run_id"]: r for r in load_rows(d)} for name, d in dirs.items()}
     agree = rows_agree(list(rows["graph"].values()), list(rows["batched"].values()))
     common = sorted(rows["graph"].keys() & rows["batched"].keys())
-    ticks = round(spec.duration_s * load_setup_rate())
+    ticks = round(spec.duration_s * load_setup(None).rate_hz)
     return {
         "spec": spec.name,
         "runs": graph["ran"],
@@ -187,13 +187,6 @@ def bench_plant(out: Path, calls: int = 5000, repeats: int = 5) -> dict[str, Any
         "states": int(x.size),
         "hose_segments": plant.n_seg,
     }
-
-
-def load_setup_rate() -> float:
-    """The configured node rate [Hz]."""
-    from .setups import load_setup
-
-    return load_setup(None).rate_hz
 
 
 def bench_can(out: Path, ticks: int = 10_000) -> dict[str, Any]:

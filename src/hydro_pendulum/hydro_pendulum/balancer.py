@@ -104,16 +104,16 @@ class Balancer:
             if settings.law == "lqr"
             else np.zeros(5)
         )
-        cfg = np.zeros(S.N_CFG)
-        cfg[S.C_LAW] = BALANCER_LAWS.index(settings.law)
-        cfg[S.C_K_THETA] = settings.k_theta_n_deg
-        cfg[S.C_K_THETA_DOT] = settings.k_theta_dot_n_s_deg
-        cfg[S.C_FORCE_LIMIT] = settings.force_limit_n
-        cfg[S.C_ANGLE_LIMIT] = settings.angle_limit_deg
+        cfg = [0.0] * S.N_CFG  # floats: a numpy element at a time is slow
+        cfg[S.C_LAW] = float(BALANCER_LAWS.index(settings.law))
+        cfg[S.C_K_THETA] = float(settings.k_theta_n_deg)
+        cfg[S.C_K_THETA_DOT] = float(settings.k_theta_dot_n_s_deg)
+        cfg[S.C_FORCE_LIMIT] = float(settings.force_limit_n)
+        cfg[S.C_ANGLE_LIMIT] = float(settings.angle_limit_deg)
         cfg[S.C_RATE_ALPHA] = self._rate_alpha
         cfg[S.C_DT] = 1.0 / settings.rate_hz
         cfg[S.C_OUT_ALPHA] = self._out_alpha
-        self.cfg = [float(c) for c in cfg]
+        self.cfg = cfg
         self.gain = [float(g) for g in self.k]
 
     def update(self, phi_rad: float, theta_rad: float, force_n: float = 0.0) -> float:

@@ -149,7 +149,18 @@ class HydraulicPlant:
         self._rng = np.random.default_rng(params.seed)
         self._noise = np.empty((0, 3))
         self._noise_i = 0
-        self._sensor_cfg: tuple[float, ...] | None = None
+        #: what :func:`sensor_values` reads of the parameters: pressure noise and
+        #: resolution [Pa], position [m] and encoder [rad] resolution, spool noise [m]
+        self.sensor_cfg = tuple(
+            float(v)
+            for v in (
+                params.pressure_noise_pa,
+                params.pressure_resolution_pa,
+                params.position_resolution_m,
+                params.encoder_resolution_rad,
+                params.spool_noise_m,
+            )
+        )
         self.reset()
         self._warm_up()
 
@@ -262,27 +273,11 @@ class HydraulicPlant:
         """The sensors' noise stream (blocks of ``NOISE_BLOCK`` x 3 standard normals)."""
         return self._rng
 
-    @property
-    def sensor_cfg(self) -> np.ndarray:
-        """What :func:`sensor_values` reads of the parameters (noise and resolutions)."""
-        p = self.params
-        return np.array(
-            [
-                p.pressure_noise_pa,
-                p.pressure_resolution_pa,
-                p.position_resolution_m,
-                p.encoder_resolution_rad,
-                p.spool_noise_m,
-            ]
-        )
-
     def measure(self) -> Measurement:
         """Sample every sensor: noise and quantisation as configured, seeded RNG."""
-        if self._sensor_cfg is None:
-            self._sensor_cfg = tuple(float(v) for v in self.sensor_cfg)  # floats: fast here
         z = self._draw()
         cap, rod, piston, joint, pendulum, spool = sensor_values(
-            self.x, self.prm, self.cap_port, self.rod_port, z, self._sensor_cfg
+            self.x, self.prm, self.cap_port, self.rod_port, z, self.sensor_cfg
         )
         return Measurement(
             t_s=self.t_s,

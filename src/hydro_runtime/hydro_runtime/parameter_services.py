@@ -42,21 +42,22 @@ def serve_parameters(
             values=[parameter_value(node.params.get(n)) for n in req.names],
         )
 
+    def take(changes: dict[str, Any]) -> str:
+        """Retune; a change taken is reported with the values the node took."""
+        why = node.retune(changes)
+        if not why and changed is not None:
+            changed({k: node.params[k] for k in changes})
+        return why
+
     def set_each(req: Any) -> Any:  # rclpy's semantics: each parameter on its own
         results = []
         for p in req.parameters:
-            value = {p.name: value_of(p.value)}
-            why = node.retune(value)
-            if not why and changed is not None:
-                changed({k: node.params[k] for k in value})
+            why = take({p.name: value_of(p.value)})
             results.append(result_t(successful=not why, reason=why))
         return response("set_parameters", results=results)
 
     def set_atomically(req: Any) -> Any:
-        changes = {p.name: value_of(p.value) for p in req.parameters}
-        why = node.retune(changes)
-        if not why and changed is not None:
-            changed({k: node.params[k] for k in changes})
+        why = take({p.name: value_of(p.value) for p in req.parameters})
         result = result_t(successful=not why, reason=why)
         return response("set_parameters_atomically", result=result)
 

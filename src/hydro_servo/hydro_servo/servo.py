@@ -30,6 +30,9 @@ from .kinds import SERVO_KINDS
 
 __all__ = ["SERVO_KINDS", "ForceServo", "ServoOutput", "ServoSettings"]
 
+#: no reference model: an empty filter (y = 0 x) the law does not read or write
+_NO_FILTER = (np.zeros(1), np.ones(1), np.zeros(0))
+
 
 @dataclass(frozen=True)
 class ServoSettings:
@@ -101,18 +104,24 @@ class ForceServo:
     def _pack(self) -> None:
         """The arrays :func:`hydro_servo.law.servo_step` reads."""
         st = self.settings
-        cfg = np.zeros(L.N_CFG)
-        cfg[L.C_KP] = self.kp
-        cfg[L.C_KI] = self.ki
-        cfg[L.C_RATE] = st.rate_hz
-        cfg[L.C_LIMIT] = st.spool_limit_m
-        cfg[L.C_GUARD] = st.gf_guard_pa
-        cfg[L.C_REF_MODEL] = 0.0 if self.ref_model is None else 1.0
         # Python floats for the node (numpy scalars are slow one at a time); a batch
         # stacks them into arrays
-        self.cfg = [float(c) for c in cfg]
+        cfg = [0.0] * L.N_CFG
+        cfg[L.C_KP] = float(self.kp)
+        cfg[L.C_KI] = float(self.ki)
+        cfg[L.C_RATE] = float(st.rate_hz)
+        cfg[L.C_LIMIT] = float(st.spool_limit_m)
+        cfg[L.C_GUARD] = float(st.gf_guard_pa)
+        cfg[L.C_REF_MODEL] = 0.0 if self.ref_model is None else 1.0
+        self.cfg = cfg
         self.nv = list(self.nominal.packed)
-        self._no_filter = np.zeros(1), np.ones(1), np.zeros(0)
+
+    @property
+    def ref_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The reference model's ``b``, ``a`` and state (read at each call: a reset gives
+        the filter a new state array), or an empty filter without one."""
+        rm = self.ref_model
+        return (rm.b, rm.a, rm.z) if rm is not None else _NO_FILTER
 
     @property
     def integral_n_s(self) -> float:
@@ -130,8 +139,7 @@ class ForceServo:
     def update(self, f_ref_n: float, s_m: float, p_cap_pa: float, p_rod_pa: float) -> ServoOutput:
         """One sample: measured ``s``, ``p+``, ``p-`` and the desired force ``F^d``
         (:func:`hydro_servo.law.servo_step`)."""
-        rm = self.ref_model
-        rm_b, rm_a, rm_z = (rm.b, rm.a, rm.z) if rm is not None else self._no_filter
+        rm_b, rm_a, rm_z = self.ref_arrays
         ff = self.ff
         u, v, r, y, force, sat = L.servo_step(
             self.cfg,
@@ -153,8 +161,7 @@ class ForceServo:
     def law(self, r_n: float, y_n: float) -> tuple[float, float]:
         """One sample of the control law (:func:`hydro_servo.law.law_step`): ``v`` [N/s]
         and the reference model's error ``e`` [N] (``proposed_i``; else 0)."""
-        rm = self.ref_model
-        rm_b, rm_a, rm_z = (rm.b, rm.a, rm.z) if rm is not None else self._no_filter
+        rm_b, rm_a, rm_z = self.ref_arrays
         v, e = L.law_step(self.cfg, self.ff.b, self.ff.a, self.ff.z, rm_b, rm_a, rm_z,
                           self.state, r_n, y_n)  # fmt: skip
         return float(v), float(e)

@@ -156,12 +156,13 @@ def batch_unsupported(values: dict[str, dict[str, Any]]) -> str:
     return ""
 
 
-def _filter_arrays(f: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A DiscreteFilter's ``b``, ``a`` and the state its reset scales (``lfilter_zi``)."""
+def _filter_arrays(
+    b: np.ndarray, a: np.ndarray, z: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A filter's ``b``, ``a`` and the state its reset scales (``lfilter_zi``)."""
     import scipy.signal as sg
 
-    zi = sg.lfilter_zi(f.b, f.a) if f.z.size else np.zeros(0)
-    return f.b, f.a, zi
+    return b, a, sg.lfilter_zi(b, a) if z.size else np.zeros(0)
 
 
 class PendulumBatch:
@@ -209,13 +210,8 @@ class PendulumBatch:
         fs = [s.servo for s in servos]
         self.s_cfg = np.array([f.cfg for f in fs], dtype=float)
         self.s_nv = np.array([f.nv for f in fs], dtype=float)
-        ff = [_filter_arrays(f.ff) for f in fs]
-        rm = [
-            _filter_arrays(f.ref_model)
-            if f.ref_model is not None
-            else (np.zeros(1), np.ones(1), np.zeros(0))  # none: y = 0 x
-            for f in fs
-        ]
+        ff = [_filter_arrays(f.ff.b, f.ff.a, f.ff.z) for f in fs]
+        rm = [_filter_arrays(*f.ref_arrays) for f in fs]
         self.ff_b, self.ff_a, self.ff_zi = (np.stack([t[j] for t in ff]) for j in range(3))
         self.rm_b, self.rm_a, self.rm_zi = (np.stack([t[j] for t in rm]) for j in range(3))
         self.ff_z = np.zeros_like(self.ff_zi)
@@ -282,7 +278,7 @@ def run_batch(spec: Any, plans: Sequence[Any], out: str | None = None) -> list[d
     from ..analysis import summarize
     from ..setups import load_setup
     from .runs import _merge, pendulum_overrides, run_metadata
-    from .sweep import METRICS, plan_overrides, result_row, run_one
+    from .sweep import plan_overrides, result_row, run_one
 
     rows: dict[str, dict[str, Any]] = {}
     graph: list[Any] = []
@@ -321,14 +317,7 @@ def run_batch(spec: Any, plans: Sequence[Any], out: str | None = None) -> list[d
             )  # fmt: skip
             summary["servo_saturated"] = int(batch.saturated[i])
             summary["safe_cycles"] = 0  # the guard took every command
-            row = result_row(plan)
-            row["error"] = ""
-            row["wall_s"] = wall
-            row["realtime_factor"] = spec.duration_s / wall
-            for key in METRICS:
-                value = summary.get(key)
-                row[key] = math.nan if value is None else float(value)
-            rows[plan.run_id] = row
+            rows[plan.run_id] = result_row(plan, summary, wall)
     for plan in graph:
         rows[plan.run_id] = run_one(spec, plan, out)
     return [rows[p.run_id] for p in plans]

@@ -193,10 +193,6 @@ def run_sensitivity(
         result["failed"][servo] = sum(bool(r["error"]) for r in rows)
         result["balanced_fraction"][servo] = float(np.mean(outcome(rows, "balanced", 0.0)))
         result["servos"][servo] = analyze(problem, rows, spec.duration_s, spec.seed)
-    (out / "sensitivity.json").write_text(json.dumps(result, indent=1) + "\n")
-    (out / "sensitivity.md").write_text(markdown(result) + "\n")
-    for servo in servos:
-        _figure(result, servo, out / f"sensitivity_{servo}.png")
     result["most_sensitive"] = {
         servo: {
             name: max(idx, key=lambda k: idx[k]["ST"]) if "constant" not in idx else None
@@ -205,4 +201,7 @@ def run_sensitivity(
         for servo, outcomes in result["servos"].items()
     }
     (out / "sensitivity.json").write_text(json.dumps(result, indent=1) + "\n")
+    (out / "sensitivity.md").write_text(markdown(result) + "\n")
+    for servo in servos:
+        _figure(result, servo, out / f"sensitivity_{servo}.png")
     return result

@@ -291,15 +291,25 @@ def plan_overrides(spec: SweepSpec, plan: RunPlan) -> dict[str, dict[str, Any]]:
     return ov
 
 
-def result_row(plan: RunPlan) -> dict[str, Any]:
-    """A result row's identity: run id, servo, sample, seed and the drawn values."""
-    return {
+def result_row(
+    plan: RunPlan, summary: Mapping[str, Any], wall_s: float, error: str = ""
+) -> dict[str, Any]:
+    """A result row: the run's identity (run id, servo, sample, seed, the drawn values),
+    its error text, wall time, real-time factor and :data:`METRICS` (missing ones NaN)."""
+    row: dict[str, Any] = {
         "run_id": plan.run_id,
         "servo": plan.servo,
         "sample": plan.sample,
         "seed": plan.seed,
         **{k.replace(".", "__"): v for k, v in plan.values.items()},
+        "error": error,
+        "wall_s": wall_s,
+        "realtime_factor": float(summary.get("realtime_factor", math.nan)),
     }
+    for key in METRICS:
+        value = summary.get(key)
+        row[key] = math.nan if value is None else float(value)
+    return row
 
 
 def run_one(spec: SweepSpec, plan: RunPlan, out: str | None = None) -> dict[str, Any]:
@@ -307,7 +317,6 @@ def run_one(spec: SweepSpec, plan: RunPlan, out: str | None = None) -> dict[str,
     error text). Picklable, for the process pool and for Dask workers."""
     from .runs import run_pendulum, run_step
 
-    row = result_row(plan)
     ov = plan_overrides(spec, plan)
     deadline = time.monotonic() + spec.timeout_s
 
@@ -332,17 +341,10 @@ def run_one(spec: SweepSpec, plan: RunPlan, out: str | None = None) -> dict[str,
             progress=watchdog,
             record=spec.record,
         )
-        summary = res.summary
-        row["error"] = ""
+        summary, error = res.summary, ""
     except Exception as exc:
-        summary = {}
-        row["error"] = f"{type(exc).__name__}: {exc}"
-    row["wall_s"] = time.perf_counter() - t0
-    row["realtime_factor"] = float(summary.get("realtime_factor", math.nan))
-    for key in METRICS:
-        value = summary.get(key)
-        row[key] = math.nan if value is None else float(value)
-    return row
+        summary, error = {}, f"{type(exc).__name__}: {exc}"
+    return result_row(plan, summary, time.perf_counter() - t0, error)
 
 
 def load_rows(out: str | Path) -> list[dict[str, Any]]:
