@@ -629,7 +629,9 @@ def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         try:
-            time.sleep(3.0)  # the echo's reader matched before the change
+            # the echo (a ros2cli start: seconds on a loaded machine) subscribed before the
+            # change; events are not latched
+            time.sleep(15.0)
             res = _ros2(env, "param", "set", "/force_servo", "kp_1_s", "20.0")
             event, _ = events.communicate(timeout=60)
         finally:
