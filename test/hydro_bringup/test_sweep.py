@@ -149,10 +149,13 @@ def _metrics(rows):
     return {r["run_id"]: {k: None if math.isnan(r[k]) else r[k] for k in METRICS} for r in rows}
 
 
-def test_dask_scheduler_and_two_workers_give_the_local_metrics(spec_file, tmp_path):
+def test_dask_scheduler_and_two_workers_give_the_local_metrics(tmp_path):
     if dask_command() is None:
         pytest.skip("the dask command is not installed in this environment")
+    spec_file = tmp_path / "short.yaml"  # 1 s runs: what is compared is where they ran
+    spec_file.write_text(SPEC.replace("duration_s: 3.0", "duration_s: 1.0"))
     spec = load_spec(spec_file)
+    assert spec.duration_s == 1.0
     with local_dask_cluster(workers=2) as addr:
         res = run_sweep(spec, tmp_path / "dask", scheduler=addr)
         batched = run_sweep(spec, tmp_path / "dask_batched", scheduler=addr, batch=3)

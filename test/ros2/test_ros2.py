@@ -561,6 +561,21 @@ def _ros2(env, *args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(["ros2", *args], env=env, capture_output=True, text=True, timeout=60)
 
 
+def _ros2_each(env, calls: list[tuple[str, ...]]) -> list[subprocess.CompletedProcess[str]]:
+    """Each ``ros2 ARGS`` of ``calls``, three at a time (a ros2cli call is mostly its own
+    start and discovery), their results in the order of ``calls``."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(3) as pool:
+        return list(pool.map(lambda args: _ros2(env, *args), calls))
+
+
+def _subscribed(env, topic: str, pid: int) -> bool:
+    """Whether the ros2cli process ``pid`` (its node: ``_ros2cli_PID``) subscribes ``topic``."""
+    info = _ros2(env, "topic", "info", "-v", topic).stdout.split("Subscription count:")[-1]
+    return f"Node name: _ros2cli_{pid}\n" in info
+
+
 def _type_hashes(info: str) -> list[str]:
     return re.findall(r"Topic type hash: (\S+)", info)
 
@@ -608,30 +623,40 @@ def test_ros2cli_sees_the_dds_graph_as_a_ros_graph(env, tmp_path):
     proc = _launch_hydro(env, out, "dds", None)
     try:
         proc.wait_for(r"processes running \(4 nodes\)", 120)
-        nodes = _ros2(env, "node", "list")
-        assert set(nodes.stdout.split()) >= {"/plant_sim", "/force_servo", "/balancer", "/recorder"}
-        _clean(nodes.stderr)
-        for topic in TOPICS:
-            info = _ros2(env, "topic", "info", "-v", topic.name)
-            _clean(info.stdout + info.stderr)
-            hashes = _type_hashes(info.stdout)
-            assert hashes and all(h.startswith("RIHS01_") for h in hashes), info.stdout
-            assert len(set(hashes)) == 1
-            if topic in (ESTOP, ESTOP_RESET, ARM, OPERATOR_HEARTBEAT):
-                continue  # the operator's topics: nothing publishes them in this graph
-            echo = _ros2(env, "topic", "echo", "--once", topic.name)
-            assert echo.returncode == 0 and echo.stdout.strip(), (topic.name, echo.stderr)
-            _clean(echo.stderr)
-        # ROS 2's /parameter_events, as an rclpy node would publish it, read by ros2cli
+        # ROS 2's /parameter_events, as an rclpy node would publish it, read by ros2cli:
+        # started first, subscribed (a ros2cli start: seconds) while the topics are read
         events = subprocess.Popen(
             ["ros2", "topic", "echo", "--once", "--filter", "m.node == '/force_servo'",
              "/parameter_events"],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         try:
-            # the echo (a ros2cli start: seconds on a loaded machine) subscribed before the
-            # change; events are not latched
-            time.sleep(15.0)
+            nodes = _ros2(env, "node", "list")
+            assert set(nodes.stdout.split()) >= {
+                "/plant_sim", "/force_servo", "/balancer", "/recorder"
+            }  # fmt: skip
+            _clean(nodes.stderr)
+            # the operator's topics: nothing publishes them in this graph, nothing to echo
+            quiet = (ESTOP, ESTOP_RESET, ARM, OPERATOR_HEARTBEAT)
+            echoed = [t for t in TOPICS if t not in quiet]
+            said = _ros2_each(
+                env,
+                [("topic", "info", "-v", t.name) for t in TOPICS]
+                + [("topic", "echo", "--once", t.name) for t in echoed],
+            )
+            for topic, info in zip(TOPICS, said[: len(TOPICS)], strict=True):
+                _clean(info.stdout + info.stderr)
+                hashes = _type_hashes(info.stdout)
+                assert hashes and all(h.startswith("RIHS01_") for h in hashes), topic.name
+                assert len(set(hashes)) == 1, info.stdout
+            for topic, echo in zip(echoed, said[len(TOPICS) :], strict=True):
+                assert echo.returncode == 0 and echo.stdout.strip(), (topic.name, echo.stderr)
+                _clean(echo.stderr)
+            # events are not latched: the change only once the echo has subscribed
+            end = time.monotonic() + 60
+            while not _subscribed(env, "/parameter_events", events.pid):
+                assert time.monotonic() < end, "ros2 topic echo never subscribed"
+                time.sleep(0.5)
             res = _ros2(env, "param", "set", "/force_servo", "kp_1_s", "20.0")
             event, _ = events.communicate(timeout=60)
         finally:
