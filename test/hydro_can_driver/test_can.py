@@ -21,6 +21,7 @@ from hydro_can_driver.cia import (
 )
 from hydro_can_driver.master import BringUpError
 from hydro_can_driver.pdo import PdoCodec, mapping_words
+from hydro_model import ParamError
 from hydro_runtime import messages as m
 from hydro_runtime import topics as T
 from hydro_runtime.lockstep import LockstepGraph
@@ -614,3 +615,47 @@ def test_the_estop_service_latches_and_its_reset_leaves_the_valve_disarmed():
     assert not drv.guard.latched and not drv.armed  # a reset never re-arms
     assert g.call("/can_driver/get_state", None).current_state.label == "inactive"
     g.shutdown()
+
+
+def test_envelope_limits_tune_live_and_a_window_that_is_not_one_is_refused():
+    """``ros2 param set`` on the envelope (Node.retune, as both transports call it): a
+    window that is not [low, high] is refused and changes nothing; a pressure window the
+    rig's pressures now lie outside latches at the next cycle; so does an oscillation
+    amplitude the sensors' noise crosses (the detector takes its new limits)."""
+    _emu, drv, probe, g = _rig()
+    g.run(0.1)
+    assert drv.armed
+    window = drv.params["envelope_pressure_pa"]
+    why = drv.retune({"envelope_pressure_pa": [3.0e6, 2.0e6]})
+    assert "must be [low, high] with low < high" in why
+    assert drv.params["envelope_pressure_pa"] == window
+    assert "read-only" in drv.retune({"valve_node_id": 5})
+
+    def swing(seconds):  # the spool back and forth every 10 ms: the force swings ~+-40 N
+        for i in range(round(seconds / 0.01)):
+            probe.command = 2e-5 if i % 2 else -2e-5
+            g.run(0.01)
+
+    swing(2.0)
+    assert not drv.guard.latched  # within the shipped 800 N
+    assert drv.retune({"oscillation_force_n": 20.0}) == ""
+    assert drv.params["oscillation_force_n"] == 20.0
+    swing(2.0)
+    assert "a sustained oscillation" in drv.guard.latched, drv.guard.latched
+    g.shutdown()
+
+    _emu, drv, probe, g = _rig()
+    g.run(0.1)
+    assert drv.armed
+    assert drv.retune({"envelope_pressure_pa": [1.0e5, 2.0e5]}) == ""
+    t = g.t_ns
+    g.run(0.005)
+    assert "envelope: pressures" in drv.guard.latched and not drv.armed
+    assert any("envelope: pressures" in text for text in probe.texts(t))
+    g.shutdown()
+
+
+def test_a_pressure_window_that_is_not_one_stops_the_driver_at_its_start():
+    s = load_setup(PARAMS, {"can_driver": {"envelope_pressure_pa": [2.0e5, 3.0e6, 7.0e6]}})
+    with pytest.raises(ParamError, match="envelope_pressure_pa' must be \\[low, high\\]"):
+        NODE_CLASSES["can_driver"](s.values["can_driver"])

@@ -29,11 +29,12 @@ import math
 import threading
 from collections import Counter
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any
 
 import can
 
-from hydro_model import ParamSpec
+from hydro_model import ParamError, ParamSpec
 from hydro_model.nominal import NOMINAL_SPECS, SPOOL_LIMIT_SPEC
 from hydro_runtime import messages as m
 from hydro_runtime.common import COMMON_SPECS
@@ -93,6 +94,7 @@ ENVELOPE_SPECS: tuple[ParamSpec, ...] = (
         "armed: both port pressures stay in [low, high], else the safe state latches",
         0.0,
         1e8,
+        tunable=True,
         default=[2.0e5, 7.2e6],
     ),
     ParamSpec(
@@ -102,6 +104,7 @@ ENVELOPE_SPECS: tuple[ParamSpec, ...] = (
         "armed: |piston| stays within this",
         1e-4,
         1.0,
+        tunable=True,
         default=0.036,
     ),
     ParamSpec(
@@ -112,6 +115,7 @@ ENVELOPE_SPECS: tuple[ParamSpec, ...] = (
         "for this many cycles is a frozen device (0: off)",
         0,
         100_000,
+        tunable=True,
         default=50,
     ),
     ParamSpec(
@@ -121,6 +125,7 @@ ENVELOPE_SPECS: tuple[ParamSpec, ...] = (
         "armed: |spool actual - setpoint| above this share of the travel ...",
         0.01,
         2.0,
+        tunable=True,
         default=0.3,
     ),
     ParamSpec(
@@ -130,6 +135,7 @@ ENVELOPE_SPECS: tuple[ParamSpec, ...] = (
         "... for this long latches the safe state",
         1e-3,
         10.0,
+        tunable=True,
         default=0.02,
     ),
     ParamSpec(
@@ -139,10 +145,19 @@ ENVELOPE_SPECS: tuple[ParamSpec, ...] = (
         "slew limit on the setpoint (0: none)",
         0.0,
         100.0,
+        tunable=True,
         default=0.0,
     ),
-    *OSCILLATION_SPECS,
+    *(replace(spec, tunable=True) for spec in OSCILLATION_SPECS),
 )
+
+
+def _window_error(p: Mapping[str, Any], name: str) -> str:
+    """Why ``p[name]`` is not a pressure window ``[low, high]`` with low < high ("": it is)."""
+    window = p[name]
+    if len(window) != 2 or not window[0] < window[1]:
+        return f"parameter '{name}' must be [low, high] with low < high [Pa], got {window!r}"
+    return ""
 
 
 class CanDriverNode(ValveSide):
@@ -278,12 +293,12 @@ class CanDriverNode(ValveSide):
         self._last_diag = ""
         self._last_problem = ""
         self._deviation_since: int | None = None
-        self._force_swings = SwingCounter(
-            p["oscillation_force_n"], round(p["oscillation_s"] * 1e9), self.rate_hz
-        )
-        self._angle_swings = SwingCounter(
-            math.radians(p["oscillation_angle_deg"]), round(p["oscillation_s"] * 1e9), self.rate_hz
-        )
+        why = _window_error(p, "envelope_pressure_pa") or _window_error(p, "arm_pressure_window_pa")
+        if why:
+            raise ParamError(f"can_driver: {why}")
+        self._force_swings = SwingCounter(0.0, 0, self.rate_hz)
+        self._angle_swings = SwingCounter(0.0, 0, self.rate_hz)
+        self._set_swing_limits(p)
         self._areas = (float(p["cap_area_m2"]), float(p["rod_area_m2"]))
         self.emcy_seen = 0
         self.can_log: CanLog | None = None
@@ -495,6 +510,22 @@ class CanDriverNode(ValveSide):
                 self.ctx.log("warn", f"{role}: error history (0x1003): {listed}")
 
         self.master.read_error_history(role, done)
+
+    def _set_swing_limits(self, p: Mapping[str, Any]) -> None:
+        """The oscillation detector's amplitudes and window from ``p`` (their counts kept)."""
+        window_ns = round(p["oscillation_s"] * 1e9)
+        self._force_swings.amplitude = float(p["oscillation_force_n"])
+        self._angle_swings.amplitude = math.radians(p["oscillation_angle_deg"])
+        self._force_swings.window_ns = self._angle_swings.window_ns = window_ns
+
+    def apply_tuning(self, params: Mapping[str, Any]) -> str:
+        """New envelope limits (``ros2 param set``): checked by the next cycle's envelope,
+        which reads them from :attr:`params`; the oscillation detector keeps its swings."""
+        why = _window_error(params, "envelope_pressure_pa")
+        if why:
+            return f"can_driver: {why}"
+        self._set_swing_limits(params)
+        return ""
 
     def _envelope(self, t_ns: int, cap: float, rod: float, piston: float, pend: float) -> None:
         p = self.params
