@@ -28,6 +28,7 @@ from .commands import (
     sim,
     sweep,
     tune,
+    tune_live,
     view,
 )
 from .commands.common import _add_setup_args
@@ -58,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     faults.register(sub, _add_setup_args)
     sweep.register(sub)
     tune.register(sub)
+    tune_live.register(sub)
     view.register(sub, _add_setup_args)
     replay.register(sub)
     results.register(sub)
