@@ -157,3 +157,27 @@ def test_a_command_stale_at_the_tick_is_not_adopted(node_and_ctx, rk4_calls):
                  node.plant.tick_s, node.plant_params.substeps)  # fmt: skip
     np.testing.assert_array_equal(node.plant.x, ref)
     assert node.guard.reason.startswith("stale command")
+
+
+def test_a_sustained_oscillation_is_logged_live_as_it_begins(node_and_ctx):
+    """The SIL plant has no envelope to latch; it says on its log (the launcher's console)
+    when the driving force starts to oscillate, with amplitude and frequency."""
+    from dataclasses import replace
+
+    node, ctx = node_and_ctx
+    logs: list[tuple[int, str, str]] = []
+    ctx.log = lambda level, text: logs.append((ctx.t_ns, level, text))  # type: ignore[method-assign]
+    base = node.plant.measure()
+    swing_pa = 2.0e6  # the cap pressure +-2 MPa at 2 Hz: the force +- A+ * 2 MPa
+    for k in range(10_000):
+        ctx.t_ns = k * MS
+        cap = base.cap_pressure_pa + swing_pa * np.sin(2 * np.pi * 2.0 * k / 1000.0)
+        node.publish_measurement(replace(base, cap_pressure_pa=cap), ctx.t_ns)
+    said = [(t, text) for t, level, text in logs if level == "warn"]
+    assert len(said) == 1, logs
+    t_ns, text = said[0]
+    assert text.startswith("sustained oscillation of the driving force: +-")
+    amp = float(text.split("+-")[1].split(" N")[0])
+    assert amp == pytest.approx(node.nominal.cap_area_m2 * swing_pa, rel=0.2)
+    assert float(text.split(" at ")[1].split(" Hz")[0]) == pytest.approx(2.0, rel=0.15)
+    assert t_ns < 4_000 * MS  # 10 swings of a 2 Hz swing: within ~3 s

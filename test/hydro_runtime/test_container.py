@@ -184,6 +184,9 @@ def test_launch_sim_container_balances_and_records_every_sample(tmp_path):
             "--out",
             str(out),
             "--json",
+            # a threshold the catch's force transient crosses in any run: a live warning
+            "--set",
+            "plant_sim.oscillation_force_n=20",
         ],
         env=ENV,
         capture_output=True,
@@ -193,6 +196,10 @@ def test_launch_sim_container_balances_and_records_every_sample(tmp_path):
     assert res.returncode in FINISHED_CODES, res.stderr[-2000:]
     s = json.loads(res.stdout.strip().splitlines()[-1])
     assert s["exit_message"] == "finished" and (res.returncode == 0) == (not s["problems"])
+    # the nodes' warnings reach the console while the graph runs (the launcher follows logs)
+    assert "[warn] [plant_sim] sustained oscillation of the driving force" in res.stderr, (
+        res.stderr[-2000:]
+    )
     assert set(s["cpu_percent"]) == {"recorder", "control"}  # two processes
     assert set(s["period_jitter_p99_us"]) >= {"plant_sim", "force_servo", "balancer"}
     from hydro_bringup.analysis import node_parameters

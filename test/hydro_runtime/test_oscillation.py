@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hydro_runtime.oscillation import SWINGS, SwingCounter, episodes
+from hydro_runtime.oscillation import SWINGS, OscillationWatch, SwingCounter, episodes
 
 RATE = 1000.0
 
@@ -46,3 +46,21 @@ def test_two_oscillations_apart_are_two_episodes_and_the_counter_agrees_online()
     counter = SwingCounter(1.5, 6_000_000_000, RATE)
     peak = max(counter.add(round(ti * 1e9), float(xi)) for ti, xi in zip(t, x, strict=True))
     assert peak >= SWINGS  # what the envelope would latch on
+
+
+def test_the_live_watch_says_once_when_it_begins_with_its_figures_and_once_when_it_ends():
+    t, x = _signal(30.0, [(4.0, 16.0, 3.0, 1.2)])
+    x += np.random.default_rng(3).normal(0, 0.2, t.size)
+    watch = OscillationWatch("pendulum angle", "deg", 1.5, 6_000_000_000, RATE)
+    said = [(ti, s) for ti, xi in zip(t, x, strict=True) if (s := watch.add(round(ti * 1e9), xi))]
+    assert len(said) == 2, said
+    (t_on, on), (t_off, off) = said
+    assert 4.0 < t_on < 4.0 + SWINGS / 2 / 1.2 + 1.0  # once the swings count SWINGS
+    assert on.startswith("sustained oscillation of the pendulum angle: +-")
+    amp = float(on.split("+-")[1].split(" deg")[0])
+    hz = float(on.split(" at ")[1].split(" Hz")[0])
+    assert 2.5 < amp < 4.0 and hz == pytest.approx(1.2, rel=0.15)
+    assert 16.0 < t_off < 16.0 + 7.0 and off == "the oscillation of the pendulum angle has ended"
+    quiet = OscillationWatch("force", "N", 1.5, 6_000_000_000, RATE)
+    t, x = _signal(20.0, [(2.0, 18.0, 1.0, 2.0)])  # within the threshold
+    assert not any(quiet.add(round(ti * 1e9), xi) for ti, xi in zip(t, x, strict=True))

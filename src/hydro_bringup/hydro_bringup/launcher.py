@@ -265,6 +265,7 @@ def launch(
         next_rss = time.monotonic() + 1.0
         next_trace = time.monotonic()
         alive = list(procs)
+        follow = _LogFollower()  # the nodes' warnings on the console, within a second
         while not stop["flag"] and not stop["failed"]:
             dead = _first_dead(alive)
             if dead is not None and dead.name in expendable and dead is not last:
@@ -286,6 +287,8 @@ def launch(
                     p.rss_end_mb = _rss_mb(p) or p.rss_end_mb
             if rss_due:
                 next_rss = time.monotonic() + 1.0
+                for line in follow.new(procs):
+                    say(line)
                 if time.monotonic() >= next_trace:
                     next_trace += 60.0
                     for p in procs:
@@ -321,6 +324,32 @@ def launch(
     return LaunchResult(
         code, message, out, bag, stats, cpu, rss_mb=rss, wall_s=wall, rss_trace_mb=trace
     )
+
+
+class _LogFollower:
+    """The nodes' warnings and errors as they are written: the new ``[warn]`` and
+    ``[error]`` lines of each node's log since the last look."""
+
+    def __init__(self) -> None:
+        self._at: dict[Path, int] = {}
+
+    def new(self, procs: Sequence[NodeProc]) -> list[str]:
+        out: list[str] = []
+        for p in procs:
+            if p.log is None:
+                continue
+            try:
+                with open(p.log, "rb") as f:
+                    f.seek(self._at.get(p.log, 0))
+                    chunk = f.read()
+            except OSError:
+                continue
+            done = chunk.rfind(b"\n") + 1  # whole lines only: the rest comes next time
+            self._at[p.log] = self._at.get(p.log, 0) + done
+            for line in chunk[:done].decode("utf-8", "replace").splitlines():
+                if line.startswith(("[warn]", "[error]")):
+                    out.append(line)
+        return out
 
 
 def _wait_line(

@@ -10,12 +10,14 @@ node the CAN driver replaces on the rig: same topics in and out.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, ChainParams, NominalParams
 from hydro_runtime import messages as m
 from hydro_runtime.common import COMMON_SPECS
+from hydro_runtime.oscillation import OSCILLATION_SPECS, OscillationWatch
 from hydro_runtime.valve_side import DEADMAN_SPEC, LATCH_SPEC, ValveSide
 
 from .params import PLANT_SPECS, PlantParams
@@ -36,6 +38,7 @@ class PlantNode(ValveSide):
         *PLANT_SPECS,
         LATCH_SPEC,
         DEADMAN_SPEC,
+        *OSCILLATION_SPECS,
     )
 
     def __init__(self, params: Mapping[str, Any]) -> None:
@@ -58,6 +61,16 @@ class PlantNode(ValveSide):
         self.ticks = 0
         self._cmd_this_tick = False
         self._ahead: Ahead | None = None  # the coming tick, integrated when its command came
+        p = self.params
+        window_ns = round(p["oscillation_s"] * 1e9)
+        #: the driving force and the pendulum, reported live when they oscillate (0 s: off)
+        self._watch = (
+            OscillationWatch("driving force", "N", p["oscillation_force_n"], window_ns,
+                             self.rate_hz),
+            OscillationWatch("pendulum angle", "deg", math.radians(p["oscillation_angle_deg"]),
+                             window_ns, self.rate_hz, scale=180.0 / math.pi),
+        ) if window_ns > 0 else ()  # fmt: skip
+        self._areas = (self.nominal.cap_area_m2, self.nominal.rod_area_m2)
 
     def on_command(self, taken: bool) -> None:
         self._cmd_this_tick = True
@@ -82,13 +95,17 @@ class PlantNode(ValveSide):
             self._publish_diag()
 
     def publish_measurement(self, meas: Measurement, t_ns: int) -> None:
-        """Publish one sensor sample stamped ``t_ns``."""
-        self.publish_sample(
-            t_ns,
-            meas.cap_pressure_pa,
-            meas.rod_pressure_pa,
-            (meas.piston_m, meas.joint_rad, meas.pendulum_rad, meas.spool_m),
-        )
+        """Publish one sensor sample stamped ``t_ns``; a sustained oscillation of the
+        driving force or the pendulum is logged as it begins and ends."""
+        cap, rod = meas.cap_pressure_pa, meas.rod_pressure_pa
+        self.publish_sample(t_ns, cap, rod, (meas.piston_m, meas.joint_rad, meas.pendulum_rad,
+                                             meas.spool_m))  # fmt: skip
+        if self._watch and self.ctx is not None:
+            force = self._areas[0] * cap - self._areas[1] * rod
+            for watch, x in zip(self._watch, (force, meas.pendulum_rad), strict=True):
+                said = watch.add(t_ns, x)
+                if said:
+                    self.ctx.log("warn", said)
 
     def _publish_diag(self) -> None:
         assert self.ctx is not None

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from hydro_model import ParamSpec
 
-__all__ = ["OSCILLATION_SPECS", "SWINGS", "Episode", "SwingCounter", "episodes"]
+__all__ = ["OSCILLATION_SPECS", "SWINGS", "Episode", "OscillationWatch", "SwingCounter", "episodes"]
 
 #: swings within ``oscillation_s`` that make an oscillation sustained
 SWINGS = 10
@@ -79,6 +79,45 @@ class SwingCounter:
         while self.swings and t_ns - self.swings[0] > self.window_ns:
             self.swings.popleft()
         return len(self.swings)
+
+
+class OscillationWatch:
+    """A signal watched live (the SIL plant's report on the console): says once when its
+    swings become a sustained oscillation, with the amplitude, frequency and span so far,
+    and once when it has ended."""
+
+    def __init__(
+        self, what: str, unit: str, amplitude: float, window_ns: int, rate_hz: float,
+        scale: float = 1.0,
+    ) -> None:  # fmt: skip
+        self.what, self.unit, self.scale = what, unit, scale
+        self.counter = SwingCounter(amplitude, window_ns, rate_hz)
+        self._peak = 0.0  # the largest distance from the mean since the last swing
+        self._peaks: deque[tuple[int, float]] = deque()  # (swing time, peak before it)
+        self.active = False
+
+    def add(self, t_ns: int, x: float) -> str:
+        """Take a sample; what to report now ("": nothing)."""
+        counter = self.counter
+        n = counter.add(t_ns, x)
+        self._peak = max(self._peak, abs(counter.deviation))
+        if counter.swings and counter.swings[-1] == t_ns:
+            self._peaks.append((t_ns, self._peak))
+            self._peak = 0.0
+        while self._peaks and t_ns - self._peaks[0][0] > counter.window_ns:
+            self._peaks.popleft()
+        if n >= SWINGS and not self.active:
+            self.active = True
+            span_s = (counter.swings[-1] - counter.swings[0]) / 1e9
+            amp = self.scale * max(peak for _, peak in self._peaks)
+            return (
+                f"sustained oscillation of the {self.what}: +-{amp:.4g} {self.unit} at "
+                f"{(n - 1) / 2 / span_s:.2g} Hz, {n} swings in {span_s:.1f} s"
+            )
+        if n < SWINGS and self.active:
+            self.active = False
+            return f"the oscillation of the {self.what} has ended"
+        return ""
 
 
 @dataclass(frozen=True)

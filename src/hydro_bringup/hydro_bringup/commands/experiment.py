@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
             not args.free,
             ov,
             args.params,
-            say=lambda t: console.print(t),
+            say=lambda t: console.print(escape(t)),
             valve=valve,
             container=args.container,
         )

@@ -56,7 +56,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         ov,
         custom,
         args.params,
-        say=lambda text: console.print(text),
+        say=lambda text: console.print(escape(text)),
         transport=_transports(args.transport),
         expendable=("viewer",),
     )
@@ -443,7 +443,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
         ov,
         custom,
         args.params,
-        say=lambda text: console.print(text),
+        say=lambda text: console.print(escape(text)),
         transport=_transports(args.transport),
         clock=clock,
         await_line={EMULATOR[0]: "serving the CAN bus"},
