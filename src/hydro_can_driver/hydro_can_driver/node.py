@@ -25,7 +25,6 @@ optional slew limit on the setpoint. Freshness is judged on the node's monotonic
 
 from __future__ import annotations
 
-import math
 import threading
 from collections import Counter
 from collections.abc import Mapping, Sequence
@@ -40,7 +39,7 @@ from hydro_runtime import messages as m
 from hydro_runtime.common import COMMON_SPECS
 from hydro_runtime.dds.config import network_exposure
 from hydro_runtime.lifecycle import ACTIVATE, ACTIVATING, ACTIVE, DEACTIVATE, FINALIZED, INACTIVE
-from hydro_runtime.oscillation import OSCILLATION_SPECS, SWINGS, SwingCounter
+from hydro_runtime.oscillation import OSCILLATION_SPECS, SWINGS, set_limits, watches
 from hydro_runtime.safety import SAFETY_SPECS
 from hydro_runtime.topics import ARM_ANSWER, ARM_GRANTED, ARMED
 from hydro_runtime.valve_side import DEADMAN_SPEC, LATCH_SPEC, UNDER_WAY, ValveSide
@@ -296,9 +295,7 @@ class CanDriverNode(ValveSide):
         why = _window_error(p, "envelope_pressure_pa") or _window_error(p, "arm_pressure_window_pa")
         if why:
             raise ParamError(f"can_driver: {why}")
-        self._force_swings = SwingCounter(0.0, 0, self.rate_hz)
-        self._angle_swings = SwingCounter(0.0, 0, self.rate_hz)
-        self._set_swing_limits(p)
+        self._watch = watches(p, self.rate_hz)  # the force's and the pendulum's swings
         self._areas = (float(p["cap_area_m2"]), float(p["rod_area_m2"]))
         self.emcy_seen = 0
         self.can_log: CanLog | None = None
@@ -511,20 +508,13 @@ class CanDriverNode(ValveSide):
 
         self.master.read_error_history(role, done)
 
-    def _set_swing_limits(self, p: Mapping[str, Any]) -> None:
-        """The oscillation detector's amplitudes and window from ``p`` (their counts kept)."""
-        window_ns = round(p["oscillation_s"] * 1e9)
-        self._force_swings.amplitude = float(p["oscillation_force_n"])
-        self._angle_swings.amplitude = math.radians(p["oscillation_angle_deg"])
-        self._force_swings.window_ns = self._angle_swings.window_ns = window_ns
-
     def apply_tuning(self, params: Mapping[str, Any]) -> str:
         """New envelope limits (``ros2 param set``): checked by the next cycle's envelope,
         which reads them from :attr:`params`; the oscillation detector keeps its swings."""
         why = _window_error(params, "envelope_pressure_pa")
         if why:
             return f"can_driver: {why}"
-        self._set_swing_limits(params)
+        set_limits(self._watch, params)
         return ""
 
     def _envelope(self, t_ns: int, cap: float, rod: float, piston: float, pend: float) -> None:
@@ -557,7 +547,8 @@ class CanDriverNode(ValveSide):
             self._deviation_since = None
         if p["oscillation_s"] > 0:
             force = self._areas[0] * cap - self._areas[1] * rod
-            n = max(self._force_swings.add(t_ns, force), self._angle_swings.add(t_ns, pend))
+            force_w, angle_w = self._watch
+            n = max(force_w.counter.add(t_ns, force), angle_w.counter.add(t_ns, pend))
             if n >= SWINGS:
                 self._latch(f"a sustained oscillation: {n} swings within {p['oscillation_s']:g} s")
 

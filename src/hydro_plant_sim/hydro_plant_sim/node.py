@@ -10,14 +10,13 @@ node the CAN driver replaces on the rig: same topics in and out.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, ChainParams, NominalParams
 from hydro_runtime import messages as m
 from hydro_runtime.common import COMMON_SPECS
-from hydro_runtime.oscillation import OSCILLATION_SPECS, OscillationWatch
+from hydro_runtime.oscillation import OSCILLATION_SPECS, watches
 from hydro_runtime.valve_side import DEADMAN_SPEC, LATCH_SPEC, ValveSide
 
 from .params import PLANT_SPECS, PlantParams
@@ -61,15 +60,8 @@ class PlantNode(ValveSide):
         self.ticks = 0
         self._cmd_this_tick = False
         self._ahead: Ahead | None = None  # the coming tick, integrated when its command came
-        p = self.params
-        window_ns = round(p["oscillation_s"] * 1e9)
         #: the driving force and the pendulum, reported live when they oscillate (0 s: off)
-        self._watch = (
-            OscillationWatch("driving force", "N", p["oscillation_force_n"], window_ns,
-                             self.rate_hz),
-            OscillationWatch("pendulum angle", "deg", math.radians(p["oscillation_angle_deg"]),
-                             window_ns, self.rate_hz, scale=180.0 / math.pi),
-        ) if window_ns > 0 else ()  # fmt: skip
+        self._watch = watches(self.params, self.rate_hz) if self.params["oscillation_s"] else ()
         self._areas = (self.nominal.cap_area_m2, self.nominal.rod_area_m2)
 
     def on_command(self, taken: bool) -> None:

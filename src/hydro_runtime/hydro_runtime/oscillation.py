@@ -1,20 +1,31 @@
 """Sustained oscillation: a signal swinging past +-amplitude around its slow mean
 :data:`SWINGS` times or more within a window.
 
-One detector, two users: the CAN driver's envelope counts swings online and latches the safe
-state; the run analysis finds the episodes in a bag (reported, and a run that oscillates
-after it settled is not balanced)."""
+One detector, three users: the CAN driver's envelope counts swings online and latches the
+safe state; the SIL plant reports them live (:class:`OscillationWatch`); the run analysis
+finds the episodes in a bag (reported, and a run that oscillates after it settled is not
+balanced)."""
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from hydro_model import ParamSpec
 
-__all__ = ["OSCILLATION_SPECS", "SWINGS", "Episode", "OscillationWatch", "SwingCounter", "episodes"]
+__all__ = [
+    "OSCILLATION_SPECS",
+    "SWINGS",
+    "Episode",
+    "OscillationWatch",
+    "SwingCounter",
+    "episodes",
+    "set_limits",
+    "watches",
+]
 
 #: swings within ``oscillation_s`` that make an oscillation sustained
 SWINGS = 10
@@ -118,6 +129,25 @@ class OscillationWatch:
             self.active = False
             return f"the oscillation of the {self.what} has ended"
         return ""
+
+
+def watches(p: Mapping[str, Any], rate_hz: float) -> tuple[OscillationWatch, OscillationWatch]:
+    """The driving force's [N] and the pendulum angle's [rad] watches, limits from the
+    ``oscillation_*`` parameters ``p`` (:func:`set_limits`)."""
+    pair = (
+        OscillationWatch("driving force", "N", 0.0, 0, rate_hz),
+        OscillationWatch("pendulum angle", "deg", 0.0, 0, rate_hz, scale=180.0 / math.pi),
+    )
+    set_limits(pair, p)
+    return pair
+
+
+def set_limits(pair: Sequence[OscillationWatch], p: Mapping[str, Any]) -> None:
+    """New amplitudes and window for :func:`watches`' pair (live tuning: swings kept)."""
+    force, angle = pair
+    force.counter.amplitude = float(p["oscillation_force_n"])
+    angle.counter.amplitude = math.radians(p["oscillation_angle_deg"])
+    force.counter.window_ns = angle.counter.window_ns = round(p["oscillation_s"] * 1e9)
 
 
 @dataclass(frozen=True)
