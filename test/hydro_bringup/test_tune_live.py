@@ -10,29 +10,17 @@ import time
 from hydro_bringup.cli import main
 from hydro_model import ParamSpec
 from hydro_runtime.dds.transport import DdsTransport
-from hydro_runtime.node import Node
+
+from ..hydro_runtime.test_parameter_services import _Tunable as _Gain
 
 DOMAIN = 57
 
 
-class _Tunable(Node):
-    NAME = "tunable"
-    SPECS = (
-        ParamSpec("rate_hz", "float", "Hz", "rate", 1.0, 1e4),
-        ParamSpec("gain", "float", "1/s", "a gain", 0.0, 100.0, tunable=True),
-        ParamSpec("limit", "float_list", "N", "a window", 0.0, 1e3, tunable=True),
-        ParamSpec("mode", "str", "", "read-only", choices=("a", "b")),
-    )
+class _Tunable(_Gain):
+    """A gain, a read-only mode and a tunable list."""
 
-    def setup(self, ctx):
-        del ctx
-
-    def tick(self):
-        pass
-
-    def apply_tuning(self, params):
-        del params
-        return ""
+    SPECS = (*_Gain.SPECS, ParamSpec("limit", "float_list", "N", "a window", 0.0, 1e3,
+                                     tunable=True))  # fmt: skip
 
 
 def test_tune_live_sets_all_or_none_and_prints_the_answer(monkeypatch, capsys):
