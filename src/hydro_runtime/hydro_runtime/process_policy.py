@@ -11,8 +11,8 @@ The wake-up latency is a Linux PM QoS request (``/dev/cpu_dma_latency``, held op
 process lives): an idle CPU then stays in idle states it can leave within that time (0: it
 polls instead of halting), so a tick that sleeps until its deadline wakes without the exit
 from a deep idle state (on a virtual machine: without giving the physical CPU back). The
-price is power (on a virtual machine, the host's CPU time); the graph's own CPU time does
-not rise (measured: it fell, its code running on warm caches; docs/realtime.md).
+price is power (on a virtual machine, the host's CPU time), not the graph's own CPU time
+(docs/realtime.md has the measurements).
 """
 
 from __future__ import annotations
