@@ -143,7 +143,7 @@ class BagWriter:
                     topic.msgtype, "ros2msg", msgdef(topic.msgtype).encode()
                 )
                 schemas[topic.msgtype] = sid
-            qos_text = yaml.safe_dump(_qos_profile(topic.qos), sort_keys=False)
+            qos_text = _dump(_qos_profile(topic.qos))
             self._channels[topic.name] = self._writer.register_channel(
                 topic.name, "cdr", sid, {"offered_qos_profiles": qos_text}
             )
@@ -257,7 +257,7 @@ class BagWriter:
             "custom_data": dict(self.custom_data) or None,
             "ros_distro": "jazzy",
         }
-        head = yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False)
+        head = _dump({"rosbag2_bagfile_information": info})
         rendered = [f.rendered for f in files if f.rendered is not None]  # finished: all
         text = "".join(
             [
@@ -283,9 +283,19 @@ class BagWriter:
             "message_count": f.count,
         }
         return (
-            _indent(yaml.safe_dump([f.name])),
-            _indent(yaml.safe_dump([entry], sort_keys=False)),
+            _indent(_dump([f.name])),
+            _indent(_dump([entry])),
         )
+
+
+#: libyaml's emitter where PyYAML has it (the same text, about 8x faster: the recorder
+#: writes metadata.yaml on its loop at every split)
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+
+def _dump(data: Any) -> str:
+    """``data`` as YAML, keys in their order (``yaml.safe_dump(..., sort_keys=False)``)."""
+    return yaml.dump(data, Dumper=_DUMPER, sort_keys=False)
 
 
 def _writer_main(conn: Any, args: tuple[Any, ...]) -> None:
