@@ -99,11 +99,13 @@ class Balancer:
         """Take ``settings``' gains, weights and limits (the LQR gain designed for them);
         the rate estimates and the output filter keep their state."""
         self.s = settings
-        self.k = (
+        k = (
             lqr_gain(self._chain, self._nom, settings.lqr_q, settings.lqr_r, settings.tr_s)[0]
             if settings.law == "lqr"
             else np.zeros(5)
         )
+        #: the LQR state-feedback gain as floats (zeros for the paper's laws)
+        self.gain = [float(g) for g in k]
         cfg = [0.0] * S.N_CFG  # floats: a numpy element at a time is slow
         cfg[S.C_LAW] = float(BALANCER_LAWS.index(settings.law))
         cfg[S.C_K_THETA] = float(settings.k_theta_n_deg)
@@ -114,7 +116,11 @@ class Balancer:
         cfg[S.C_DT] = 1.0 / settings.rate_hz
         cfg[S.C_OUT_ALPHA] = self._out_alpha
         self.cfg = cfg
-        self.gain = [float(g) for g in self.k]
+
+    @property
+    def k(self) -> np.ndarray:
+        """The LQR state-feedback gain (:attr:`gain` as an array)."""
+        return np.asarray(self.gain)
 
     def update(self, phi_rad: float, theta_rad: float, force_n: float = 0.0) -> float:
         """Desired driving force ``F^d`` [N] for the sampled angles and measured force
