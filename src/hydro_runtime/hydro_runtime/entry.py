@@ -225,12 +225,13 @@ def _run_dds(cls: type[Node], ros: RosArgs) -> int:
 def serve_dds(nodes: Sequence[Node], ros: RosArgs, name: str, node_name: str | None = None) -> int:
     """Run ``nodes`` in this process on the DDS transport (one node, or a container) until
     the duration is up or a signal stops them; ``name`` names the process in messages."""
+    from .dds.config import domain_id
     from .dds.transport import DdsTransport
 
     try:
         transport = DdsTransport(
             nodes,
-            int(os.environ.get("ROS_DOMAIN_ID", "0")),
+            domain_id(),
             ros.remaps,
             node_name,
             ros.namespace,

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from typing import Any
 
 from ..ui import console
@@ -15,6 +14,7 @@ __all__ = ["register"]
 
 def cmd_estop(args: argparse.Namespace) -> int:
     """Press (or release, or reset) the e-stop of a running graph over DDS; ``hydro arm``."""
+    from hydro_runtime.dds.config import domain_id
     from hydro_runtime.dds.oneshot import publish_once
     from hydro_runtime.dds.operator import operator_messages
 
@@ -30,7 +30,7 @@ def cmd_estop(args: argparse.Namespace) -> int:
         items = operator_messages("estop")
         what = "e-stop pressed: every node that drives the valve latches its safe state"
     written: dict[str, int] = {}
-    matched = publish_once(items, args.wait, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0")),
+    matched = publish_once(items, args.wait, domain_id=domain_id(),
                            written_ns=written)  # fmt: skip
     if args.json:
         print(json.dumps({"matched_readers": matched, "written_ns": written}), flush=True)
@@ -47,13 +47,14 @@ def cmd_estop(args: argparse.Namespace) -> int:
 def _reset(args: argparse.Namespace) -> int:
     """The reset: each valve side's ``estop_reset`` service, its answer and latency printed;
     exit 1 when one refused, none answered or none offers it."""
+    from hydro_runtime.dds.config import domain_id
     from hydro_runtime.dds.oneshot import call_services
     from hydro_runtime.messages import typestore
     from hydro_runtime.services import ESTOP_RESET_SERVICE
     from hydro_runtime.valve_side import UNDER_WAY, VALVE_SIDE_NODES
 
     request = typestore().types[ESTOP_RESET_SERVICE.request_type]()
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    domain = domain_id()
     nodes = list(VALVE_SIDE_NODES)
     # a valve resetting its own fault first answers "under way": asked again until done
     answers = call_services(nodes, ESTOP_RESET_SERVICE, request, args.wait, args.wait, domain,
@@ -79,6 +80,7 @@ def _arm(args: argparse.Namespace) -> int:
     """``hydro arm``: one arm request; exit 0 once the valve follows the servo, 1 when the
     driver refused (its reason), did not answer or did not get to ACTIVE."""
     from hydro_runtime import topics as T
+    from hydro_runtime.dds.config import domain_id
     from hydro_runtime.dds.oneshot import request_answer
     from hydro_runtime.dds.operator import operator_messages
 
@@ -95,7 +97,7 @@ def _arm(args: argparse.Namespace) -> int:
         lambda text: text != T.ARM_GRANTED,  # granted: the walk to ACTIVE follows
         args.wait,
         args.answer_s,
-        int(os.environ.get("ROS_DOMAIN_ID", "0")),
+        domain_id(),
     )
     if not readers:
         console.print(

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import threading
 import time
@@ -30,9 +29,10 @@ def _say(args: argparse.Namespace, event: str, **fields: Any) -> None:
 
 def cmd_operator(args: argparse.Namespace) -> int:
     """Read commands from stdin until ``q`` or end of input; beat the heartbeat meanwhile."""
+    from hydro_runtime.dds.config import domain_id
     from hydro_runtime.dds.operator import OperatorLink
 
-    link = OperatorLink(int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    link = OperatorLink(domain_id())
     end = time.monotonic() + args.wait
     while time.monotonic() < end and not link.matched()["/rig/estop"]:
         time.sleep(0.02)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +22,7 @@ __all__ = ["register"]
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
+    from hydro_runtime.dds.config import domain_id
     from hydro_runtime.dds.replay import LiveRigError, replay
 
     bag, why = find_bag(Path(args.bag))
@@ -41,7 +41,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
                 args.topics or None,
                 args.wait,
                 lambda x: prog.update(task, completed=x),
-                int(os.environ.get("ROS_DOMAIN_ID", "0")),
+                domain_id(),
                 damaged,
             )
     except (LiveRigError, ValueError) as exc:

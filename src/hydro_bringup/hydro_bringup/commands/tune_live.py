@@ -4,7 +4,6 @@ does, through the node's ``set_parameters_atomically`` service over DDS (no ROS 
 from __future__ import annotations
 
 import argparse
-import os
 from typing import Any
 
 from ..ui import console
@@ -27,6 +26,7 @@ def _changes(pairs: list[str]) -> dict[str, Any]:
 
 def cmd_tune_live(args: argparse.Namespace) -> int:
     """Set the parameters all at once or none (the node's own check); print its answer."""
+    from hydro_runtime.dds.config import domain_id
     from hydro_runtime.dds.oneshot import call_services
     from hydro_runtime.messages import parameter_value, typestore
     from hydro_runtime.services import PARAMETER_SERVICES
@@ -43,8 +43,7 @@ def cmd_tune_live(args: argparse.Namespace) -> int:
         parameters=[param_t(name=k, value=parameter_value(v)) for k, v in changes.items()]
     )
     node = args.node.lstrip("/")
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
-    answers = call_services([node], service, request, args.wait, args.wait, domain)
+    answers = call_services([node], service, request, args.wait, args.wait, domain_id())
     said = ", ".join(f"{k} = {v}" for k, v in changes.items())
     if node not in answers:
         console.print(f"[red]no node /{node} offers its parameters within {args.wait:g} s: is "

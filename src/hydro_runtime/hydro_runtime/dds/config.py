@@ -17,7 +17,18 @@ from urllib.parse import unquote, urlparse
 
 from ..config_paths import find_config
 
-__all__ = ["apply_default_config", "default_config_path", "loopback_env", "network_exposure"]
+__all__ = [
+    "apply_default_config",
+    "default_config_path",
+    "domain_id",
+    "loopback_env",
+    "network_exposure",
+]
+
+
+def domain_id() -> int:
+    """The DDS domain of the graph: ``ROS_DOMAIN_ID`` (0 when unset), as rmw reads it."""
+    return int(os.environ.get("ROS_DOMAIN_ID", "0"))
 
 
 def default_config_path() -> Path:
