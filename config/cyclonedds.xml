@@ -17,5 +17,10 @@
         <Peer address="127.0.0.1" />
       </Peers>
     </Discovery>
+    <Internal>
+      <!-- one datagram a sample at 1 kHz: room for a reader's stall of a second; the
+           kernel grants at most net.core.rmem_max (docs/rig-pc.md) -->
+      <SocketReceiveBufferSize max="16MiB" />
+    </Internal>
   </Domain>
 </CycloneDDS>

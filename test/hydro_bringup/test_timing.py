@@ -7,7 +7,13 @@ from typing import Any
 
 import pytest
 
-from hydro_bringup.timing import OFF_TIME_FRACTION, observer_off_time, off_time, timing_figures
+from hydro_bringup.timing import (
+    OFF_TIME_FRACTION,
+    observer_off_time,
+    off_time,
+    timing_figures,
+    udp_receive_drops,
+)
 
 from ..realtime import judged_on_time, judged_recorded
 
@@ -94,3 +100,25 @@ def test_a_run_without_valve_side_figures_is_an_error_not_a_pass():
     with pytest.raises(AssertionError, match="no valve-side timing figures"):
         with judged_on_time({"force_servo": ON_TIME["force_servo"]}, "balance"):
             pass
+
+
+def test_datagrams_dropped_at_full_buffers_are_the_observers_excuse_not_controls():
+    figures = {**timing_figures(ON_TIME), "udp_receive_drops": 693}
+    assert off_time(figures) == []
+    assert observer_off_time(figures) == [
+        "the kernel dropped 693 UDP datagrams at full receive buffers"
+    ]
+    assert observer_off_time({**figures, "udp_receive_drops": 0}) == []
+
+
+def test_the_kernels_drop_count_is_read_from_its_udp_table(tmp_path):
+    snmp = tmp_path / "snmp"
+    snmp.write_text(
+        "Ip: Forwarding DefaultTTL\nIp: 1 64\n"
+        "Udp: InDatagrams NoPorts InErrors OutDatagrams RcvbufErrors SndbufErrors\n"
+        "Udp: 29351304 1042881 550644 30952551 550612 0\n"
+    )
+    assert udp_receive_drops(snmp) == 550612
+    snmp.write_text("Udp: InDatagrams\nUdp: 12\n")
+    assert udp_receive_drops(snmp) is None  # no such column: the system does not say
+    assert udp_receive_drops(tmp_path / "absent") is None

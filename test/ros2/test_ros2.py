@@ -604,7 +604,7 @@ def test_mixed_graph_plant_on_dds_controllers_on_rclpy(env, tmp_path):
     with judged_recorded(summary, "every sample in the bag"):
         for topic in ("/rig/pressure/cap", "/rig/pressure/rod", "/rig/joint_states"):
             assert counts[topic] == summary["plant_ticks"], counts
-    assert summary["control_lost"] == {}
+        assert summary["control_lost"] == {}
     with judged_on_time(summary, "balance on the mixed graph"):
         assert summary["plant_ticks"] >= summary["expected_samples"]
         assert summary["balanced"] is True, f"not balanced: {_verdict(summary)}"

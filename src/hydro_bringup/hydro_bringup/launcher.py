@@ -27,6 +27,7 @@ import yaml
 
 from .graph import EMULATOR, RIG_GRAPH, SIM_GRAPH, held_nodes
 from .setups import load_setup
+from .timing import udp_receive_drops
 
 __all__ = [
     "EMULATOR",
@@ -107,6 +108,9 @@ class LaunchResult:
     wall_s: float = 0.0
     #: each node process's resident memory once a minute from the start of the graph
     rss_trace_mb: dict[str, list[float]] = field(default_factory=dict)
+    #: UDP datagrams the kernel dropped at full receive buffers during the run (None:
+    #: the system does not say)
+    udp_receive_drops: int | None = None
 
 
 def _exe(name: str) -> str:
@@ -189,6 +193,7 @@ def launch(
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     code, message = 0, "finished"
     t_start = time.monotonic()
+    drops_at_start = udp_receive_drops()
     clock = clock or nodes[-1][0]
     n_nodes = sum(len(held_nodes(entry)) for entry in nodes)
     await_line = dict(await_line or {})
@@ -321,9 +326,16 @@ def launch(
     }
     rss = {p.name: {"start": p.rss_start_mb, "end": p.rss_end_mb} for p in procs}
     trace = {p.name: list(p.rss_trace_mb) for p in procs}
-    return LaunchResult(
-        code, message, out, bag, stats, cpu, rss_mb=rss, wall_s=wall, rss_trace_mb=trace
+    drops_at_end = udp_receive_drops()
+    drops = (
+        drops_at_end - drops_at_start
+        if drops_at_start is not None and drops_at_end is not None
+        else None
     )
+    return LaunchResult(
+        code, message, out, bag, stats, cpu, rss_mb=rss, wall_s=wall, rss_trace_mb=trace,
+        udp_receive_drops=drops,
+    )  # fmt: skip
 
 
 class _LogFollower:

@@ -12,6 +12,7 @@ past its limit. A run with no such line was on time; its outcome is the code's.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from hydro_runtime.valve_side import VALVE_SIDE_NODES
@@ -24,6 +25,7 @@ __all__ = [
     "observer_off_time",
     "off_time",
     "timing_figures",
+    "udp_receive_drops",
 ]
 
 #: at most this fraction of a run's cycles may be short of real time (each figure
@@ -116,10 +118,28 @@ def off_time(figures: Mapping[str, Any], limit: float = OFF_TIME_FRACTION) -> li
 def observer_off_time(figures: Mapping[str, Any], node: str = "recorder") -> list[str]:
     """Why an observer (the recorder: the bag; the viewer: its clients) may lack messages
     through no fault of the code: a control message waited longer than
-    :data:`OBSERVER_LAG_LIMIT_S` in its queue (it was starved of CPU). Empty: it kept up,
-    and it has every message published."""
+    :data:`OBSERVER_LAG_LIMIT_S` in its queue, or the kernel dropped datagrams at a full
+    socket receive buffer during the run (``udp_receive_drops``: a reader that did not
+    drain its socket, starved of CPU, loses what the writer's KEEP_LAST history no longer
+    holds for the resend). Empty: it kept up, and it has every message published."""
+    out = []
     lag = (figures.get("observer_lag_max_s") or {}).get(node)
     if lag is not None and lag > OBSERVER_LAG_LIMIT_S:
         limit = OBSERVER_LAG_LIMIT_S
-        return [f"a control message waited {lag:.2f} s for the {node} (limit {limit:g} s)"]
-    return []
+        out.append(f"a control message waited {lag:.2f} s for the {node} (limit {limit:g} s)")
+    drops = figures.get("udp_receive_drops")
+    if drops:
+        out.append(f"the kernel dropped {drops} UDP datagrams at full receive buffers")
+    return out
+
+
+def udp_receive_drops(snmp: Path = Path("/proc/net/snmp")) -> int | None:
+    """The kernel's count of UDP datagrams dropped at a full socket receive buffer in this
+    network namespace (``Udp: RcvbufErrors``; None where the system does not say): two
+    readings bracket a run."""
+    try:
+        rows = [ln.split() for ln in snmp.read_text().splitlines() if ln.startswith("Udp:")]
+        names, values = rows[0], rows[1]
+        return int(values[names.index("RcvbufErrors")])
+    except (OSError, IndexError, ValueError):
+        return None

@@ -149,6 +149,8 @@ def _report_launch(
     summary["exit_message"] = res.message
     summary["realtime_factor"] = 1.0
     summary["timing"] = timing_figures(res.stats)
+    if res.udp_receive_drops is not None:
+        summary["timing"]["udp_receive_drops"] = res.udp_receive_drops
     summary["off_time"] = off_time(summary["timing"])
     summary["latches"] = latch_lines(res.stats, series.t0_ns if series is not None else None)
     if bag_incomplete(summary):
@@ -286,6 +288,12 @@ def _launch_warnings(res: Any, summary: dict[str, Any]) -> list[str]:
         out.append(
             "published but not in the bag: "
             + ", ".join(f"{n} of {t}" for t, n in sorted(lost.items()))
+        )
+    drops = (summary.get("timing") or {}).get("udp_receive_drops")
+    if drops:
+        out.append(
+            f"the kernel dropped {drops} UDP datagrams at full socket receive buffers "
+            "(a reader starved of CPU; net.core.rmem_max caps the buffer: docs/rig-pc.md)"
         )
     return out
 
