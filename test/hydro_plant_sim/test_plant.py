@@ -124,6 +124,20 @@ def test_pressures_stay_in_supply_range(nominal, plant_params, chain):
     assert nominal.supply_pressure_pa - 1e5 < t.cap_pressure_pa <= nominal.supply_pressure_pa
 
 
+def test_with_the_pump_off_an_open_valve_lets_the_lines_fall_to_tank(nominal, plant_params, chain):
+    plant = HydraulicPlant(plant_params, nominal, chain, locked=True)
+    plant.set_supply_pressure(0.0)
+    assert plant.supply_pressure_pa == 0.0
+    plant.reset(cap_pressure_pa=3.0e6, rod_pressure_pa=3.0e6)
+    for _ in range(200):
+        plant.step(plant_params.spool_limit_m)  # cap side to the supply port, rod to tank
+    t = plant.truth()
+    assert t.cap_pressure_pa < 1e5 and t.rod_pressure_pa < 1e5
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match="supply pressure"):
+            plant.set_supply_pressure(bad)
+
+
 def test_spool_saturates_and_follows_second_order(nominal, plant_params, chain):
     plant = HydraulicPlant(plant_params, nominal, chain, locked=True)
     for _ in range(21):

@@ -31,7 +31,6 @@ import can
 import canopen
 
 from hydro_model import MECHANISM_SPECS, NOMINAL_SPECS, ChainParams, NominalParams, ParamSpec
-from hydro_plant_sim import dynamics as dyn
 from hydro_plant_sim.params import PLANT_SPECS, PlantParams
 from hydro_plant_sim.plant import HydraulicPlant
 from hydro_runtime.common import COMMON_SPECS
@@ -133,7 +132,7 @@ class RigEmulatorNode(Node):
         if p["pump_on"]:
             self.plant.reset(joint_rad=pp.initial_joint_rad, pendulum_rad=pp.initial_pendulum_rad)
         else:  # the lines at tank pressure
-            self.plant.prm[dyn.P_SUPPLY] = 0.0
+            self.plant.set_supply_pressure(0.0)
             self.plant.reset(pp.initial_joint_rad, pp.initial_pendulum_rad, 0.0, 0.0)
         self.bus = bus
         self._own_bus = bus is None

@@ -210,6 +210,18 @@ class HydraulicPlant:
         self.t_s = 0.0
         self.ticks = 0
 
+    def set_supply_pressure(self, pressure_pa: float) -> None:
+        """The supply pressure p_s [Pa] from the next step on (0: the pump off, the supply
+        port at tank pressure)."""
+        if not math.isfinite(pressure_pa) or pressure_pa < 0.0:
+            raise ValueError(f"supply pressure must be finite and >= 0 Pa, got {pressure_pa}")
+        self.prm[dyn.P_SUPPLY] = float(pressure_pa)
+
+    @property
+    def supply_pressure_pa(self) -> float:
+        """The supply pressure p_s [Pa] the plant integrates with."""
+        return float(self.prm[dyn.P_SUPPLY])
+
     def step_ahead(self, u_cmd_m: float) -> Ahead:
         """The state one tick on with ``u_cmd_m`` held, without advancing: integrated as
         soon as the command is known, adopted by :meth:`step` if it gets the same command."""
