@@ -127,3 +127,45 @@ def test_spool_command_is_v_over_gf_and_saturates(setup):
     assert out.u_m == pytest.approx(out.v_n_s / g)
     big = servo.update(1e7, 0.0, 3.5e6, 3.5e6)
     assert big.saturated and big.u_m == pytest.approx(setup.values["force_servo"]["spool_limit_m"])
+
+
+def _servo_tfs(setup):
+    """The feedforward of each servo kind (what the servos discretise, with proposed_i's
+    reference model 1/(Tr s + 1))."""
+    return [_servo(setup, k).feedforward_tf for k in ("proposed", "conventional", "proposed_i")]
+
+
+def test_the_bilinear_map_and_rest_state_are_scipy_signals(setup):
+    """filters.bilinear / steady_state against scipy.signal.bilinear / lfilter_zi on the
+    servos' own transfer functions, plain and prewarped, and a few others."""
+    from hydro_servo.filters import bilinear, steady_state
+
+    cases = [tf.s_coeffs() for tf in _servo_tfs(setup)]
+    tr_s = setup.values["force_servo"]["tr_s"]
+    cases += [([1.0 / tr_s], [1.0, 1.0 / tr_s]), ([2e-3, 1.0], [1e-6, 3e-3, 1.0])]
+    cases += [([1.0, 0.0], [1.0, 1.0])]
+    cases += [([5.0, 3.0, 1.0], [1.0, 2.0, 1.0, 0.5]), ([0.0, 4.0], [2.0, 8.0])]
+    for num, den in cases:
+        for fs in (setup.rate_hz, 377.3):
+            b, a = bilinear(np.asarray(num), np.asarray(den), fs)
+            b_ref, a_ref = sg.bilinear(num, den, fs=fs)
+            assert b == pytest.approx(b_ref, rel=1e-9, abs=1e-12), (num, den)
+            assert a == pytest.approx(a_ref, rel=1e-9, abs=1e-12), (num, den)
+            assert steady_state(b, a) == pytest.approx(sg.lfilter_zi(b, a), rel=1e-9, abs=1e-12)
+    assert steady_state([2.0], [1.0]).size == 0  # a gain has no state
+
+
+def test_the_real_time_nodes_start_without_scipy_signal():
+    """scipy.signal imports scipy.stats, interpolate and spatial: seconds of every real-time
+    process's start on a slow machine. The container and every control node do without."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "import hydro_runtime.container, hydro_plant_sim.node, hydro_servo.node\n"
+        "import hydro_pendulum.node, hydro_can_driver.node, hydro_servo.experiment_node\n"
+        "print('SIGNAL', 'scipy.signal' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert "SIGNAL False" in out.stdout, (out.stdout + out.stderr)[-800:]

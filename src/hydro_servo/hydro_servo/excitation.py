@@ -16,7 +16,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.signal as sg
 
 __all__ = ["EXCITATION_KINDS", "Excitation"]
 
@@ -72,6 +71,8 @@ _MLS: dict[tuple[int, int], np.ndarray] = {}
 def _mls(order: int, seed: int) -> np.ndarray:
     key = (order, seed)
     if key not in _MLS:
+        import scipy.signal as sg  # here: only a PRBS experiment pays its import
+
         rng = np.random.default_rng(seed)
         state = rng.integers(0, 2, order)
         state[0] = 1  # not all zeros

@@ -8,6 +8,11 @@ up to 100 Hz and the sampled closed loop on the nominal plant within 1 % of
 far ``F_F`` pole at ``-1/(u1 u2)`` maps to, ``z ~ -0.73``: a decaying mode at the Nyquist
 frequency inside the feedforward filter, visible as sample-to-sample alternation for a few
 samples after a reference step.
+
+The transform and the filter's steady state are the textbook ones, written with numpy and
+checked against ``scipy.signal.bilinear`` / ``lfilter_zi`` in the tests: importing
+scipy.signal (it loads scipy.stats, interpolate and spatial) took 1-2 s of every
+real-time process's start-up on the project's machines.
 """
 
 from __future__ import annotations
@@ -15,12 +20,55 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.signal as sg
 
 from .design import Tf
 from .law import filter_step
 
-__all__ = ["DiscreteFilter", "tustin"]
+__all__ = ["DiscreteFilter", "bilinear", "steady_state", "tustin"]
+
+
+def bilinear(num: np.ndarray, den: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray]:
+    """``B(z)/A(z)`` of ``num(s)/den(s)`` (coefficients highest power first) under
+    ``s = 2 fs (z - 1)/(z + 1)``, both multiplied by ``(z + 1)^D`` (``D`` the higher
+    degree) and scaled so that ``a[0] = 1``."""
+    num = np.trim_zeros(np.atleast_1d(np.asarray(num, float)), "f")
+    den = np.trim_zeros(np.atleast_1d(np.asarray(den, float)), "f")
+    if den.size == 0:
+        raise ValueError("the denominator is zero")
+    degree = max(num.size, den.size) - 1
+
+    def mapped(coeffs: np.ndarray) -> np.ndarray:
+        out = np.zeros(degree + 1)
+        m = coeffs.size - 1
+        for i, c in enumerate(coeffs):
+            k = m - i  # the power of s this coefficient multiplies
+            term = np.array([c * (2.0 * fs) ** k])
+            for _ in range(k):
+                term = np.convolve(term, [1.0, -1.0])
+            for _ in range(degree - k):
+                term = np.convolve(term, [1.0, 1.0])
+            out += term
+        return out
+
+    b, a = mapped(num), mapped(den)
+    return b / a[0], a / a[0]
+
+
+def steady_state(b: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """The direct-form-II-transposed state of ``B(z)/A(z)`` at rest under a unit input
+    (``scipy.signal.lfilter_zi``): ``(I - C^T) z = b[1:] - a[1:] b[0]`` with ``C`` the
+    companion matrix of ``a``."""
+    b = np.atleast_1d(np.asarray(b, float))
+    a = np.atleast_1d(np.asarray(a, float))
+    n = max(a.size, b.size)
+    a = np.pad(a, (0, n - a.size)) / a[0]
+    b = np.pad(b, (0, n - b.size)) / a[0]
+    if n == 1:
+        return np.zeros(0)
+    companion = np.zeros((n - 1, n - 1))
+    companion[0] = -a[1:]
+    companion[1:, :-1] += np.eye(n - 2)
+    return np.linalg.solve(np.eye(n - 1) - companion.T, b[1:] - a[1:] * b[0])
 
 
 def tustin(
@@ -34,8 +82,7 @@ def tustin(
         fs = w0 / math.tan(w0 * t / 2) / 2
     else:
         fs = rate_hz
-    b, a = sg.bilinear(num, den, fs=fs)
-    return np.asarray(b, float), np.asarray(a, float)
+    return bilinear(num, den, fs)
 
 
 class DiscreteFilter:
@@ -57,7 +104,7 @@ class DiscreteFilter:
     def reset(self, x0: float = 0.0) -> None:
         """Set the state to steady state for a constant input ``x0``."""
         if self.z.size:
-            self.z = sg.lfilter_zi(self.b, self.a) * x0
+            self.z = steady_state(self.b, self.a) * x0
 
     def step(self, x: float) -> float:
         """Filter one sample."""

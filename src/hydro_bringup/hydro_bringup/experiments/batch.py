@@ -160,9 +160,9 @@ def _filter_arrays(
     b: np.ndarray, a: np.ndarray, z: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A filter's ``b``, ``a`` and the state its reset scales (``lfilter_zi``)."""
-    import scipy.signal as sg
+    from hydro_servo.filters import steady_state
 
-    return b, a, sg.lfilter_zi(b, a) if z.size else np.zeros(0)
+    return b, a, steady_state(b, a) if z.size else np.zeros(0)
 
 
 class PendulumBatch:
