@@ -85,3 +85,26 @@ def test_the_emulated_rig_is_judged_by_the_loaded_targets_even_when_quiet():
     assert judged_loaded(("sim",), loaded=True) is True
     assert judged_loaded(("rig", "--emulate"), loaded=False) is True
     assert judged_loaded(("rig", "--emulate"), loaded=True) is True
+
+
+def test_another_checkout_runs_its_own_venv_when_it_has_one(tmp_path):
+    """A checkout whose nodes differ from this one's cannot borrow this environment's entry
+    points: with its own .venv its own hydro runs; without, its src/ shadows ours."""
+    from hydro_bringup.headroom import Variant
+
+    for pkg in ("hydro_model", "hydro_runtime"):
+        (tmp_path / "src" / pkg).mkdir(parents=True)
+        (tmp_path / "src" / pkg / "setup.py").write_text("")
+    (tmp_path / "src" / "notes").mkdir()  # not a package: not on the path
+    v = Variant("old", (), tmp_path)
+    assert v.hydro() is None
+    env = v.env()
+    assert env is not None and env["PYTHONPATH"].split(":") == [
+        str(tmp_path / "src" / "hydro_model"),
+        str(tmp_path / "src" / "hydro_runtime"),
+    ]
+    own = tmp_path / ".venv" / "bin" / "hydro"
+    own.parent.mkdir(parents=True)
+    own.write_text("#!/bin/sh\n")
+    assert v.hydro() == own and v.env() is None
+    assert Variant("this").hydro() is None and Variant("this").env() is None

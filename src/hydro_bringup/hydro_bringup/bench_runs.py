@@ -32,8 +32,10 @@ def launch_runs(
     repeats: int,
     duration_s: float,
     env: dict[str, str] | None = None,
+    hydro: Path | None = None,
 ) -> dict[str, Any]:
-    """``hydro launch TARGET`` for ``duration_s``, ``repeats`` times, with the steal time."""
+    """``hydro launch TARGET`` for ``duration_s``, ``repeats`` times, with the steal time;
+    ``hydro``: the command to run (default: this environment's)."""
     import subprocess
 
     runs = []
@@ -44,7 +46,7 @@ def launch_runs(
         t0 = time.monotonic()
         proc = subprocess.run(
             [
-                str(Path(sys.executable).with_name("hydro")),
+                str(hydro or Path(sys.executable).with_name("hydro")),
                 "launch",
                 *target,
                 "--duration",

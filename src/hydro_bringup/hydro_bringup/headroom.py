@@ -47,15 +47,25 @@ _HOG = "import time\nend = time.monotonic() + {s}\nwhile time.monotonic() < end:
 @dataclass(frozen=True)
 class Variant:
     """A way to run the graph: ``hydro launch`` arguments, and optionally another checkout
-    of the code (its ``src/*`` packages shadow the installed ones in the launched processes)."""
+    of the code. A checkout with its own ``.venv`` (``make venv`` there) runs its own
+    ``hydro`` with its own installed packages; otherwise its ``src/*`` packages shadow the
+    installed ones in the launched processes (which then share this environment's entry
+    points: a checkout whose nodes differ needs its own venv)."""
 
     label: str
     args: tuple[str, ...] = ()
     code: Path | None = None
 
+    def hydro(self) -> Path | None:
+        """The checkout's own ``hydro`` command (None: this environment's)."""
+        if self.code is None:
+            return None
+        own = self.code / ".venv" / "bin" / "hydro"
+        return own if own.is_file() else None
+
     def env(self) -> dict[str, str] | None:
         """The launch's environment (``None``: this process's)."""
-        if self.code is None:
+        if self.code is None or self.hydro() is not None:
             return None
         paths = sorted(str(p) for p in (self.code / "src").iterdir() if (p / "setup.py").is_file())
         return dict(os.environ, PYTHONPATH=os.pathsep.join(paths))
@@ -138,7 +148,8 @@ def headroom(
                         name = f"headroom_{'_'.join(target)}_{v.label}_{int(loaded)}_{i}_{attempt}"
                         args = [*target, *v.args]
                         with cpu_hog(duration_s + 300) if loaded else nullcontext():
-                            run = launch_runs(out, args, name, 1, duration_s, v.env())["runs"][0]
+                            ran = launch_runs(out, args, name, 1, duration_s, v.env(), v.hydro())
+                        run = ran["runs"][0]
                         run["cpu_cores"] = _cpu_cores(run)
                         run["missed"] = verdict(run, judged_loaded(target, loaded))
                         steal = run.get("steal_fraction")
