@@ -27,6 +27,7 @@ setup(
         ("share/" + package_name + "/config/sweeps", glob("config/sweeps/*.yaml")),
         ("share/" + package_name + "/config/overlays", glob("config/overlays/*.yaml")),
         ("share/" + package_name + "/config/canopen", glob("config/canopen/*.eds")),
+        ("share/" + package_name + "/config/security", glob("config/security/*.xml")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,

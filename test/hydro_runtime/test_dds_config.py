@@ -51,3 +51,6 @@ def test_network_exposure_reads_the_configuration_the_process_uses(tmp_path):
     assert "unreadable" in network_exposure({"CYCLONEDDS_URI": str(tmp_path / "none.xml")})
     secured = {"ROS_SECURITY_ENABLE": "true", "ROS_SECURITY_STRATEGY": "Enforce"}
     assert network_exposure({**secured, "CYCLONEDDS_URI": f.as_uri()}) == ""
+    # rcl enables security only for exactly "true": "True" leaves the graph open
+    not_secured = {**secured, "ROS_SECURITY_ENABLE": "True", "CYCLONEDDS_URI": f.as_uri()}
+    assert network_exposure(not_secured).endswith("uses interface 10.0.0.2")

@@ -770,3 +770,88 @@ def test_sim_launch_view_serves_foxglove_from_rclpy(env, tmp_path):
             stamps = sorted(stamp_ns(m) for m in served)
             span_s = (stamps[-1] - stamps[0]) / 1e9
             assert span_s > 3.0 and len(stamps) > 0.75 * 1000 * span_s, (len(stamps), span_s)
+
+
+@pytest.fixture(scope="module")
+def secure(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, str], Path]:
+    """ROS 2 sourced (hydro's own launcher, no workspace) and a keystore of the rig's policy
+    made by `hydro keystore init` with real sros2."""
+    env = _sourced(ROS_SETUP)
+    ks = tmp_path_factory.mktemp("keystore") / "ks"
+    res = subprocess.run([str(VENV_BIN / "hydro"), "keystore", "init", str(ks)],
+                         env=env, capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "9 enclaves" in res.stdout
+    return env, ks
+
+
+_TRY_PUBLISH = """
+import sys, rclpy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+rclpy.init(args=["--ros-args", "--enclave", sys.argv[1]])
+node = rclpy.create_node(sys.argv[1].rsplit("/", 1)[1])
+for topic, kind in (("/valve/command", JointState), ("/rig/arm", Bool), ("/rig/estop", Bool)):
+    try:
+        node.create_publisher(kind, topic, 10)
+        print(topic, "allowed", flush=True)
+    except Exception as exc:
+        print(topic, "denied", type(exc).__name__, flush=True)
+"""
+
+
+def test_each_enclave_publishes_only_what_the_policy_allows(secure):
+    """Access control from the keystore, enforced by rmw_cyclonedds's security plugins: the
+    valve's command only from the servo, arming only from the operator, a stop from all."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from hydro_bringup.security import secure_env
+
+    env, ks = secure
+    env = {**env, **secure_env(ks)}
+
+    def run(name: str) -> dict[str, str]:
+        res = subprocess.run([sys.executable, "-c", _TRY_PUBLISH, f"/hydro/{name}"], env=env,
+                             capture_output=True, text=True, timeout=60)  # fmt: skip
+        said = dict(ln.split(" ", 1) for ln in res.stdout.splitlines() if ln.startswith("/"))
+        assert len(said) == 3, res.stdout + res.stderr[-2000:]
+        return {t: s.split()[0] for t, s in said.items()}
+
+    with ThreadPoolExecutor(3) as pool:
+        balancer, servo, operator = pool.map(run, ("balancer", "force_servo", "operator"))
+    assert balancer == {"/valve/command": "denied", "/rig/arm": "denied", "/rig/estop": "allowed"}
+    assert servo == {"/valve/command": "allowed", "/rig/arm": "denied", "/rig/estop": "allowed"}
+    assert operator == {"/valve/command": "denied", "/rig/arm": "allowed", "/rig/estop": "allowed"}
+
+
+def test_a_secure_graph_runs_and_an_unsecured_participant_cannot_stop_it(secure, tmp_path):
+    """`hydro launch sim --secure`: every node in its enclave. A plain `ros2 topic pub` of an
+    e-stop finds no subscriber (it cannot authenticate); the operator's enclave's e-stop
+    latches the plant at once. The bag holds that one e-stop."""
+    from hydro_bringup.security import secure_env
+
+    env, ks = secure
+    proc = Proc([str(VENV_BIN / "hydro"), "launch", "sim", "--secure", str(ks), "--duration",
+                 "14", "--out", str(tmp_path / "run"), "--json"], env,
+                tmp_path / "console.log")  # fmt: skip
+    pub = ["ros2", "topic", "pub", "--once", "-w", "1", "--max-wait-time-secs", "4",
+           "/rig/estop", "std_msgs/msg/Bool", "{data: true}"]  # fmt: skip
+    try:
+        proc.wait_for(r"processes running \(4 nodes\)", 120)
+        plain = subprocess.run(pub, env=env, capture_output=True, text=True, timeout=60)
+        time.sleep(0.5)
+        operator = subprocess.run([*pub, "--ros-args", "--enclave", "/hydro/operator"],
+                                  env={**env, **secure_env(ks)}, capture_output=True,
+                                  text=True, timeout=60)  # fmt: skip
+    finally:
+        out = proc.wait(120)
+    assert proc.proc.returncode in FINISHED_CODES, out[-3000:]
+    assert "publishing #1" not in plain.stdout, plain.stdout + plain.stderr
+    assert "publishing #1" in operator.stdout, operator.stdout + operator.stderr
+    summary = json.loads(next(ln for ln in out.splitlines()[::-1] if ln.startswith("{")))
+    assert summary["exit_message"] == "finished"
+    assert summary["message_counts"].get("/rig/estop") == 1, summary["message_counts"]
+    assert len(summary["latches"]) == 1 and "e-stop" in summary["latches"][0], summary["latches"]
+    for node in ("plant_sim", "force_servo", "balancer", "recorder"):
+        log = (tmp_path / "run" / "logs" / f"{node}.log").read_text()
+        assert "Traceback" not in log, log[-2000:]

@@ -20,6 +20,7 @@ from .commands import (
     export,
     faults,
     identify,
+    keystore,
     launch,
     operator,
     params,
@@ -53,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     launch.register(sub)
     estop.register(sub)
+    keystore.register(sub)
     operator.register(sub)
     calibrate.register(sub)
     experiment.register(sub, _add_setup_args)

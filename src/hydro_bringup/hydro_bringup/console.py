@@ -16,8 +16,19 @@ QUICK_COMMANDS = ("estop", "arm", "operator")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI (the quick path for :data:`QUICK_COMMANDS`); 130 on Ctrl-C at any point."""
+    """Run the CLI (the quick path for :data:`QUICK_COMMANDS`); 130 on Ctrl-C at any point,
+    2 where a command would join a DDS Security graph on hydro's own transport."""
+    from hydro_runtime.dds.config import SecurityUnavailable
+
     args = list(sys.argv[1:] if argv is None else argv)
+    try:
+        return _run(args)
+    except SecurityUnavailable as exc:
+        sys.stderr.write(f"hydro {args[0] if args else ''}: {exc}\n")
+        return 2
+
+
+def _run(args: list[str]) -> int:
     try:
         if args and args[0] in QUICK_COMMANDS:
             return _quick(args)

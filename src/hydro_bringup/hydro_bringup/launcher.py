@@ -26,6 +26,7 @@ import psutil
 import yaml
 
 from .graph import EMULATOR, RIG_GRAPH, SIM_GRAPH, held_nodes
+from .security import enclave, secure_env
 from .setups import load_setup
 from .timing import udp_receive_drops
 
@@ -157,6 +158,7 @@ def launch(
     expendable: Sequence[str] = (),
     domain_id: int | None = None,
     ready_timeout_s: float = 60.0,
+    secure: Path | None = None,
 ) -> LaunchResult:
     """Run ``nodes`` (name, executable [and its leading arguments], peers to wait for) in
     the order given.
@@ -166,7 +168,9 @@ def launch(
     (default: the last node) drives time: it runs ``duration_s`` and its exit ends the
     run; it must say it is ready within ``ready_timeout_s``. ``await_line`` names nodes
     whose log line must appear before the next node starts (e.g. the emulated rig serving
-    its CAN bus before the driver connects).
+    its CAN bus before the driver connects). ``secure``: a keystore (:mod:`.security`):
+    every node runs with DDS Security enforced in its enclave ``/hydro/NAME``, except the
+    emulated rig, which stands in for the hardware and speaks CAN, not DDS Security.
 
     Stops after ``duration_s`` (or on SIGINT/SIGTERM); returns the exit code and figures.
     """
@@ -213,6 +217,15 @@ def launch(
             )
             if domain_id is not None:
                 env["ROS_DOMAIN_ID"] = str(domain_id)
+            enclave_args: list[str] = []
+            if secure is not None:
+                if name == EMULATOR[0]:  # on DDS, as rig.launch.py runs it
+                    for key in secure_env(secure):
+                        env.pop(key, None)
+                    env["HYDRO_TRANSPORT"] = "dds"
+                else:
+                    env.update(secure_env(secure))
+                    enclave_args = ["--enclave", enclave(name)]
             exe, *exe_args = exe.split()  # a container names its nodes after the executable
             np_ = NodeProc(name, _exe(exe), env, log=out / "logs" / f"{name}.log")
             fh = np_.log.open("wb")
@@ -225,6 +238,7 @@ def launch(
                     str(run_params),
                     "-r",
                     f"__node:={name}",
+                    *enclave_args,
                 ],
                 env=env,
                 stdout=fh,

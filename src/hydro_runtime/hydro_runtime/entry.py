@@ -129,19 +129,25 @@ def parse_wait_spec(text: str) -> dict[str, int]:
 
 
 def transport_choice() -> str:
-    """``rclpy`` or ``dds``, from ``HYDRO_TRANSPORT`` and whether rclpy imports."""
+    """``rclpy`` or ``dds``, from ``HYDRO_TRANSPORT`` and whether rclpy imports; only
+    ``rclpy`` where DDS Security is asked for (``ROS_SECURITY_ENABLE=true``)."""
+    from .dds.config import NO_SECURITY, security_requested
+
     want = os.environ.get("HYDRO_TRANSPORT", "auto")
     if want not in ("auto", "dds", "rclpy"):
         raise ParamError(f"HYDRO_TRANSPORT={want!r}: expected auto, dds or rclpy")
+    secure = security_requested()
     if want == "dds":
+        if secure:
+            raise ParamError(NO_SECURITY)
         return "dds"
     try:
         import rclpy  # noqa: F401
     except ImportError as exc:
-        if want == "rclpy":
+        if want == "rclpy" or secure:
             raise ParamError(
-                f"HYDRO_TRANSPORT=rclpy but rclpy does not import ({exc}); "
-                "source /opt/ros/jazzy/setup.bash"
+                f"{'DDS Security' if secure else 'HYDRO_TRANSPORT=rclpy'} needs rclpy, which "
+                f"does not import ({exc}); source /opt/ros/jazzy/setup.bash"
             ) from exc
         return "dds"
     return "rclpy"

@@ -30,11 +30,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from ..launcher import SIM_GRAPH, launch
     from ..setups import load_setup
 
-    if args.container and args.transport != "dds":
-        console.print("[red]--container runs on the DDS transport: drop --transport[/red]")
+    refused = _layout(args)
+    if refused:
+        console.print(f"[red]{refused}[/red]")
         return 2
-    if args.container is None:
-        args.container = args.transport == "dds"
     if args.target != "sim":
         return cmd_launch_rig(args)
     if args.can_log:
@@ -45,6 +44,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
     ov = _merge(pendulum_overrides(args.servo, args.theta0, args.law), _overrides(args.set))
     ov = _merge(ov, _no_rt(args, SIM_GRAPH))
     graph, ov = _with_view(args, _processes(args, SIM_GRAPH), ov)
+    refused = _keystore(args, graph)
+    if refused:
+        console.print(f"[red]{escape(refused)}[/red]")
+        return 2
     setup = load_setup(args.params, ov)
     custom = run_metadata(
         setup, "pendulum", {"theta0_deg": repr(args.theta0), "transport": args.transport}
@@ -59,8 +62,44 @@ def cmd_launch(args: argparse.Namespace) -> int:
         say=lambda text: console.print(escape(text)),
         transport=_transports(args.transport),
         expendable=("viewer",),
+        secure=Path(args.secure) if args.secure else None,
     )
     return _report_launch(res, summarize, args, expected_nodes=_names(graph))
+
+
+def _layout(args: argparse.Namespace) -> str:
+    """Settle ``--transport`` and ``--container`` (``--secure``: every node on rclpy, one
+    process each); the reason they cannot go together, else ''."""
+    if args.secure:
+        if args.transport not in (None, "rclpy"):
+            return ("--secure runs every node on rclpy (hydro's DDS transport has no DDS "
+                    "Security plugins): drop --transport")  # fmt: skip
+        if args.container:
+            return "--secure: the container runs on hydro's DDS transport: drop --container"
+        args.transport = "rclpy"
+    args.transport = args.transport or "dds"
+    if args.container and args.transport != "dds":
+        return "--container runs on the DDS transport: drop --transport"
+    if args.container is None:
+        args.container = args.transport == "dds"
+    return ""
+
+
+def _keystore(args: argparse.Namespace, graph: Sequence[tuple[str, str, str]]) -> str:
+    """``--secure``: why its keystore does not fit ``graph`` ('' if it does; the emulated
+    rig, the hardware's stand-in, runs outside it)."""
+    if not args.secure:
+        return ""
+    from hydro_runtime.dds.config import domain_id
+
+    from ..graph import EMULATOR
+    from ..security import KeystoreError, check_keystore
+
+    try:
+        check_keystore(Path(args.secure), [n for n, *_ in graph if n != EMULATOR[0]], domain_id())
+    except KeystoreError as exc:
+        return f"--secure: {exc}"
+    return ""
 
 
 def _processes(
@@ -426,6 +465,10 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
             return 2
     ov = _merge(_merge(ov, {"can_driver": driver}), _no_rt(args, graph))
     graph, ov = _with_view(args, _processes(args, graph), ov)
+    refused = _keystore(args, graph)
+    if refused:
+        console.print(f"[red]{escape(refused)}[/red]")
+        return 2
     setup = load_setup(args.params, ov)
     if not args.emulate and not setup.values["can_driver"]["latch_file"]:
         ov = _merge(ov, {"can_driver": {"latch_file": str(rig_latch_file())}})
@@ -456,6 +499,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
         clock=clock,
         await_line={EMULATOR[0]: "serving the CAN bus"},
         expendable=("viewer",),
+        secure=Path(args.secure) if args.secure else None,
     )
     return _report_launch(res, summarize, args, expected_nodes=_names(graph),
                           timing_node="can_driver")  # fmt: skip
@@ -494,9 +538,16 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--transport",
         choices=("dds", "rclpy", "mixed"),
-        default="dds",
-        help="node transport: hydro's Cyclone DDS transport, rclpy (ROS 2 sourced), or mixed "
-        "(valve side and recorder on DDS, servo and balancer on rclpy)",
+        default=None,
+        help="node transport: hydro's Cyclone DDS transport (default), rclpy (ROS 2 sourced), "
+        "or mixed (valve side and recorder on DDS, servo and balancer on rclpy)",
+    )
+    p.add_argument(
+        "--secure",
+        metavar="KEYSTORE",
+        default=None,
+        help="DDS Security: every node on rclpy in its enclave of KEYSTORE (hydro keystore "
+        "init), authenticated, encrypted and access-controlled (docs/safety.md)",
     )
     p.add_argument(
         "--container",

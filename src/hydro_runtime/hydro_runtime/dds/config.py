@@ -4,6 +4,11 @@ Every process of a graph, on hydro's DDS transport and on rclpy (rmw_cyclonedds_
 the loopback-only configuration unless the user chose another: ``CYCLONEDDS_URI`` from
 config/cyclonedds.xml and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (rmw_cyclonedds_cpp
 then adds its own loopback fragment before the file's, which wins where both speak).
+
+Every participant of hydro's own transport comes from :func:`participant`, which refuses to
+create one where the environment asks for DDS Security (``ROS_SECURITY_ENABLE=true``): the
+PyPI Cyclone DDS it runs on has no security plugins, so it would join unauthenticated and
+unencrypted beside a secure graph.
 """
 
 from __future__ import annotations
@@ -13,17 +18,56 @@ import os
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 from urllib.parse import unquote, urlparse
 
 from ..config_paths import find_config
 
+if TYPE_CHECKING:
+    from cyclonedds.domain import DomainParticipant
+
 __all__ = [
+    "NO_SECURITY",
+    "SecurityUnavailable",
     "apply_default_config",
     "default_config_path",
     "domain_id",
     "loopback_env",
     "network_exposure",
+    "participant",
+    "security_requested",
 ]
+
+#: why hydro's DDS transport does not run where DDS Security is asked for
+NO_SECURITY = (
+    "ROS_SECURITY_ENABLE=true, but hydro's DDS transport runs on the PyPI Cyclone DDS, "
+    "which has no DDS Security plugins: it would join the graph unauthenticated. Run this "
+    "node on rclpy (HYDRO_TRANSPORT=rclpy; hydro launch --secure does), or call the "
+    "services from ros2cli with an enclave (docs/safety.md)"
+)
+
+
+class SecurityUnavailable(RuntimeError):
+    """hydro's DDS transport was asked to join a graph that wants DDS Security."""
+
+
+def security_requested(environ: Mapping[str, str] | None = None) -> bool:
+    """Whether ``environ`` (default: this process's) asks for DDS Security, as rcl reads
+    ``ROS_SECURITY_ENABLE`` (exactly ``true``: rcl takes ``True`` or ``1`` as off)."""
+    env = os.environ if environ is None else environ
+    return env.get("ROS_SECURITY_ENABLE", "") == "true"
+
+
+def participant(domain: int) -> DomainParticipant:
+    """A participant of hydro's DDS transport on ``domain``, loopback-only unless the user
+    chose (:func:`apply_default_config`); :class:`SecurityUnavailable` where DDS Security is
+    asked for."""
+    if security_requested():
+        raise SecurityUnavailable(NO_SECURITY)
+    apply_default_config()
+    from cyclonedds.domain import DomainParticipant
+
+    return DomainParticipant(domain)
 
 
 def domain_id() -> int:
@@ -83,9 +127,7 @@ def network_exposure(environ: Mapping[str, str] | None = None) -> str:
     ``CYCLONEDDS_URI`` names: an interface other than ``lo``, none named (Cyclone picks a
     network card itself), a peer off loopback, or multicast allowed."""
     env = os.environ if environ is None else environ
-    if env.get("ROS_SECURITY_ENABLE", "").lower() == "true" and (
-        env.get("ROS_SECURITY_STRATEGY", "") == "Enforce"
-    ):
+    if security_requested(env) and env.get("ROS_SECURITY_STRATEGY", "") == "Enforce":
         return ""
     uri = env.get("CYCLONEDDS_URI", "")
     if not uri:

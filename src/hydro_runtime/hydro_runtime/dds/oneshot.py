@@ -8,12 +8,10 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from cyclonedds.domain import DomainParticipant
-
 from ..cdr import encoder_for
 from ..services import Service
 from ..topics import Topic
-from .config import apply_default_config
+from .config import participant
 from .operator import ORDER_GAP_S
 from .services import ServiceClient
 from .transport import dds_reader, dds_writer, write_cdr
@@ -34,8 +32,7 @@ def publish_once(
     """Write each ``(topic, message)`` in order once its writer has matched readers (up to
     ``wait_s``); returns the readers matched per topic (0: nobody listened). ``written_ns``
     gets each topic's write instant (wall clock [ns])."""
-    apply_default_config()
-    dp = DomainParticipant(domain_id)
+    dp = participant(domain_id)
     writers = [dds_writer(dp, topic) for topic, _ in items]
     end = time.monotonic() + wait_s
     count = [0] * len(items)
@@ -69,8 +66,7 @@ def request_answer(
     answer's text (None: not one), and it stops at the first for which ``final(text)``
     holds. Returns the readers matched, the answers in order and the seconds from the write
     to the last one."""
-    apply_default_config()
-    dp = DomainParticipant(domain_id)
+    dp = participant(domain_id)
     topic, msg = request
     w, r = dds_writer(dp, topic), dds_reader(dp, answers)
     # the request's readers (the recorder's may match before the valve side's): until their
@@ -121,8 +117,7 @@ def call_services(
     holds for is called again (50 ms apart, at most ``tries`` calls). Returns, per node that
     offered it, its last response (None: none within ``answer_s``) and the seconds its last
     call took."""
-    apply_default_config()
-    dp = DomainParticipant(domain_id)
+    dp = participant(domain_id)
     clients = {n: ServiceClient(dp, f"/{n}/{service.name}", service) for n in nodes}
     end = time.monotonic() + wait_s
     while time.monotonic() < end:

@@ -11,12 +11,10 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from cyclonedds.domain import DomainParticipant
-
 from .. import messages as m
 from .. import topics as T
 from ..cdr import encoder_for
-from .config import apply_default_config
+from .config import participant
 from .transport import dds_writer, write_cdr
 
 __all__ = ["OPERATOR_COMMANDS", "ORDER_GAP_S", "OperatorLink", "operator_messages"]
@@ -49,8 +47,7 @@ class OperatorLink:
     """Writers of :data:`~hydro_runtime.topics.OPERATOR_TOPICS` on ``domain_id``."""
 
     def __init__(self, domain_id: int = 0) -> None:
-        apply_default_config()
-        self._dp = DomainParticipant(domain_id)
+        self._dp = participant(domain_id)
         self._writers = {t.name: dds_writer(self._dp, t) for t in T.OPERATOR_TOPICS}
         self._encode = {t.name: encoder_for(t.msgtype) for t in T.OPERATOR_TOPICS}
 

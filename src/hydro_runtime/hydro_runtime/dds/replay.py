@@ -17,7 +17,7 @@ from cyclonedds.domain import DomainParticipant
 
 from ..bag import DamagedFile, read_bag
 from ..topics import TOPICS, VALVE_COMMAND, Qos, Topic, replay_held
-from .config import apply_default_config
+from .config import participant
 from .transport import dds_writer, write_cdr
 
 __all__ = ["LiveRigError", "Replayed", "replay", "valve_side_on_domain"]
@@ -71,7 +71,6 @@ def replay(
     """
     if rate <= 0:
         raise ValueError(f"rate must be positive, got {rate}")
-    apply_default_config()
     known = {t.name: t for t in TOPICS}
     meta = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())
     listed = meta["rosbag2_bagfile_information"]["topics_with_message_count"]
@@ -88,7 +87,7 @@ def replay(
             f"{bag}: none of {what} is in the bag"
             + (f" (held back unless named with --topics: {', '.join(held)})" if held else "")
         )
-    dp = DomainParticipant(domain_id)
+    dp = participant(domain_id)
     if valve_side_on_domain(dp, live_check_s):
         raise LiveRigError(
             f"a valve-side node is on domain {domain_id} (a reader of {VALVE_COMMAND.name}): "

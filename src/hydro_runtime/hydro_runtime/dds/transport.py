@@ -52,7 +52,7 @@ from ..services import Service
 from ..supervision import ParentWatch
 from ..topics import PARAMETER_EVENTS, Topic
 from ..topics import Qos as RosQos
-from .config import apply_default_config
+from .config import apply_default_config, participant
 from .idl import dds_topic_name, idl_type, type_hash
 from .services import ServiceServer
 
@@ -284,7 +284,7 @@ class DdsTransport:
         # before the participant exists, so that Cyclone's receive threads inherit it
         apply_process_policy(process_name or names[0], *process_settings(n.params for n in nodes))
         self.remaps = dict(remaps or {})
-        self.dp = DomainParticipant(domain_id)
+        self.dp = participant(domain_id)
         self.waitset = WaitSet(self.dp)
         self._wakeup = GuardCondition(self.dp)  # a message posted from another thread
         self.waitset.attach(self._wakeup)
