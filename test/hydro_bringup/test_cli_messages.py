@@ -369,7 +369,7 @@ def test_the_cli_parses_and_helps_without_the_models():
         "print('HEAVY', heavy)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert "COMMANDS 22" in out.stdout and "--servo" in out.stdout, out.stdout[-500:]
+    assert "COMMANDS 23" in out.stdout and "--servo" in out.stdout, out.stdout[-500:]
     assert "HEAVY []" in out.stdout, out.stdout[-500:]
 
 

@@ -397,15 +397,19 @@ def test_sim_launch_arguments_win_and_the_bag_records_them(env, tmp_path):
         ("sim.launch.py", "record:=maybe", "record:=maybe: expected true or false"),
         ("rig.launch.py", "can_port:=http", "can_port:=http: expected a TCP port (1-65535)"),
         ("rig.launch.py", "theta0:=nan", "theta0:=nan: expected a finite number"),
+        ("sim.launch.py", "secure:=true container:=true", "drop container:=true"),
+        ("rig.launch.py", "secure:=true keystore:=/nope", "secure:=true: /nope: not a keystore"),
     ],
 )
 def test_a_wrong_launch_argument_stops_the_launch_before_any_node(
     env, tmp_path, launch_file, argument, said
 ):
-    """`servo:=foo`, a missing params file, a flag or a number that does not read: one error
-    naming the argument (and the choices) and no node started."""
+    """`servo:=foo`, a missing params file, a flag or a number that does not read, a secure
+    graph that cannot be: one error naming the argument (and the choices) and no node
+    started."""
     res = subprocess.run(
-        ["ros2", "launch", "hydro_bringup", launch_file, argument, f"bag:={tmp_path / 'b'}"],
+        ["ros2", "launch", "hydro_bringup", launch_file, *argument.split(),
+         f"bag:={tmp_path / 'b'}"],
         env=env, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     out = res.stdout + res.stderr

@@ -6,12 +6,15 @@ win (``servo:=conventional`` is the servo that runs). The nodes run on rclpy wit
 start-up waits (:mod:`hydro_bringup.graph`) and real-time policy (each node's
 ``rt_priority`` in the params file) as under ``hydro launch``, and every process on
 loopback-only DDS unless the user's environment chose otherwise
-(:func:`~hydro_runtime.dds.config.loopback_env`).
+(:func:`~hydro_runtime.dds.config.loopback_env`). ``secure:=true keystore:=DIR`` runs every
+node with DDS Security enforced in its enclave of DIR (:mod:`hydro_bringup.security`); the
+emulated rig, the hardware's stand-in, stays outside on hydro's DDS transport.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -22,10 +25,11 @@ from launch.launch_context import LaunchContext
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from hydro_runtime.dds.config import loopback_env
+from hydro_runtime.dds.config import domain_id, loopback_env
 from hydro_servo.kinds import SERVO_KINDS
 
 from .graph import CONTAINER, CONTAINER_WAIT, CONTROLLERS, VALVE_SIDE_WAIT, waits
+from .security import KeystoreError, check_keystore, enclave, secure_env
 
 __all__ = [
     "check_arguments",
@@ -91,6 +95,17 @@ def common_arguments(graph: str) -> list[DeclareLaunchArgument]:
             "transport, in-process delivery between them, every topic still on DDS)",
         ),
         DeclareLaunchArgument(
+            "secure",
+            default_value="false",
+            description="true: DDS Security enforced, every node on rclpy in its enclave of "
+            "keystore (hydro keystore init DIR)",
+        ),
+        DeclareLaunchArgument(
+            "keystore",
+            default_value=os.environ.get("ROS_SECURITY_KEYSTORE", ""),
+            description="secure:=true: the SROS2 keystore (default: ROS_SECURITY_KEYSTORE)",
+        ),
+        DeclareLaunchArgument(
             "theta0",
             default_value="-16.0",
             description="initial pendulum angle [deg] of the simulated or emulated plant",
@@ -131,7 +146,7 @@ def check_arguments(
     and ``ports``) readable, the params files there, the bag not yet there: one error
     naming the argument, before any node starts."""
     problems = []
-    for name in ("record", "view", "container", *flags):
+    for name in ("record", "view", "container", "secure", *flags):
         try:
             _truth(value(context, name))
         except ValueError:
@@ -150,6 +165,12 @@ def check_arguments(
         path = value(context, name)
         if (path or name == "params_file") and not Path(path).is_file():
             problems.append(f"{name}:={path}: no such file")
+    if not problems and _truth(value(context, "secure")):
+        if _truth(value(context, "container")):
+            problems.append("secure:=true: the container runs on hydro's DDS transport, "
+                            "which has no DDS Security plugins: drop container:=true")  # fmt: skip
+        elif not value(context, "keystore"):
+            problems.append("secure:=true needs keystore:=DIR (hydro keystore init DIR)")
     bag = value(context, "bag")
     if not problems and _truth(value(context, "record")) and Path(bag).exists():
         problems.append(f"bag:={bag}: exists (the recorder creates it; choose a new name)")
@@ -191,6 +212,17 @@ def node_action(
         **loopback_env(),
     }
     extra: dict[str, Any] = {}
+    if _truth(value(context, "secure")):
+        if transport == "dds":  # the emulated rig: outside the secure graph
+            env["ROS_SECURITY_ENABLE"] = "false"
+        else:
+            keystore = Path(value(context, "keystore"))
+            try:
+                check_keystore(keystore, [name], domain_id())
+            except KeystoreError as exc:
+                raise LaunchArgumentError(f"secure:=true: {exc}") from exc
+            env.update(secure_env(keystore))
+            extra["ros_arguments"] = ["--enclave", enclave(name)]
     if name == "recorder":
         env["HYDRO_NICE"] = "10"  # the recorder may lag (deep queues); the control loop may not
         # the rig does not run on unrecorded: the recorder's end (a failure, a kill) ends

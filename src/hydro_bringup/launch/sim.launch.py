@@ -3,8 +3,9 @@
     ros2 launch hydro_bringup sim.launch.py servo:=conventional record:=true bag:=runs/sim1
 
 Arguments (`ros2 launch hydro_bringup sim.launch.py --show-args`): servo, params_file,
-overlay, record, bag, view, view_port, container, theta0, stats_dir. They win over the params
-files.
+overlay, record, bag, view, view_port, container, secure, keystore, theta0, stats_dir. They
+win over the params files. `secure:=true keystore:=DIR` runs every node with DDS Security in
+its enclave of DIR (`hydro keystore init DIR`).
 """
 
 from launch import LaunchDescription
