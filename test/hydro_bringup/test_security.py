@@ -47,17 +47,22 @@ def test_every_process_of_the_graphs_has_its_enclave():
 @pytest.mark.parametrize("name", ["plant_sim", "can_driver", "balancer", "recorder", "viewer"])
 def test_only_the_servo_commands_the_valve_and_only_the_operator_arms(name):
     rules = _rules(name)
-    assert {"/valve/command", "/rig/arm", "/rig/estop_reset"} <= rules[("publish", "DENY")]
-    assert {"/*/change_state", "/*/estop_reset"} <= rules[("request", "DENY")]
-    assert "/rig/estop" not in rules[("publish", "DENY")]  # a stop is never refused
+    published = rules[("publish", "ALLOW")]
+    assert not {"/valve/command", "/rig/arm", "/rig/estop_reset", "/*"} & published
+    assert "/rig/estop" in published  # a stop is never refused
+    assert ("request", "ALLOW") not in rules  # no change_state, estop_reset, set_parameters
+    assert rules[("subscribe", "ALLOW")] == {"/*"}
+    # Cyclone refuses to create a topic a DENY rule names, even to read it: none anywhere
+    assert not any(q == "DENY" for _, q in rules)
 
 
 def test_the_servo_commands_and_the_operator_arms():
     servo, operator = _rules("force_servo"), _rules("operator")
-    assert "/valve/command" not in servo[("publish", "DENY")]
-    assert {"/rig/arm", "/rig/estop_reset"} <= servo[("publish", "DENY")]
-    assert "/valve/command" in operator[("publish", "DENY")]
-    assert ("request", "DENY") not in operator  # change_state, estop_reset
+    assert "/valve/command" in servo[("publish", "ALLOW")]
+    assert not {"/rig/arm", "/rig/estop_reset"} & servo[("publish", "ALLOW")]
+    assert "/valve/command" not in operator[("publish", "ALLOW")]
+    assert {"/rig/arm", "/rig/estop_reset"} <= operator[("publish", "ALLOW")]
+    assert operator[("request", "ALLOW")] == {"/*"}
 
 
 def _fake_keystore(root, names, domain):
