@@ -4,7 +4,8 @@
     ros2 launch hydro_bringup rig.launch.py emulate:=true      # the emulated rig, no hardware
 
 Arguments (`--show-args`): servo, params_file, overlay, record, bag, view, view_port, container,
-secure, keystore, theta0, stats_dir, can_interface, can_channel, emulate, arm, can_port, latch_file, jitter_us.
+secure, keystore, theta0, stats_dir, can_interface, can_channel, emulate, arm, can_port,
+latch_file, jitter_us.
 The valve starts disabled; it is enabled once every device is alive, the pressures are in
 their window and the operator arms it (`hydro arm`, or arm:=true; the emulated rig arms
 itself). They win over the params files. With emulate:=true the emulated rig serves its CAN
