@@ -17,6 +17,7 @@ from hydro_bringup.security import (
     check_keystore,
     default_policy,
     enclave,
+    init_keystore,
     policy_enclaves,
     secure_env,
 )
@@ -125,3 +126,10 @@ def test_a_policy_without_enclaves_is_refused(tmp_path):
     bad.write_text("<policy")
     with pytest.raises(KeystoreError, match="not a readable policy file"):
         policy_enclaves(bad)
+
+
+def test_a_keystore_is_never_made_into_a_folder_of_other_files(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(KeystoreError, match="a folder of other files, not a keystore"):
+        init_keystore(tmp_path, default_policy())
+    assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]

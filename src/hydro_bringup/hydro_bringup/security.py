@@ -115,16 +115,21 @@ def init_keystore(
     env = dict(os.environ if environ is None else environ)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")  # ros_discovery_info allowed
     cmd = [_ros_python(), "-c", _MAKE, str(keystore), str(Path(policy).resolve()), *names]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    made = []
+    # one stream: a full stderr pipe cannot stall the maker while stdout is read
+    proc = subprocess.Popen(
+        cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    made, other = [], []
     assert proc.stdout is not None
     for line in proc.stdout:
-        made.append(line.strip())
-        say(line.strip())
-    err = proc.stderr.read() if proc.stderr else ""
+        text = line.strip()
+        if text in names:  # an enclave made
+            made.append(text)
+            say(text)
+        elif text:
+            other.append(text)
     if proc.wait() != 0:
-        last = (err.strip().splitlines() or ["?"])[-1]
-        raise KeystoreError(f"sros2 could not make {keystore}: {last}")
+        raise KeystoreError(f"sros2 could not make {keystore}: {(other or ['?'])[-1]}")
     return made
 
 
