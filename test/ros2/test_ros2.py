@@ -840,9 +840,10 @@ def test_a_secure_graph_runs_and_an_unsecured_participant_cannot_stop_it(secure,
                  "90", "--out", str(tmp_path / "run"), "--json"], env,
                 tmp_path / "console.log")  # fmt: skip
     # the e-stop is latched (transient local): a volatile publisher would match no reader.
-    # Authenticating with four busy participants took 14 s here: a long wait
-    pub = ["ros2", "topic", "pub", "--once", "-w", "1", "--max-wait-time-secs", "60",
-           "--qos-durability", "transient_local", "--qos-depth", "1",
+    # It waits for its three readers (plant, servo, recorder): matched with the recorder
+    # alone it went out before the plant had authenticated, and ended (14 s here for all)
+    pub = ["ros2", "topic", "pub", "--once", "-w", "3", "--max-wait-time-secs", "60",
+           "--keep-alive", "1", "--qos-durability", "transient_local", "--qos-depth", "1",
            "/rig/estop", "std_msgs/msg/Bool", "{data: true}"]  # fmt: skip
     operator_env = {**env, **secure_env(ks), "ROS_SECURITY_ENCLAVE_OVERRIDE": "/hydro/operator"}
     try:
