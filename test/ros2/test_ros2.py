@@ -841,7 +841,8 @@ def test_a_secure_graph_runs_and_an_unsecured_participant_cannot_stop_it(secure,
                 tmp_path / "console.log")  # fmt: skip
     # the e-stop is latched (transient local): a volatile publisher would match no reader.
     # It waits for its three readers (plant, servo, recorder): matched with the recorder
-    # alone it went out before the plant had authenticated, and ended (14 s here for all)
+    # alone it can go out and end before the plant has authenticated (which takes seconds
+    # with busy participants)
     pub = ["ros2", "topic", "pub", "--once", "-w", "3", "--max-wait-time-secs", "60",
            "--keep-alive", "1", "--qos-durability", "transient_local", "--qos-depth", "1",
            "/rig/estop", "std_msgs/msg/Bool", "{data: true}"]  # fmt: skip

@@ -11,8 +11,8 @@ samples after a reference step.
 
 The transform and the filter's steady state are the textbook ones, written with numpy and
 checked against ``scipy.signal.bilinear`` / ``lfilter_zi`` in the tests: importing
-scipy.signal (it loads scipy.stats, interpolate and spatial) took 1-2 s of every
-real-time process's start-up on the project's machines.
+scipy.signal loads scipy.stats, interpolate and spatial, a large share of a real-time
+process's start-up (docs/realtime.md).
 """
 
 from __future__ import annotations
