@@ -18,6 +18,7 @@ from hydro_bringup.security import (
     default_policy,
     enclave,
     init_keystore,
+    node_security,
     policy_enclaves,
     secure_env,
 )
@@ -90,6 +91,12 @@ def test_the_secure_environment_enforces():
     env = secure_env("ks")
     assert env["ROS_SECURITY_ENABLE"] == "true" and env["ROS_SECURITY_STRATEGY"] == "Enforce"
     assert env["ROS_SECURITY_KEYSTORE"].endswith("/ks")
+    assert node_security("ks", "force_servo") == (env, ["--enclave", "/hydro/force_servo"])
+    # the emulated rig runs outside: security off, so hydro's DDS transport may start
+    assert node_security("ks", "rig_emulator", inside=False) == (
+        {"ROS_SECURITY_ENABLE": "false"},
+        [],
+    )
 
 
 def test_hydros_dds_transport_never_joins_a_secure_graph(monkeypatch):

@@ -26,7 +26,7 @@ import psutil
 import yaml
 
 from .graph import EMULATOR, RIG_GRAPH, SIM_GRAPH, held_nodes
-from .security import enclave, secure_env
+from .security import node_security
 from .setups import load_setup
 from .timing import udp_receive_drops
 
@@ -219,13 +219,11 @@ def launch(
                 env["ROS_DOMAIN_ID"] = str(domain_id)
             enclave_args: list[str] = []
             if secure is not None:
-                if name == EMULATOR[0]:  # on DDS, as rig.launch.py runs it
-                    for key in secure_env(secure):
-                        env.pop(key, None)
+                inside = name != EMULATOR[0]
+                secure_vars, enclave_args = node_security(secure, name, inside)
+                env.update(secure_vars)
+                if not inside:  # on DDS, as rig.launch.py runs it
                     env["HYDRO_TRANSPORT"] = "dds"
-                else:
-                    env.update(secure_env(secure))
-                    enclave_args = ["--enclave", enclave(name)]
             exe, *exe_args = exe.split()  # a container names its nodes after the executable
             np_ = NodeProc(name, _exe(exe), env, log=out / "logs" / f"{name}.log")
             fh = np_.log.open("wb")

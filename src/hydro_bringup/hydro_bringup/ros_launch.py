@@ -29,7 +29,7 @@ from hydro_runtime.dds.config import domain_id, loopback_env
 from hydro_servo.kinds import SERVO_KINDS
 
 from .graph import CONTAINER, CONTAINER_WAIT, CONTROLLERS, VALVE_SIDE_WAIT, waits
-from .security import KeystoreError, check_keystore, enclave, secure_env
+from .security import KeystoreError, check_keystore, node_security
 
 __all__ = [
     "check_arguments",
@@ -213,16 +213,17 @@ def node_action(
     }
     extra: dict[str, Any] = {}
     if _truth(value(context, "secure")):
-        if transport == "dds":  # the emulated rig: outside the secure graph
-            env["ROS_SECURITY_ENABLE"] = "false"
-        else:
-            keystore = Path(value(context, "keystore"))
+        keystore = Path(value(context, "keystore"))
+        inside = transport != "dds"  # the emulated rig: outside the secure graph
+        if inside:
             try:
                 check_keystore(keystore, [name], domain_id())
             except KeystoreError as exc:
                 raise LaunchArgumentError(f"secure:=true: {exc}") from exc
-            env.update(secure_env(keystore))
-            extra["ros_arguments"] = ["--enclave", enclave(name)]
+        secure_vars, ros_arguments = node_security(keystore, name, inside)
+        env.update(secure_vars)
+        if ros_arguments:
+            extra["ros_arguments"] = ros_arguments
     if name == "recorder":
         env["HYDRO_NICE"] = "10"  # the recorder may lag (deep queues); the control loop may not
         # the rig does not run on unrecorded: the recorder's end (a failure, a kill) ends

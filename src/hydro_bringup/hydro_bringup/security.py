@@ -27,6 +27,7 @@ __all__ = [
     "default_policy",
     "enclave",
     "init_keystore",
+    "node_security",
     "policy_enclaves",
     "secure_env",
 ]
@@ -82,6 +83,17 @@ def secure_env(keystore: Path) -> dict[str, str]:
         "ROS_SECURITY_ENABLE": "true",
         "ROS_SECURITY_STRATEGY": "Enforce",
     }
+
+
+def node_security(
+    keystore: Path, node: str, inside: bool = True
+) -> tuple[dict[str, str], list[str]]:
+    """The variables and ROS arguments that run ``node`` in its enclave of ``keystore``;
+    ``inside`` false (the emulated rig, the hardware's stand-in on hydro's DDS transport):
+    security off for that process."""
+    if not inside:
+        return {"ROS_SECURITY_ENABLE": "false"}, []
+    return secure_env(keystore), ["--enclave", enclave(node)]
 
 
 def _ros_python() -> str:
