@@ -1,5 +1,6 @@
 """python-can buses from parameters: ``socketcan``/``can0`` on the rig, ``virtual`` in one
-process; across processes over loopback TCP, ``socketcand`` (python-can's client) and
+process; across processes over loopback TCP, ``socketcand`` (python-can's client, which
+:mod:`hydro_can_driver.socketcand_client` makes see the server's close) and
 ``socketcand_server`` (the serving end, :mod:`hydro_can_driver.socketcand_server`)."""
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import can
 
 from hydro_model.paramspec import ParamSpec
 
+from .socketcand_client import SocketcandClientBus
 from .socketcand_server import SocketcandServerBus
 
 __all__ = [
@@ -85,7 +87,9 @@ def open_bus(p: Mapping[str, Any]) -> can.BusABC:
         kw = {"preserve_timestamps": True, "receive_own_messages": False}
     elif iface == "socketcand":
         _probe_tcp(p["can_host"], int(p["can_port"]))
-        kw = {"host": p["can_host"], "port": int(p["can_port"]), "tcp_tune": True}
+        return SocketcandClientBus(
+            p["can_channel"], p["can_host"], int(p["can_port"]), tcp_tune=True
+        )
     elif iface in ("pcan", "kvaser", "vector", "slcan"):
         kw = {"bitrate": int(p["can_bitrate"])}
     return can.Bus(interface=iface, channel=p["can_channel"], **kw)

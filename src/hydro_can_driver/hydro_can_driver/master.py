@@ -8,10 +8,10 @@ driver's heartbeat (sent from its tick, so a frozen loop stops it), each device'
 watched on the node's own monotonic clock, EMCY messages kept with their error codes, and a
 device's error history (0x1003) read on a fault, off the control loop.
 
-Frames reach the master through :meth:`CanopenMaster.feed` (a receive thread or the node's
-tick): an error frame, an extended-id frame and a remote frame are handed to the caller's
-``on_other`` and never to a CANopen service, so an extended id is never read as a standard
-one.
+Frames reach the master through :meth:`CanopenMaster.feed` (its receive thread,
+:class:`ReceiveThread`, or the node's tick): an error frame, an extended-id frame and a
+remote frame are handed to the caller's ``on_other`` and never to a CANopen service, so an
+extended id is never read as a standard one.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from .cia import EMCY_CONTROL_DEVIATION, EMCY_HEARTBEAT, EMCY_RPDO_TIMEOUT, Nmt,
 from .devices import DeviceSetup, SdoWrite
 from .pdo import PdoCodec, od_variable
 
-__all__ = ["BringUpError", "CanopenMaster", "DeviceLink", "EmcyEvent"]
+__all__ = ["BringUpError", "CanopenMaster", "DeviceLink", "EmcyEvent", "ReceiveThread"]
 
 #: NMT states a heartbeat reports (CiA 301): the boot-up message, pre-operational
 NMT_BOOTUP, NMT_PREOPERATIONAL = 0x00, 0x7F
@@ -94,6 +94,46 @@ def _variable(node: Any, w: SdoWrite) -> ODVariable:
     return od_variable(node.object_dictionary, w.index, w.subindex)
 
 
+class ReceiveThread(threading.Thread):
+    """Frames of a bus to ``feed`` as they arrive, until stopped or an exception (a receive
+    error, or one raised while handling a frame), which ends the thread and is kept in
+    :attr:`exception` for the node's loop to act on.
+
+    Not python-can's Notifier: its error handler either keeps it reading (it then asks a
+    broken bus again at once, a busy loop that at SCHED_FIFO holds a CPU and starves the
+    node's own loop) or lets the exception escape the thread.
+    """
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        feed: Callable[[can.Message], None],
+        on_error: Callable[[Exception], None],
+        timeout_s: float = 0.1,
+    ) -> None:
+        super().__init__(name=f"receive {bus.channel_info}", daemon=True)
+        self.bus, self.feed, self.on_error, self.timeout_s = bus, feed, on_error, timeout_s
+        self.exception: Exception | None = None
+        self._stopped = threading.Event()
+
+    def run(self) -> None:
+        while not self._stopped.is_set():
+            try:
+                msg = self.bus.recv(self.timeout_s)
+                if msg is not None:
+                    self.feed(msg)
+            except Exception as exc:  # the node's loop decides (safe state, reconnect)
+                self.exception = exc
+                self.on_error(exc)
+                return
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """End the thread (waits for it, unless called from it)."""
+        self._stopped.set()
+        if threading.current_thread() is not self and self.is_alive():
+            self.join(timeout_s)
+
+
 class CanopenMaster:
     """The devices' remote nodes on one bus, and the master's services."""
 
@@ -124,7 +164,7 @@ class CanopenMaster:
             # our own callbacks: the node's clock, not the frame's timestamp
             self.network.subscribe(heartbeat_id(d.node_id), self._heartbeat(link))
             node.emcy.add_callback(self._emcy(d.role))
-        self._notifier: can.Notifier | None = None
+        self._notifier: ReceiveThread | None = None
         self._heartbeat_data = bytes([0x05])  # operational
 
     # --- frames --------------------------------------------------------------------------
@@ -139,18 +179,9 @@ class CanopenMaster:
     def listen(
         self, on_other: Callable[[can.Message], None], on_error: Callable[[Exception], None]
     ) -> None:
-        """Receive on a python-can Notifier thread from now on."""
-        master = self
-
-        class _Listener(can.Listener):
-            def on_message_received(self, msg: can.Message) -> None:
-                master.feed(msg, on_other)
-
-            def on_error(self, exc: Exception) -> bool:
-                on_error(exc)
-                return True
-
-        self._notifier = can.Notifier(self.bus, [_Listener()], timeout=0.1)
+        """Receive on a thread of its own from now on (:class:`ReceiveThread`)."""
+        self._notifier = ReceiveThread(self.bus, lambda msg: self.feed(msg, on_other), on_error)
+        self._notifier.start()
 
     def stop_listening(self) -> None:
         """End the receive thread (frames are then fed from the tick)."""

@@ -231,7 +231,7 @@ class CanDriverNode(ValveSide):
             "rx_thread",
             "bool",
             "",
-            "receive on a python-can Notifier thread (real time: a "
+            "receive on a thread of its own (real time: a "
             "sample is published as its last PDO arrives); else every tick",
             default=False,
         ),
@@ -461,7 +461,7 @@ class CanDriverNode(ValveSide):
                 self.rejected["remote frame"] += 1
 
     def _on_receive_error(self, exc: Exception) -> None:
-        del exc  # the tick sees the Notifier's exception and reopens the bus
+        del exc  # the tick sees the receive thread's exception and reopens the bus
 
     def _error_frame(self, frame: can.Message) -> None:
         """SocketCAN error-frame classes: bus-off latches the safe state, error-passive is
