@@ -39,8 +39,8 @@ def test_a_starved_recorder_gives_no_balance_verdict():
 
 def test_an_e_stop_is_named_first_with_when_and_why():
     stats = {"plant_sim": {"latches": [{"t_ns": 12 * S + S // 2, "why": "e-stop latched"}]}}
-    lines = latch_lines(stats, 10 * S)
-    assert lines == ["plant_sim latched the safe state at 2.50 s: e-stop latched"]
+    lines, after = latch_lines(stats, 10 * S, 8.0)
+    assert lines == ["plant_sim latched the safe state at 2.50 s: e-stop latched"] and not after
     summary = {
         "experiment": "pendulum",
         "balanced": False,
@@ -50,6 +50,19 @@ def test_an_e_stop_is_named_first_with_when_and_why():
     }
     problems = _launch_problems(_res(stats), summary)
     assert problems[0] == lines[0] and "the pendulum was not balanced" in problems
+
+
+def test_a_latch_after_the_runs_end_is_no_problem_of_the_run():
+    """The emulated rig's devices stop with the run's clock, before the driver: the driver's
+    heartbeat consumer latching then is shutdown, told apart, not a problem of the run."""
+    why = "heartbeat lost: valve (node 1): reset needed"
+    stats = {"can_driver": {"latches": [{"t_ns": 15 * S + S // 20, "why": why}]}}
+    during, after = latch_lines(stats, 10 * S, 5.0)
+    assert during == [] and after == [f"can_driver latched the safe state at 5.05 s: {why}"]
+    summary = {"experiment": "pendulum", "balanced": True, "plant_ticks": 5000,
+               "samples": 5000, "latches": during, "latches_after_end": after}  # fmt: skip
+    assert not any("latched" in p for p in _launch_problems(_res(stats), summary))
+    assert latch_lines(stats, 10 * S, 6.0) == ([after[0]], [])  # within a longer run: one
 
 
 def _run(theta_deg: np.ndarray, t: np.ndarray):

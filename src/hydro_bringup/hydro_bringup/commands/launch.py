@@ -191,7 +191,9 @@ def _report_launch(
     if res.udp_receive_drops is not None:
         summary["timing"]["udp_receive_drops"] = res.udp_receive_drops
     summary["off_time"] = off_time(summary["timing"])
-    summary["latches"] = latch_lines(res.stats, series.t0_ns if series is not None else None)
+    summary["latches"], summary["latches_after_end"] = latch_lines(
+        res.stats, series.t0_ns if series is not None else None, args.duration
+    )
     if bag_incomplete(summary):
         summary["balanced"] = None  # no verdict from a bag that misses samples
     problems = _launch_problems(res, summary)
@@ -234,6 +236,8 @@ def _report_launch(
         console.print(f"[yellow]warning: {escape(line)}[/yellow]")
     for line in problems:
         console.print(f"[red]{escape(line)}[/red]")
+    for line in summary["latches_after_end"]:
+        console.print(f"after the run's end: {escape(line)}")
     if summary["off_time"]:
         console.print(
             "[yellow]this run did not keep real time ("
@@ -268,6 +272,7 @@ _LAUNCH_KEYS = (
     "timing",
     "off_time",
     "latches",
+    "latches_after_end",
 )
 
 #: a real-time shortfall (late cycles, stale F^d) above this fraction of the run fails it
@@ -356,16 +361,23 @@ def bag_incomplete(summary: dict[str, Any]) -> str:
     )
 
 
-def latch_lines(stats: dict[str, dict[str, Any]], t0_ns: int | None) -> list[str]:
-    """Each latch of the valve side (an e-stop, a fault), when and why, in order."""
+def latch_lines(
+    stats: dict[str, dict[str, Any]], t0_ns: int | None, end_s: float | None = None
+) -> tuple[list[str], list[str]]:
+    """Each latch of the valve side (an e-stop, a fault), when and why, in order: those of
+    the run, and those after its end ``end_s`` (the run's clock stopped: on the emulated rig
+    the devices stop before the driver, whose heartbeat consumer then latches)."""
     from ..timing import VALVE_SIDES
 
-    out = []
+    during, after = [], []
     for node in VALVE_SIDES:
         for ev in stats.get(node, {}).get("latches", []):
-            when = f" at {(ev['t_ns'] - t0_ns) / 1e9:.2f} s" if t0_ns else ""
-            out.append(f"{node} latched the safe state{when}: {ev['why']}")
-    return out
+            t_s = (ev["t_ns"] - t0_ns) / 1e9 if t0_ns else None
+            when = f" at {t_s:.2f} s" if t_s is not None else ""
+            line = f"{node} latched the safe state{when}: {ev['why']}"
+            late = t_s is not None and end_s is not None and t_s > end_s
+            (after if late else during).append(line)
+    return during, after
 
 
 def _launch_problems(res: Any, summary: dict[str, Any]) -> list[str]:
@@ -442,6 +454,7 @@ def cmd_launch_rig(args: argparse.Namespace) -> int:
     clock = None
     if args.emulate:
         ov, port = emulated_rig(ov, args.jitter_us)
+        ov = _merge(ov, _overrides(args.set))  # the user's --set wins (arm_on_start=false)
         console.print(
             f"CAN bus: socketcand on 127.0.0.1:{port}; watch it with\n  {monitor_line(port)}"
         )
