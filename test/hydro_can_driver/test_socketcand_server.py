@@ -204,6 +204,32 @@ class _Diagnostics(Node):
         pass
 
 
+def test_the_client_raises_once_the_server_closed_the_connection():
+    """python-can's socketcand client reads the empty read of a closed connection as "no
+    frame yet" and polls again at once (a busy loop, at SCHED_FIFO a CPU taken from the
+    node's loop); the driver's client raises instead, before the receive's timeout."""
+    from hydro_can_driver.bus import open_bus
+
+    server = SocketcandServerBus("vcan0", "127.0.0.1", 0)
+    pump = threading.Thread(target=lambda: [server.recv(0.01) for _ in range(50)], daemon=True)
+    pump.start()  # the server answers the client's handshake
+    client = open_bus({"can_interface": "socketcand", "can_channel": "vcan0",
+                       "can_host": "127.0.0.1", "can_port": server.address[1]})  # fmt: skip
+    try:
+        pump.join()
+        server.send(can.Message(arbitration_id=0x181, data=b"\x01", is_extended_id=False))
+        got = client.recv(2.0)  # the connection works
+        assert got is not None and got.arbitration_id == 0x181
+        assert client.recv(0.05) is None  # nothing more: a timeout, not an error
+        server.shutdown()
+        t0 = time.monotonic()
+        with pytest.raises(can.CanOperationError, match="closed the connection"):
+            client.recv(30.0)
+        assert time.monotonic() - t0 < 30.0  # raised, not the timeout
+    finally:
+        client.shutdown()
+
+
 def test_driver_survives_its_bus_going_away_and_reconnects():
     """The socketcand server stops: the driver's socket breaks (an OSError, not a
     CanError); it goes safe, says so, and reopens the bus once the server is back; the
@@ -371,10 +397,10 @@ def test_opening_socketcand_without_a_server_fails_at_once():
 
 @contextlib.contextmanager
 def _emulated_rig(out, env, duration_s: float, *args: str):
-    """`hydro launch rig --emulate` (no real-time scheduling) until its driver is ready;
-    stopped (SIGTERM to its group) at the end of the block."""
+    """`hydro launch rig --emulate` (its real-time scheduling, as configured) until its
+    driver is ready; stopped (SIGTERM to its group) at the end of the block."""
     launch = subprocess.Popen(
-        [str(BIN / "hydro"), "launch", "rig", "--emulate", "--no-rt", "--duration",
+        [str(BIN / "hydro"), "launch", "rig", "--emulate", "--duration",
          str(duration_s), "--out", str(out), *args],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )  # fmt: skip
@@ -392,12 +418,15 @@ def _emulated_rig(out, env, duration_s: float, *args: str):
 
 
 def test_hydro_arm_estop_and_reset_print_the_drivers_answers(tmp_path):
-    """On any machine, one emulated rig whose pressure window it cannot meet: `hydro arm`
-    gets the driver's refusal with the reason (exit 1); `hydro estop` latches it; `hydro
-    estop --reset` calls the CAN driver's estop_reset service (hydro's DDS transport serves
-    it) and prints its answer with the latency: released and disarmed, or refused with the
-    reason (a cause a stalled machine can leave, exit 1). With no valve side on the domain
-    both exit 1 at once, saying so."""
+    """One emulated rig that waits for `hydro arm`: `hydro arm` (the driver's lifecycle
+    activate) arms it and prints "armed" with the latency, and says so again on an armed
+    rig; `hydro estop` latches it and prints the state its estop service reached; `hydro
+    arm` is then refused with the reason (exit 1); `hydro estop --reset` calls the CAN
+    driver's estop_reset service (hydro's DDS transport serves it) and prints its answer with
+    the latency: released and disarmed, or refused with the reason (a cause a stalled machine
+    can leave, exit 1). With no valve side on the domain each exits 1 at once, saying so.
+    Only the first arm depends on the machine (a stall before it latches the rig): where it
+    was refused so, the rest still runs and the test then skips with the refusal."""
     env = dict(os.environ, ROS_DOMAIN_ID="94")
 
     def hydro(*args: str, domain: str = "94") -> tuple[int, str]:
@@ -405,16 +434,25 @@ def test_hydro_arm_estop_and_reset_print_the_drivers_answers(tmp_path):
                              capture_output=True, text=True, timeout=120)  # fmt: skip
         return res.returncode, " ".join((res.stdout + res.stderr).split())  # console: stderr
 
-    window = "can_driver.arm_pressure_window_pa=[8.0e6, 9.0e6]"
-    with _emulated_rig(tmp_path / "rig", env, 40, "--set", window):
-        code, text = hydro("arm", "--wait", "20")
-        assert code == 1, text
-        # the window cannot be met; a machine stall that latched the rig refuses it too, and
-        # so do devices whose first PDOs have not come yet (the driver is ready before them)
-        assert re.search(r"arm refused: (pressures \S+ / \S+ Pa outside \[8e\+06, 9e\+06\] Pa"
-                         r"|latched: .+|devices not alive: .+) \(\d+ ms\)", text), text  # fmt: skip
+    with _emulated_rig(tmp_path / "rig", env, 60, "--set", "can_driver.arm_on_start=false"):
+        for _ in range(10):  # the driver is ready before the devices' first PDOs
+            code, text = hydro("arm", "--wait", "20")
+            if "devices not alive" not in text:
+                break
+            time.sleep(0.5)
+        first_arm = None if code == 0 else text
+        if code == 0:
+            assert re.search(r"armed: the valve follows the servo \(\d+ ms\)", text), text
+            code, text = hydro("arm", "--wait", "20")  # an armed rig: said, not refused
+            assert code == 0 and "armed: the valve follows the servo" in text, text
+        else:  # refused by a latch after a stall, or granted but not ACTIVE in time
+            assert code == 1 and re.search(r"arm (refused: .+|granted: .+ did not report "
+                                           r"ACTIVE .+) \(\d+ ms\)", text), text  # fmt: skip
         code, text = hydro("estop", "--wait", "20")
         assert code == 0 and "e-stop pressed" in text, text
+        assert re.search(r"can_driver: latched: .+; the valve is safe \(\d+ ms\)", text), text
+        code, text = hydro("arm", "--wait", "20")
+        assert code == 1 and re.search(r"arm refused: latched: .+ \(\d+ ms\)", text), text
         code, text = hydro("estop", "--reset", "--wait", "20")
         assert "e-stop released" in text, text
         # released at once, or after the valve's own fault reset (asked again: by then it
@@ -425,6 +463,10 @@ def test_hydro_arm_estop_and_reset_print_the_drivers_answers(tmp_path):
         assert said and (code == 0) == (not said[1].startswith("reset refused")), (code, text)
         assert "plant_sim" not in text  # no SIL plant on the rig's graph
     code, text = hydro("arm", "--wait", "1", domain="95")
-    assert code == 1 and "no valve side listens on /rig/arm" in text, text
+    assert code == 1 and "no CAN driver offers /can_driver/change_state" in text, text
+    code, text = hydro("estop", "--wait", "1", domain="95")
+    assert code == 1 and "no node listens on /rig/estop" in text, text
     code, text = hydro("estop", "--reset", "--wait", "1", domain="95")
     assert code == 1 and "no node listens on /rig/estop" in text, text
+    if first_arm is not None:
+        pytest.skip(f"the first arm: not judged, the machine refused it: {first_arm}")

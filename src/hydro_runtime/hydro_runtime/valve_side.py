@@ -36,7 +36,15 @@ from .services import ESTOP_RESET_SERVICE, ESTOP_SERVICE
 from .stats import Histogram
 from .valve_command import parse_valve_command
 
-__all__ = ["DEADMAN_SPEC", "LATCH_SPEC", "UNDER_WAY", "VALVE_SIDE_NODES", "LatchFile", "ValveSide"]
+__all__ = [
+    "ARMING_NODE",
+    "DEADMAN_SPEC",
+    "LATCH_SPEC",
+    "UNDER_WAY",
+    "VALVE_SIDE_NODES",
+    "LatchFile",
+    "ValveSide",
+]
 
 LATCH_SPEC = ParamSpec(
     "latch_file",
@@ -57,8 +65,10 @@ DEADMAN_SPEC = ParamSpec(
 )
 #: how a reset answer that is still under way begins (the valve resets its own fault first)
 UNDER_WAY = "under way: "
+#: the valve side that arms (its lifecycle ``activate``): the CAN driver's NAME
+ARMING_NODE = "can_driver"
 #: the nodes that drive the valve (their NAMEs): the SIL plant, the CAN driver
-VALVE_SIDE_NODES = ("plant_sim", "can_driver")
+VALVE_SIDE_NODES = ("plant_sim", ARMING_NODE)
 #: how a latch read back at start is told apart
 _RESTORED = " (latched before a restart)"
 

@@ -1,11 +1,14 @@
-"""``hydro estop`` and ``hydro arm``: one message to a running graph over DDS; ``hydro arm``
-waits for the CAN driver's answer."""
+"""``hydro estop`` and ``hydro arm`` against a running graph over DDS: the e-stop topic (the
+input a hardware button drives) and each valve side's e-stop and reset services, whose
+answers are printed; ``hydro arm`` is the CAN driver's lifecycle ``activate``."""
 
 from __future__ import annotations
 
 import argparse
 import json
 from typing import Any
+
+from hydro_runtime.services import ESTOP_RESET_SERVICE, ESTOP_SERVICE, Service
 
 from ..ui import console
 
@@ -41,26 +44,34 @@ def cmd_estop(args: argparse.Namespace) -> int:
         )
         return 1
     console.print(f"{what} ({', '.join(f'{k}: {v} readers' for k, v in matched.items())})")
-    return _reset(args) if args.reset else 0
+    if args.reset:
+        return _valve_sides(args, ESTOP_RESET_SERVICE, "reset")
+    if args.release:
+        return 0
+    return _valve_sides(args, ESTOP_SERVICE, "e-stop")
 
 
-def _reset(args: argparse.Namespace) -> int:
-    """The reset: each valve side's ``estop_reset`` service, its answer and latency printed;
-    exit 1 when one refused, none answered or none offers it."""
+def _valve_sides(args: argparse.Namespace, service: Service, what: str) -> int:
+    """Call ``service`` (e-stop or reset) of each valve side and print its answer and
+    latency; exit 1 when one refused, none answered or none offers it."""
     from hydro_runtime.dds.config import domain_id
     from hydro_runtime.dds.oneshot import call_services
     from hydro_runtime.messages import typestore
-    from hydro_runtime.services import ESTOP_RESET_SERVICE
     from hydro_runtime.valve_side import UNDER_WAY, VALVE_SIDE_NODES
 
-    request = typestore().types[ESTOP_RESET_SERVICE.request_type]()
-    domain = domain_id()
-    nodes = list(VALVE_SIDE_NODES)
+    request = typestore().types[service.request_type]()
     # a valve resetting its own fault first answers "under way": asked again until done
-    answers = call_services(nodes, ESTOP_RESET_SERVICE, request, args.wait, args.wait, domain,
-                            again=lambda r: r.message.startswith(UNDER_WAY))  # fmt: skip
+    answers = call_services(
+        list(VALVE_SIDE_NODES),
+        service,
+        request,
+        args.wait,
+        args.wait,
+        domain_id(),
+        again=lambda r: r.message.startswith(UNDER_WAY),
+    )
     if not answers:
-        console.print(f"[red]no valve side offers {ESTOP_RESET_SERVICE.name} within "
+        console.print(f"[red]no valve side offers its {service.name} service within "
                       f"{args.wait:g} s[/red]")  # fmt: skip
         return 1
     code = 0
@@ -71,18 +82,22 @@ def _reset(args: argparse.Namespace) -> int:
         elif response.success:
             console.print(f"{node}: {response.message} ({1e3 * took_s:.0f} ms)")
         else:
-            console.print(f"[red]{node}: reset {response.message} ({1e3 * took_s:.0f} ms)[/red]")
+            console.print(f"[red]{node}: {what} {response.message} ({1e3 * took_s:.0f} ms)[/red]")
             code = 1
     return code
 
 
 def _arm(args: argparse.Namespace) -> int:
-    """``hydro arm``: one arm request; exit 0 once the valve follows the servo, 1 when the
-    driver refused (its reason), did not answer or did not get to ACTIVE."""
+    """``hydro arm``: the CAN driver's lifecycle ``activate`` (one arm request); exit 0 once
+    the valve follows the servo, 1 when the driver refused (its reason, from its answer on
+    /diagnostics), did not answer or did not get to ACTIVE."""
     from hydro_runtime import topics as T
     from hydro_runtime.dds.config import domain_id
-    from hydro_runtime.dds.oneshot import request_answer
-    from hydro_runtime.dds.operator import operator_messages
+    from hydro_runtime.dds.oneshot import call_answered
+    from hydro_runtime.lifecycle import ACTIVATE, ACTIVE, STATES
+    from hydro_runtime.messages import typestore
+    from hydro_runtime.services import CHANGE_STATE
+    from hydro_runtime.valve_side import ARMING_NODE
 
     def answer(sample: Any) -> str | None:
         for status in sample.status:
@@ -90,8 +105,15 @@ def _arm(args: argparse.Namespace) -> int:
                 return str(status.message)
         return None
 
-    readers, answers, latency_s = request_answer(
-        operator_messages("arm")[0],
+    types = typestore().types
+    request = types[CHANGE_STATE.request_type](
+        transition=types["lifecycle_msgs/msg/Transition"](id=ACTIVATE, label="activate")
+    )
+    node = f"/{ARMING_NODE}"
+    ready, response, answers, latency_s = call_answered(
+        f"{node}/{CHANGE_STATE.name}",
+        CHANGE_STATE,
+        request,
         T.DIAGNOSTICS,
         answer,
         lambda text: text != T.ARM_GRANTED,  # granted: the walk to ACTIVE follows
@@ -99,17 +121,17 @@ def _arm(args: argparse.Namespace) -> int:
         args.answer_s,
         domain_id(),
     )
-    if not readers:
+    if not ready:
         console.print(
-            f"[red]no valve side listens on {T.ARM.name} within {args.wait:g} s: is the rig "
-            "graph running (ROS_DOMAIN_ID, CYCLONEDDS_URI)?[/red]"
+            f"[red]no CAN driver offers {node}/{CHANGE_STATE.name} within {args.wait:g} s: "
+            "is the rig graph running (ROS_DOMAIN_ID, CYCLONEDDS_URI)?[/red]"
         )
         return 1
-    if not answers:
+    took = f"({1e3 * latency_s:.0f} ms)"
+    last = answers[-1] if answers else ""
+    if response is None and not answers:
         console.print(f"[red]no answer from the CAN driver within {args.answer_s:g} s[/red]")
         return 1
-    last = answers[-1]
-    took = f"({1e3 * latency_s:.0f} ms)"
     if last == T.ARMED:
         console.print(f"{last} {took}")
         return 0
@@ -119,8 +141,28 @@ def _arm(args: argparse.Namespace) -> int:
             f"{took}[/red]"
         )
         return 1
-    console.print(f"[red]arm {last} {took}[/red]")
+    if response is not None and not response.success and not last:
+        # activate is offered from inactive only (as rclcpp): an armed driver refuses it
+        state = _lifecycle_state(args, ARMING_NODE)
+        if state == ACTIVE:
+            console.print(f"{T.ARMED} (already: lifecycle state active)")
+            return 0
+        last = f"refused: activate is not offered in lifecycle state {STATES.get(state, '?')}"
+    console.print(f"[red]arm {last or 'unanswered'} {took}[/red]")
     return 1
+
+
+def _lifecycle_state(args: argparse.Namespace, node: str) -> int | None:
+    """``node``'s lifecycle state id (None: no answer)."""
+    from hydro_runtime.dds.config import domain_id
+    from hydro_runtime.dds.oneshot import call_services
+    from hydro_runtime.messages import typestore
+    from hydro_runtime.services import GET_STATE
+
+    request = typestore().types[GET_STATE.request_type]()
+    answers = call_services([node], GET_STATE, request, args.wait, args.answer_s, domain_id())
+    response = answers.get(node, (None, 0.0))[0]
+    return None if response is None else int(response.current_state.id)
 
 
 def register(sub: Any) -> None:
@@ -128,10 +170,12 @@ def register(sub: Any) -> None:
     p = sub.add_parser(
         "estop",
         help="press, release or reset the e-stop of a running graph",
-        description="Publishes /rig/estop (true: the valve side latches its safe state). "
-        "--release publishes false; --reset publishes false, then calls each valve side's "
-        "estop_reset service and prints its answer: the latch released (the servo restarts "
-        "bumplessly; the CAN driver stays disarmed) or why not (exit 1).",
+        description="Publishes /rig/estop (true: the valve side latches its safe state), then "
+        "calls each valve side's estop service and prints the state it reached and the "
+        "latency (exit 1 when none answers). --release publishes false; --reset publishes "
+        "false, then calls each valve side's estop_reset service and prints its answer: the "
+        "latch released (the servo restarts bumplessly; the CAN driver stays disarmed) or "
+        "why not (exit 1).",
     )
     g = p.add_mutually_exclusive_group()
     g.add_argument("--release", action="store_true", help="release the e-stop (stays latched)")
@@ -146,9 +190,10 @@ def register(sub: Any) -> None:
         "arm",
         help="arm the rig: the CAN driver enables the valve if every device is alive and "
         "the pressures are in their window, else refuses (one request, never kept pending)",
-        description="Publishes /rig/arm once and waits for the CAN driver's answer on "
-        "/diagnostics: exit 0 once the valve follows the servo (ACTIVE), 1 when refused "
-        "(the reason is printed), unanswered or not ACTIVE in time.",
+        description="Calls the CAN driver's lifecycle change_state (activate, as `ros2 "
+        "lifecycle set /can_driver activate`) once and waits for its answer on /diagnostics: "
+        "exit 0 once the valve follows the servo (ACTIVE), 1 when refused (the reason is "
+        "printed), unanswered or not ACTIVE in time.",
     )
     p.add_argument("--wait", type=float, default=3.0, help="wait this long for the driver [s]")
     p.add_argument("--answer-s", type=float, default=3.0, help="wait this long for its answer [s]")

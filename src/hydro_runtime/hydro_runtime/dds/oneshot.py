@@ -1,6 +1,7 @@
 """Publish one message to a running graph over DDS (``hydro estop``): wait for its readers,
-write, and stay long enough for reliable delivery; or (``hydro arm``) wait for the answer;
-or call a service of each node that offers it (``hydro estop --reset``)."""
+write, and stay long enough for reliable delivery; or call a service of each node that
+offers it (``hydro estop``, ``hydro estop --reset``); or (``hydro arm``) call one and wait for
+the node's answers on a topic as well."""
 
 from __future__ import annotations
 
@@ -16,10 +17,12 @@ from .operator import ORDER_GAP_S
 from .services import ServiceClient
 from .transport import dds_reader, dds_writer, write_cdr
 
-__all__ = ["SETTLE_S", "call_services", "publish_once", "request_answer"]
+__all__ = ["REFUSED_GRACE_S", "SETTLE_S", "call_answered", "call_services", "publish_once"]
 
 #: discovery has settled once the number of matched readers held this long [s]
 SETTLE_S = 0.5
+#: after a refusing response, its answer on the topic is awaited this long [s]
+REFUSED_GRACE_S = 0.3
 
 
 def publish_once(
@@ -52,54 +55,56 @@ def publish_once(
     return {t.name: n for (t, _), n in zip(items, count, strict=True)}
 
 
-def request_answer(
-    request: tuple[Topic, Any],
+def call_answered(
+    full_name: str,
+    service: Service,
+    request: Any,
     answers: Topic,
     answer: Callable[[Any], str | None],
     final: Callable[[str], bool] = lambda text: True,
     wait_s: float = 3.0,
     answer_s: float = 3.0,
     domain_id: int = 0,
-) -> tuple[int, list[str], float]:
-    """Write ``request`` once it has readers (up to ``wait_s``), then read ``answers`` (its
-    reader matched before the write) for up to ``answer_s``: ``answer(sample)`` gives each
-    answer's text (None: not one), and it stops at the first for which ``final(text)``
-    holds. Returns the readers matched, the answers in order and the seconds from the write
-    to the last one."""
+) -> tuple[bool, Any | None, list[str], float]:
+    """Call the service ``full_name`` once it is ready (up to ``wait_s``), then read
+    ``answers`` (its reader matched before the call) for up to ``answer_s``:
+    ``answer(sample)`` gives each answer's text (None: not one), and it stops at the first
+    for which ``final(text)`` holds. Returns whether the service was ready, its response
+    (None: none within ``answer_s``), the answers in order and the seconds from the call to
+    the last answer (to the response when no answer came)."""
     dp = participant(domain_id)
-    topic, msg = request
-    w, r = dds_writer(dp, topic), dds_reader(dp, answers)
-    # the request's readers (the recorder's may match before the valve side's): until their
-    # number has held for SETTLE_S, within wait_s
+    client = ServiceClient(dp, full_name, service)
+    r = dds_reader(dp, answers)
     end = time.monotonic() + wait_s
-    readers, since = 0, time.monotonic()
     while time.monotonic() < end:
-        n = int(w.get_publication_matched_status().current_count)
-        if n != readers:
-            readers, since = n, time.monotonic()
-        answering = r.get_subscription_matched_status().current_count
-        if readers and answering and time.monotonic() - since >= SETTLE_S:
+        if client.ready() and r.get_subscription_matched_status().current_count:
             break
         time.sleep(0.02)
-    if not readers:
-        return 0, [], 0.0
-    r.take(N=1000)  # what came before the request is no answer to it
-    data = encoder_for(topic.msgtype)(msg)
+    if not client.ready():
+        return False, None, [], 0.0
+    r.take(N=1000)  # what came before the call is no answer to it
     t0 = time.monotonic()
-    write_cdr(w, data)
+    header = client.send(request)
+    response, latency = None, 0.0
     got: list[str] = []
-    latency = 0.0
     end = t0 + answer_s
-    while time.monotonic() < end:
+    while True:  # the response and the answers, read as they come (the reader keeps few)
+        if response is None:
+            response = client.response(header)
+            if response is not None and not got:
+                latency = time.monotonic() - t0
         for sample in r.take(N=64):
             text = answer(sample)
             if text is not None:
                 got.append(text)
                 latency = time.monotonic() - t0
-        if got and final(got[-1]):
+        done = got and final(got[-1])
+        if (done and response is not None) or time.monotonic() >= end:
             break
-        time.sleep(0.005)
-    return readers, got, latency
+        if response is not None and not response.success and not got:
+            end = min(end, time.monotonic() + REFUSED_GRACE_S)  # an answer may still come
+        time.sleep(0.002)
+    return True, response, got, latency
 
 
 def call_services(

@@ -188,23 +188,35 @@ class ServiceClient:
             and self.reader.get_subscription_matched_status().current_count
         )
 
-    def call(self, request: Any, timeout_s: float) -> Any | None:
-        """Send ``request`` and wait up to ``timeout_s`` for its response (None: none)."""
+    def send(self, request: Any) -> bytes:
+        """Send ``request``; returns its header (the sample identity its response echoes)."""
         from .transport import write_cdr
 
         self._seq += 1
         header = self._id + self._seq.to_bytes(8, "little", signed=True)
         enc = serialize(request, self.service.request_type)
         write_cdr(self.writer, enc[:4] + header + enc[4:])
+        return header
+
+    def response(self, header: bytes) -> Any | None:
+        """The response to the request ``header`` if it has come (None: not yet)."""
+        samples = ddspy_take(self.reader._ref, _ANY, 16)
+        if not isinstance(samples, int):
+            for data, info in samples:
+                if not info.valid_data:
+                    continue
+                got, body = request_header(bytes(data))
+                if got == header:
+                    return deserialize(body, self.service.response_type)
+        return None
+
+    def call(self, request: Any, timeout_s: float) -> Any | None:
+        """Send ``request`` and wait up to ``timeout_s`` for its response (None: none)."""
+        header = self.send(request)
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
-            samples = ddspy_take(self.reader._ref, _ANY, 16)
-            if not isinstance(samples, int):
-                for data, info in samples:
-                    if not info.valid_data:
-                        continue
-                    got, body = request_header(bytes(data))
-                    if got == header:
-                        return deserialize(body, self.service.response_type)
+            response = self.response(header)
+            if response is not None:
+                return response
             time.sleep(0.002)
         return None
