@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>hydro_can_driver</name>
-  <version>0.4.0</version>
+  <version>0.4.1</version>
   <description>CANopen master for the rig's valve and sensors (canopen on python-can), and the emulated CANopen devices.</description>
   <maintainer email="rig@hydro.invalid">hydro rig engineers</maintainer>
   <license>Apache-2.0</license>

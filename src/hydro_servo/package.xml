@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>hydro_servo</name>
-  <version>0.4.0</version>
+  <version>0.4.1</version>
   <description>Conventional and proposed 2DOF force servos (paper eqs. 8-15) and the servo node.</description>
   <maintainer email="rig@hydro.invalid">hydro rig engineers</maintainer>
   <license>Apache-2.0</license>
