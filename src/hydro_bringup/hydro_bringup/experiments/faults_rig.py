@@ -527,11 +527,22 @@ def _estop(marks: dict[str, int]) -> None:
 
     argv, env = _hydro("estop", "--json")
     marks["command"] = time.time_ns()
-    done = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=60)
-    try:
-        written = json.loads(done.stdout.strip().splitlines()[-1])["written_ns"]
-        marks["fault"] = int(written["/rig/estop"])
-    except (IndexError, KeyError, ValueError):
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                            env=env)  # fmt: skip
+    assert proc.stdout is not None
+    try:  # the write instant as soon as it is printed (the services' answers come after)
+        for line in proc.stdout:
+            if line.startswith("{"):
+                marks["fault"] = int(json.loads(line)["written_ns"]["/rig/estop"])
+                break
+    except (KeyError, ValueError):
+        pass
+    finally:
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    if "fault" not in marks:
         marks.pop("command")
 
 
