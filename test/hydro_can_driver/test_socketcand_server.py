@@ -425,8 +425,9 @@ def test_hydro_arm_estop_and_reset_print_the_drivers_answers(tmp_path):
     driver's estop_reset service (hydro's DDS transport serves it) and prints its answer with
     the latency: released and disarmed, or refused with the reason (a cause a stalled machine
     can leave, exit 1). With no valve side on the domain each exits 1 at once, saying so.
-    Only the first arm depends on the machine (a stall before it latches the rig): where it
-    was refused so, the rest still runs and the test then skips with the refusal."""
+    Only the first arm depends on the machine (a stall before it latches the rig: then a
+    reset and another arm, as an operator does); where every try was refused so, the rest
+    still runs and the test then skips with the last refusal."""
     env = dict(os.environ, ROS_DOMAIN_ID="94")
 
     def hydro(*args: str, domain: str = "94") -> tuple[int, str]:
@@ -435,11 +436,16 @@ def test_hydro_arm_estop_and_reset_print_the_drivers_answers(tmp_path):
         return res.returncode, " ".join((res.stdout + res.stderr).split())  # console: stderr
 
     with _emulated_rig(tmp_path / "rig", env, 60, "--set", "can_driver.arm_on_start=false"):
-        for _ in range(10):  # the driver is ready before the devices' first PDOs
+        resets = 0
+        for _ in range(13):
             code, text = hydro("arm", "--wait", "20")
-            if "devices not alive" not in text:
+            if "devices not alive" in text:  # the driver is ready before the devices' PDOs
+                time.sleep(0.5)
+            elif "refused: latched" in text and resets < 3:  # a stall latched the rig
+                resets += 1
+                hydro("estop", "--reset", "--wait", "20")  # as an operator: reset, arm again
+            else:
                 break
-            time.sleep(0.5)
         first_arm = None if code == 0 else text
         if code == 0:
             assert re.search(r"armed: the valve follows the servo \(\d+ ms\)", text), text
