@@ -167,18 +167,20 @@ def test_the_operators_estop_is_judged_on_the_drivers_frames_within_100_ms(p):
 
 
 @pytest.mark.realtime
-def test_hydro_estop_disables_the_valve_on_the_bus_of_the_emulated_rig(tmp_path):
-    """The command (`hydro estop`) in its own process against the real-time emulated rig,
-    judged from a bus listener of its own: where the rig was running when the e-stop came
-    (judged), Enable = 0 or the safe setpoint on the bus within 100 ms of the command's
-    write (26.7 ms at worst beside a CPU hog on the 2-core development machine: bench
-    --only estop). The resident console's key (`hydro operator`, the campaign's "operator
-    e-stop") takes the same path from its write on; it runs in `make mutations` and the
-    campaign, not here (each fault is a launch of the rig of its own)."""
+def test_the_operator_console_disables_the_valve_on_the_bus_of_the_emulated_rig(tmp_path):
+    """The resident operator console (`hydro operator`, started before the rig arms) against
+    the real-time emulated rig, judged from a bus listener of its own: where the rig was
+    running when the e-stop came (judged), Enable = 0 or the safe setpoint on the bus within
+    100 ms of the key's write (26.7 ms at worst beside a CPU hog on the 2-core development
+    machine: bench --only estop). The one-shot command (`hydro estop`, the campaign's
+    "hydro estop") takes the same path from its write on; it runs in `make mutations` and
+    the campaign, not here: on this machine class a process starting beside the rig delays
+    the driver past the valve's 5 ms setpoint deadline, so the rig often latched while the
+    command was still starting, and there was nothing left to judge."""
     from hydro_bringup.experiments.faults_rig import is_judged, run_rig_faults
 
-    rows = run_rig_faults(tmp_path, runs=1, only=("hydro estop",))
-    assert [r.fault for r in rows] == ["hydro estop"]
+    rows = run_rig_faults(tmp_path, runs=1, only=("operator e-stop",))
+    assert [r.fault for r in rows] == ["operator e-stop"]
     judged = [r for r in rows if is_judged(r.note)]
     if not judged:
         pytest.skip(f"the e-stop's time: {'; '.join(r.note for r in rows)}")
