@@ -164,7 +164,7 @@ class CanopenMaster:
             # our own callbacks: the node's clock, not the frame's timestamp
             self.network.subscribe(heartbeat_id(d.node_id), self._heartbeat(link))
             node.emcy.add_callback(self._emcy(d.role))
-        self._notifier: ReceiveThread | None = None
+        self._receiver: ReceiveThread | None = None
         self._heartbeat_data = bytes([0x05])  # operational
 
     # --- frames --------------------------------------------------------------------------
@@ -180,24 +180,24 @@ class CanopenMaster:
         self, on_other: Callable[[can.Message], None], on_error: Callable[[Exception], None]
     ) -> None:
         """Receive on a thread of its own from now on (:class:`ReceiveThread`)."""
-        self._notifier = ReceiveThread(self.bus, lambda msg: self.feed(msg, on_other), on_error)
-        self._notifier.start()
+        self._receiver = ReceiveThread(self.bus, lambda msg: self.feed(msg, on_other), on_error)
+        self._receiver.start()
 
     def stop_listening(self) -> None:
         """End the receive thread (frames are then fed from the tick)."""
-        if self._notifier is not None:
-            self._notifier.stop()
-            self._notifier = None
+        if self._receiver is not None:
+            self._receiver.stop()
+            self._receiver = None
 
     @property
     def listening(self) -> bool:
         """A receive thread runs."""
-        return self._notifier is not None
+        return self._receiver is not None
 
     @property
     def receive_error(self) -> BaseException | None:
         """What ended the receive thread, if anything did."""
-        return self._notifier.exception if self._notifier is not None else None
+        return self._receiver.exception if self._receiver is not None else None
 
     def subscribe(self, cob_id: int, callback: Callable[[int, bytearray, float], None]) -> None:
         """Frames of ``cob_id`` to ``callback(can_id, data, timestamp)``."""

@@ -92,7 +92,7 @@ def _arm(args: argparse.Namespace) -> int:
     the valve follows the servo, 1 when the driver refused (its reason, from its answer on
     /diagnostics), did not answer or did not get to ACTIVE."""
     from hydro_runtime import topics as T
-    from hydro_runtime.dds.config import domain_id
+    from hydro_runtime.dds.config import domain_id, participant
     from hydro_runtime.dds.oneshot import call_answered
     from hydro_runtime.lifecycle import ACTIVATE, ACTIVE, STATES
     from hydro_runtime.messages import typestore
@@ -110,6 +110,7 @@ def _arm(args: argparse.Namespace) -> int:
         transition=types["lifecycle_msgs/msg/Transition"](id=ACTIVATE, label="activate")
     )
     node = f"/{ARMING_NODE}"
+    dp = participant(domain_id())  # one for both calls: get_state below needs no new discovery
     ready, response, answers, latency_s = call_answered(
         f"{node}/{CHANGE_STATE.name}",
         CHANGE_STATE,
@@ -119,7 +120,7 @@ def _arm(args: argparse.Namespace) -> int:
         lambda text: text != T.ARM_GRANTED,  # granted: the walk to ACTIVE follows
         args.wait,
         args.answer_s,
-        domain_id(),
+        dp=dp,
     )
     if not ready:
         console.print(
@@ -143,7 +144,7 @@ def _arm(args: argparse.Namespace) -> int:
         return 1
     if response is not None and not response.success and not last:
         # activate is offered from inactive only (as rclcpp): an armed driver refuses it
-        state = _lifecycle_state(args, ARMING_NODE)
+        state = _lifecycle_state(args, ARMING_NODE, dp)
         if state == ACTIVE:
             console.print(f"{T.ARMED} (already: lifecycle state active)")
             return 0
@@ -152,15 +153,14 @@ def _arm(args: argparse.Namespace) -> int:
     return 1
 
 
-def _lifecycle_state(args: argparse.Namespace, node: str) -> int | None:
-    """``node``'s lifecycle state id (None: no answer)."""
-    from hydro_runtime.dds.config import domain_id
+def _lifecycle_state(args: argparse.Namespace, node: str, dp: Any) -> int | None:
+    """``node``'s lifecycle state id (None: no answer), asked on the participant ``dp``."""
     from hydro_runtime.dds.oneshot import call_services
     from hydro_runtime.messages import typestore
     from hydro_runtime.services import GET_STATE
 
     request = typestore().types[GET_STATE.request_type]()
-    answers = call_services([node], GET_STATE, request, args.wait, args.answer_s, domain_id())
+    answers = call_services([node], GET_STATE, request, args.wait, args.answer_s, dp=dp)
     response = answers.get(node, (None, 0.0))[0]
     return None if response is None else int(response.current_state.id)
 

@@ -65,14 +65,16 @@ def call_answered(
     wait_s: float = 3.0,
     answer_s: float = 3.0,
     domain_id: int = 0,
+    dp: Any = None,
 ) -> tuple[bool, Any | None, list[str], float]:
     """Call the service ``full_name`` once it is ready (up to ``wait_s``), then read
     ``answers`` (its reader matched before the call) for up to ``answer_s``:
     ``answer(sample)`` gives each answer's text (None: not one), and it stops at the first
     for which ``final(text)`` holds. Returns whether the service was ready, its response
     (None: none within ``answer_s``), the answers in order and the seconds from the call to
-    the last answer (to the response when no answer came)."""
-    dp = participant(domain_id)
+    the last answer (to the response when no answer came). ``dp``: a participant of the
+    caller's to use (its other calls then need no new participant discovery)."""
+    dp = dp if dp is not None else participant(domain_id)
     client = ServiceClient(dp, full_name, service)
     r = dds_reader(dp, answers)
     end = time.monotonic() + wait_s
@@ -116,13 +118,14 @@ def call_services(
     domain_id: int = 0,
     again: Callable[[Any], bool] = lambda response: False,
     tries: int = 20,
+    dp: Any = None,
 ) -> dict[str, tuple[Any | None, float]]:
     """Call ``service`` of each of ``nodes`` that offers it: once one is ready (within
     ``wait_s``), the others have :data:`SETTLE_S` more; a node whose response ``again``
     holds for is called again (50 ms apart, at most ``tries`` calls). Returns, per node that
     offered it, its last response (None: none within ``answer_s``) and the seconds its last
-    call took."""
-    dp = participant(domain_id)
+    call took. ``dp``: a participant of the caller's to use (default: a new one)."""
+    dp = dp if dp is not None else participant(domain_id)
     clients = {n: ServiceClient(dp, f"/{n}/{service.name}", service) for n in nodes}
     end = time.monotonic() + wait_s
     while time.monotonic() < end:
